@@ -1,0 +1,62 @@
+"""Errors raised for bad user input and failed runs.
+
+Every user-facing failure is a :class:`ClgpError` that names the offending field,
+so the command line can print one clear line and exit with status 2 (or 3 for a
+diverged simulation) instead of a traceback.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class ClgpError(ValueError):
+    """A user error: ``field`` names the input that is wrong, ``problem`` says why."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
+
+
+class SimulationDiverged(RuntimeError):
+    """The closed loop left the divergence bound (or produced a non-finite state)."""
+
+    def __init__(self, t: float, x: np.ndarray, bound: float) -> None:
+        self.t = float(t)
+        self.x = np.asarray(x, dtype=float).copy()
+        self.bound = float(bound)
+        state = ", ".join(f"{v:.4g}" for v in self.x)
+        super().__init__(
+            f"simulation diverged at t = {self.t:.4f} s: x = [{state}] "
+            f"(|x| > {self.bound:g} or not finite)"
+        )
+
+
+def finite_vector(field: str, values: object, length: int | None = None) -> np.ndarray:
+    """Return ``values`` as a finite 1-D float array, or raise a :class:`ClgpError`."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ClgpError(field, f"must be a list of numbers, got {values!r}") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim != 1:
+        raise ClgpError(field, f"must be a vector, got shape {arr.shape}")
+    if length is not None and arr.size != length:
+        raise ClgpError(field, f"must have length {length}, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ClgpError(field, f"must be finite, got {arr.tolist()}")
+    return arr
+
+
+def positive_scalar(field: str, value: object, allow_zero: bool = False) -> float:
+    """Return ``value`` as a finite float > 0 (or >= 0), or raise a :class:`ClgpError`."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ClgpError(field, f"must be a number, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ClgpError(field, f"must be finite, got {v}")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise ClgpError(field, f"must be {'>= 0' if allow_zero else '> 0'}, got {v}")
+    return v

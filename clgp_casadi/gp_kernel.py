@@ -1,0 +1,54 @@
+"""The squared-exponential kernel and GP posterior mean, as CasADi expressions.
+
+This is the single definition of the kernel: the hyperparameter fit, the online
+window, the in-loop compensator and the generated C all evaluate it from here.
+
+    k(x, x') = sf2 * exp(-1/2 * sum_i (x_i - x'_i)^2 / ell_i^2)
+
+(ARD: one length scale per input; isotropic = all ``ell_i`` equal.)  The GP
+posterior mean over a window ``X`` (N x n) with weights ``alpha = (K + sn2 I)^-1 y`` is
+
+    mu(x) = sum_j alpha_j k(x, X_j).
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+
+def se_kernel(x: ca.SX, x2: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
+    """k(x, x') = sf2 exp(-1/2 sum_i ((x_i - x'_i)/ell_i)^2) for column vectors x, x'."""
+    z = (x - x2) / ell
+    return sf2 * ca.exp(-0.5 * ca.dot(z, z))
+
+
+def se_kernel_function(n: int) -> ca.Function:
+    """``se_kernel(x[n], x2[n], ell[n], sf2) -> k`` as a CasADi Function."""
+    x, x2, ell = ca.SX.sym("x", n), ca.SX.sym("x2", n), ca.SX.sym("ell", n)
+    sf2 = ca.SX.sym("sf2")
+    return ca.Function(
+        "se_kernel", [x, x2, ell, sf2], [se_kernel(x, x2, ell, sf2)],
+        ["x", "x2", "ell", "sf2"], ["k"],
+    )
+
+
+def gp_mean_expression(x: ca.SX, X: ca.SX, alpha: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
+    """mu(x) = sum_j alpha_j k(x, X_j), X given row-wise (N x n)."""
+    N = X.shape[0]
+    kvec = ca.vertcat(*[se_kernel(x, X[j, :].T, ell, sf2) for j in range(N)])
+    return ca.dot(kvec, alpha)
+
+
+def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:
+    """``gp_mean(x[n], X[N x n], alpha[N], ell[n], sf2) -> mu`` with a fixed window size N.
+
+    Window inputs and weights are Function inputs (not constants), so one generated
+    function serves every refit and window update.
+    """
+    if N < 1:
+        raise ValueError("N must be >= 1")
+    x, ell = ca.SX.sym("x", n), ca.SX.sym("ell", n)
+    X, alpha, sf2 = ca.SX.sym("X", N, n), ca.SX.sym("alpha", N), ca.SX.sym("sf2")
+    return ca.Function(
+        name, [x, X, alpha, ell, sf2], [gp_mean_expression(x, X, alpha, ell, sf2)],
+        ["x", "X", "alpha", "ell", "sf2"], ["mu"],
+    )
