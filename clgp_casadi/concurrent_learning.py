@@ -1,0 +1,126 @@
+"""Concurrent learning of the weights from a recorded history stack (method.md section 4).
+
+    w' = -Gamma phi(x) (b^T P e) - Gamma sum_j phi(x_j) eps_j,
+    eps_j = w^T phi(x_j) - y_j,     y_j = x_n'(t_j) - u(t_j)
+
+The paper writes phi(x) inside the sum; the recorded phi(x_j) is right (with phi(x) the
+sum does not vanish at w = w* and the estimate is biased).  With the stack matrix
+Z = [phi_1 .. phi_p]^T and targets y, the sum equals ``Z^T Z w - Z^T y``, so the update
+takes the fixed-size sufficient statistics (Z^T Z, Z^T y) whatever the stack size.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+
+def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: float) -> ca.SX:
+    """w' = -Gamma (phi s + Z^T Z w - Z^T y),  s = b^T P e,  Gamma = gamma I."""
+    return -gamma * (phi * s + ZtZ @ w - Zty)
+
+
+@dataclass(frozen=True)
+class StackSettings:
+    """History-stack recording (Chowdhary & Johnson's singular-value maximizing rule).
+
+    capacity : p, the number of stored points (default 100; 10 leaves ~25 % error at 10 s).
+    eps_rec : novelty threshold on ``||phi - phi_last||^2 / ||phi||`` (default 1e-4).
+    """
+
+    capacity: int = 100
+    eps_rec: float = 1e-4
+
+    def __post_init__(self) -> None:
+        if isinstance(self.capacity, bool) or not isinstance(self.capacity, (int, np.integer)) or self.capacity < 1:
+            raise ClgpError("stack capacity", f"must be an integer >= 1, got {self.capacity!r}")
+        positive_scalar("eps_rec", self.eps_rec, allow_zero=True)
+
+
+class HistoryStack:
+    """Recorded (phi_j, y_j) pairs, kept to maximize lambda_min(Z^T Z).
+
+    A point is a candidate when ``||phi - phi_last||^2 / ||phi|| >= eps_rec`` (phi_last:
+    the last recorded point).  While there is room it is appended; when full it replaces
+    the stored point whose replacement most increases lambda_min(sum_j phi_j phi_j^T),
+    if any does.  ``ZtZ`` and ``Zty`` are kept current for :func:`cl_update`.
+    """
+
+    def __init__(self, m: int, settings: StackSettings = StackSettings()) -> None:
+        self.settings = settings
+        self.m = m
+        self.Z = np.zeros((settings.capacity, m))
+        self.y = np.zeros(settings.capacity)
+        self.size = 0
+        self.ZtZ = np.zeros((m, m))
+        self.Zty = np.zeros(m)
+        self.phi_last: np.ndarray | None = None
+        self.recorded = 0
+        self.replaced = 0
+
+    def novelty(self, phi: np.ndarray) -> float:
+        """||phi - phi_last||^2 / ||phi|| (inf for the first point)."""
+        if self.phi_last is None:
+            return float("inf")
+        norm = float(np.linalg.norm(phi))
+        if norm == 0.0:
+            return 0.0
+        d = phi - self.phi_last
+        return float(d @ d) / norm
+
+    def consider(self, phi: np.ndarray, y: float) -> bool:
+        """Record (phi, y) if novel and useful; return whether the stack changed."""
+        if self.novelty(phi) < self.settings.eps_rec:
+            return False
+        p = self.settings.capacity
+        if self.size < p:
+            self.Z[self.size] = phi
+            self.y[self.size] = y
+            self.size += 1
+        else:
+            j = self._best_replacement(phi)
+            if j is None:
+                return False
+            self.Z[j] = phi
+            self.y[j] = y
+            self.replaced += 1
+        self.phi_last = np.array(phi, dtype=float)
+        self.recorded += 1
+        Z = self.Z[: self.size]
+        self.ZtZ = Z.T @ Z
+        self.Zty = Z.T @ self.y[: self.size]
+        return True
+
+    def _best_replacement(self, phi: np.ndarray) -> int | None:
+        # All p candidate matrices ZtZ - phi_j phi_j^T + phi phi^T at once (batched eigvalsh).
+        base = self.ZtZ + np.outer(phi, phi)
+        cand = base[None, :, :] - self.Z[:, :, None] * self.Z[:, None, :]
+        lam = np.linalg.eigvalsh(cand)[:, 0]
+        j = int(np.argmax(lam))
+        return j if lam[j] > self.lambda_min() * (1 + 1e-12) else None
+
+    def lambda_min(self) -> float:
+        """lambda_min(Z^T Z) (0 while rank-deficient)."""
+        if self.size == 0:
+            return 0.0
+        return float(max(np.linalg.eigvalsh(self.ZtZ)[0], 0.0))
+
+    def rank(self) -> int:
+        """Numerical rank of Z (the rank condition needs rank = m)."""
+        if self.size == 0:
+            return 0
+        return int(np.linalg.matrix_rank(self.Z[: self.size]))
+
+    def time_constant(self, gamma: float) -> float:
+        """Expected parameter time constant 1 / (Gamma_W lambda_min) in seconds (inf if rank-deficient)."""
+        lam = self.lambda_min()
+        return float("inf") if lam <= 0 else 1.0 / (gamma * lam)
+
+    def summary(self, gamma: float) -> dict[str, float | int]:
+        """Size, rank, lambda_min(Z^T Z), expected time constant, recordings and replacements."""
+        return {"size": self.size, "rank": self.rank(), "lambda_min": self.lambda_min(),
+                "time_constant_s": self.time_constant(gamma), "recorded": self.recorded,
+                "replaced": self.replaced}

@@ -1,0 +1,61 @@
+"""The sampled controller: one fused step of law, GP compensator and CL update.
+
+At sample k (period dt, zero-order hold):
+
+    u_GP,k = mu(x_k)                                 (GP posterior mean, fixed window N)
+    u_k    = -w_k^T phi(x_k) + k e_k + r^(n)(t_k) - u_GP,k - u_rob,k
+    w_k+1  = w_k + dt * learn * w'(x_k, w_k)          (CL update, explicit Euler)
+    m_k+1  = (1 + rho) |a_k - w_k^T phi(x_k) - u_GP,k|   (robust gain from the measured a_k)
+
+This is the Function that the simulator calls each step and that code generation
+emits as ``{plant}_step``.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from clgp_casadi.control_law import ControlLaw
+from clgp_casadi.gp_kernel import gp_mean_expression
+from clgp_casadi.robustness import robust_gain
+
+STEP_INPUTS = ["t", "x", "w", "ZtZ", "Zty", "learn", "m_rob", "X_gp", "alpha_gp", "ell_gp", "sf2_gp"]
+STEP_OUTPUTS = ["u", "w_next", "u_gp", "u_rob", "s", "V"]
+
+
+class ControllerSymbols:
+    """Symbols and expressions of one controller step for a window of N GP points."""
+
+    def __init__(self, law: ControlLaw, dt: float, N: int) -> None:
+        n = law.n
+        self.law, self.dt, self.N = law, dt, N
+        self.learn = ca.SX.sym("learn")
+        self.X_gp = ca.SX.sym("X_gp", N, n)
+        self.alpha_gp = ca.SX.sym("alpha_gp", N)
+        self.ell_gp = ca.SX.sym("ell_gp", n)
+        self.sf2_gp = ca.SX.sym("sf2_gp")
+        self.a_meas = ca.SX.sym("a_meas")
+        mu = gp_mean_expression(law.x, self.X_gp, self.alpha_gp, self.ell_gp, self.sf2_gp)
+        sub = lambda expr: ca.substitute(expr, law.u_gp, mu)  # noqa: E731
+        self.u_gp = mu
+        self.u = sub(law.u)
+        self.u_rob = law.u_rob
+        self.w_next = law.w + dt * self.learn * law.w_dot
+        self.w_phi = ca.dot(law.w, law.phi)
+        self.m_next = robust_gain(self.a_meas, self.w_phi, mu, law.settings.robust.rho)
+        self.inputs = [law.t, law.x, law.w, law.ZtZ, law.Zty, self.learn, law.m_rob,
+                       self.X_gp, self.alpha_gp, self.ell_gp, self.sf2_gp]
+
+    def step_function(self, name: str = "step") -> ca.Function:
+        """``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp)
+        -> (u, w_next, u_gp, u_rob, s, V)``."""
+        law = self.law
+        return ca.Function(name, self.inputs,
+                           [self.u, self.w_next, self.u_gp, self.u_rob, law.s, law.V],
+                           STEP_INPUTS, STEP_OUTPUTS)
+
+    def robust_gain_function(self, name: str = "robust_gain") -> ca.Function:
+        """``robust_gain(a_meas, x, w, X_gp, alpha_gp, ell_gp, sf2_gp) -> m``."""
+        return ca.Function(
+            name, [self.a_meas, self.law.x, self.law.w, self.X_gp, self.alpha_gp, self.ell_gp, self.sf2_gp],
+            [self.m_next], ["a_meas", "x", "w", "X_gp", "alpha_gp", "ell_gp", "sf2_gp"], ["m"],
+        )

@@ -1,0 +1,181 @@
+"""Gains and the Lyapunov matrix P of the error dynamics.
+
+The error e = x_ref - x obeys ``e' = (A - b k) e + b (w~^T phi - d + u_GP + u_rob)``.
+Gains k = [k_1..k_n] make ``s^n + k_n s^(n-1) + ... + k_1`` Hurwitz, and P is the
+symmetric positive definite solution of
+
+    (A - b k)^T P + P (A - b k) + S = 0,      S = Q + k^T R k,  Q > 0, R > 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import casadi as ca
+import control as ct
+import numpy as np
+
+from clgp_casadi.errors import ClgpError, finite_vector
+
+#: Default closed-loop pole for orders other than 2 (all n poles there), in rad/s.
+DEFAULT_POLE = -3.0
+#: The paper's gains for order 2.
+PAPER_GAINS = (20.0, 20.0)
+
+
+def integrator_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A (shift matrix, n x n) and b = e_n (n x 1) of the n-th order integrator chain."""
+    A = np.eye(n, k=1)
+    b = np.zeros((n, 1))
+    b[-1, 0] = 1.0
+    return A, b
+
+
+def default_gains(n: int) -> np.ndarray:
+    """The paper's k = [20, 20] for n = 2; otherwise all n poles at ``DEFAULT_POLE``."""
+    if n == 2:
+        return np.array(PAPER_GAINS)
+    return gains_from_poles(n, [DEFAULT_POLE] * n)
+
+
+def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
+    """k such that eig(A - b k) = poles (Ackermann's formula, python-control)."""
+    p = np.asarray(poles, dtype=complex)
+    if p.size != n:
+        raise ClgpError("poles", f"need {n} poles for order {n}, got {p.size}")
+    if not np.all(np.isfinite(p)):
+        raise ClgpError("poles", f"must be finite, got {p.tolist()}")
+    if np.any(p.real >= 0):
+        raise ClgpError("poles", f"must all have negative real part, got {p.tolist()}")
+    A, b = integrator_chain(n)
+    return np.asarray(ct.acker(A, b, p), dtype=float).ravel()
+
+
+def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) -> np.ndarray:
+    """k = R^-1 b^T X from the continuous LQR of the chain (python-control ``lqr``)."""
+    A, b = integrator_chain(n)
+    Qm = _positive_definite("Q_lqr", np.eye(n) if Q_lqr is None else Q_lqr, n)
+    Rm = _positive_definite("R_lqr", R_lqr, 1)
+    K, _, _ = ct.lqr(A, b, Qm, Rm)
+    return np.asarray(K, dtype=float).ravel()
+
+
+def _positive_definite(name: str, M: object, n: int) -> np.ndarray:
+    arr = np.atleast_2d(np.asarray(M, dtype=float))
+    if arr.shape != (n, n):
+        raise ClgpError(name, f"must be {n} x {n}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ClgpError(name, "must be finite")
+    if not np.allclose(arr, arr.T, rtol=1e-12, atol=1e-12):
+        raise ClgpError(name, "must be symmetric")
+    lam = np.linalg.eigvalsh(arr)
+    if lam.min() <= 0:
+        raise ClgpError(name, f"must be positive definite, smallest eigenvalue {lam.min():.3g}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Design:
+    """Gains k, closed-loop matrix A_cl = A - b k, and the Lyapunov pair (P, S)."""
+
+    k: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    A_cl: np.ndarray
+    Q: np.ndarray
+    R: float
+    S: np.ndarray
+    P: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.k.size)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop eigenvalues of A - b k."""
+        return np.linalg.eigvals(self.A_cl)
+
+    @property
+    def Pb(self) -> np.ndarray:
+        """P b (the last column of P): b^T P e = (P b)^T e."""
+        return (self.P @ self.b).ravel()
+
+    def lyapunov_residual(self) -> float:
+        """||A_cl^T P + P A_cl + S||_F."""
+        return float(np.linalg.norm(self.A_cl.T @ self.P + self.P @ self.A_cl + self.S))
+
+
+def design(
+    plant_or_order: object,
+    gains: Sequence[float] | None = None,
+    *,
+    poles: Sequence[complex] | None = None,
+    lqr: tuple[np.ndarray | None, float] | None = None,
+    Q: np.ndarray | None = None,
+    R: float = 1.0,
+) -> Design:
+    """Design gains and P for a plant (or an order n).
+
+    Exactly one of ``gains`` (explicit k), ``poles`` (pole placement) or ``lqr``
+    (``(Q_lqr, R_lqr)`` on the chain) may be given; none gives :func:`default_gains`.
+    P solves ``A_cl^T P + P A_cl + Q + k^T R k = 0`` (python-control ``lyap``).
+    """
+    n = int(getattr(plant_or_order, "order", plant_or_order))  # type: ignore[arg-type]
+    if n < 1:
+        raise ClgpError("order", f"must be >= 1, got {n}")
+    chosen = [name for name, v in (("gains", gains), ("poles", poles), ("lqr", lqr)) if v is not None]
+    if len(chosen) > 1:
+        raise ClgpError("gains", f"give only one of gains, poles, lqr (got {', '.join(chosen)})")
+    if gains is not None:
+        k = finite_vector("gains", gains, length=n)
+    elif poles is not None:
+        k = gains_from_poles(n, poles)
+    elif lqr is not None:
+        k = gains_from_lqr(n, lqr[0], lqr[1])
+    else:
+        k = default_gains(n)
+    A, b = integrator_chain(n)
+    A_cl = A - b @ k.reshape(1, n)
+    eig = np.linalg.eigvals(A_cl)
+    if np.any(eig.real >= 0):
+        raise ClgpError(
+            "gains", f"k = {k.tolist()} is not Hurwitz: closed-loop eigenvalues {np.round(eig, 4).tolist()}"
+        )
+    Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
+    Rv = float(_positive_definite("R", R, 1)[0, 0])
+    S = Qm + Rv * np.outer(k, k)
+    # python-control's lyap(A, Q) solves A X + X A^T + Q = 0: pass A_cl^T.
+    P = np.asarray(ct.lyap(A_cl.T, S), dtype=float)
+    P = 0.5 * (P + P.T)
+    return Design(k=k, A=A, b=b, A_cl=A_cl, Q=Qm, R=Rv, S=S, P=P)
+
+
+def lyapunov_function_of_gains(n: int, Q: np.ndarray | None = None, R: float = 1.0) -> ca.Function:
+    """``lyapunov_P(k[n]) -> P[n x n]`` solved symbolically (CasADi MX, differentiable in k).
+
+    The vectorized equation ``(I kron A_cl^T + A_cl^T kron I) vec(P) = -vec(S)`` is
+    reduced to the n(n+1)/2 unknowns of the symmetric P and solved with a symbolic
+    linear solve, so P, dP/dk, and generated C all come from one expression.
+    """
+    Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
+    Rv = float(_positive_definite("R", R, 1)[0, 0])
+    k = ca.MX.sym("k", n)
+    A, b = integrator_chain(n)
+    A_cl = ca.DM(A) - ca.DM(b) @ k.T
+    S = ca.DM(Qm) + Rv * (k @ k.T)
+    # Map the free entries (i <= j) of symmetric P into vec(P) (column-major).
+    idx = [(i, j) for j in range(n) for i in range(j + 1)]
+    E = np.zeros((n * n, len(idx)))
+    for c, (i, j) in enumerate(idx):
+        E[i + j * n, c] = 1.0
+        E[j + i * n, c] = 1.0
+    I = ca.DM.eye(n)
+    L = ca.kron(I, A_cl.T) + ca.kron(A_cl.T, I)
+    # Rows of the upper triangle are enough: the residual is symmetric.
+    rows = [i + j * n for (i, j) in idx]
+    M = (L @ ca.DM(E))[rows, :]
+    rhs = -ca.vec(S)[rows]
+    p = ca.solve(M, rhs, "qr")
+    P = ca.reshape(ca.DM(E) @ p, n, n)
+    return ca.Function("lyapunov_P", [k], [P], ["k"], ["P"])

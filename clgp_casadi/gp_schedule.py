@@ -1,0 +1,111 @@
+"""The online GP schedule of the paper (method.md section 5).
+
+Data (x_k, y_k) every ``sample_period`` from ``data_start``, with the corrected target
+``y = x_n'_meas - u - w^T phi(x)`` (= d - w~^T phi).  At ``compensate_start`` the GP is
+fitted on the last ``window`` points and u_GP = mu(x) starts; every ``refit_period`` the
+hyperparameters are refitted on the sliding window, and between refits each new point
+enters the window with fixed hyperparameters by a rank-one Cholesky update.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+GPTarget = Literal["corrected", "paper"]
+
+
+@dataclass(frozen=True)
+class GPSchedule:
+    """When the GP collects data, starts compensating and refits.
+
+    target : ``"corrected"`` (y = a - w^T phi, cancels the residual) or ``"paper"``
+    (the paper's literal sign, y = -(a - w^T phi), which doubles it; for the ablation).
+    """
+
+    data_start: float = 10.0
+    sample_period: float = 0.1
+    compensate_start: float = 20.0
+    window: int = 100
+    refit_period: float = 1.0
+    n_restarts: int = 0
+    target: GPTarget = "corrected"
+
+    def __post_init__(self) -> None:
+        positive_scalar("gp data_start", self.data_start, allow_zero=True)
+        positive_scalar("gp sample_period", self.sample_period)
+        positive_scalar("gp compensate_start", self.compensate_start, allow_zero=True)
+        positive_scalar("gp refit_period", self.refit_period)
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 2:
+            raise ClgpError("gp window", f"must be an integer >= 2 points, got {self.window!r}")
+        if self.target not in ("corrected", "paper"):
+            raise ClgpError("gp target", f"must be 'corrected' or 'paper', got {self.target!r}")
+
+
+class OnlineGP:
+    """Runs the schedule inside the simulation loop; keeps fixed-size mean parameters."""
+
+    def __init__(self, schedule: GPSchedule, n: int, dt: float) -> None:
+        from clgp_casadi.gp import GaussianProcess, GPSettings
+        from clgp_casadi.gp_window import GPWindow
+
+        self.schedule, self.n, self.dt = schedule, n, dt
+        self._k_data = int(round(schedule.data_start / dt))
+        self._every = max(int(round(schedule.sample_period / dt)), 1)
+        self._k_comp = int(round(schedule.compensate_start / dt))
+        self._refit_every = max(int(round(schedule.refit_period / dt)), 1)
+        self._gp_factory = lambda: GaussianProcess(GPSettings(n_restarts=schedule.n_restarts, random_state=0))
+        self._window_cls = GPWindow
+        self.window: Any = None
+        self._pending_X: list[np.ndarray] = []
+        self._pending_y: list[float] = []
+        self.fits = 0
+        self.updates = 0
+        self.fit_time_s = 0.0
+        self.update_time_s = 0.0
+
+    def on_sample(self, k: int, x: np.ndarray, y: float) -> bool:
+        """Handle the end of step k (state x_k, target y_k); True if the mean parameters changed."""
+        changed = False
+        if k >= self._k_data and (k - self._k_data) % self._every == 0:
+            if self.window is None:
+                self._pending_X.append(np.array(x, dtype=float))
+                self._pending_y.append(float(y))
+                del self._pending_X[: -self.schedule.window], self._pending_y[: -self.schedule.window]
+            else:
+                t0 = time.perf_counter()
+                self.window.add(x, y)
+                self.update_time_s += time.perf_counter() - t0
+                self.updates += 1
+                changed = True
+        nxt = k + 1
+        if nxt >= self._k_comp and (nxt - self._k_comp) % self._refit_every == 0:
+            changed = self._fit() or changed
+        return changed
+
+    def _fit(self) -> bool:
+        t0 = time.perf_counter()
+        if self.window is None:
+            if len(self._pending_y) < 2:
+                raise ClgpError("gp window", f"has {len(self._pending_y)} points at the first fit; needs >= 2")
+            gp = self._gp_factory().fit(np.array(self._pending_X), np.array(self._pending_y))
+            self.window = self._window_cls.from_gp(gp, capacity=self.schedule.window)
+        else:
+            self.window.refit()
+        self.fit_time_s += time.perf_counter() - t0
+        self.fits += 1
+        return True
+
+    def mean_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(X_gp flattened column-major, alpha, ell, sf2) padded to the window size."""
+        X, alpha, ell, sf2 = self.window.mean_parameters(self.schedule.window)
+        return np.asarray(X).ravel(order="F"), np.asarray(alpha), np.asarray(ell), float(sf2)
+
+    def summary(self) -> dict[str, Any]:
+        return {"fits": self.fits, "window_updates": self.updates, "fit_time_s": self.fit_time_s,
+                "update_time_s": self.update_time_s,
+                "window_size": 0 if self.window is None else int(self.window.size)}

@@ -1,0 +1,152 @@
+"""The plant: an n-th order, linearly parameterized integrator chain.
+
+    x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + u + d(x, t)
+
+or, in matrix form, ``x' = A x + b (u + w*^T phi(x) + d)`` with A the shift matrix
+and b = e_n.  A :class:`Plant` is a value: it is validated once, at construction,
+and holds the symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d``.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Callable, Sequence, Union
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.errors import ClgpError, finite_vector
+
+RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]]
+DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def _as_column(field_name: str, value: object) -> ca.SX:
+    """Turn a list of scalar SX expressions (or an SX vector) into an m x 1 SX column."""
+    if isinstance(value, (ca.MX, ca.DM)) and not isinstance(value, ca.SX):
+        if isinstance(value, ca.MX):
+            raise ClgpError(field_name, "must be built from SX symbols, got MX")
+        value = ca.SX(value)
+    if isinstance(value, ca.SX):
+        if value.is_empty():
+            raise ClgpError(field_name, "must have at least one entry, got an empty expression")
+        if not value.is_vector():
+            raise ClgpError(field_name, f"must be a vector, got shape {value.shape}")
+        return ca.vec(value)
+    try:
+        items = list(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ClgpError(field_name, f"must return a list of scalar expressions, got {type(value).__name__}") from None
+    if not items:
+        raise ClgpError(field_name, "must have at least one entry, got none")
+    entries = []
+    for i, item in enumerate(items):
+        try:
+            expr = ca.SX(item) if not isinstance(item, ca.SX) else item
+        except (NotImplementedError, TypeError, RuntimeError):
+            raise ClgpError(field_name, f"entry {i} is not a CasADi expression or number: {item!r}") from None
+        if not expr.is_scalar():
+            raise ClgpError(field_name, f"entry {i} must be scalar, got shape {expr.shape}")
+        entries.append(expr)
+    return ca.vertcat(*entries)
+
+
+def _check_free_symbols(field_name: str, expr: ca.SX, allowed: Sequence[ca.SX]) -> None:
+    """Raise unless every symbol in ``expr`` is one of ``allowed`` (the state, time)."""
+    ok = {s.name() for a in allowed for s in ca.symvar(a)}
+    free = [s.name() for s in ca.symvar(expr) if s.name() not in ok]
+    if free:
+        raise ClgpError(field_name, f"depends on unknown symbols {free}; use only the state (and time)")
+
+
+@dataclass(frozen=True)
+class Plant:
+    """An n-th order linearly parameterized plant ``x_n' = w*^T phi(x) + u + d(x, t)``.
+
+    Parameters
+    ----------
+    name : str
+        Identifier, also the prefix of generated C symbols (``{name}_control_law``).
+    order : int
+        n >= 1, the length of the integrator chain.
+    regressor : callable or SX
+        ``phi``: a function of the state symbol (SX, length n) returning m scalar
+        expressions, or a ready SX expression of ``x`` (then pass ``x``).
+    w_true : sequence of float
+        The true weights w* (length m), known to the simulator only.
+    disturbance : callable, SX, float or None
+        ``d(x, t)``, the unknown environment, active from the disturbance phase on.
+    x, t : SX, optional
+        The state and time symbols used by expression-valued ``regressor``/``disturbance``.
+    description : str
+        One line for ``clgp models``.
+    """
+
+    name: str
+    order: int
+    regressor: RegressorSpec
+    w_true: Sequence[float]
+    disturbance: DisturbanceSpec = None
+    x: ca.SX | None = None
+    t: ca.SX | None = None
+    description: str = ""
+    phi: ca.SX = field(init=False, repr=False, compare=False)
+    d: ca.SX = field(init=False, repr=False, compare=False)
+    w_star: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ClgpError("name", f"must be a C identifier (letters, digits, _), got {self.name!r}")
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
+            raise ClgpError("order", f"must be an integer, got {self.order!r}")
+        if self.order < 1:
+            raise ClgpError("order", f"must be >= 1, got {self.order}")
+        n = int(self.order)
+        x = self.x if self.x is not None else ca.SX.sym("x", n)
+        t = self.t if self.t is not None else ca.SX.sym("t")
+        if not isinstance(x, ca.SX) or x.shape != (n, 1) or not x.is_valid_input():
+            raise ClgpError("x", f"must be a purely symbolic SX column of length {n}")
+        if not isinstance(t, ca.SX) or not t.is_scalar() or not t.is_valid_input():
+            raise ClgpError("t", "must be a scalar SX symbol")
+        phi = _as_column("regressor", self._call("regressor", self.regressor, x))
+        _check_free_symbols("regressor", phi, [x])
+        if self.disturbance is None:
+            d = ca.SX(0)
+        else:
+            d = _as_column("disturbance", self._call("disturbance", self.disturbance, x, t))
+            if d.numel() != 1:
+                raise ClgpError("disturbance", f"must be a scalar expression, got {d.numel()} entries")
+            _check_free_symbols("disturbance", d, [x, t])
+        w = finite_vector("w_true", self.w_true, length=phi.numel())
+        object.__setattr__(self, "order", n)
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "phi", phi)
+        object.__setattr__(self, "d", d)
+        object.__setattr__(self, "w_star", w)
+
+    @staticmethod
+    def _call(field_name: str, spec: object, *args: ca.SX) -> object:
+        if not callable(spec):
+            return spec
+        try:
+            return spec(*args)
+        except ClgpError:
+            raise
+        except Exception as exc:  # the user's function failed on symbolic input
+            raise ClgpError(field_name, f"failed on symbolic input: {type(exc).__name__}: {exc}") from None
+
+    @property
+    def m(self) -> int:
+        """Number of regressor entries (unknown weights)."""
+        return int(self.phi.numel())
+
+    def regressor_function(self) -> ca.Function:
+        """``regressor(x) -> phi(x)`` as a CasADi Function."""
+        return ca.Function(f"{self.name}_regressor", [self.x], [self.phi], ["x"], ["phi"])
+
+    def disturbance_function(self) -> ca.Function:
+        """``disturbance(x, t) -> d(x, t)`` as a CasADi Function."""
+        return ca.Function(f"{self.name}_disturbance", [self.x, self.t], [self.d], ["x", "t"], ["d"])

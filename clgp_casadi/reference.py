@@ -1,0 +1,93 @@
+"""The reference output r(t) and its derivatives, by symbolic differentiation.
+
+    x_ref = [r, r', ..., r^(n-1)],      u_ref = r^(n)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Union
+
+import casadi as ca
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+# Operations whose derivative CasADi returns without the Dirac / jump terms: a reference
+# built from them is not differentiable there, so it may not appear below order n.
+_NONSMOOTH_OPS = {
+    getattr(ca, name): name.removeprefix("OP_").lower()
+    for name in ("OP_FABS", "OP_SIGN", "OP_FLOOR", "OP_CEIL", "OP_FMIN", "OP_FMAX", "OP_FMOD",
+                 "OP_IF_ELSE_ZERO", "OP_LT", "OP_LE", "OP_EQ", "OP_NE", "OP_NOT", "OP_AND", "OP_OR",
+                 "OP_COPYSIGN", "OP_REMAINDER")
+    if hasattr(ca, name)
+}
+
+
+def _nonsmooth_ops(expr: ca.SX, t: ca.SX) -> list[str]:
+    f = ca.Function("probe", [t], [expr])
+    return sorted({_NONSMOOTH_OPS[f.instruction_id(k)] for k in range(f.n_instructions())
+                   if f.instruction_id(k) in _NONSMOOTH_OPS})
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A reference output r(t), a CasADi SX expression in the scalar symbol ``t``.
+
+    ``Reference.sinusoid(A, omega)`` gives the paper's r(t) = A sin(omega t).
+    """
+
+    expr: ca.SX
+    t: ca.SX = field(default_factory=lambda: ca.SX.sym("t"))
+    label: str = "custom"
+
+    def __post_init__(self) -> None:
+        expr = self.expr
+        if callable(expr):
+            expr = expr(self.t)
+        try:
+            expr = ca.SX(expr)
+        except (NotImplementedError, TypeError, RuntimeError):
+            raise ClgpError("reference", f"must be a CasADi expression in t, got {self.expr!r}") from None
+        if not expr.is_scalar():
+            raise ClgpError("reference", f"must be scalar, got shape {expr.shape}")
+        free = [s.name() for s in ca.symvar(expr) if not ca.is_equal(s, self.t)]
+        if free:
+            raise ClgpError("reference", f"may depend on t only, found symbols {free}")
+        object.__setattr__(self, "expr", expr)
+
+    @classmethod
+    def sinusoid(cls, amplitude: float = 0.5, omega: float = 1.0) -> "Reference":
+        """r(t) = amplitude * sin(omega t)."""
+        a = positive_scalar("amplitude", amplitude)
+        w = positive_scalar("omega", omega)
+        t = ca.SX.sym("t")
+        return cls(a * ca.sin(w * t), t, label=f"{a:g} sin({w:g} t)")
+
+    def derivatives(self, n: int) -> list[ca.SX]:
+        """[r, r', ..., r^(n)]; raises if some r^(j), j < n, is not differentiable."""
+        out = [self.expr]
+        for j in range(n):
+            bad = _nonsmooth_ops(out[-1], self.t)
+            if bad:
+                raise ClgpError(
+                    "reference",
+                    f"is not {n} times differentiable: its derivative of order {j} uses {', '.join(bad)}",
+                )
+            out.append(ca.jacobian(out[-1], self.t))
+        return out
+
+    def function(self, n: int) -> ca.Function:
+        """``reference(t) -> (x_ref[n], u_ref)``, x_ref = [r..r^(n-1)], u_ref = r^(n)."""
+        ders = self.derivatives(n)
+        return ca.Function("reference", [self.t], [ca.vertcat(*ders[:n]), ders[n]], ["t"], ["x_ref", "u_ref"])
+
+
+ReferenceSpec = Union[Reference, Callable[[ca.SX], ca.SX], None]
+
+
+def as_reference(spec: ReferenceSpec) -> Reference:
+    """Default reference (0.5 sin t), a :class:`Reference`, or a callable t -> expression."""
+    if spec is None:
+        return Reference.sinusoid()
+    if isinstance(spec, Reference):
+        return spec
+    return Reference(spec)  # type: ignore[arg-type]

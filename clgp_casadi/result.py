@@ -1,0 +1,104 @@
+"""The simulation result: time series, metrics, and the JSON of interfaces.md."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from clgp_casadi.cases import Case
+from clgp_casadi.design import Design
+from clgp_casadi.plant import Plant
+from clgp_casadi.reference import Reference
+
+#: Per-sample quantities logged by the simulation step, in this order.
+LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next")
+
+
+def _phase_label(t0: float, t1: float) -> str:
+    return f"{t0:g}-{t1:g}"
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of one run and its metrics.
+
+    ``t`` (K+1), ``x``, ``x_ref``, ``e`` (K+1 x n), ``w`` (K+1 x m); per sample (K):
+    ``u`` and its terms ``terms[name]``, ``V``, ``s = b^T P e``, ``phi``.
+    ``metrics`` is the JSON dictionary of interfaces.md.
+    """
+
+    plant: Plant
+    case: Case
+    design: Design
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    e: np.ndarray
+    w: np.ndarray
+    terms: dict[str, np.ndarray]
+    phi: np.ndarray
+    phases: tuple[tuple[float, float], ...]
+    metrics: dict[str, Any]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.terms["u"]
+
+    @property
+    def V(self) -> np.ndarray:
+        return self.terms["V"]
+
+    def to_json(self) -> dict[str, Any]:
+        """The interfaces.md simulate JSON (plain Python types only)."""
+        return self.metrics
+
+    @classmethod
+    def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
+              law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray,
+              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float) -> "SimulationResult":
+        K = LOG.shape[0]
+        dt = settings.dt
+        t = np.arange(K + 1) * dt
+        ref_fn = reference.function(plant.order).map(K + 1)
+        x_ref = np.asarray(ref_fn(t.reshape(1, -1))[0]).T
+        e = x_ref - X
+        terms = {name: LOG[:, i].copy() for i, name in enumerate(LOG_FIELDS)}
+        amplitude = float(np.max(np.abs(x_ref[:, 0]))) or 1.0
+        track = 100.0 * np.abs(e[:, 0]) / amplitude
+        t_end = t[-1]
+        bounds = [0.0, settings.disturbance_start, settings.gp.compensate_start,
+                  max(settings.T, settings.gp.compensate_start)]
+        phases = tuple((a, b) for a, b in zip(bounds[:-1], bounds[1:]))
+        phase_err: dict[str, float | None] = {}
+        for a, b in phases:
+            sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < bounds[-1] else (t <= b + 1e-12))
+            phase_err[_phase_label(a, b)] = float(np.mean(track[sel])) if sel.any() and a < t_end else None
+        last = (t[:-1] >= settings.gp.compensate_start - 1e-12)
+        k_learn = min(int(round(settings.learning_end / dt)), K) if case.learning else 0
+        w_end = W[k_learn]
+        w_star = plant.w_star
+        nrm = float(np.linalg.norm(w_star)) or 1.0
+        metrics: dict[str, Any] = {
+            "plant": plant.name, "case": case.name, "order": plant.order,
+            "avg_tracking_error_pct": float(np.mean(track)),
+            "phase_tracking_error_pct": phase_err,
+            "w_final": W[-1].tolist(), "w_true": w_star.tolist(),
+            "param_error_pct_end_of_learning": 100.0 * float(np.linalg.norm(w_end - w_star)) / nrm,
+            "stack": {"size": int(stack["size"]), "lambda_min": float(stack["lambda_min"]),
+                      "rank": int(stack["rank"]), "time_constant_s": _finite_or_none(stack["time_constant_s"])},
+            "mean_abs_u_gp_last_phase": float(np.mean(np.abs(terms["u_gp"][last]))) if last.any() else 0.0,
+            "mean_abs_u_rob_last_phase": float(np.mean(np.abs(terms["u_rob"][last]))) if last.any() else 0.0,
+            "wall_s": float(wall_s),
+            "settings": {"T": settings.T, "dt": dt, "gains": design.k.tolist(), "gamma": law.gamma,
+                         "rho": law.robust.rho, "robust_mode": law.robust.mode, "reference": reference.label,
+                         "stack_capacity": settings.stack.capacity, "eps_rec": settings.stack.eps_rec,
+                         "gp_target": settings.gp.target},
+            "gp": gp,
+        }
+        return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
+                   phi=PHI, phases=phases, metrics=metrics)
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None

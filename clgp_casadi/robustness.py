@@ -1,0 +1,59 @@
+"""The robustness term that makes the Lyapunov function decrease (method.md section 6).
+
+    u_rob = -m sgn(b^T P e)            (default)  or  -m sat(b^T P e / delta)
+    m     = (1 + rho) |a - w^T phi(x) - u_GP|,     a = x_n'_meas - u
+
+a, the measured free acceleration, does not depend on u, and
+``a - w^T phi - u_GP = -(w~^T phi - d + u_GP)``, so m bounds the residual the term must
+dominate without knowing w* or d.  With V = e^T P e,
+``V' <= -e^T S e + 2 |b^T P e| (|w~^T phi - d + u_GP| - m) < 0`` for rho > 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+RobustMode = Literal["sign", "boundary_layer"]
+
+
+@dataclass(frozen=True)
+class RobustSettings:
+    """Robust term settings.
+
+    rho : margin of the gain over the measured residual (paper: 0.01).
+    mode : ``"sign"`` (the paper's sgn) or ``"boundary_layer"`` (sat(s / delta)).
+    delta : boundary-layer width in units of b^T P e (only for ``"boundary_layer"``).
+    """
+
+    rho: float = 0.01
+    mode: RobustMode = "sign"
+    delta: float = 0.01
+
+    def __post_init__(self) -> None:
+        try:
+            rho = float(self.rho)
+        except (TypeError, ValueError):
+            raise ClgpError("rho", f"must be a number, got {self.rho!r}") from None
+        if rho != rho or abs(rho) == float("inf"):
+            raise ClgpError("rho", f"must be finite, got {rho}")
+        if rho <= -1:
+            raise ClgpError("rho", f"must be > -1 (gain (1 + rho) must be positive), got {rho}")
+        if self.mode not in ("sign", "boundary_layer"):
+            raise ClgpError("robust mode", f"must be 'sign' or 'boundary_layer', got {self.mode!r}")
+        positive_scalar("delta", self.delta)
+
+
+def robust_gain(a: ca.SX, w_phi: ca.SX, u_gp: ca.SX, rho: float) -> ca.SX:
+    """m = (1 + rho) |a - w^T phi - u_GP| (``w_phi`` = w^T phi(x))."""
+    return (1.0 + rho) * ca.fabs(a - w_phi - u_gp)
+
+
+def robust_term(s: ca.SX, m: ca.SX, settings: RobustSettings) -> ca.SX:
+    """u_rob = -m sgn(s) or -m sat(s / delta), with s = b^T P e."""
+    if settings.mode == "sign":
+        return -m * ca.sign(s)
+    return -m * ca.fmin(1.0, ca.fmax(-1.0, s / settings.delta))

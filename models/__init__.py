@@ -1,0 +1,1 @@
+"""Bundled plants, one small file per plant; each defines ``make_plant() -> Plant``."""
