@@ -1,0 +1,162 @@
+"""The ``clgp`` command line (interfaces.md).
+
+Exit status: 0 success; 2 bad arguments or an invalid plant (one line on stderr);
+3 a simulation that diverged (time and state on stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, Sequence
+
+from clgp_casadi.errors import ClgpError, SimulationDiverged
+
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _floats(field: str) -> Any:
+    def parse(text: str) -> list[float]:
+        try:
+            return [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers, got {text!r}") from None
+    return parse
+
+
+def _complexes(text: str) -> list[complex]:
+    try:
+        return [complex(v.replace(" ", "")) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"poles must be comma-separated numbers (e.g. -2,-3 or -1+2j,-1-2j), got {text!r}") from None
+
+
+def _write_json(path: str | None, data: dict[str, Any]) -> None:
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
+
+
+def _cmd_models(args: argparse.Namespace) -> int:
+    from clgp_casadi.loading import bundled_models, load_plant
+
+    print(f"{'name':<20} {'order':>5} {'m':>3}  description")
+    for name in bundled_models():
+        p = load_plant(name)
+        print(f"{p.name:<20} {p.order:>5} {p.m:>3}  {p.description}")
+    return 0
+
+
+def _simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
+    from clgp_casadi.concurrent_learning import StackSettings
+    from clgp_casadi.control_law import LawSettings
+    from clgp_casadi.design import design
+    from clgp_casadi.gp_schedule import GPSchedule
+    from clgp_casadi.loading import load_plant
+    from clgp_casadi.reference import Reference
+    from clgp_casadi.robustness import RobustSettings
+    from clgp_casadi.simulation import SimulationSettings
+
+    plant = load_plant(args.plant)
+    des = design(plant, gains=args.gains, poles=args.poles)
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode))
+    settings = SimulationSettings(
+        T=args.T, dt=args.dt, disturbance_scale=args.disturbance_scale,
+        stack=StackSettings(capacity=args.stack_size, eps_rec=args.eps_rec),
+        gp=GPSchedule(target=args.gp_target),
+    )
+    return {"plant": plant, "design": des, "law": law, "settings": settings,
+            "reference": Reference.sinusoid(args.amplitude, args.omega)}
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from clgp_casadi.simulation import simulate
+
+    inputs = _simulation_inputs(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = simulate(case=args.case, ablation=args.ablation, **inputs)
+    for w in caught:
+        print(f"clgp: warning: {w.message}", file=sys.stderr)
+    m = res.metrics
+    phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -" for k, v in m["phase_tracking_error_pct"].items())
+    print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
+    print(f"  w_final = [{', '.join(f'{v:.4f}' for v in m['w_final'])}], w* = {m['w_true']}, "
+          f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")
+    print(f"  stack size {m['stack']['size']}, rank {m['stack']['rank']}, lambda_min {m['stack']['lambda_min']:.4g}; "
+          f"wall {m['wall_s']:.2f} s")
+    _write_json(args.json, m)
+    if args.plot:
+        from clgp_casadi.plotting import plot_simulation
+
+        plot_simulation(res, args.plot)
+    return 0
+
+
+def _add_simulation_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--T", type=float, default=30.0, help="duration in s (default 30)")
+    p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
+    p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude A in r = A sin(omega t)")
+    p.add_argument("--omega", type=float, default=1.0, help="reference frequency omega in rad/s")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--gains", type=_floats("gains"), default=None,
+                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
+    g.add_argument("--poles", type=_complexes, default=None, help="closed-loop poles, e.g. -2,-3,-4")
+    p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
+    p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
+    p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign")
+    p.add_argument("--stack-size", type=int, default=100, help="history-stack capacity (default 100)")
+    p.add_argument("--eps-rec", type=float, default=1e-4, help="stack novelty threshold (default 1e-4)")
+    p.add_argument("--disturbance-scale", type=float, default=1.0, help="multiplies d(x, t) (default 1)")
+    p.add_argument("--gp-target", choices=["corrected", "paper"], default="corrected",
+                   help="GP training-target sign: corrected (default) or the paper's literal one")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``clgp`` argument parser (also used to generate the CLI reference)."""
+    parser = _Parser(prog="clgp", description="Concurrent-learning + GP feedback-linearization tracking control "
+                     "(CasADi). Example: clgp simulate chowdhary2010 --case e --json out.json")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("models", help="list the bundled plants (name, order, m)",
+                       description="List the bundled plants. Example: clgp models")
+    p.set_defaults(func=_cmd_models)
+    p = sub.add_parser("simulate", help="simulate one paper case on a plant",
+                       description="Simulate case a-e of the paper on PLANT (bundled name or plant file). "
+                       "Example: clgp simulate chowdhary2010 --case b --json b.json --plot b.png")
+    p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
+    p.add_argument("--case", required=True, choices=["a", "b", "c", "d", "e"])
+    p.add_argument("--ablation", choices=["none", "gp-only", "robust-only"], default="none",
+                   help="gp-only: GP without robust term; robust-only: robust term without GP")
+    p.add_argument("--json", help="write the metrics JSON here")
+    p.add_argument("--plot", help="write a PNG of the run here")
+    _add_simulation_options(p)
+    p.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``clgp``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ClgpError as exc:
+        print(f"clgp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SimulationDiverged as exc:
+        print(f"clgp: error: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

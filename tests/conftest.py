@@ -1,0 +1,18 @@
+"""Shared fixtures: every plant-related test runs over all bundled models."""
+from __future__ import annotations
+
+import pytest
+
+from clgp_casadi import bundled_models, load_plant
+
+MODELS = bundled_models()
+
+
+@pytest.fixture(params=MODELS)
+def plant(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    return load_plant(request.param)
+
+
+@pytest.fixture(scope="session")
+def paper_plant():  # type: ignore[no-untyped-def]
+    return load_plant("chowdhary2010")

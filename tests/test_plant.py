@@ -1,0 +1,91 @@
+"""Plant validation, loading and the bundled models."""
+from __future__ import annotations
+
+import textwrap
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from clgp_casadi import ClgpError, Plant, bundled_models, load_plant
+
+
+def test_bundled_models_are_complete() -> None:
+    names = bundled_models()
+    assert {"chowdhary2010", "wing_rock"} <= set(names)
+    orders = {load_plant(n).order for n in names}
+    assert {2, 3, 4} <= orders
+
+
+def test_bundled_model_is_valid(plant: Plant) -> None:
+    assert plant.w_star.size == plant.m
+    phi = np.asarray(plant.regressor_function()(0.1 * np.arange(1, plant.order + 1))).ravel()
+    assert phi.shape == (plant.m,) and np.all(np.isfinite(phi))
+    d = float(plant.disturbance_function()(0.2 * np.ones(plant.order), 1.0))
+    assert np.isfinite(d)
+    mod = __import__(f"clgp_casadi.models.{plant.name}", fromlist=["make_plant"])
+    assert mod.__doc__ and len(mod.__doc__) > 80  # each model documents its source
+
+
+def test_paper_plant_values(paper_plant: Plant) -> None:
+    x = np.array([0.3, -0.7])
+    phi = np.asarray(paper_plant.regressor_function()(x)).ravel()
+    np.testing.assert_allclose(phi, [np.sin(0.3), 0.7 * 0.3, np.exp(-0.21)], rtol=1e-15)
+    np.testing.assert_array_equal(paper_plant.w_star, [1.0, -1.0, 0.5])
+
+
+def test_expression_form() -> None:
+    x = ca.SX.sym("x", 2)
+    t = ca.SX.sym("t")
+    p = Plant(name="expr", order=2, regressor=ca.vertcat(x[0], x[1] ** 2), w_true=[1, 2],
+              disturbance=ca.sin(t) * x[0], x=x, t=t)
+    assert p.m == 2
+    assert float(p.disturbance_function()([1.0, 0.0], np.pi / 2)) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(regressor=lambda x: [x[0], x[1]], w_true=[1.0, 2.0, 3.0]), "w_true"),
+        (dict(regressor=lambda x: [x[0], ca.vertcat(x[0], x[1])], w_true=[1.0, 2.0]), "regressor"),
+        (dict(regressor=lambda x: [], w_true=[]), "regressor"),
+        (dict(regressor=lambda x: [x[0]], w_true=[float("nan")]), "w_true"),
+        (dict(regressor=lambda x: [x[0]], w_true=[1.0], order=0), "order"),
+        (dict(regressor=lambda x: [x[5]], w_true=[1.0]), "regressor"),
+        (dict(regressor=lambda x: [x[0] * ca.SX.sym("q")], w_true=[1.0]), "regressor"),
+        (dict(regressor=lambda x: [x[0]], w_true=[1.0], disturbance=lambda x, t: ca.vertcat(x[0], t)), "disturbance"),
+        (dict(regressor=lambda x: [x[0]], w_true=[1.0], name="bad name"), "name"),
+        (dict(regressor="sin", w_true=[1.0]), "regressor"),
+    ],
+)
+def test_invalid_plants_name_the_field(kwargs: dict, field: str) -> None:
+    args = dict(name="p", order=2)
+    args.update(kwargs)
+    with pytest.raises(ClgpError) as err:
+        Plant(**args)
+    assert err.value.field == field
+    assert field in str(err.value)
+
+
+def test_plant_file_loading(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    f = tmp_path / "my_plant.py"
+    f.write_text(textwrap.dedent("""
+        import casadi as ca
+        from clgp_casadi import Plant
+        def make_plant():
+            return Plant(name="mine", order=1, regressor=lambda x: [ca.sin(x[0])], w_true=[2.0])
+    """))
+    assert load_plant(f).name == "mine"
+    g = tmp_path / "no_factory.py"
+    g.write_text("x = 1\n")
+    with pytest.raises(ClgpError, match="make_plant"):
+        load_plant(g)
+    with pytest.raises(ClgpError, match="unknown model"):
+        load_plant("no_such_model")
+    with pytest.raises(ClgpError, match="no such plant file"):
+        load_plant(tmp_path / "missing.py")
+    h = tmp_path / "broken.py"
+    h.write_text("import casadi as ca\nfrom clgp_casadi import Plant\n"
+                 "def make_plant():\n    return Plant(name='b', order=2, regressor=lambda x: [x[0]], w_true=[1, 2])\n")
+    with pytest.raises(ClgpError, match="w_true"):
+        load_plant(h)
