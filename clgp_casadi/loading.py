@@ -1,7 +1,6 @@
 """Find plants: bundled models by name, or a user's plant file defining ``make_plant()``."""
 from __future__ import annotations
 
-import importlib
 import importlib.util
 import pkgutil
 from pathlib import Path
@@ -12,17 +11,47 @@ from clgp_casadi.plant import Plant
 _MODELS_PACKAGE = "clgp_casadi.models"
 
 
+def models_directory() -> Path:
+    """Where the bundled plants live: the installed ``clgp_casadi.models`` package, or
+    ``models/`` beside the package in a source checkout that is not installed."""
+    try:
+        spec = importlib.util.find_spec(_MODELS_PACKAGE)
+    except ModuleNotFoundError:
+        spec = None
+    if spec is not None and spec.submodule_search_locations:
+        return Path(list(spec.submodule_search_locations)[0])
+    return Path(__file__).resolve().parent.parent / "models"
+
+
 def bundled_models() -> list[str]:
     """Names of the plants shipped in ``models/`` (the ``clgp_casadi.models`` package)."""
-    pkg = importlib.import_module(_MODELS_PACKAGE)
-    return sorted(m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_"))
+    return sorted(m.name for m in pkgutil.iter_modules([str(models_directory())]) if not m.name.startswith("_"))
+
+
+def _import_file(path: Path, module_name: str) -> object:
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    if spec is None or spec.loader is None:
+        raise ClgpError("plant file", f"cannot import {path}")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except ClgpError:
+        raise
+    except Exception as exc:
+        raise ClgpError("plant file", f"{path} failed to import: {type(exc).__name__}: {exc}") from None
+    return module
 
 
 def _plant_from_module(module: object, where: str) -> Plant:
     factory = getattr(module, "make_plant", None)
     if factory is None or not callable(factory):
         raise ClgpError("plant file", f"{where} does not define make_plant()")
-    plant = factory()
+    try:
+        plant = factory()
+    except ClgpError:
+        raise
+    except Exception as exc:
+        raise ClgpError("plant file", f"make_plant() in {where} failed: {type(exc).__name__}: {exc}") from None
     if not isinstance(plant, Plant):
         raise ClgpError("plant file", f"make_plant() in {where} returned {type(plant).__name__}, not clgp_casadi.Plant")
     return plant
@@ -33,20 +62,10 @@ def load_plant(name_or_path: str | Path) -> Plant:
     text = str(name_or_path)
     path = Path(text)
     if text in bundled_models():
-        module = importlib.import_module(f"{_MODELS_PACKAGE}.{text}")
+        module = _import_file(models_directory() / f"{text}.py", f"{_MODELS_PACKAGE}.{text}")
         return _plant_from_module(module, f"model {text!r}")
     if path.suffix == ".py" or path.exists():
         if not path.is_file():
             raise ClgpError("plant", f"no such plant file: {text}")
-        spec = importlib.util.spec_from_file_location(f"clgp_user_plant_{path.stem}", path)
-        if spec is None or spec.loader is None:
-            raise ClgpError("plant file", f"cannot import {text}")
-        module = importlib.util.module_from_spec(spec)
-        try:
-            spec.loader.exec_module(module)
-        except ClgpError:
-            raise
-        except Exception as exc:
-            raise ClgpError("plant file", f"{text} failed to import: {type(exc).__name__}: {exc}") from None
-        return _plant_from_module(module, text)
+        return _plant_from_module(_import_file(path, f"clgp_user_plant_{path.stem}"), text)
     raise ClgpError("plant", f"unknown model {text!r}; bundled: {', '.join(bundled_models())}, or give a path to a .py file")

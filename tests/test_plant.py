@@ -1,6 +1,7 @@
 """Plant validation, loading and the bundled models."""
 from __future__ import annotations
 
+import ast
 import textwrap
 
 import casadi as ca
@@ -23,8 +24,10 @@ def test_bundled_model_is_valid(plant: Plant) -> None:
     assert phi.shape == (plant.m,) and np.all(np.isfinite(phi))
     d = float(plant.disturbance_function()(0.2 * np.ones(plant.order), 1.0))
     assert np.isfinite(d)
-    mod = __import__(f"clgp_casadi.models.{plant.name}", fromlist=["make_plant"])
-    assert mod.__doc__ and len(mod.__doc__) > 80  # each model documents its source
+    from clgp_casadi.loading import models_directory
+
+    doc = ast.get_docstring(ast.parse((models_directory() / f"{plant.name}.py").read_text()))
+    assert doc and len(doc) > 80  # each model documents its source
 
 
 def test_paper_plant_values(paper_plant: Plant) -> None:

@@ -1,0 +1,77 @@
+"""The clgp command line: exit codes, one-line errors, JSON keys of interfaces.md."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from clgp_casadi.cli import main
+
+SIM_KEYS = {"plant", "case", "order", "avg_tracking_error_pct", "phase_tracking_error_pct", "w_final", "w_true",
+            "param_error_pct_end_of_learning", "stack", "mean_abs_u_gp_last_phase", "mean_abs_u_rob_last_phase",
+            "wall_s"}
+
+
+def test_models_lists_bundled(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["models"]) == 0
+    out = capsys.readouterr().out
+    assert "chowdhary2010" in out and "wing_rock" in out
+
+
+def test_simulate_json(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b.json"
+    png = tmp_path / "b.png"
+    assert main(["simulate", "chowdhary2010", "--case", "b", "--T", "12", "--json", str(out), "--plot", str(png)]) == 0
+    data = json.loads(out.read_text())
+    assert SIM_KEYS <= set(data)
+    assert data["case"] == "b" and data["order"] == 2
+    assert data["param_error_pct_end_of_learning"] < 1.0
+    assert set(data["stack"]) >= {"size", "lambda_min"}
+    assert png.stat().st_size > 10_000
+
+
+def _run(argv: list[str]) -> int:
+    """main() returns the status; argparse's own usage errors exit via SystemExit."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "nope", "--case", "a"], "unknown model"),
+        (["simulate", "chowdhary2010", "--case", "a", "--gains=-1,2"], "not Hurwitz"),
+        (["simulate", "chowdhary2010", "--case", "a", "--gains", "1,x"], "comma-separated"),
+        (["simulate", "chowdhary2010", "--case", "q"], "invalid choice"),
+        (["simulate", "chowdhary2010", "--case", "a", "--dt", "-1"], "dt"),
+        (["simulate", "chowdhary2010", "--case", "a", "--amplitude", "nan"], "amplitude"),
+    ],
+)
+def test_user_errors_exit_2_with_one_line(argv, needle, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert _run(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
+
+
+def test_plant_file_without_make_plant(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    f = tmp_path / "empty.py"
+    f.write_text("A = 1\n")
+    proc = subprocess.run([sys.executable, "-m", "clgp_casadi.cli", "simulate", str(f), "--case", "a"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "make_plant" in proc.stderr
+
+
+def test_diverging_simulation_exit_3(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    f = tmp_path / "blow.py"
+    f.write_text("from clgp_casadi import Plant\n"
+                 "def make_plant():\n"
+                 "    return Plant(name='blow', order=1, regressor=lambda x: [x[0] ** 3], w_true=[40.0])\n")
+    proc = subprocess.run([sys.executable, "-m", "clgp_casadi.cli", "simulate", str(f), "--case", "a",
+                           "--amplitude", "3", "--T", "5"], capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr
+    assert "diverged at t =" in proc.stderr and "Traceback" not in proc.stderr
