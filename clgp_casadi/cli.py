@@ -122,6 +122,15 @@ def _add_simulation_options(p: argparse.ArgumentParser) -> None:
                    help="GP training-target sign: corrected (default) or the paper's literal one")
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from clgp_casadi.reproduce import format_table, reproduce
+
+    results = reproduce(args.out)
+    print(format_table(results))
+    _write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``clgp`` argument parser (also used to generate the CLI reference)."""
     parser = _Parser(prog="clgp", description="Concurrent-learning + GP feedback-linearization tracking control "
@@ -141,6 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a PNG of the run here")
     _add_simulation_options(p)
     p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("reproduce", help="the paper's cases a-e: table and Figure 3 (a)-(f)",
+                       description="Run cases a-e on the paper preset, print the table and write the six "
+                       "panels of the paper's Figure 3 as PNG. Example: clgp reproduce --out figures --json r.json")
+    p.add_argument("--out", default="figures", help="directory for the PNG panels (default: figures)")
+    p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}} here")
+    p.set_defaults(func=_cmd_reproduce)
     return parser
 
 

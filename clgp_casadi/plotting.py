@@ -74,3 +74,91 @@ def _tracking_panel(ax: "Axes", res: "SimulationResult", title: str) -> None:
     ax.set_ylabel(r"$\theta$ (rad)")
     ax.set_title(title)
     ax.legend(loc="lower left", ncol=2)
+
+
+def _save(fig, path: Path) -> Path:  # type: ignore[no-untyped-def]
+    fig.tight_layout()
+    fig.savefig(path)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
+def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) -> list[Path]:
+    """The six panels of the paper's Figure 3 as separate PNG files in ``out_dir``.
+
+    (a) average tracking error per case, (b)/(c) reference tracking for cases e and d,
+    (d) weight estimates of cases b and e against w*, (e) the GP estimate u_GP against
+    the true residual d - w~^T phi for d and e, (f) the robust term for d and e.
+    """
+    plt = _pyplot()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    size = (5.2, 3.3)
+
+    fig, ax = plt.subplots(figsize=size)
+    names = [c for c in "abcde" if c in results]
+    vals = [results[c].metrics["avg_tracking_error_pct"] for c in names]
+    bars = ax.bar([f"case {c}" for c in names], vals, color=["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)])
+    for bar, v in zip(bars, vals):
+        ax.text(bar.get_x() + bar.get_width() / 2, v * 1.15, f"{v:.3g} %", ha="center", fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylim(min(vals) / 3, max(vals) * 4)
+    ax.set_ylabel("average tracking error (%)")
+    ax.set_title("(a) Average tracking error, 0-30 s")
+    ax.grid(axis="x", visible=False)
+    paths.append(_save(fig, out / "fig3a_average_tracking_error.png"))
+
+    for case, tag in (("e", "b"), ("d", "c")):
+        if case in results:
+            fig, ax = plt.subplots(figsize=size)
+            _tracking_panel(ax, results[case], f"({tag}) Reference tracking, case {case}")
+            paths.append(_save(fig, out / f"fig3{tag}_tracking_case_{case}.png"))
+
+    fig, ax = plt.subplots(figsize=size)
+    for case, ls in (("b", "-"), ("e", "--")):
+        if case in results:
+            r = results[case]
+            for i in range(r.w.shape[1]):
+                ax.plot(r.t, r.w[:, i], ls=ls, lw=1.2, color=f"C{i}", label=f"$w_{i + 1}$, case {case}")
+    if names:
+        r0 = results[names[0]]
+        for i, wi in enumerate(r0.plant.w_star):
+            ax.axhline(wi, color=f"C{i}", ls=":", lw=1)
+        mark_phases(ax, r0)
+    ax.set_xlabel("time $t$ (s)")
+    ax.set_ylabel("weight estimate (dotted: $w^*$)")
+    ax.set_title("(d) Parameter estimation")
+    ax.legend(ncol=2, loc="lower right")
+    paths.append(_save(fig, out / "fig3d_weights.png"))
+
+    fig, axs = plt.subplots(2, 1, figsize=(5.2, 4.6), sharex=True)
+    for ax, case in zip(axs, ("d", "e")):
+        if case in results:
+            r = results[case]
+            tu = r.t[:-1]
+            sel = tu >= r.phases[1][0]
+            ax.plot(tu[sel], r.terms["gp_target"][sel], "k-", lw=1.6, label=r"true $d - \tilde w^T\phi$")
+            ax.plot(tu[sel], r.terms["u_gp"][sel], "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
+            mark_phases(ax, r)
+            ax.set_ylabel(f"case {case}")
+            ax.legend(loc="lower left", ncol=2)
+    axs[0].set_title("(e) GP estimate of the disturbance and model error")
+    axs[1].set_xlabel("time $t$ (s)")
+    paths.append(_save(fig, out / "fig3e_gp_estimate.png"))
+
+    fig, axs = plt.subplots(2, 1, figsize=(5.2, 4.6), sharex=True)
+    for ax, case in zip(axs, ("d", "e")):
+        if case in results:
+            r = results[case]
+            ax.plot(r.t[:-1], r.terms["u_rob"], "C3-", lw=0.5, label=r"$u_{rob}$")
+            ax.plot(r.t[:-1], r.terms["u_gp"], "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
+            mark_phases(ax, r)
+            ax.set_ylabel(f"case {case}")
+            ax.legend(loc="upper left", ncol=2)
+    axs[0].set_title("(f) Output of the robustness term")
+    axs[1].set_xlabel("time $t$ (s)")
+    paths.append(_save(fig, out / "fig3f_robust_term.png"))
+    return paths
