@@ -1,0 +1,448 @@
+"""Numerical verification of the Lyapunov argument of method.md sections 4 and 6.
+
+Three layers of evidence, none of them a proof:
+
+1. **Static checks** of the design: ``A_cl = A - b k`` Hurwitz (its eigenvalues), P
+   symmetric positive definite (smallest eigenvalue), ``S = Q + k^T R k > 0`` and the
+   residual ``||A_cl^T P + P A_cl + S||_F``.
+2. **Pointwise decrease**: with ``V = e^T P e`` and ``s = b^T P e``,
+
+       V' = -e^T S e + 2 s (w~^T phi(x) - d + u_GP + u_rob),
+       u_rob = -m sgn(s),   m = (1 + rho) |w~^T phi(x) - d + u_GP|,
+
+   evaluated from the one symbolic expression
+   (:func:`clgp_casadi.control_law.lyapunov_derivative` with
+   :func:`clgp_casadi.robustness.robust_term` and :func:`~clgp_casadi.robustness.robust_gain`)
+   on N random samples of ``(e, x, w~, d, u_GP)`` from a :class:`VerificationBox`, all
+   at once through ``Function.map``.  For ``rho > 0`` in sign mode the theory gives
+   ``V' <= -e^T S e <= -lambda_min(S) ||e||^2``; a sample with ``V' >= 0`` and
+   ``||e|| > 0`` is a violation.  In the sampled test the residual is known exactly, so
+   m is designed from it (the controller uses a one-sample-old measurement instead).
+3. **Trajectories** (:func:`trajectory_check`): V(t) along simulated runs of cases b, d,
+   e, the fraction of samples where V decreases while ||e|| is above a noise floor, and
+   the composite ``V + w~^T Gamma^-1 w~`` during learning.
+
+Sampled-data caveat: the controller is a zero-order hold with period dt and the robust
+gain uses a one-sample-old measurement, so near e = 0 the sign term switches every
+sample and V chatters in a band of width ~ m dt; the continuous-time argument says
+nothing there.  Steps count only when ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from clgp_casadi.control_law import LawSettings, lyapunov_derivative
+from clgp_casadi.design import Design, design as make_design, integrator_chain
+from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.plant import Plant
+from clgp_casadi.reference import ReferenceSpec
+from clgp_casadi.robustness import RobustSettings, robust_gain, robust_term
+from clgp_casadi.result import SimulationResult
+from clgp_casadi.simulation import SimulationSettings, simulate
+
+#: Relative Lyapunov residual ||A_cl^T P + P A_cl + S||_F / ||S||_F accepted as solved
+#: (python-control's Bartels-Stewart solve reaches ~1e-15; 1e-9 leaves room for
+#: ill-conditioned high-order designs without accepting a wrong P).
+LYAP_RTOL = 1e-9
+
+
+def _half_widths(name: str, value: float | Sequence[float], size: int) -> np.ndarray:
+    arr = finite_vector(f"box {name}", value)
+    if arr.size == 1:
+        arr = np.full(size, float(arr[0]))
+    if arr.size != size:
+        raise ClgpError(f"box {name}", f"needs 1 or {size} half-widths, got {arr.size}")
+    if np.any(arr < 0):
+        raise ClgpError(f"box {name}", f"half-widths must be >= 0, got {arr.tolist()}")
+    return arr
+
+
+def _interval(name: str, value: Sequence[float]) -> tuple[float, float]:
+    arr = finite_vector(f"box {name}", value, length=2)
+    if arr[0] > arr[1]:
+        raise ClgpError(f"box {name}", f"range must be (low, high) with low <= high, got {arr.tolist()}")
+    return float(arr[0]), float(arr[1])
+
+
+@dataclass(frozen=True)
+class VerificationBox:
+    """The region the pointwise test samples (uniformly, independently per coordinate).
+
+    e, x, w_tilde : half-widths (scalar for all components, or one per component):
+        ``|e_i| <= e``, ``|x_i| <= x``, ``|w~_j| <= w_tilde``.
+    d, u_gp : (low, high) ranges of the disturbance and of the GP compensation.
+    small_e_fraction : this fraction of the e samples is shrunk by a factor
+        ``10^U(-small_e_decades, 0)``, so that small errors (where the robust term
+        matters most relative to ``e^T S e``) are well represented.
+    Defaults: e in [-1, 1]^n, x in [-2, 2]^n, w~ in [-1, 1]^m, d, u_GP in [-2, 2],
+    half the e samples spread over 6 decades.
+    """
+
+    e: float | tuple[float, ...] = 1.0
+    x: float | tuple[float, ...] = 2.0
+    w_tilde: float | tuple[float, ...] = 1.0
+    d: tuple[float, float] = (-2.0, 2.0)
+    u_gp: tuple[float, float] = (-2.0, 2.0)
+    small_e_fraction: float = 0.5
+    small_e_decades: float = 6.0
+
+    def __post_init__(self) -> None:
+        for name in ("e", "x", "w_tilde"):
+            _half_widths(name, getattr(self, name), 1 if np.ndim(getattr(self, name)) == 0 else len(getattr(self, name)))
+        _interval("d", self.d)
+        _interval("u_gp", self.u_gp)
+        if not 0.0 <= float(self.small_e_fraction) <= 1.0:
+            raise ClgpError("box small_e_fraction", f"must be in [0, 1], got {self.small_e_fraction}")
+        if not float(self.small_e_decades) >= 0.0:
+            raise ClgpError("box small_e_decades", f"must be >= 0, got {self.small_e_decades}")
+
+    def sample(self, n: int, m: int, N: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp`` (1 x N)."""
+        be, bx, bw = (_half_widths(k, getattr(self, k), s) for k, s in (("e", n), ("x", n), ("w_tilde", m)))
+        e = rng.uniform(-1.0, 1.0, (n, N)) * be[:, None]
+        small = rng.random(N) < self.small_e_fraction
+        e[:, small] *= 10.0 ** rng.uniform(-self.small_e_decades, 0.0, small.sum())
+        return {
+            "e": e,
+            "x": rng.uniform(-1.0, 1.0, (n, N)) * bx[:, None],
+            "w_tilde": rng.uniform(-1.0, 1.0, (m, N)) * bw[:, None],
+            "d": rng.uniform(*_interval("d", self.d), (1, N)),
+            "u_gp": rng.uniform(*_interval("u_gp", self.u_gp), (1, N)),
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        return {"e": np.asarray(self.e, float).tolist(), "x": np.asarray(self.x, float).tolist(),
+                "w_tilde": np.asarray(self.w_tilde, float).tolist(), "d": list(map(float, self.d)),
+                "u_gp": list(map(float, self.u_gp)), "small_e_fraction": float(self.small_e_fraction),
+                "small_e_decades": float(self.small_e_decades)}
+
+
+def unchecked_design(order: int, k: Sequence[float], *, Q: np.ndarray | None = None, R: float = 1.0,
+                     P: np.ndarray | None = None) -> Design:
+    """A :class:`Design` for any gains, bypassing the Hurwitz check of :func:`design`.
+
+    For negative controls only.  Without ``P``, P solves ``A_cl^T P + P A_cl + S = 0``
+    (scipy); for non-Hurwitz k that P is indefinite, so ``V = e^T P e`` is no Lyapunov
+    function even though ``V' = -e^T S e + ...`` still holds by construction: the static
+    checks (hurwitz, p_min_eig) catch it, not the pointwise test.  Giving the P of a
+    valid design instead makes the pointwise test find violations.
+    """
+    n = int(order)
+    kk = finite_vector("gains", k, length=n)
+    A, b = integrator_chain(n)
+    A_cl = A - b @ kk.reshape(1, n)
+    Qm = np.eye(n) if Q is None else np.atleast_2d(np.asarray(Q, float))
+    S = Qm + float(R) * np.outer(kk, kk)
+    if P is None:
+        try:
+            P = scipy.linalg.solve_continuous_lyapunov(A_cl.T, -S)
+        except (np.linalg.LinAlgError, ValueError, scipy.linalg.LinAlgError) as exc:
+            raise ClgpError("gains", f"Lyapunov equation has no unique solution for k = {kk.tolist()}: {exc}") from None
+    P = np.asarray(P, float)
+    return Design(k=kk, A=A, b=b, A_cl=A_cl, Q=Qm, R=float(R), S=S, P=0.5 * (P + P.T))
+
+
+# -- static checks --------------------------------------------------------------------
+@dataclass(frozen=True)
+class StaticChecks:
+    """Eigenvalue and residual checks of one design."""
+
+    hurwitz: bool
+    max_real_pole: float
+    poles: tuple[complex, ...]
+    p_min_eig: float
+    p_asymmetry: float
+    s_min_eig: float
+    lyap_residual: float
+    lyap_residual_rel: float
+
+    @property
+    def passed(self) -> bool:
+        return (self.hurwitz and self.p_min_eig > 0 and self.s_min_eig > 0
+                and self.lyap_residual_rel <= LYAP_RTOL)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"hurwitz": self.hurwitz, "max_real_pole": self.max_real_pole,
+                "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+                "p_min_eig": self.p_min_eig, "p_asymmetry": self.p_asymmetry, "s_min_eig": self.s_min_eig,
+                "lyap_residual": self.lyap_residual, "lyap_residual_rel": self.lyap_residual_rel,
+                "passed": self.passed}
+
+
+def static_checks(design: Design) -> StaticChecks:
+    """Hurwitz A_cl, P = P^T > 0, S > 0 and the Lyapunov residual of ``design``."""
+    poles = np.linalg.eigvals(design.A_cl)
+    P = np.asarray(design.P, float)
+    res = design.lyapunov_residual()
+    return StaticChecks(
+        hurwitz=bool(np.all(poles.real < 0)), max_real_pole=float(poles.real.max()),
+        poles=tuple(complex(p) for p in poles),
+        p_min_eig=float(np.linalg.eigvalsh(0.5 * (P + P.T)).min()),
+        p_asymmetry=float(np.linalg.norm(P - P.T)),
+        s_min_eig=float(np.linalg.eigvalsh(design.S).min()),
+        lyap_residual=res, lyap_residual_rel=res / max(float(np.linalg.norm(design.S)), 1e-300),
+    )
+
+
+# -- pointwise decrease ---------------------------------------------------------------
+def vdot_function(plant: Plant, design: Design, robust: RobustSettings = RobustSettings()) -> ca.Function:
+    """``vdot(e, x, w_tilde, d, u_gp) -> (vdot, e2, s, r0)`` with the designed robust gain.
+
+    ``r0 = w~^T phi(x) - d + u_GP``, ``m = (1 + rho)|r0|`` (:func:`robust_gain` with the
+    measured ``a - w^T phi = d - w~^T phi``), ``u_rob = robust_term(s, m)``, and
+    ``vdot = lyapunov_derivative(design, e, r0 + u_rob)``; ``e2 = ||e||^2``, ``s = b^T P e``.
+    """
+    n, m = plant.order, plant.m
+    e = ca.SX.sym("e", n)
+    wt = ca.SX.sym("w_tilde", m)
+    d = ca.SX.sym("d")
+    u_gp = ca.SX.sym("u_gp")
+    wt_phi = ca.dot(wt, plant.phi)
+    r0 = wt_phi - d + u_gp
+    # a - w^T phi - u_GP with a = w*^T phi + d and w = w* + w~ is d - w~^T phi - u_GP = -r0.
+    m_rob = robust_gain(d, wt_phi, u_gp, robust.rho)
+    s = ca.dot(ca.DM(design.Pb), e)
+    vdot = lyapunov_derivative(design, e, r0 + robust_term(s, m_rob, robust))
+    return ca.Function("vdot", [e, plant.x, wt, d, u_gp], [vdot, ca.dot(e, e), s, r0],
+                       ["e", "x", "w_tilde", "d", "u_gp"], ["vdot", "e2", "s", "r0"])
+
+
+@dataclass(frozen=True)
+class PointwiseCheck:
+    """Result of the sampled test of ``V' < 0``."""
+
+    samples: int
+    violations: int
+    max_vdot_over_e2: float
+    vdot_bound: float
+    worst: dict[str, Any]
+    wall_s: float
+    ratios: np.ndarray = field(repr=False, compare=False)
+
+    def to_json(self) -> dict[str, Any]:
+        q = np.quantile(self.ratios, [0.0, 0.5, 1.0]) if self.ratios.size else [np.nan] * 3
+        return {"samples": self.samples, "violations": self.violations,
+                "max_vdot_over_e2": self.max_vdot_over_e2, "vdot_bound_neg_lambda_min_S": self.vdot_bound,
+                "vdot_over_e2_quantiles": {"min": float(q[0]), "median": float(q[1]), "max": float(q[2])},
+                "worst": self.worst, "wall_s": self.wall_s}
+
+
+def pointwise_check(plant: Plant, design: Design, *, samples: int = 100_000,
+                    box: VerificationBox = VerificationBox(), robust: RobustSettings = RobustSettings(),
+                    seed: int = 0) -> PointwiseCheck:
+    """Evaluate V' on ``samples`` random points of ``box`` (one mapped CasADi call)."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ClgpError("samples", f"must be an integer >= 1, got {samples!r}")
+    t0 = time.perf_counter()
+    N = int(samples)
+    data = box.sample(plant.order, plant.m, N, np.random.default_rng(seed))
+    F = vdot_function(plant, design, robust).map(N)
+    vdot, e2, s, r0 = (np.asarray(v).ravel() for v in
+                       F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"]))
+    nonzero = e2 > 0
+    ratios = vdot[nonzero] / e2[nonzero]
+    bad = (vdot >= 0) & nonzero
+    if not np.all(np.isfinite(vdot)):
+        raise ClgpError("box", "V' is not finite at some samples: the regressor overflows in this box")
+    worst_i = int(np.flatnonzero(nonzero)[np.argmax(ratios)]) if ratios.size else 0
+    worst = {"vdot": float(vdot[worst_i]), "vdot_over_e2": float(vdot[worst_i] / e2[worst_i]) if e2[worst_i] else None,
+             "s": float(s[worst_i]), "residual": float(r0[worst_i]),
+             **{k: v[:, worst_i].tolist() if v.shape[0] > 1 else float(v[0, worst_i]) for k, v in data.items()}}
+    return PointwiseCheck(
+        samples=N, violations=int(bad.sum()),
+        max_vdot_over_e2=float(ratios.max()) if ratios.size else float("nan"),
+        vdot_bound=-float(np.linalg.eigvalsh(design.S).min()), worst=worst,
+        wall_s=time.perf_counter() - t0, ratios=ratios,
+    )
+
+
+# -- trajectories ---------------------------------------------------------------------
+def _fraction(mask: np.ndarray, sel: np.ndarray) -> float | None:
+    return float(mask[sel].mean()) if sel.any() else None
+
+
+@dataclass(frozen=True)
+class TrajectoryCheck:
+    """Decrease of V (and of the composite function) along one simulated run.
+
+    Step k (from t_k to t_k+1) counts when ``||e_k|| > floor_k``,
+    ``floor_k = floor_factor * dt * (1 + |u_rob,k|)``.  ``decrease_fraction``: share of the
+    counted steps with ``V_k+1 < V_k``.  ``composite_fraction``: during learning, share of
+    the steps with ``sqrt(||e_k||^2 + ||w~_k||^2) > floor_k`` at which
+    ``C = V + w~^T Gamma^-1 w~`` decreases.  ``certified_fraction``: the same for the
+    function the theory says decreases: V when the robust term is on; C during learning
+    without it; V after learning without it (w frozen, assumed converged).
+    """
+
+    case: str
+    floor_factor: float
+    steps: int
+    steps_above_floor: int
+    decrease_fraction: float | None
+    phase_fractions: dict[str, float | None]
+    composite_fraction: float | None
+    composite_max_increase: float | None
+    certified_fraction: float | None
+    phases: tuple[tuple[float, float], ...]
+    learning_end: float
+    t: np.ndarray = field(repr=False, compare=False)
+    V: np.ndarray = field(repr=False, compare=False)
+    composite: np.ndarray = field(repr=False, compare=False)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"case": self.case, "floor_factor": self.floor_factor, "steps": self.steps,
+                "steps_above_floor": self.steps_above_floor, "decrease_fraction": self.decrease_fraction,
+                "phase_fractions": self.phase_fractions, "composite_fraction": self.composite_fraction,
+                "composite_max_increase": self.composite_max_increase,
+                "certified_fraction": self.certified_fraction,
+                "V_start": float(self.V[0]), "V_end": float(self.V[-1])}
+
+
+def trajectory_check(result: SimulationResult, gamma: float, learning_end: float = 10.0,
+                     floor_factor: float = 10.0) -> TrajectoryCheck:
+    """Decrease statistics of V (logged per sample) along ``result``.
+
+    ``gamma``: Gamma = gamma I of the run; ``learning_end``: end of the CL phase
+    (``SimulationSettings.learning_end``; ignored for cases without learning).
+    """
+    V = np.asarray(result.V, float)
+    K = V.size
+    t = result.t[:K]
+    dt = float(result.t[1] - result.t[0])
+    e_norm = np.linalg.norm(result.e[:K], axis=1)
+    w_t = result.w[:K] - result.plant.w_star
+    composite = V + np.sum(w_t ** 2, axis=1) / gamma
+    floor = floor_factor * dt * (1.0 + np.abs(result.terms["u_rob"][:K]))
+    dec_V = np.diff(V) < 0
+    dec_C = np.diff(composite) < 0
+    above = (e_norm > floor)[:-1]
+    above_C = (np.sqrt(e_norm ** 2 + np.sum(w_t ** 2, axis=1)) > floor)[:-1]
+    case = result.case
+    t_end = float(learning_end) if case.learning else 0.0
+    in_learning = t[:-1] < t_end - 1e-12
+    phase_fr = {f"{a:g}-{b:g}": _fraction(dec_V, above & (t[:-1] >= a - 1e-12) & (t[:-1] < b - 1e-12))
+                for a, b in result.phases}
+    use_C = in_learning & (not case.robust)
+    cert_dec = np.where(use_C, dec_C, dec_V)
+    cert_sel = np.where(use_C, above_C, above)
+    learn_any = case.learning and bool(in_learning.any())
+    return TrajectoryCheck(
+        case=case.name, floor_factor=float(floor_factor), steps=K - 1, steps_above_floor=int(above.sum()),
+        decrease_fraction=_fraction(dec_V, above), phase_fractions=phase_fr,
+        composite_fraction=_fraction(dec_C, in_learning & above_C) if learn_any else None,
+        composite_max_increase=float(np.diff(composite)[in_learning].max()) if learn_any else None,
+        certified_fraction=_fraction(cert_dec, cert_sel), phases=result.phases, learning_end=t_end,
+        t=t, V=V, composite=composite,
+    )
+
+
+def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("b", "d", "e"),
+                      law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
+                      reference: ReferenceSpec = None, floor_factor: float = 10.0) -> tuple[TrajectoryCheck, ...]:
+    """Simulate each of ``cases`` and return its :func:`trajectory_check`."""
+    out = []
+    for c in cases:
+        res = simulate(plant, c, design=design, reference=reference, law=law, settings=settings)
+        out.append(trajectory_check(res, law.gamma, settings.learning_end, floor_factor))
+    return tuple(out)
+
+
+# -- the report -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class VerificationReport:
+    """Static, pointwise and trajectory evidence for one plant, design and law."""
+
+    plant: str
+    order: int
+    gains: tuple[float, ...]
+    law: LawSettings
+    box: VerificationBox
+    static: StaticChecks
+    pointwise: PointwiseCheck
+    trajectories: tuple[TrajectoryCheck, ...]
+    wall_s: float
+
+    @property
+    def passed(self) -> bool:
+        """Static checks pass and no sampled point has V' >= 0."""
+        return self.static.passed and self.pointwise.violations == 0
+
+    def reasons(self) -> list[str]:
+        """Why the verification failed (empty when it passed)."""
+        st, out = self.static, []
+        if not st.hurwitz:
+            out.append(f"A - b k is not Hurwitz (max real pole {st.max_real_pole:.4g})")
+        if st.p_min_eig <= 0:
+            out.append(f"P is not positive definite (min eigenvalue {st.p_min_eig:.4g})")
+        if st.s_min_eig <= 0:
+            out.append(f"S is not positive definite (min eigenvalue {st.s_min_eig:.4g})")
+        if st.lyap_residual_rel > LYAP_RTOL:
+            out.append(f"Lyapunov residual {st.lyap_residual_rel:.3g} (relative) > {LYAP_RTOL:g}")
+        if self.pointwise.violations:
+            out.append(f"V' >= 0 at {self.pointwise.violations} of {self.pointwise.samples} samples "
+                       f"(max V'/||e||^2 = {self.pointwise.max_vdot_over_e2:.4g})")
+        return out
+
+    @property
+    def trajectory_decrease_fraction(self) -> float | None:
+        """Worst (smallest) certified-decrease fraction over the simulated cases."""
+        vals = [tc.certified_fraction for tc in self.trajectories if tc.certified_fraction is not None]
+        return min(vals) if vals else None
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain-Python dictionary (the ``clgp verify --json`` output)."""
+        return {
+            "plant": self.plant, "order": self.order, "gains": list(self.gains),
+            "gamma": self.law.gamma, "rho": self.law.robust.rho, "robust_mode": self.law.robust.mode,
+            "passed": self.passed, "reasons": self.reasons(),
+            "hurwitz": self.static.hurwitz, "p_min_eig": self.static.p_min_eig,
+            "lyap_residual": self.static.lyap_residual,
+            "samples": self.pointwise.samples, "violations": self.pointwise.violations,
+            "max_vdot_over_e2": self.pointwise.max_vdot_over_e2,
+            "trajectory_decrease_fraction": self.trajectory_decrease_fraction,
+            "static": self.static.to_json(), "pointwise": self.pointwise.to_json(), "box": self.box.to_json(),
+            "trajectories": {tc.case: tc.to_json() for tc in self.trajectories},
+            "wall_s": self.wall_s,
+        }
+
+
+def verify(
+    plant: Plant,
+    design: Design | None = None,
+    *,
+    samples: int = 100_000,
+    box: VerificationBox = VerificationBox(),
+    law: LawSettings = LawSettings(),
+    seed: int = 0,
+    trajectories: bool = True,
+    cases: Sequence[str] = ("b", "d", "e"),
+    settings: SimulationSettings = SimulationSettings(),
+    reference: ReferenceSpec = None,
+    floor_factor: float = 10.0,
+) -> VerificationReport:
+    """Verify the Lyapunov decrease for ``plant`` with ``design`` (default: :func:`design`).
+
+    Runs :func:`static_checks`, :func:`pointwise_check` (``samples`` points of ``box``,
+    robust term of ``law.robust``) and, if ``trajectories``, simulates ``cases`` with
+    ``settings`` and applies :func:`trajectory_check`
+    (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``).
+    """
+    t0 = time.perf_counter()
+    des = design if design is not None else make_design(plant)
+    if des.n != plant.order:
+        raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.order}")
+    static = static_checks(des)
+    point = pointwise_check(plant, des, samples=samples, box=box, robust=law.robust, seed=seed)
+    trajs: tuple[TrajectoryCheck, ...] = ()
+    if trajectories:
+        trajs = trajectory_checks(plant, des, cases=cases, law=law, settings=settings, reference=reference,
+                                  floor_factor=floor_factor)
+    return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
+                              law=law, box=box, static=static, pointwise=point, trajectories=trajs,
+                              wall_s=time.perf_counter() - t0)
