@@ -1,0 +1,461 @@
+"""Campaigns: sweeps of simulate + verify runs, on dask.distributed or local processes.
+
+A TOML file (``clgp campaign CONFIG``) names the plants and the swept values; the run
+list is the Cartesian product, in this order (the run id is the position)::
+
+    plants x cases x gains x gamma x rho x robust_mode x disturbance_scale
+           x amplitude x omega x seeds
+
+Each run simulates its case (metrics of ``clgp simulate --json``), runs the static and
+pointwise checks of :func:`clgp_casadi.verification.verify` (``verify_samples`` points,
+default 1e4) and the trajectory check on its own simulated run.  The seed drives
+everything random: the verification samples and, if ``x0_spread > 0``, the initial state
+``x0 ~ U[-x0_spread, x0_spread]^n``.  Rows are sorted by run id, so every executor
+(``dask``, ``process``, ``serial``) gives the same table except the timing columns
+(:data:`TIMING_COLUMNS`).  See docs/verification.md for the file format.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Callable, Iterable, Literal, Sequence
+
+import numpy as np
+
+from clgp_casadi.concurrent_learning import StackSettings
+from clgp_casadi.control_law import LawSettings
+from clgp_casadi.errors import ClgpError, SimulationDiverged
+from clgp_casadi.gp_schedule import GPSchedule
+from clgp_casadi.robustness import RobustSettings
+from clgp_casadi.simulation import SimulationSettings
+from clgp_casadi.verification import VerificationBox
+
+Executor = Literal["dask", "process", "serial"]
+#: Columns that depend on the machine and load, not on the inputs.
+TIMING_COLUMNS = ("sim_wall_s", "verify_wall_s")
+_SWEEP_KEYS = ("gains", "poles", "gamma", "rho", "robust_mode", "disturbance_scale", "amplitude", "omega")
+_CAMPAIGN_KEYS = ("name", "plants", "cases", "seeds", "x0_spread", "verify_samples", "verify_trajectories",
+                  "floor_factor")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: everything a worker needs, as picklable values."""
+
+    run_id: int
+    plant: str
+    case: str
+    gains: tuple[float, ...]
+    law: LawSettings
+    amplitude: float
+    omega: float
+    seed: int
+    x0_spread: float
+    settings: SimulationSettings
+    verify_samples: int
+    verify_trajectories: bool
+    box: VerificationBox
+    floor_factor: float
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A validated campaign: the run list and where it came from."""
+
+    name: str
+    runs: tuple[RunSpec, ...]
+
+    def with_verify_samples(self, n: int) -> "CampaignConfig":
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")
+        return replace(self, runs=tuple(replace(r, verify_samples=n) for r in self.runs))
+
+
+# -- configuration --------------------------------------------------------------------
+def _as_list(key: str, value: Any) -> list[Any]:
+    out = value if isinstance(value, list) else [value]
+    if not out:
+        raise ClgpError(key, "must not be an empty list")
+    return out
+
+
+def _check_keys(table: str, data: dict[str, Any], allowed: Iterable[str]) -> None:
+    allowed = tuple(allowed)
+    for k in data:
+        if k not in allowed:
+            raise ClgpError(f"{table}.{k}", f"unknown key (allowed: {', '.join(allowed)})")
+
+
+def _numbers(key: str, values: list[Any]) -> list[float]:
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ClgpError(key, f"entries must be finite numbers, got {v!r}")
+    return [float(v) for v in values]
+
+
+def _dataclass_from(table: str, cls: type, data: dict[str, Any], **extra: Any) -> Any:
+    names = [f.name for f in fields(cls) if f.name not in extra]
+    _check_keys(table, data, names)
+    try:
+        return cls(**data, **extra)
+    except ClgpError as exc:
+        # Settings name their fields for humans ("gp window"); map back to the TOML key.
+        match = [n for n in names if exc.field in (n, n.replace("_", " ")) or exc.field.endswith(" " + n)]
+        raise ClgpError(f"{table}.{match[0] if match else exc.field}", exc.problem) from None
+    except TypeError as exc:
+        raise ClgpError(table, str(exc)) from None
+
+
+def _wrap(key: str, fn: Callable[[], Any]) -> Any:
+    try:
+        return fn()
+    except ClgpError as exc:
+        raise ClgpError(key, f"{exc.field}: {exc.problem}") from None
+
+
+def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConfig:
+    """Validate a parsed TOML dictionary and expand it into the run list."""
+    from clgp_casadi.design import design
+    from clgp_casadi.loading import load_plant
+    from clgp_casadi.reference import Reference
+
+    _check_keys("config", data, ("campaign", "sweep", "simulation", "box"))
+    camp = data.get("campaign")
+    if not isinstance(camp, dict):
+        raise ClgpError("campaign", "the config needs a [campaign] table with at least `plants`")
+    _check_keys("campaign", camp, _CAMPAIGN_KEYS)
+    sweep = data.get("sweep", {})
+    _check_keys("sweep", sweep, _SWEEP_KEYS)
+    if "plants" not in camp:
+        raise ClgpError("campaign.plants", "is required (a list of model names or plant files)")
+    plants = []
+    for p in _as_list("campaign.plants", camp["plants"]):
+        if not isinstance(p, str):
+            raise ClgpError("campaign.plants", f"entries must be strings, got {p!r}")
+        path = Path(p)
+        if base is not None and path.suffix == ".py" and not path.is_absolute():
+            p = str(base / path)
+        plants.append((p, _wrap("campaign.plants", lambda p=p: load_plant(p))))
+    cases = _as_list("campaign.cases", camp.get("cases", ["e"]))
+    for c in cases:
+        if c not in ("a", "b", "c", "d", "e"):
+            raise ClgpError("campaign.cases", f"entries must be one of a, b, c, d, e, got {c!r}")
+    seeds = _as_list("campaign.seeds", camp.get("seeds", [0]))
+    if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
+        raise ClgpError("campaign.seeds", f"must be integers >= 0, got {seeds!r}")
+    x0_spread = _numbers("campaign.x0_spread", [camp.get("x0_spread", 0.0)])[0]
+    if x0_spread < 0:
+        raise ClgpError("campaign.x0_spread", f"must be >= 0, got {x0_spread}")
+    n_verify = camp.get("verify_samples", 10_000)
+    if isinstance(n_verify, bool) or not isinstance(n_verify, int) or n_verify < 1:
+        raise ClgpError("campaign.verify_samples", f"must be an integer >= 1, got {n_verify!r}")
+    traj = camp.get("verify_trajectories", True)
+    if not isinstance(traj, bool):
+        raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
+    floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", 10.0)])[0]
+
+    sim = dict(data.get("simulation", {}))
+    sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
+    nested = {k: _dataclass_from(f"simulation.{k}", cls, d) for k, (cls, d) in sub.items()}
+    if "x0" in sim or "disturbance_scale" in sim:
+        raise ClgpError("simulation", "x0 and disturbance_scale are set by campaign.x0_spread and sweep.disturbance_scale")
+    base_settings = _dataclass_from("simulation", SimulationSettings, sim, x0=None, **nested)
+    box = _dataclass_from("box", VerificationBox, {k: tuple(v) if isinstance(v, list) else v
+                                                   for k, v in data.get("box", {}).items()})
+
+    gains_entries = _as_list("sweep.gains", sweep.get("gains", [] if "poles" in sweep else ["default"]))
+    poles = _numbers("sweep.poles", _as_list("sweep.poles", sweep.get("poles", []))) if "poles" in sweep else []
+    gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", 3.0)))
+    rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", 0.01)))
+    modes = _as_list("sweep.robust_mode", sweep.get("robust_mode", "sign"))
+    scales = _numbers("sweep.disturbance_scale", _as_list("sweep.disturbance_scale", sweep.get("disturbance_scale", 1.0)))
+    amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude", sweep.get("amplitude", 0.5)))
+    omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", 1.0)))
+    for g in gammas:
+        _wrap("sweep.gamma", lambda g=g: LawSettings(gamma=g))
+    for r in rhos:
+        _wrap("sweep.rho", lambda r=r: RobustSettings(rho=r))
+    for mo in modes:
+        _wrap("sweep.robust_mode", lambda mo=mo: RobustSettings(mode=mo))
+    laws = [LawSettings(g, RobustSettings(rho=r, mode=mo)) for g in gammas for r in rhos for mo in modes]
+    for a in amps:
+        _wrap("sweep.amplitude", lambda a=a: Reference.sinusoid(a, 1.0))
+    for o in omegas:
+        _wrap("sweep.omega", lambda o=o: Reference.sinusoid(1.0, o))
+    settings = [_wrap("sweep.disturbance_scale", lambda s=s: replace(base_settings, disturbance_scale=s))
+                for s in scales]
+
+    runs: list[RunSpec] = []
+    for name, plant in plants:
+        ks = _gain_list(plant, gains_entries, poles, design)
+        for case, k, law, st, a, o, seed in itertools.product(cases, ks, laws, settings, amps, omegas, seeds):
+            runs.append(RunSpec(run_id=len(runs), plant=name, case=case, gains=k, law=law, amplitude=a, omega=o,
+                                seed=int(seed), x0_spread=x0_spread, settings=st, verify_samples=n_verify,
+                                verify_trajectories=traj, box=box, floor_factor=floor_factor))
+    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs))
+
+
+def _gain_list(plant: Any, entries: list[Any], poles: list[float], design: Callable[..., Any]) -> list[tuple[float, ...]]:
+    """Resolved gain vectors for one plant: "default", lists of order n, all poles at p."""
+    out: list[tuple[float, ...]] = []
+    for g in entries:
+        if g == "default":
+            out.append(tuple(_wrap("sweep.gains", lambda: design(plant)).k.tolist()))
+        elif isinstance(g, list):
+            if len(g) == plant.order:
+                k = _numbers("sweep.gains", g)
+                out.append(tuple(_wrap("sweep.gains", lambda k=k: design(plant, gains=k)).k.tolist()))
+        else:
+            raise ClgpError("sweep.gains", f"entries must be \"default\" or a list of numbers, got {g!r}")
+    for p in poles:
+        out.append(tuple(_wrap("sweep.poles", lambda p=p: design(plant, poles=[p] * plant.order)).k.tolist()))
+    if not out:
+        raise ClgpError("sweep.gains", f"no entry fits plant {plant.name} of order {plant.order}")
+    return list(dict.fromkeys(out))
+
+
+def load_config(path: str | Path) -> CampaignConfig:
+    """Read and validate a campaign TOML file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ClgpError("config", f"no such file: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ClgpError("config", f"{p} is not valid TOML: {exc}") from None
+    return parse_config(data, base=p.parent)
+
+
+# -- one run --------------------------------------------------------------------------
+def execute_run(spec: RunSpec) -> dict[str, Any]:
+    """Simulate and verify one run; returns its table row (never raises for a failed run)."""
+    from clgp_casadi.design import design
+    from clgp_casadi.loading import load_plant
+    from clgp_casadi.reference import Reference
+    from clgp_casadi.simulation import RankConditionWarning, simulate
+    from clgp_casadi.verification import trajectory_check, verify
+
+    row: dict[str, Any] = {
+        "run_id": spec.run_id, "plant": spec.plant, "case": spec.case,
+        "gains": ";".join(f"{v:.10g}" for v in spec.gains), "gamma": spec.law.gamma, "rho": spec.law.robust.rho,
+        "robust_mode": spec.law.robust.mode, "disturbance_scale": spec.settings.disturbance_scale,
+        "amplitude": spec.amplitude, "omega": spec.omega, "seed": spec.seed, "status": "ok", "message": "",
+    }
+    try:
+        plant = load_plant(spec.plant)
+        des = design(plant, gains=list(spec.gains))
+        rng = np.random.default_rng(spec.seed)
+        x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.order)) if spec.x0_spread > 0 else None
+        settings = replace(spec.settings, x0=x0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = simulate(plant, spec.case, design=des, reference=Reference.sinusoid(spec.amplitude, spec.omega),
+                           law=spec.law, settings=settings)
+        row["rank_warning"] = any(issubclass(w.category, RankConditionWarning) for w in caught)
+        row.update(_metric_columns(res.metrics))
+        rep = verify(plant, des, samples=spec.verify_samples, box=spec.box, law=spec.law, seed=spec.seed,
+                     trajectories=False)
+        if spec.verify_trajectories:
+            tc = trajectory_check(res, spec.law.gamma, settings.learning_end, spec.floor_factor)
+            rep = replace(rep, trajectories=(tc,))
+            row["composite_fraction"] = tc.composite_fraction
+        j = rep.to_json()
+        row.update({k: j[k] for k in ("passed", "hurwitz", "p_min_eig", "lyap_residual", "samples", "violations",
+                                      "max_vdot_over_e2", "trajectory_decrease_fraction")})
+        row["verify_wall_s"] = rep.wall_s
+    except SimulationDiverged as exc:
+        row.update(status="diverged", message=str(exc), passed=False)
+    except Exception as exc:  # a failed run is a row of the table, not a crashed campaign
+        row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
+    return row
+
+
+def _metric_columns(m: dict[str, Any]) -> dict[str, Any]:
+    out = {"avg_tracking_error_pct": m["avg_tracking_error_pct"]}
+    out.update({f"tracking_error_pct_{k}": v for k, v in m["phase_tracking_error_pct"].items()})
+    out.update({"param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
+                "stack_size": m["stack"]["size"], "stack_rank": m["stack"]["rank"],
+                "stack_lambda_min": m["stack"]["lambda_min"], "stack_time_constant_s": m["stack"]["time_constant_s"],
+                "mean_abs_u_gp_last_phase": m["mean_abs_u_gp_last_phase"],
+                "mean_abs_u_rob_last_phase": m["mean_abs_u_rob_last_phase"],
+                "w_final": json.dumps(m["w_final"]), "sim_wall_s": m["wall_s"]})
+    return out
+
+
+# -- execution ------------------------------------------------------------------------
+class _Progress:
+    """A plain-text progress bar on stderr."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled, self.done, self.t0 = total, enabled, 0, time.perf_counter()
+
+    def step(self) -> None:
+        self.done += 1
+        if self.enabled:
+            frac = self.done / max(self.total, 1)
+            bar = "#" * int(30 * frac)
+            el = time.perf_counter() - self.t0
+            sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} runs, {el:.1f} s")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def dask_available() -> bool:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress) -> list[dict[str, Any]]:
+    from distributed import Client, LocalCluster, as_completed as dask_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = client.map(execute_run, list(runs), pure=False)
+        rows = []
+        for fut in dask_completed(futures):
+            rows.append(fut.result())
+            bar.step()
+        return rows
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress) -> list[dict[str, Any]]:
+    import multiprocessing
+
+    rows = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
+            rows.append(fut.result())
+            bar.step()
+    return rows
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """The table (rows sorted by run id) and how it was produced."""
+
+    name: str
+    rows: tuple[dict[str, Any], ...]
+    executor: str
+    workers: int
+    wall_s: float
+    columns: tuple[str, ...] = field(default=())
+
+    @property
+    def all_passed(self) -> bool:
+        return all(r.get("status") == "ok" and r.get("passed") for r in self.rows)
+
+    @property
+    def runs_per_minute(self) -> float:
+        return 60.0 * len(self.rows) / self.wall_s if self.wall_s > 0 else float("nan")
+
+    def worst_first(self) -> list[dict[str, Any]]:
+        """Failed runs first, then most violations, lowest trajectory fraction, largest error."""
+        def key(r: dict[str, Any]) -> tuple[Any, ...]:
+            frac = r.get("trajectory_decrease_fraction")
+            return (r.get("status") == "ok", bool(r.get("passed")), -(r.get("violations") or 0),
+                    1.0 if frac is None else frac, -(r.get("avg_tracking_error_pct") or 0.0), r["run_id"])
+        return sorted(self.rows, key=key)
+
+    def summary_text(self, top: int = 10) -> str:
+        n_fail = sum(1 for r in self.rows if not (r.get("status") == "ok" and r.get("passed")))
+        head = (f"campaign {self.name}: {len(self.rows)} runs, {n_fail} failed or unverified; "
+                f"{self.executor} executor, {self.workers} workers, {self.wall_s:.1f} s "
+                f"({self.runs_per_minute:.1f} runs/min)")
+        cols = ["run_id", "plant", "case", "gains", "gamma", "rho", "disturbance_scale", "amplitude", "omega",
+                "seed", "status", "violations", "max_vdot_over_e2", "trajectory_decrease_fraction",
+                "avg_tracking_error_pct"]
+        lines = [head, "", "worst runs first:", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for r in self.worst_first()[:top]:
+            lines.append("| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |")
+        return "\n".join(lines)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "" if v is None else str(v)
+
+
+def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, workers: int | None = None,
+                 scheduler: str | None = None, progress: bool = True) -> CampaignResult:
+    """Execute every run of ``config``; ``executor`` defaults to dask when it is installed."""
+    if scheduler is not None and executor not in (None, "dask"):
+        raise ClgpError("scheduler", f"needs the dask executor, got --executor {executor}")
+    chosen = executor or ("dask" if dask_available() else "process")
+    if chosen not in ("dask", "process", "serial"):
+        raise ClgpError("executor", f"must be dask, process or serial, got {chosen!r}")
+    if chosen == "dask" and not dask_available():
+        raise ClgpError("executor", "dask.distributed is not installed: pip install 'clgp-casadi[distributed]', "
+                        "or use --executor process")
+    n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
+    if n_workers < 1:
+        raise ClgpError("workers", f"must be >= 1, got {workers}")
+    bar = _Progress(len(config.runs), progress)
+    t0 = time.perf_counter()
+    if chosen == "serial":
+        rows = []
+        for r in config.runs:
+            rows.append(execute_run(r))
+            bar.step()
+    elif chosen == "process":
+        rows = _run_process(config.runs, n_workers, bar)
+    else:
+        rows = _run_dask(config.runs, n_workers, scheduler, bar)
+    wall = time.perf_counter() - t0
+    rows.sort(key=lambda r: r["run_id"])
+    return CampaignResult(name=config.name, rows=tuple(rows), executor=chosen,
+                          workers=1 if chosen == "serial" else n_workers, wall_s=wall, columns=_columns(rows))
+
+
+def _columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
+    first = list(rows[0]) if rows else []
+    rest = sorted({k for r in rows for k in r} - set(first))
+    return tuple(first + rest)
+
+
+def write_outputs(result: CampaignResult, out_dir: str | Path) -> list[Path]:
+    """results.csv (all rows, by run id; floats at full precision), summary.md, and
+    results.parquet when pyarrow happens to be importable."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "results.csv"
+    with csv_path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(result.columns))
+        writer.writeheader()
+        for r in result.rows:
+            writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k])
+                             for k in result.columns})
+    md = out / "summary.md"
+    md.write_text(result.summary_text(top=len(result.rows)) + "\n")
+    paths = [csv_path, md]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return paths
+    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in result.columns} for r in result.rows]),
+                   out / "results.parquet")
+    return paths + [out / "results.parquet"]

@@ -1,0 +1,169 @@
+"""Argparse wiring of ``clgp verify`` and ``clgp campaign`` (called by :mod:`clgp_casadi.cli`).
+
+    clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ...]
+    clgp campaign CONFIG [--out DIR] [--executor {dask,process,serial}] [--scheduler ADDRESS]
+
+Handlers return the exit status: 0 verified / campaign finished with every run verified,
+1 a verification failed (violations, non-Hurwitz gains, ...) or some campaign run failed.
+User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one line, exits 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+EXIT_FAILED = 1
+
+
+def _numbers(field: str, count: int | None = None) -> Any:
+    def parse(text: str) -> list[float]:
+        try:
+            vals = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers, got {text!r}") from None
+        if count is not None and len(vals) != count:
+            raise argparse.ArgumentTypeError(f"{field} needs {count} numbers, got {text!r}")
+        return vals
+    return parse
+
+
+def _poles(text: str) -> list[complex]:
+    try:
+        return [complex(v.replace(" ", "")) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"poles must be comma-separated numbers, got {text!r}") from None
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """``clgp verify``: print the summary, write JSON / PNG; 0 if verified, else 1."""
+    from clgp_casadi.control_law import LawSettings
+    from clgp_casadi.design import design
+    from clgp_casadi.loading import load_plant
+    from clgp_casadi.reference import Reference
+    from clgp_casadi.robustness import RobustSettings
+    from clgp_casadi.simulation import SimulationSettings
+    from clgp_casadi.verification import VerificationBox, verify
+
+    plant = load_plant(args.plant)
+    des = design(plant, gains=args.gains, poles=args.poles)
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode))
+    box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
+                          u_gp=tuple(args.box_u_gp))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = verify(plant, des, samples=args.samples, box=box, law=law, seed=args.seed,
+                        trajectories=not args.no_trajectories, cases=tuple(args.cases.split(",")),
+                        settings=SimulationSettings(T=args.T, dt=args.dt),
+                        reference=Reference.sinusoid(args.amplitude, args.omega), floor_factor=args.floor_factor)
+    for w in caught:
+        print(f"clgp: warning: {w.message}", file=sys.stderr)
+    print(format_report(report.to_json()))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(report.to_json(), indent=2) + "\n")
+    if args.plot:
+        from clgp_casadi.verification_plots import plot_verification
+
+        plot_verification(report, args.plot)
+    return 0 if report.passed else EXIT_FAILED
+
+
+def format_report(j: dict[str, Any]) -> str:
+    """A few lines of text for the terminal."""
+    lines = [
+        f"{j['plant']} (order {j['order']}, k = {j['gains']}, rho = {j['rho']:g}, {j['robust_mode']}): "
+        f"{'VERIFIED' if j['passed'] else 'FAILED'}",
+        f"  static: Hurwitz {j['hurwitz']} (max Re pole {j['static']['max_real_pole']:.4g}), "
+        f"lambda_min(P) {j['p_min_eig']:.4g}, lambda_min(S) {j['static']['s_min_eig']:.4g}, "
+        f"Lyapunov residual {j['lyap_residual']:.3g}",
+        f"  pointwise: {j['violations']} violations in {j['samples']} samples, "
+        f"max V'/||e||^2 = {j['max_vdot_over_e2']:.6g} (bound -lambda_min(S) = "
+        f"{j['pointwise']['vdot_bound_neg_lambda_min_S']:.6g})",
+    ]
+    for case, tc in j["trajectories"].items():
+        cf = tc["certified_fraction"]
+        comp = tc["composite_fraction"]
+        lines.append(f"  case {case}: V decreases at {_pct(tc['decrease_fraction'])} of {tc['steps_above_floor']} "
+                     f"steps above the noise floor; certified function {_pct(cf)}"
+                     + (f"; composite during learning {_pct(comp)}" if comp is not None else ""))
+    lines += [f"  reason: {r}" for r in j["reasons"]]
+    return "\n".join(lines)
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.2f} %"
+
+
+def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``verify`` to ``subparsers`` (from ``add_subparsers``); sets ``func=cmd_verify``."""
+    p = subparsers.add_parser(
+        "verify", help="check the Lyapunov decrease: static, sampled pointwise, along trajectories",
+        description="Verify V = e^T P e for PLANT: eigenvalue checks, V' < 0 on N random samples of a box, "
+        "and V(t) along cases b, d, e. Exit 1 if a check fails. "
+        "Example: clgp verify chowdhary2010 --samples 100000 --json v.json --plot v.png")
+    p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
+    p.add_argument("--samples", type=int, default=100_000, help="pointwise samples (default 100000)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.add_argument("--json", help="write the report JSON here")
+    p.add_argument("--plot", help="write a PNG (V(t), V'/||e||^2 histogram) here")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--gains", type=_numbers("gains"), default=None,
+                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
+    g.add_argument("--poles", type=_poles, default=None, help="closed-loop poles, e.g. -2,-3,-4")
+    p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
+    p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
+    p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign")
+    p.add_argument("--box-e", type=float, default=1.0, help="|e_i| <= this (default 1)")
+    p.add_argument("--box-x", type=float, default=2.0, help="|x_i| <= this (default 2)")
+    p.add_argument("--box-w", type=float, default=1.0, help="|w~_j| <= this (default 1)")
+    p.add_argument("--box-d", type=_numbers("box-d", 2), default=[-2.0, 2.0], help="d range lo,hi (default -2,2)")
+    p.add_argument("--box-u-gp", type=_numbers("box-u-gp", 2), default=[-2.0, 2.0],
+                   help="u_GP range lo,hi (default -2,2)")
+    p.add_argument("--no-trajectories", action="store_true", help="skip the simulated trajectories")
+    p.add_argument("--cases", default="b,d,e", help="cases simulated for V(t) (default b,d,e)")
+    p.add_argument("--T", type=float, default=30.0, help="duration of the simulated runs in s (default 30)")
+    p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
+    p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude (default 0.5)")
+    p.add_argument("--omega", type=float, default=1.0, help="reference frequency in rad/s (default 1)")
+    p.add_argument("--floor-factor", type=float, default=10.0,
+                   help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default 10)")
+    p.set_defaults(func=cmd_verify)
+    return p
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """``clgp campaign``: run the sweep, write the table and summary; 0 if every run verified."""
+    from clgp_casadi.campaign import load_config, run_campaign, write_outputs
+
+    config = load_config(args.config)
+    if args.verify_samples is not None:
+        config = config.with_verify_samples(args.verify_samples)
+    result = run_campaign(config, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+                          progress=not args.no_progress)
+    paths = write_outputs(result, args.out)
+    print(result.summary_text())
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0 if result.all_passed else EXIT_FAILED
+
+
+def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``campaign`` to ``subparsers``; sets ``func=cmd_campaign``."""
+    p = subparsers.add_parser(
+        "campaign", help="sweep plants, gains, Gamma_W, rho, disturbances, references and seeds",
+        description="Run a TOML-configured sweep of simulate + verify runs (dask.distributed if installed, "
+        "else local processes); write results.csv and summary.md. "
+        "Example: clgp campaign sweep.toml --out runs/ --executor process")
+    p.add_argument("config", help="campaign TOML file (see docs/verification.md)")
+    p.add_argument("--out", default="campaign_out", help="output directory (default campaign_out)")
+    p.add_argument("--executor", choices=["dask", "process", "serial"], default=None,
+                   help="dask (default if dask.distributed is installed), process or serial")
+    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler (implies dask)")
+    p.add_argument("--workers", type=int, default=None, help="local workers (default: number of cores)")
+    p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_campaign)
+    return p
