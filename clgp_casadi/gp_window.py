@@ -1,0 +1,230 @@
+"""Online sliding window of GP training points with an O(N^2) Cholesky factor update.
+
+Between hyperparameter refits the window keeps the lower Cholesky factor ``L`` of
+
+    Ky = K(X, X) + (sn2 + jitter) I = L L^T
+
+for its points in arrival order, and changes it in O(N^2) per point instead of
+refactoring in O(N^3):
+
+* append ``x``:   ``L+ = [[L, 0], [l^T, d]]`` with ``l = L^-1 k(X, x)`` (one triangular
+  solve) and ``d = sqrt(k(x, x) + sn2 + jitter - l^T l)``;
+* drop the oldest point: with ``L = [[l11, 0], [l21, L22]]`` the remaining block is
+  ``Ky22 = L22 L22^T + l21 l21^T``, so its factor is a rank-one *update* of ``L22``
+  (:func:`cholesky_update`).
+
+Both are numerically stable: the rank-one update adds a positive semidefinite term (its
+rotations have ``c >= 1``, no cancellation), unlike a downdate, which subtracts one and can
+lose accuracy; the appended pivot is at least ``sn2 + jitter`` in exact arithmetic, and a
+computed pivot below half of that triggers a full refactorization instead.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.gp import (GaussianProcess, GPMeanParameters, GPSettings,
+                            cholesky_with_jitter, posterior, se_kernel_diag,
+                            se_kernel_matrix)
+
+
+def cholesky_update(L: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of ``L L^T + v v^T`` in O(N^2) (returns a new array).
+
+    Givens-type sweep over the columns k: ``r = hypot(L_kk, v_k)``, ``c = r / L_kk``,
+    ``s = v_k / L_kk``, ``L_kk = r``, ``L_ik = (L_ik + s v_i) / c``, ``v_i = c v_i - s L_ik``.
+    """
+    U = np.array(L, dtype=float).T.copy()  # rows of U are the columns of L
+    v = np.array(v, dtype=float)
+    for k in range(U.shape[0]):
+        r = float(np.hypot(U[k, k], v[k]))
+        c, s = r / U[k, k], v[k] / U[k, k]
+        U[k, k] = r
+        if k + 1 < U.shape[0]:
+            U[k, k + 1:] = (U[k, k + 1:] + s * v[k + 1:]) / c
+            v[k + 1:] = c * v[k + 1:] - s * U[k, k + 1:]
+    return U.T.copy()
+
+
+class GPWindow:
+    """The last ``capacity`` points ``(x, y)`` and the GP posterior over them.
+
+    Hyperparameters stay fixed between calls of :meth:`refit` (which re-optimizes them on
+    the current window with :class:`GaussianProcess`) or :meth:`set_hyperparameters`;
+    :meth:`add` then updates the factor in O(N^2). Before the first refit, points are only
+    stored.
+
+    Parameters
+    ----------
+    capacity : window length N (default 100, the paper's), at least 2.
+    settings : :class:`GPSettings` used by :meth:`refit`; keyword overrides allowed.
+    """
+
+    def __init__(self, capacity: int = 100, settings: GPSettings | None = None,
+                 **overrides: Any) -> None:
+        if int(capacity) != capacity or capacity < 2:
+            raise ClgpError("capacity", f"must be an integer >= 2, got {capacity!r}")
+        try:
+            self.settings = dataclasses.replace(settings or GPSettings(), **overrides)
+        except TypeError as exc:
+            raise ClgpError("settings", str(exc)) from None
+        self.capacity = int(capacity)
+        self._X: np.ndarray | None = None
+        self._y = np.empty(0)
+        self._L: np.ndarray | None = None
+        self._alpha: np.ndarray | None = None
+        self._hyper: tuple[np.ndarray, float, float] | None = None
+        self._jitter = self.settings.jitter
+
+    # ----------------------------------------------------------- properties
+    @property
+    def size(self) -> int:
+        """Number of points currently in the window."""
+        return int(self._y.size)
+
+    @property
+    def X(self) -> np.ndarray:
+        """Window inputs, oldest first (size x n)."""
+        return np.empty((0, 0)) if self._X is None else self._X.copy()
+
+    @property
+    def y(self) -> np.ndarray:
+        """Window targets, oldest first."""
+        return self._y.copy()
+
+    @property
+    def L(self) -> np.ndarray:
+        """Lower Cholesky factor of ``K + (sn2 + jitter) I`` over the window."""
+        return self._require_factor().copy()
+
+    @property
+    def jitter(self) -> float:
+        """Diagonal jitter included in the factor (grows only if a factorization failed)."""
+        return self._jitter
+
+    @property
+    def hyperparameters(self) -> tuple[np.ndarray, float, float] | None:
+        """``(ell, sf2, sn2)`` in use, or None before the first refit."""
+        return None if self._hyper is None else (self._hyper[0].copy(), *self._hyper[1:])
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """``alpha = (K + (sn2 + jitter) I)^-1 y`` by two O(N^2) triangular solves."""
+        L = self._require_factor()
+        if self._alpha is None:
+            self._alpha = sla.cho_solve((L, True), self._y)
+        return self._alpha.copy()
+
+    # ------------------------------------------------------------ updating
+    def add(self, x: object, y: object) -> None:
+        """Append ``(x, y)``; when the window is full, first drop the oldest point."""
+        n = None if self._X is None else self._X.shape[1]
+        xv = finite_vector("x", x, n)
+        yv = finite_vector("y", y, 1)[0]
+        if self._X is None:
+            self._X = np.empty((0, xv.size))
+        if self.size == self.capacity:
+            self._drop_oldest()
+        if self._L is not None:
+            self._append_factor(xv)
+        self._X = np.vstack([self._X, xv])
+        self._y = np.append(self._y, yv)
+        self._alpha = None
+
+    def _drop_oldest(self) -> None:
+        if self._L is not None:
+            self._L = cholesky_update(self._L[1:, 1:], self._L[1:, 0])
+        self._X, self._y = self._X[1:], self._y[1:]
+
+    def _append_factor(self, x: np.ndarray) -> None:
+        ell, sf2, sn2 = self._hyper
+        noise = sn2 + self._jitter
+        kss = float(se_kernel_diag(x, sf2)[0])
+        if self.size == 0:
+            self._L = np.array([[np.sqrt(kss + noise)]])
+            return
+        k = se_kernel_matrix(self._X, x, ell, sf2)[:, 0]
+        l = sla.solve_triangular(self._L, k, lower=True, check_finite=False)
+        d2 = kss + noise - float(l @ l)
+        if not d2 >= 0.5 * noise:  # exact pivot >= noise: accuracy lost, refactor
+            self._factor(np.vstack([self._X, x]))
+            return
+        N = self.size
+        L = np.zeros((N + 1, N + 1))
+        L[:N, :N] = self._L
+        L[N, :N] = l
+        L[N, N] = np.sqrt(d2)
+        self._L = L
+
+    def _factor(self, X: np.ndarray) -> None:
+        """Full O(N^3) factorization (refits and the rare accuracy fallback)."""
+        ell, sf2, sn2 = self._hyper
+        self._L, self._jitter = cholesky_with_jitter(
+            se_kernel_matrix(X, X, ell, sf2), sn2, self._jitter)
+
+    def set_hyperparameters(self, ell: object, sf2: float, sn2: float) -> None:
+        """Fix ``(ell, sf2, sn2)`` and refactor the current window (O(N^3))."""
+        if self._X is None:
+            raise ClgpError("GPWindow", "has no points yet: add points first")
+        n = self._X.shape[1]
+        ell_v = finite_vector("ell", ell)
+        if ell_v.size not in (1, n) or np.any(ell_v <= 0):
+            raise ClgpError("ell", f"must be 1 or {n} positive numbers, got {ell_v.tolist()}")
+        for name, val in (("sf2", sf2), ("sn2", sn2)):
+            if not (np.isfinite(val) and val > 0):
+                raise ClgpError(name, f"must be finite and > 0, got {val}")
+        self._hyper = (np.broadcast_to(ell_v, (n,)).copy(), float(sf2), float(sn2))
+        self._jitter, self._L, self._alpha = self.settings.jitter, None, None
+        if self.size:
+            self._factor(self._X)
+
+    def refit(self) -> GaussianProcess:
+        """Re-optimize the hyperparameters on the current window and refactor; returns the GP."""
+        if self.size < 2:
+            raise ClgpError("GPWindow", f"needs at least 2 points to fit, has {self.size}")
+        gp = GaussianProcess(self.settings).fit(self._X, self._y)
+        self._hyper = (gp.ell_.copy(), gp.sf2_, gp.sn2_)
+        self._L, self._jitter, self._alpha = gp.L_.copy(), gp.jitter_, None
+        return gp
+
+    # ------------------------------------------------------------ inference
+    def _require_factor(self) -> np.ndarray:
+        if self._hyper is None or self._L is None or self.size == 0:
+            raise ClgpError("GPWindow", "has no fitted posterior: add >= 2 points and "
+                            "call refit() (or set_hyperparameters())")
+        return self._L
+
+    def predict(self, X: object, return_std: bool = False
+                ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Posterior mean ``k(x, X) alpha`` (and latent std, noise excluded) at rows of ``X``."""
+        L = self._require_factor()
+        ell, sf2, _ = self._hyper
+        Xa = np.atleast_2d(np.asarray(X, dtype=float))
+        if Xa.ndim != 2 or Xa.shape[1] != self._X.shape[1] or not np.all(np.isfinite(Xa)):
+            raise ClgpError("X", f"must be finite with {self._X.shape[1]} columns, "
+                            f"got shape {Xa.shape}")
+        Ks = se_kernel_matrix(Xa, self._X, ell, sf2)
+        kss = se_kernel_diag(Xa, sf2) if return_std else None
+        mean, var = posterior(L, self.alpha, Ks, kss)
+        return (mean, np.sqrt(var)) if return_std else mean
+
+    def mean_parameters(self, N: int | None = None) -> GPMeanParameters:
+        """``(X, alpha, ell, sf2)`` padded to N rows (default capacity) for ``gp_mean_function``.
+
+        Padding rows have ``X = 0`` and ``alpha = 0``, so they add nothing to
+        ``mu(x) = sum_j alpha_j k(x, X_j)``.
+        """
+        N = self.capacity if N is None else N
+        alpha = self.alpha
+        if int(N) != N or N < self.size:
+            raise ClgpError("N", f"must be an integer >= the window size {self.size}, got {N}")
+        X = np.zeros((int(N), self._X.shape[1]))
+        X[:self.size] = self._X
+        a = np.zeros(int(N))
+        a[:self.size] = alpha
+        ell, sf2, _ = self._hyper
+        return GPMeanParameters(X, a, ell.copy(), sf2)
