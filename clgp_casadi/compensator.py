@@ -1,0 +1,158 @@
+"""The GP disturbance compensator ``u_GP = mu(x)`` in three interchangeable forms.
+
+``mu(x) = sum_j alpha_j k(x, X_j)`` is the GP posterior mean over a window (method.md
+section 5); the control law subtracts it (``u = ... - u_GP``). Each form is a
+:class:`Compensator`: calling it on a CasADi symbol (or numbers) gives ``u_GP`` and
+``function()`` gives the CasADi Function ``x[n] -> u_gp``. All three give the same numbers:
+
+1. :class:`CasadiMeanCompensator` -- the pure CasADi expression
+   :func:`clgp_casadi.gp_kernel.gp_mean_function` with the window as constant inputs
+   (differentiable, code-generable; the reference for the other two).
+2. :class:`CallbackCompensator` -- a :class:`PredictorCallback` (``ca.Callback``) around
+   any Python object with ``predict(X)``, e.g. our :class:`GaussianProcess` or a
+   scikit-learn regressor: for prototyping, no derivatives unless finite differences are
+   enabled in ``opts``.
+3. :class:`ExternalCompensator` -- ``gp_mean_function(n, N)`` compiled to a shared library
+   (:func:`clgp_casadi.codegen.build_library`) and loaded with ``ca.external``. The window
+   stays a Function input, so one library serves every refit of the same size.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.codegen import build_library, load_external
+from clgp_casadi.errors import ClgpError
+from clgp_casadi.gp import GPMeanParameters
+from clgp_casadi.gp_kernel import gp_mean_function
+
+
+@runtime_checkable
+class Compensator(Protocol):
+    """A disturbance compensator: ``u_gp = comp(x)`` and ``comp.function(): x[n] -> u_gp``."""
+
+    n: int
+
+    def __call__(self, x: Any) -> Any:
+        """``u_GP = mu(x)`` for a CasADi symbol or a numeric state."""
+        ...
+
+    def function(self) -> ca.Function:
+        """The CasADi Function ``x[n] -> u_gp``."""
+        ...
+
+
+def _checked(params: GPMeanParameters) -> GPMeanParameters:
+    X = np.atleast_2d(np.asarray(params.X, dtype=float))
+    alpha = np.asarray(params.alpha, dtype=float).reshape(-1)
+    ell = np.asarray(params.ell, dtype=float).reshape(-1)
+    if alpha.size != X.shape[0]:
+        raise ClgpError("alpha", f"must have {X.shape[0]} entries (rows of X), got {alpha.size}")
+    if ell.size != X.shape[1]:
+        raise ClgpError("ell", f"must have {X.shape[1]} entries (columns of X), got {ell.size}")
+    for name, arr in (("X", X), ("alpha", alpha), ("ell", ell), ("sf2", params.sf2)):
+        if not np.all(np.isfinite(arr)):
+            raise ClgpError(name, "must be finite")
+    return GPMeanParameters(X, alpha, ell, float(params.sf2))
+
+
+def _bind(mean: ca.Function, params: GPMeanParameters, name: str) -> ca.Function:
+    """``x -> mean(x, X, alpha, ell, sf2)`` with the parameters as constants."""
+    x = ca.MX.sym("x", params.X.shape[1])
+    return ca.Function(name, [x], [mean(x, *params)], ["x"], ["u_gp"])
+
+
+class _Bound:
+    """Shared call/function plumbing of the forms that bind a window to a mean Function."""
+
+    n: int
+    _function: ca.Function
+
+    def __call__(self, x: Any) -> Any:
+        """``u_GP = mu(x)``; a CasADi expression for symbolic ``x``, a DM for numbers."""
+        return self._function(x)
+
+    def function(self) -> ca.Function:
+        """The CasADi Function ``x[n] -> u_gp``."""
+        return self._function
+
+
+class CasadiMeanCompensator(_Bound):
+    """Form 1: ``u_GP = gp_mean_function(n, N)(x, X, alpha, ell, sf2)``, pure CasADi."""
+
+    def __init__(self, params: GPMeanParameters, name: str = "u_gp") -> None:
+        self.params = _checked(params)
+        self.n = self.params.X.shape[1]
+        mean = gp_mean_function(self.n, self.params.X.shape[0], f"{name}_mean")
+        self._function = _bind(mean, self.params, name)
+
+
+class PredictorCallback(ca.Callback):
+    """``ca.Callback`` ``x[n] -> predictor.predict(x.reshape(1, n))[0]``.
+
+    The callback holds a reference to ``predictor``; the caller must keep this callback
+    alive as long as any Function built from it is used (CasADi does not own Python
+    objects). :class:`CallbackCompensator` does that.
+    """
+
+    def __init__(self, name: str, predictor: Any, n: int, opts: dict | None = None) -> None:
+        if not callable(getattr(predictor, "predict", None)):
+            raise ClgpError("predictor", "must have a predict(X) method")
+        ca.Callback.__init__(self)
+        self.predictor, self.n = predictor, int(n)
+        self.construct(name, dict(opts or {}))
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return "x"
+
+    def get_name_out(self, i: int) -> str:
+        return "u_gp"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.n, 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(1, 1)
+
+    def eval(self, arg: list[ca.DM]) -> list[ca.DM]:
+        x = np.asarray(arg[0], dtype=float).reshape(1, self.n)
+        return [ca.DM(float(np.asarray(self.predictor.predict(x)).reshape(-1)[0]))]
+
+
+class CallbackCompensator(_Bound):
+    """Form 2: ``u_GP = predictor.predict(x)`` through a :class:`PredictorCallback`."""
+
+    def __init__(self, predictor: Any, n: int, name: str = "u_gp",
+                 opts: dict | None = None) -> None:
+        if int(n) != n or n < 1:
+            raise ClgpError("n", f"must be an integer >= 1, got {n!r}")
+        self.n = int(n)
+        self._callback = PredictorCallback(name, predictor, self.n, opts)  # keep it alive
+        self._function = self._callback
+
+
+class ExternalCompensator(_Bound):
+    """Form 3: ``gp_mean_function(n, N)`` compiled with gcc and loaded by ``ca.external``.
+
+    Builds ``directory/{name}_{hash}.so`` (reused while the generated C is unchanged) and
+    binds ``params`` as constant inputs of the loaded Function.
+    """
+
+    def __init__(self, params: GPMeanParameters, directory: Path, name: str = "u_gp",
+                 *, compiler: str = "gcc") -> None:
+        self.params = _checked(params)
+        self.n = self.params.X.shape[1]
+        N = self.params.X.shape[0]
+        fname = f"{name}_mean_n{self.n}_N{N}"
+        self.library = build_library([gp_mean_function(self.n, N, fname)], fname,
+                                     Path(directory), compiler=compiler)
+        self._function = _bind(load_external(fname, self.library), self.params, name)
