@@ -45,11 +45,14 @@ def find_compiler(compiler: str = "gcc") -> str | None:
     return shutil.which(compiler)
 
 
-def generate_source(functions: Sequence[ca.Function], name: str, directory: Path) -> Path:
+def generate_source(functions: Sequence[ca.Function], name: str, directory: Path, *,
+                    with_jacobians: bool = False) -> Path:
     """Write ``functions`` into ``directory/{name}.c`` and ``{name}.h``; return the C path.
 
     Uses ``ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": "double"})``
-    and ``generate(prefix)`` with an explicit directory prefix (no chdir).
+    and ``generate(prefix)`` with an explicit directory prefix (no chdir). With
+    ``with_jacobians``, each ``f.jacobian()`` (named ``jac_{f}``) is emitted too, which is
+    what lets ``ca.external`` differentiate the loaded ``f`` once.
     """
     if not _C_NAME.match(name):
         raise ClgpError("name", f"must be a C identifier, got {name!r}")
@@ -63,20 +66,24 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": "double"})
     for f in functions:
         gen.add(f)
+        if with_jacobians:
+            gen.add(f.jacobian())
     gen.generate(str(directory) + os.sep)
     return directory / f"{name}.c"
 
 
 def build_library(functions: Sequence[ca.Function], name: str, directory: Path, *,
-                  compiler: str = "gcc", extra_flags: Sequence[str] = ()) -> Path:
+                  compiler: str = "gcc", extra_flags: Sequence[str] = (),
+                  with_jacobians: bool = False) -> Path:
     """Generate ``functions`` into one C file and compile it to a shared library.
 
     Returns ``directory/{name}_{hash}.so``; the hash covers the C source, the compiler and
     all flags (:data:`BASE_FLAGS` + ``extra_flags``), so a cached library is reused exactly
     when it was built from the same input. Raises :class:`CompileError` with the
-    compiler's stderr if compilation fails or the compiler is missing.
+    compiler's stderr if compilation fails or the compiler is missing. ``with_jacobians``
+    as in :func:`generate_source`.
     """
-    c_file = generate_source(functions, name, directory)
+    c_file = generate_source(functions, name, directory, with_jacobians=with_jacobians)
     cc = find_compiler(compiler)
     if cc is None:
         raise CompileError(f"C compiler {compiler!r} not found on PATH")

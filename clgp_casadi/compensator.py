@@ -45,18 +45,20 @@ class Compensator(Protocol):
         ...
 
 
-def _checked(params: GPMeanParameters) -> GPMeanParameters:
-    X = np.atleast_2d(np.asarray(params.X, dtype=float))
-    alpha = np.asarray(params.alpha, dtype=float).reshape(-1)
-    ell = np.asarray(params.ell, dtype=float).reshape(-1)
+def _checked(params: GPMeanParameters | tuple) -> GPMeanParameters:
+    """Validate ``(X, alpha, ell, sf2)`` (any 4-sequence) and return it as arrays."""
+    X, alpha, ell, sf2 = params
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    alpha = np.asarray(alpha, dtype=float).reshape(-1)
+    ell = np.asarray(ell, dtype=float).reshape(-1)
     if alpha.size != X.shape[0]:
         raise ClgpError("alpha", f"must have {X.shape[0]} entries (rows of X), got {alpha.size}")
     if ell.size != X.shape[1]:
         raise ClgpError("ell", f"must have {X.shape[1]} entries (columns of X), got {ell.size}")
-    for name, arr in (("X", X), ("alpha", alpha), ("ell", ell), ("sf2", params.sf2)):
+    for name, arr in (("X", X), ("alpha", alpha), ("ell", ell), ("sf2", sf2)):
         if not np.all(np.isfinite(arr)):
             raise ClgpError(name, "must be finite")
-    return GPMeanParameters(X, alpha, ell, float(params.sf2))
+    return GPMeanParameters(X, alpha, ell, float(sf2))
 
 
 def _bind(mean: ca.Function, params: GPMeanParameters, name: str) -> ca.Function:
