@@ -15,6 +15,8 @@ from typing import Any, Literal
 import numpy as np
 
 from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.gp import GPSettings
+from clgp_casadi.gp_window import GPWindow
 
 GPTarget = Literal["corrected", "paper"]
 
@@ -50,19 +52,12 @@ class OnlineGP:
     """Runs the schedule inside the simulation loop; keeps fixed-size mean parameters."""
 
     def __init__(self, schedule: GPSchedule, n: int, dt: float) -> None:
-        from clgp_casadi.gp import GaussianProcess, GPSettings
-        from clgp_casadi.gp_window import GPWindow
-
         self.schedule, self.n, self.dt = schedule, n, dt
         self._k_data = int(round(schedule.data_start / dt))
         self._every = max(int(round(schedule.sample_period / dt)), 1)
         self._k_comp = int(round(schedule.compensate_start / dt))
         self._refit_every = max(int(round(schedule.refit_period / dt)), 1)
-        self._gp_factory = lambda: GaussianProcess(GPSettings(n_restarts=schedule.n_restarts, random_state=0))
-        self._window_cls = GPWindow
-        self.window: Any = None
-        self._pending_X: list[np.ndarray] = []
-        self._pending_y: list[float] = []
+        self.window = GPWindow(schedule.window, GPSettings(n_restarts=schedule.n_restarts, random_state=0))
         self.fits = 0
         self.updates = 0
         self.fit_time_s = 0.0
@@ -72,33 +67,22 @@ class OnlineGP:
         """Handle the end of step k (state x_k, target y_k); True if the mean parameters changed."""
         changed = False
         if k >= self._k_data and (k - self._k_data) % self._every == 0:
-            if self.window is None:
-                self._pending_X.append(np.array(x, dtype=float))
-                self._pending_y.append(float(y))
-                del self._pending_X[: -self.schedule.window], self._pending_y[: -self.schedule.window]
-            else:
-                t0 = time.perf_counter()
-                self.window.add(x, y)
-                self.update_time_s += time.perf_counter() - t0
-                self.updates += 1
-                changed = True
+            t0 = time.perf_counter()
+            self.window.add(x, y)  # O(N^2) update once fitted; stored only before the first fit
+            self.update_time_s += time.perf_counter() - t0
+            self.updates += 1
+            changed = self.fits > 0
         nxt = k + 1
         if nxt >= self._k_comp and (nxt - self._k_comp) % self._refit_every == 0:
-            changed = self._fit() or changed
-        return changed
-
-    def _fit(self) -> bool:
-        t0 = time.perf_counter()
-        if self.window is None:
-            if len(self._pending_y) < 2:
-                raise ClgpError("gp window", f"has {len(self._pending_y)} points at the first fit; needs >= 2")
-            gp = self._gp_factory().fit(np.array(self._pending_X), np.array(self._pending_y))
-            self.window = self._window_cls.from_gp(gp, capacity=self.schedule.window)
-        else:
+            if self.window.size < 2:
+                raise ClgpError("gp window", f"has {self.window.size} points at t = {nxt * self.dt:g} s; "
+                                "the fit needs >= 2 (is data_start before compensate_start?)")
+            t0 = time.perf_counter()
             self.window.refit()
-        self.fit_time_s += time.perf_counter() - t0
-        self.fits += 1
-        return True
+            self.fit_time_s += time.perf_counter() - t0
+            self.fits += 1
+            changed = True
+        return changed
 
     def mean_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """(X_gp flattened column-major, alpha, ell, sf2) padded to the window size."""
@@ -106,6 +90,9 @@ class OnlineGP:
         return np.asarray(X).ravel(order="F"), np.asarray(alpha), np.asarray(ell), float(sf2)
 
     def summary(self) -> dict[str, Any]:
+        """Fit and update counts and times, final window size and hyperparameters."""
+        hyper = self.window.hyperparameters
         return {"fits": self.fits, "window_updates": self.updates, "fit_time_s": self.fit_time_s,
-                "update_time_s": self.update_time_s,
-                "window_size": 0 if self.window is None else int(self.window.size)}
+                "update_time_s": self.update_time_s, "window_size": self.window.size,
+                "hyperparameters": None if hyper is None else
+                {"ell": hyper[0].tolist(), "sf2": float(hyper[1]), "sn2": float(hyper[2])}}
