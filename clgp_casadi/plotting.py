@@ -62,18 +62,29 @@ def plot_simulation(res: "SimulationResult", path: str | Path) -> Path:
     return out
 
 
-def _tracking_panel(ax: "Axes", res: "SimulationResult", title: str) -> None:
+def _tracking_panel(axs: "tuple[Axes, Axes]", res: "SimulationResult", title: str) -> None:
+    """Top: reference and output with the phases; bottom: the tracking error in percent."""
+    ax, ax_e = axs
     ax.plot(res.t, res.x_ref[:, 0], "k--", lw=1, label="reference $x_{ref}$")
-    ax.plot(res.t, res.x[:, 0], lw=1.2, label="output $x_1$")
-    mark_phases(ax, res)
+    ax.plot(res.t, res.x[:, 0], lw=1.2, alpha=0.85, label="output $x_1$")
     ymax = float(np.max(np.abs(res.x_ref[:, 0])))
-    for (a, b), txt in zip(res.phases, ("learning", "GP learns", "GP compensates")):
-        ax.text((a + min(b, res.t[-1])) / 2, 1.25 * ymax, txt, ha="center", fontsize=7, color="0.3")
+    for (a, b), txt in zip(res.phases, ("d = 0 (CL learns)", "d on, GP learns", "GP compensates")):
+        ax.text((a + min(b, res.t[-1])) / 2, 1.22 * ymax, txt, ha="center", fontsize=7, color="0.3")
     ax.set_ylim(-1.45 * ymax, 1.45 * ymax)
-    ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel(r"$\theta$ (rad)")
     ax.set_title(title)
     ax.legend(loc="lower left", ncol=2)
+    ax_e.semilogy(res.t, np.maximum(100 * np.abs(res.e[:, 0]) / ymax, 1e-6), "C3-", lw=0.7)
+    ax_e.set_ylim(1e-4, 50)
+    ax_e.set_ylabel(r"$|e_1|$ / A (%)")
+    ax_e.set_xlabel("time $t$ (s)")
+    for a in axs:
+        mark_phases(a, res)
+
+
+def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
+    kernel = np.ones(width) / width
+    return np.convolve(v, kernel, mode="same")
 
 
 def _save(fig, path: Path) -> Path:  # type: ignore[no-untyped-def]
@@ -113,8 +124,8 @@ def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) ->
 
     for case, tag in (("e", "b"), ("d", "c")):
         if case in results:
-            fig, ax = plt.subplots(figsize=size)
-            _tracking_panel(ax, results[case], f"({tag}) Reference tracking, case {case}")
+            fig, axs2 = plt.subplots(2, 1, figsize=(5.2, 4.4), sharex=True, height_ratios=(2, 1))
+            _tracking_panel(tuple(axs2), results[case], f"({tag}) Reference tracking, case {case}")
             paths.append(_save(fig, out / f"fig3{tag}_tracking_case_{case}.png"))
 
     fig, ax = plt.subplots(figsize=size)
@@ -144,7 +155,7 @@ def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) ->
             ax.plot(tu[sel], r.terms["u_gp"][sel], "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
-            ax.legend(loc="lower left", ncol=2)
+            ax.legend(loc="best", ncol=2)
     axs[0].set_title("(e) GP estimate of the disturbance and model error")
     axs[1].set_xlabel("time $t$ (s)")
     paths.append(_save(fig, out / "fig3e_gp_estimate.png"))
@@ -153,11 +164,14 @@ def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) ->
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
-            ax.plot(r.t[:-1], r.terms["u_rob"], "C3-", lw=0.5, label=r"$u_{rob}$")
+            dt = float(r.t[1] - r.t[0])
+            ax.plot(r.t[:-1], r.terms["u_rob"], "-", color="#f4a6a6", lw=0.4, label=r"$u_{rob}$ (switching each sample)")
+            ax.plot(r.t[:-1], _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1)), "C3-", lw=1.0,
+                    label=r"$u_{rob}$, 50 ms mean")
             ax.plot(r.t[:-1], r.terms["u_gp"], "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
-            ax.legend(loc="upper left", ncol=2)
+            ax.legend(loc="lower left", ncol=2, fontsize=7)
     axs[0].set_title("(f) Output of the robustness term")
     axs[1].set_xlabel("time $t$ (s)")
     paths.append(_save(fig, out / "fig3f_robust_term.png"))
