@@ -285,6 +285,10 @@ class GaussianProcess:
     have box bounds, which L-BFGS-B handles natively. Restarts are drawn log-uniformly in
     the bounds from ``numpy.random.default_rng(random_state)``; the best start wins.
 
+    Cost per likelihood evaluation: the kernel over the N(N+1)/2 pairs, one Cholesky
+    factorization (with jitter retries, never a NaN), and ``Ky^-1`` by LAPACK ``dpotri``
+    for the gradient's trace terms -- the last dominates at N = 100.
+
     Parameters
     ----------
     settings : a :class:`GPSettings`; keyword arguments override its fields, e.g.
@@ -317,6 +321,7 @@ class GaussianProcess:
         self._D = (X[iu[0]] - X[iu[1]]).T
         self._w = np.where(iu[0] == iu[1], 1.0, 2.0)  # off-diagonal pairs count twice
         self._upper, self._lower = iu[0] * N + iu[1], iu[1] * N + iu[0]  # flat indices
+        self._pairs = iu
         self.X_train_, self.y_train_ = X, y
         lo, hi = self._log_bounds(n_ell)
         theta0 = self._initial_theta(X, y, n_ell, lo, hi)
@@ -362,6 +367,11 @@ class GaussianProcess:
 
     def _lml(self, theta: np.ndarray, want_grad: bool) -> tuple[float, np.ndarray]:
         """Log marginal likelihood at ``theta`` and (if asked) its exact gradient."""
+        return self._evaluate(theta, want_grad)[:2]
+
+    def _evaluate(self, theta: np.ndarray, want_grad: bool
+                  ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(lml, grad, L, alpha, jitter)`` on the training data at ``theta``."""
         theta = np.asarray(theta, dtype=float)
         ell, log_sf2, sn2 = np.exp(theta[:-2]), theta[-2], float(np.exp(theta[-1]))
         N, n = self.X_train_.shape
@@ -373,32 +383,38 @@ class GaussianProcess:
         K = np.empty(N * N)
         K[self._upper] = k
         K[self._lower] = k
-        L, _ = cholesky_with_jitter(K.reshape(N, N), sn2, self.settings.jitter)
+        jitter = self.settings.jitter
+        K[::N + 1] += sn2 + jitter
+        # K is symmetric, so its transpose is the Fortran-ordered matrix: no copy for LAPACK
+        L, info = sla.lapack.dpotrf(K.reshape(N, N).T, lower=1, clean=1, overwrite_a=1)
+        if info != 0:  # rare: retry with growing jitter, as in cholesky_with_jitter
+            K[self._upper] = k
+            K[self._lower] = k
+            L, jitter = cholesky_with_jitter(K.reshape(N, N), sn2, jitter)
         alpha, _ = sla.lapack.dpotrs(L, self.y_train_, lower=1)
         lml = (-0.5 * float(self.y_train_ @ alpha) - float(np.sum(np.log(L.diagonal())))
                - 0.5 * N * _LOG_2PI)
         if not want_grad:
-            return lml, np.empty(0)
+            return lml, np.empty(0), L, alpha, jitter
         Kinv, _ = sla.lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of Ky^-1
-        W = np.outer(alpha, alpha)
-        W -= Kinv
-        v = W.take(self._lower) * self._w  # (alpha alpha^T - Ky^-1) over the pairs
+        a, b = self._pairs
+        # (alpha alpha^T - Ky^-1) over the pairs; Fortran-flat (b, a) = C-flat (a, b)
+        v = (alpha[a] * alpha[b] - Kinv.ravel(order="F").take(self._upper)) * self._w
         grad_ell = -0.5 * ((Z * dk_dz) @ v)  # dk/dlog ell_i = -z_i dk/dz_i
         if ell.size != n:
             grad_ell = np.sum(grad_ell, keepdims=True)
         grad_sf2 = 0.5 * float(dk_dlog_sf2 @ v)
-        grad_sn2 = 0.5 * sn2 * (float(alpha @ alpha) - float(np.trace(Kinv)))
-        return lml, np.concatenate([grad_ell, [grad_sf2, grad_sn2]])
+        grad_sn2 = 0.5 * sn2 * (float(alpha @ alpha) - float(Kinv.diagonal().sum()))
+        return lml, np.concatenate([grad_ell, [grad_sf2, grad_sn2]]), L, alpha, jitter
 
     def _set_theta(self, theta: np.ndarray, n: int) -> None:
         self.theta_ = np.asarray(theta, dtype=float).copy()
         self.ell_ = np.broadcast_to(np.exp(self.theta_[:-2]), (n,)).copy()
         self.sf2_, self.sn2_ = float(np.exp(self.theta_[-2])), float(np.exp(self.theta_[-1]))
-        K = se_kernel_matrix(self.X_train_, self.X_train_, self.ell_, self.sf2_)
-        self.L_, self.jitter_ = cholesky_with_jitter(K, self.sn2_, self.settings.jitter)
-        self.alpha_ = sla.cho_solve((self.L_, True), self.y_train_)
+        lml, _, L, alpha, jitter = self._evaluate(self.theta_, False)
+        self.L_, self.alpha_, self.jitter_ = np.ascontiguousarray(L), alpha, jitter
+        self.log_marginal_likelihood_value_ = lml
         self._fitted = True
-        self.log_marginal_likelihood_value_ = self._lml(self.theta_, False)[0]
 
     # --------------------------------------------------------------- inference
     def _check_fitted(self) -> None:
