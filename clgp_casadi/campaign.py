@@ -16,6 +16,7 @@ everything random: the verification samples and, if ``x0_spread > 0``, the initi
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -28,7 +29,7 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable, Literal, Sequence
+from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from clgp_casadi.errors import ClgpError, SimulationDiverged
 from clgp_casadi.gp_schedule import GPSchedule
 from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.simulation import SimulationSettings
-from clgp_casadi.verification import VerificationBox
+from clgp_casadi.verification import DEFAULT_FLOOR_FACTOR, VerificationBox
 
 Executor = Literal["dask", "process", "serial"]
 #: Columns that depend on the machine and load, not on the inputs.
@@ -162,7 +163,7 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     traj = camp.get("verify_trajectories", True)
     if not isinstance(traj, bool):
         raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
-    floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", 10.0)])[0]
+    floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", DEFAULT_FLOOR_FACTOR)])[0]
 
     sim = dict(data.get("simulation", {}))
     sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
@@ -237,8 +238,31 @@ def load_config(path: str | Path) -> CampaignConfig:
 
 
 # -- one run --------------------------------------------------------------------------
+#: BLAS thread settings of every campaign worker.  The GP hyperparameter fit's last digits
+#: depend on the BLAS thread count; dask's nanny starts workers with these same values.
+SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """Limit BLAS to one thread in this process if threadpoolctl is importable (it is not a
+    dependency; without it the serial executor may differ from the others in the last digits)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield
+        return
+    with threadpool_limits(limits=1):
+        yield
+
+
 def execute_run(spec: RunSpec) -> dict[str, Any]:
     """Simulate and verify one run; returns its table row (never raises for a failed run)."""
+    with _single_threaded_blas():
+        return _execute_run(spec)
+
+
+def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
     from clgp_casadi.reference import Reference
@@ -345,10 +369,19 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress) -> list[
     import multiprocessing
 
     rows = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
-            rows.append(fut.result())
-            bar.step()
+    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at start-up
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
+                rows.append(fut.result())
+                bar.step()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return rows
 
 

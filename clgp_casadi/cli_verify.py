@@ -129,8 +129,8 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
     p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude (default 0.5)")
     p.add_argument("--omega", type=float, default=1.0, help="reference frequency in rad/s (default 1)")
-    p.add_argument("--floor-factor", type=float, default=10.0,
-                   help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default 10)")
+    p.add_argument("--floor-factor", type=float, default=1.0,
+                   help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default 1)")
     p.set_defaults(func=cmd_verify)
     return p
 

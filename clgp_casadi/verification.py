@@ -46,6 +46,11 @@ from clgp_casadi.robustness import RobustSettings, robust_gain, robust_term
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.simulation import SimulationSettings, simulate
 
+#: Noise floor of the trajectory check, in units of dt (1 + |u_rob,k|): a step counts when
+#: ||e_k|| exceeds one sample's worth of the switched term (m dt) plus dt (the ZOH error of
+#: a unit-rate input).  Measured on chowdhary2010: the zero-order-hold band without the
+#: robust term is ~0.02 of this, the sign-chattering band in the disturbance phase ~0.4.
+DEFAULT_FLOOR_FACTOR = 1.0
 #: Relative Lyapunov residual ||A_cl^T P + P A_cl + S||_F / ||S||_F accepted as solved
 #: (python-control's Bartels-Stewart solve reaches ~1e-15; 1e-9 leaves room for
 #: ill-conditioned high-order designs without accepting a wrong P).
@@ -305,7 +310,7 @@ class TrajectoryCheck:
 
 
 def trajectory_check(result: SimulationResult, gamma: float, learning_end: float = 10.0,
-                     floor_factor: float = 10.0) -> TrajectoryCheck:
+                     floor_factor: float = DEFAULT_FLOOR_FACTOR) -> TrajectoryCheck:
     """Decrease statistics of V (logged per sample) along ``result``.
 
     ``gamma``: Gamma = gamma I of the run; ``learning_end``: end of the CL phase
@@ -344,7 +349,8 @@ def trajectory_check(result: SimulationResult, gamma: float, learning_end: float
 
 def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("b", "d", "e"),
                       law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
-                      reference: ReferenceSpec = None, floor_factor: float = 10.0) -> tuple[TrajectoryCheck, ...]:
+                      reference: ReferenceSpec = None,
+                      floor_factor: float = DEFAULT_FLOOR_FACTOR) -> tuple[TrajectoryCheck, ...]:
     """Simulate each of ``cases`` and return its :func:`trajectory_check`."""
     out = []
     for c in cases:
@@ -424,7 +430,7 @@ def verify(
     cases: Sequence[str] = ("b", "d", "e"),
     settings: SimulationSettings = SimulationSettings(),
     reference: ReferenceSpec = None,
-    floor_factor: float = 10.0,
+    floor_factor: float = DEFAULT_FLOOR_FACTOR,
 ) -> VerificationReport:
     """Verify the Lyapunov decrease for ``plant`` with ``design`` (default: :func:`design`).
 

@@ -44,7 +44,7 @@ def plot_lyapunov_trajectories(ax: "Axes", trajectories: "tuple[TrajectoryCheck,
     for i, tc in enumerate(trajectories):
         c = colors[i % len(colors)]
         frac = "-" if tc.certified_fraction is None else f"{100 * tc.certified_fraction:.1f} %"
-        ax.semilogy(tc.t, _positive(tc.V), color=c, lw=0.9, label=f"case {tc.case}: $V$ (decreasing {frac})")
+        ax.semilogy(tc.t, _positive(tc.V), color=c, lw=0.9, label=f"case {tc.case}: $V$ (certified decrease {frac})")
         if tc.learning_end > 0:
             sel = tc.t < tc.learning_end
             ax.semilogy(tc.t[sel], _positive(tc.composite[sel]), color=c, lw=0.9, ls="--",
@@ -61,7 +61,7 @@ def plot_lyapunov_trajectories(ax: "Axes", trajectories: "tuple[TrajectoryCheck,
     ax.set_xlim(0, t_end)
     ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel(r"$V = e^T P e$ (state units$^2$)")
-    ax.legend(loc="lower left", ncol=1, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, framealpha=0.9)
 
 
 def plot_vdot_histogram(ax: "Axes", report: "VerificationReport") -> None:
@@ -93,11 +93,12 @@ def plot_vdot_histogram(ax: "Axes", report: "VerificationReport") -> None:
 def plot_verification(report: "VerificationReport", path: str | Path) -> Path:
     """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``."""
     plt = _pyplot()
-    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [1.35, 1]})
+    fig, axs = plt.subplots(1, 2, figsize=(10, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})
     plot_lyapunov_trajectories(axs[0], report.trajectories)
     plot_vdot_histogram(axs[1], report)
     status = "passed" if report.passed else "FAILED"
-    fig.suptitle(f"Lyapunov verification: {report.plant} (k = {list(np.round(report.gains, 3))}, "
+    gains = ", ".join(f"{v:.4g}" for v in report.gains)
+    fig.suptitle(f"Lyapunov verification: {report.plant} (k = [{gains}], "
                  f"$\\rho$ = {report.law.robust.rho:g}) - {status}", fontsize=10)
     fig.tight_layout()
     out = Path(path)
