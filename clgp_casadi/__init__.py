@@ -11,7 +11,12 @@ from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, design, lyapunov_function_of_gains
 from clgp_casadi.errors import ClgpError, SimulationDiverged
+from clgp_casadi.codegen import CompileError, build_library, load_external
+from clgp_casadi.compensator import (CallbackCompensator, CasadiMeanCompensator, Compensator,
+                                     ExternalCompensator, PredictorCallback)
+from clgp_casadi.gp import GaussianProcess, GPMeanParameters, GPSettings
 from clgp_casadi.gp_schedule import GPSchedule
+from clgp_casadi.gp_window import GPWindow
 from clgp_casadi.loading import bundled_models, load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
@@ -20,7 +25,9 @@ from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.simulation import RankConditionWarning, SimulationSettings, simulate
 
 __all__ = [
-    "CASES", "Case", "ClgpError", "ControlLaw", "Design", "GPSchedule", "HistoryStack", "LawSettings",
+    "CASES", "CallbackCompensator", "CasadiMeanCompensator", "Case", "ClgpError", "Compensator", "CompileError",
+    "ControlLaw", "Design", "ExternalCompensator", "GPMeanParameters", "GPSchedule", "GPSettings", "GPWindow",
+    "GaussianProcess", "HistoryStack", "LawSettings", "PredictorCallback", "build_library", "load_external",
     "Plant", "RankConditionWarning", "Reference", "RobustSettings", "SimulationDiverged",
     "SimulationResult", "SimulationSettings", "StackSettings", "bundled_models", "design", "get_case",
     "load_plant", "lyapunov_function_of_gains", "simulate",
