@@ -24,14 +24,16 @@ import math
 import os
 import sys
 import time
-import tomllib
 import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
+import tomllib
 
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.control_law import LawSettings
@@ -76,7 +78,7 @@ class CampaignConfig:
     name: str
     runs: tuple[RunSpec, ...]
 
-    def with_verify_samples(self, n: int) -> "CampaignConfig":
+    def with_verify_samples(self, n: int) -> CampaignConfig:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")
         return replace(self, runs=tuple(replace(r, verify_samples=n) for r in self.runs))
@@ -169,7 +171,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
     nested = {k: _dataclass_from(f"simulation.{k}", cls, d) for k, (cls, d) in sub.items()}
     if "x0" in sim or "disturbance_scale" in sim:
-        raise ClgpError("simulation", "x0 and disturbance_scale are set by campaign.x0_spread and sweep.disturbance_scale")
+        raise ClgpError("simulation", "x0 and disturbance_scale are set by campaign.x0_spread and "
+                        "sweep.disturbance_scale")
     base_settings = _dataclass_from("simulation", SimulationSettings, sim, x0=None, **nested)
     box = _dataclass_from("box", VerificationBox, {k: tuple(v) if isinstance(v, list) else v
                                                    for k, v in data.get("box", {}).items()})
@@ -179,7 +182,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", 3.0)))
     rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", 0.01)))
     modes = _as_list("sweep.robust_mode", sweep.get("robust_mode", "sign"))
-    scales = _numbers("sweep.disturbance_scale", _as_list("sweep.disturbance_scale", sweep.get("disturbance_scale", 1.0)))
+    scales = _numbers("sweep.disturbance_scale",
+                      _as_list("sweep.disturbance_scale", sweep.get("disturbance_scale", 1.0)))
     amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude", sweep.get("amplitude", 0.5)))
     omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", 1.0)))
     for g in gammas:
@@ -206,7 +210,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs))
 
 
-def _gain_list(plant: Any, entries: list[Any], poles: list[float], design: Callable[..., Any]) -> list[tuple[float, ...]]:
+def _gain_list(plant: Any, entries: list[Any], poles: list[float],
+               design: Callable[..., Any]) -> list[tuple[float, ...]]:
     """Resolved gain vectors for one plant: "default", lists of order n, all poles at p."""
     out: list[tuple[float, ...]] = []
     for g in entries:
@@ -299,7 +304,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
         row["verify_wall_s"] = rep.wall_s
     except SimulationDiverged as exc:
         row.update(status="diverged", message=str(exc), passed=False)
-    except Exception as exc:  # a failed run is a row of the table, not a crashed campaign
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crashed campaign
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
     return row
 
@@ -344,7 +349,8 @@ def dask_available() -> bool:
 
 
 def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress) -> list[dict[str, Any]]:
-    from distributed import Client, LocalCluster, as_completed as dask_completed
+    from distributed import Client, LocalCluster
+    from distributed import as_completed as dask_completed
 
     cluster = None
     if scheduler is None:
@@ -376,6 +382,10 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress) -> list[
             for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
                 rows.append(fut.result())
                 bar.step()
+    except BrokenProcessPool:
+        raise ClgpError("executor", "a worker process died; spawned workers re-import the main module, so a "
+                        "script must guard its entry point with `if __name__ == '__main__':` "
+                        "(or use --executor serial)") from None
     finally:
         for k, v in saved.items():
             if v is None:

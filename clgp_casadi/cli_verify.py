@@ -74,15 +74,16 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def format_report(j: dict[str, Any]) -> str:
     """A few lines of text for the terminal."""
+    st, pw = j["static"], j["pointwise"]
     lines = [
-        f"{j['plant']} (order {j['order']}, k = {j['gains']}, rho = {j['rho']:g}, {j['robust_mode']}): "
-        f"{'VERIFIED' if j['passed'] else 'FAILED'}",
-        f"  static: Hurwitz {j['hurwitz']} (max Re pole {j['static']['max_real_pole']:.4g}), "
-        f"lambda_min(P) {j['p_min_eig']:.4g}, lambda_min(S) {j['static']['s_min_eig']:.4g}, "
-        f"Lyapunov residual {j['lyap_residual']:.3g}",
-        f"  pointwise: {j['violations']} violations in {j['samples']} samples, "
-        f"max V'/||e||^2 = {j['max_vdot_over_e2']:.6g} (bound -lambda_min(S) = "
-        f"{j['pointwise']['vdot_bound_neg_lambda_min_S']:.6g})",
+        (f"{j['plant']} (order {j['order']}, k = {j['gains']}, rho = {j['rho']:g}, {j['robust_mode']}): "
+         f"{'VERIFIED' if j['passed'] else 'FAILED'}"),
+        (f"  static: Hurwitz {j['hurwitz']} (max Re pole {st['max_real_pole']:.4g}), "
+         f"lambda_min(P) {j['p_min_eig']:.4g}, lambda_min(S) {st['s_min_eig']:.4g}, "
+         f"Lyapunov residual {j['lyap_residual']:.3g}"),
+        (f"  pointwise: {j['violations']} violations in {j['samples']} samples, "
+         f"max V'/||e||^2 = {j['max_vdot_over_e2']:.6g} "
+         f"(bound -lambda_min(S) = {pw['vdot_bound_neg_lambda_min_S']:.6g})"),
     ]
     for case, tc in j["trajectories"].items():
         cf = tc["certified_fraction"]

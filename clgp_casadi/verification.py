@@ -30,20 +30,22 @@ nothing there.  Steps count only when ``||e_k|| > floor_factor * dt * (1 + |u_ro
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
 import scipy.linalg
 
 from clgp_casadi.control_law import LawSettings, lyapunov_derivative
-from clgp_casadi.design import Design, design as make_design, integrator_chain
+from clgp_casadi.design import Design, integrator_chain
+from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec
-from clgp_casadi.robustness import RobustSettings, robust_gain, robust_term
 from clgp_casadi.result import SimulationResult
+from clgp_casadi.robustness import RobustSettings, robust_gain, robust_term
 from clgp_casadi.simulation import SimulationSettings, simulate
 
 #: Noise floor of the trajectory check, in units of dt (1 + |u_rob,k|): a step counts when
@@ -99,7 +101,8 @@ class VerificationBox:
 
     def __post_init__(self) -> None:
         for name in ("e", "x", "w_tilde"):
-            _half_widths(name, getattr(self, name), 1 if np.ndim(getattr(self, name)) == 0 else len(getattr(self, name)))
+            value = getattr(self, name)
+            _half_widths(name, value, 1 if np.ndim(value) == 0 else len(value))
         _interval("d", self.d)
         _interval("u_gp", self.u_gp)
         if not 0.0 <= float(self.small_e_fraction) <= 1.0:

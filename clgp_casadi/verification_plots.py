@@ -34,7 +34,7 @@ def _positive(v: np.ndarray) -> np.ndarray:
     return np.where(v > 0, v, np.nan)
 
 
-def plot_lyapunov_trajectories(ax: "Axes", trajectories: "tuple[TrajectoryCheck, ...]") -> None:
+def plot_lyapunov_trajectories(ax: Axes, trajectories: tuple[TrajectoryCheck, ...]) -> None:
     """V(t) of each case on a log scale; composite during learning dashed; phases shaded."""
     if not trajectories:
         ax.text(0.5, 0.5, "no trajectories simulated", ha="center", va="center", transform=ax.transAxes)
@@ -64,7 +64,7 @@ def plot_lyapunov_trajectories(ax: "Axes", trajectories: "tuple[TrajectoryCheck,
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, framealpha=0.9)
 
 
-def plot_vdot_histogram(ax: "Axes", report: "VerificationReport") -> None:
+def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
     """Histogram of V'/||e||^2 over the samples, log count axis."""
     pw = report.pointwise
     r = pw.ratios[np.isfinite(pw.ratios)]
@@ -90,7 +90,7 @@ def plot_vdot_histogram(ax: "Axes", report: "VerificationReport") -> None:
     ax.legend(loc="upper right", framealpha=0.9)
 
 
-def plot_verification(report: "VerificationReport", path: str | Path) -> Path:
+def plot_verification(report: VerificationReport, path: str | Path) -> Path:
     """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``."""
     plt = _pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})

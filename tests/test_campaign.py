@@ -8,7 +8,13 @@ import math
 import pytest
 
 from clgp_casadi import ClgpError
-from clgp_casadi.campaign import TIMING_COLUMNS, load_config, parse_config, run_campaign, write_outputs
+from clgp_casadi.campaign import (
+    TIMING_COLUMNS,
+    load_config,
+    parse_config,
+    run_campaign,
+    write_outputs,
+)
 
 # Short runs with the paper's phases compressed into T = 2 s: learning and no disturbance
 # until 1 s, then the disturbance; GP data from 1 s, compensating from 1.5 s.
@@ -108,8 +114,9 @@ def test_cli_campaign(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     from clgp_casadi.cli_verify import add_campaign_parser
 
     cfg = tmp_path / "c.toml"
-    cfg.write_text(_config(case="b", **{"rho = [0.01, -0.5]": "rho = [0.01]", 'plants = ["chowdhary2010", "speed_drag"]':
-                                        'plants = ["speed_drag"]'}))
+    edits = {"rho = [0.01, -0.5]": "rho = [0.01]",
+             'plants = ["chowdhary2010", "speed_drag"]': 'plants = ["speed_drag"]'}
+    cfg.write_text(_config(case="b", **edits))
     parser = argparse.ArgumentParser()
     add_campaign_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["campaign", str(cfg), "--out", str(tmp_path / "out"), "--executor", "serial",
@@ -161,7 +168,7 @@ def test_missing_and_invalid_files(tmp_path) -> None:  # type: ignore[no-untyped
 
 
 def test_executor_errors(monkeypatch, config_file) -> None:  # type: ignore[no-untyped-def]
-    import clgp_casadi.campaign as campaign
+    from clgp_casadi import campaign
 
     cfg = load_config(config_file)
     with pytest.raises(ClgpError, match="scheduler"):

@@ -8,16 +8,24 @@ import json
 import numpy as np
 import pytest
 
-from clgp_casadi import (ClgpError, GPSchedule, LawSettings, Plant, Reference, RobustSettings, SimulationSettings,
-                         design)
+from clgp_casadi import (
+    ClgpError,
+    GPSchedule,
+    LawSettings,
+    Plant,
+    Reference,
+    RobustSettings,
+    SimulationSettings,
+    design,
+)
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.verification import (
     LYAP_RTOL,
     VerificationBox,
     pointwise_check,
     unchecked_design,
-    verify,
     vdot_function,
+    verify,
 )
 
 SAMPLES = 20_000
@@ -91,12 +99,12 @@ def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> 
         r0 = float((w - plant.w_star) @ np.asarray(phi_fn(x0)).ravel() - float(d_fn(x0, t0)) + u_gp)
         m_rob = 1.01 * abs(r0)  # the designed gain, held over the tiny interval
 
-        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        def rhs(t: float, x: np.ndarray, w: np.ndarray = w, u_gp: float = u_gp, m_rob: float = m_rob) -> np.ndarray:
             u = float(u_fn(t, x, w, u_gp, m_rob)[0])
             a = float(plant.w_star @ np.asarray(phi_fn(x)).ravel() + float(d_fn(x, t)))
             return np.append(x[1:], u + a)
 
-        def V_at(h: float) -> float:
+        def V_at(h: float, x0: np.ndarray = x0, t0: float = t0, rhs=rhs) -> float:  # type: ignore[no-untyped-def]
             x, t, steps = x0.copy(), t0, 4
             dt = h / steps
             for _ in range(steps):  # RK4: O(h^5) error per step, far below the FD error
