@@ -26,6 +26,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import minimize
 
+from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp_kernel import gp_mean_function, se_kernel
 
@@ -309,7 +310,14 @@ class GaussianProcess:
 
     # ------------------------------------------------------------------ fitting
     def fit(self, X: object, y: object) -> "GaussianProcess":
-        """Fit the hyperparameters (unless ``optimize=False``) and factor ``Ky``; returns self."""
+        """Fit the hyperparameters (unless ``optimize=False``) and factor ``Ky``; returns self.
+
+        BLAS runs single-threaded during the fit (see :mod:`clgp_casadi.blas_threads`).
+        """
+        with single_threaded_blas():
+            return self._fit(X, y)
+
+    def _fit(self, X: object, y: object) -> "GaussianProcess":
         X, y = _as_training_data(X, y)
         N, n = X.shape
         s = self.settings

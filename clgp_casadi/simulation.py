@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
@@ -131,7 +132,16 @@ def simulate(
     """Simulate one case (``"a"``..``"e"`` or a :class:`Case`) of the method on ``plant``.
 
     Raises :class:`SimulationDiverged` (with the time and state) if the loop diverges.
+    BLAS runs single-threaded during the run (small matrices; see ``blas_threads``).
     """
+    with single_threaded_blas():
+        return _simulate(plant, case, design=design, reference=reference, law=law, settings=settings,
+                         ablation=ablation, w0=w0)
+
+
+def _simulate(plant: Plant, case: str | Case, *, design: Design | None, reference: ReferenceSpec,
+              law: LawSettings, settings: SimulationSettings, ablation: Ablation,
+              w0: np.ndarray | None) -> SimulationResult:
     case_obj = case if isinstance(case, Case) else get_case(case, ablation)
     des = design if design is not None else make_design(plant)
     ref = as_reference(reference)
