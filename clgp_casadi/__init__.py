@@ -23,6 +23,7 @@ from clgp_casadi.reference import Reference
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.simulation import RankConditionWarning, SimulationSettings, simulate
+from clgp_casadi.verification import VerificationBox, VerificationReport, verify
 
 __all__ = [
     "CASES", "CallbackCompensator", "CasadiMeanCompensator", "Case", "ClgpError", "Compensator", "CompileError",
@@ -30,6 +31,6 @@ __all__ = [
     "GaussianProcess", "HistoryStack", "LawSettings", "PredictorCallback", "build_library", "load_external",
     "Plant", "RankConditionWarning", "Reference", "RobustSettings", "SimulationDiverged",
     "SimulationResult", "SimulationSettings", "StackSettings", "bundled_models", "design", "get_case",
-    "load_plant", "lyapunov_function_of_gains", "simulate",
+    "load_plant", "lyapunov_function_of_gains", "simulate", "VerificationBox", "VerificationReport", "verify",
 ]
 __version__ = "0.1.0"

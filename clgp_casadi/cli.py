@@ -1,7 +1,8 @@
 """The ``clgp`` command line (interfaces.md).
 
-Exit status: 0 success; 2 bad arguments or an invalid plant (one line on stderr);
-3 a simulation that diverged (time and state on stderr).
+Exit status: 0 success; 1 a verification that found violations or a campaign run that
+failed; 2 bad arguments or an invalid plant (one line on stderr); 3 a simulation that
+diverged (time and state on stderr).
 """
 from __future__ import annotations
 
@@ -156,6 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures", help="directory for the PNG panels (default: figures)")
     p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}} here")
     p.set_defaults(func=_cmd_reproduce)
+    from clgp_casadi.cli_verify import add_campaign_parser, add_verify_parser
+
+    add_verify_parser(sub)
+    add_campaign_parser(sub)
     return parser
 
 
