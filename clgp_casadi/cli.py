@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
+from clgp_casadi.cli_args import add_design_options, add_run_options
 from clgp_casadi.errors import ClgpError, SimulationDiverged
 
 EXIT_USAGE = 2
@@ -24,22 +25,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-def _floats(field: str) -> Any:
-    def parse(text: str) -> list[float]:
-        try:
-            return [float(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers, got {text!r}") from None
-    return parse
-
-
-def _complexes(text: str) -> list[complex]:
-    try:
-        return [complex(v.replace(" ", "")) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"poles must be comma-separated numbers (e.g. -2,-3 or -1+2j,-1-2j), got {text!r}") from None
 
 
 def _write_json(path: str | None, data: dict[str, Any]) -> None:
@@ -105,17 +90,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _add_simulation_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--T", type=float, default=30.0, help="duration in s (default 30)")
-    p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
-    p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude A in r = A sin(omega t)")
-    p.add_argument("--omega", type=float, default=1.0, help="reference frequency omega in rad/s")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--gains", type=_floats("gains"), default=None,
-                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
-    g.add_argument("--poles", type=_complexes, default=None, help="closed-loop poles, e.g. -2,-3,-4")
-    p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
-    p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
-    p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign")
+    add_run_options(p)
+    add_design_options(p)
     p.add_argument("--stack-size", type=int, default=100, help="history-stack capacity (default 100)")
     p.add_argument("--eps-rec", type=float, default=1e-4, help="stack novelty threshold (default 1e-4)")
     p.add_argument("--disturbance-scale", type=float, default=1.0, help="multiplies d(x, t) (default 1)")

@@ -16,26 +16,9 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from clgp_casadi.cli_args import add_design_options, add_run_options, float_list
+
 EXIT_FAILED = 1
-
-
-def _numbers(field: str, count: int | None = None) -> Any:
-    def parse(text: str) -> list[float]:
-        try:
-            vals = [float(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers, got {text!r}") from None
-        if count is not None and len(vals) != count:
-            raise argparse.ArgumentTypeError(f"{field} needs {count} numbers, got {text!r}")
-        return vals
-    return parse
-
-
-def _poles(text: str) -> list[complex]:
-    try:
-        return [complex(v.replace(" ", "")) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"poles must be comma-separated numbers, got {text!r}") from None
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -111,25 +94,16 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     p.add_argument("--json", help="write the report JSON here")
     p.add_argument("--plot", help="write a PNG (V(t), V'/||e||^2 histogram) here")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--gains", type=_numbers("gains"), default=None,
-                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
-    g.add_argument("--poles", type=_poles, default=None, help="closed-loop poles, e.g. -2,-3,-4")
-    p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
-    p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
-    p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign")
+    add_design_options(p)
     p.add_argument("--box-e", type=float, default=1.0, help="|e_i| <= this (default 1)")
     p.add_argument("--box-x", type=float, default=2.0, help="|x_i| <= this (default 2)")
     p.add_argument("--box-w", type=float, default=1.0, help="|w~_j| <= this (default 1)")
-    p.add_argument("--box-d", type=_numbers("box-d", 2), default=[-2.0, 2.0], help="d range lo,hi (default -2,2)")
-    p.add_argument("--box-u-gp", type=_numbers("box-u-gp", 2), default=[-2.0, 2.0],
+    p.add_argument("--box-d", type=float_list("box-d", 2), default=[-2.0, 2.0], help="d range lo,hi (default -2,2)")
+    p.add_argument("--box-u-gp", type=float_list("box-u-gp", 2), default=[-2.0, 2.0],
                    help="u_GP range lo,hi (default -2,2)")
     p.add_argument("--no-trajectories", action="store_true", help="skip the simulated trajectories")
     p.add_argument("--cases", default="b,d,e", help="cases simulated for V(t) (default b,d,e)")
-    p.add_argument("--T", type=float, default=30.0, help="duration of the simulated runs in s (default 30)")
-    p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
-    p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude (default 0.5)")
-    p.add_argument("--omega", type=float, default=1.0, help="reference frequency in rad/s (default 1)")
+    add_run_options(p)
     p.add_argument("--floor-factor", type=float, default=1.0,
                    help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default 1)")
     p.set_defaults(func=cmd_verify)
