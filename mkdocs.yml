@@ -1,0 +1,47 @@
+site_name: clgp-casadi
+site_description: Concurrent-learning + Gaussian-process feedback-linearization tracking control, built on CasADi
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+plugins:
+  - search
+  - gen-files:
+      scripts:
+        - docs/gen_cli_reference.py
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            merge_init_into_class: true
+            show_if_no_docstring: false
+nav:
+  - Home: index.md
+  - Theory: theory.md
+  - Tutorials:
+      - Define a plant: tutorials/define-a-plant.md
+      - Reproduce the paper: reproduction.md
+      - Generate and embed C: codegen.md
+      - Verify a design: verification.md
+      - Run a campaign on Dask: tutorials/campaign-on-dask.md
+      - From pip install to C in ten minutes: tutorials/newcomer.md
+  - Reference:
+      - Python API: reference/api.md
+      - Command line: reference/cli.md
+      - Plant files: reference/plant-file.md
+      - JSON formats: reference/json.md
+  - Performance: performance.md
+  - Develop: develop.md
