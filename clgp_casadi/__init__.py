@@ -7,13 +7,18 @@ The public surface, re-exported explicitly::
 from __future__ import annotations
 
 from clgp_casadi.cases import CASES, Case, get_case
+from clgp_casadi.codegen import CompileError, build_library, load_external
+from clgp_casadi.compensator import (
+                                     CallbackCompensator,
+                                     CasadiMeanCompensator,
+                                     Compensator,
+                                     ExternalCompensator,
+                                     PredictorCallback,
+)
 from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, design, lyapunov_function_of_gains
 from clgp_casadi.errors import ClgpError, SimulationDiverged
-from clgp_casadi.codegen import CompileError, build_library, load_external
-from clgp_casadi.compensator import (CallbackCompensator, CasadiMeanCompensator, Compensator,
-                                     ExternalCompensator, PredictorCallback)
 from clgp_casadi.gp import GaussianProcess, GPMeanParameters, GPSettings
 from clgp_casadi.gp_schedule import GPSchedule
 from clgp_casadi.gp_window import GPWindow

@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import time
+import tomllib
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -33,7 +34,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import tomllib
 
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.control_law import LawSettings

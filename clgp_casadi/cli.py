@@ -10,8 +10,9 @@ import argparse
 import json
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from clgp_casadi.cli_args import add_design_options, add_run_options
 from clgp_casadi.errors import ClgpError, SimulationDiverged
@@ -75,7 +76,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"clgp: warning: {w.message}", file=sys.stderr)
     m = res.metrics
-    phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -" for k, v in m["phase_tracking_error_pct"].items())
+    phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
+                       for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
     print(f"  w_final = [{', '.join(f'{v:.4f}' for v in m['w_final'])}], w* = {m['w_true']}, "
           f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")

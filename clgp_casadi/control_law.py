@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import casadi as ca
-import numpy as np
 
 from clgp_casadi.concurrent_learning import cl_update
 from clgp_casadi.design import Design

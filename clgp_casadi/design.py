@@ -8,8 +8,8 @@ symmetric positive definite solution of
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import casadi as ca
 import control as ct

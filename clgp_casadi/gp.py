@@ -17,9 +17,10 @@ fit slower than scikit-learn's).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -309,7 +310,7 @@ class GaussianProcess:
         self._fitted = False
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, X: object, y: object) -> "GaussianProcess":
+    def fit(self, X: object, y: object) -> GaussianProcess:
         """Fit the hyperparameters (unless ``optimize=False``) and factor ``Ky``; returns self.
 
         BLAS runs single-threaded during the fit (see :mod:`clgp_casadi.blas_threads`).
@@ -317,7 +318,7 @@ class GaussianProcess:
         with single_threaded_blas():
             return self._fit(X, y)
 
-    def _fit(self, X: object, y: object) -> "GaussianProcess":
+    def _fit(self, X: object, y: object) -> GaussianProcess:
         X, y = _as_training_data(X, y)
         N, n = X.shape
         s = self.settings

@@ -27,9 +27,15 @@ import numpy as np
 import scipy.linalg as sla
 
 from clgp_casadi.errors import ClgpError, finite_vector
-from clgp_casadi.gp import (GaussianProcess, GPMeanParameters, GPSettings,
-                            cholesky_with_jitter, posterior, se_kernel_diag,
-                            se_kernel_matrix)
+from clgp_casadi.gp import (
+    GaussianProcess,
+    GPMeanParameters,
+    GPSettings,
+    cholesky_with_jitter,
+    posterior,
+    se_kernel_diag,
+    se_kernel_matrix,
+)
 
 
 def cholesky_update(L: np.ndarray, v: np.ndarray) -> np.ndarray:

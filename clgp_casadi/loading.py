@@ -68,4 +68,5 @@ def load_plant(name_or_path: str | Path) -> Plant:
         if not path.is_file():
             raise ClgpError("plant", f"no such plant file: {text}")
         return _plant_from_module(_import_file(path, f"clgp_user_plant_{path.stem}"), text)
-    raise ClgpError("plant", f"unknown model {text!r}; bundled: {', '.join(bundled_models())}, or give a path to a .py file")
+    raise ClgpError("plant", f"unknown model {text!r}; bundled: {', '.join(bundled_models())}, "
+                    "or give a path to a .py file")

@@ -9,8 +9,9 @@ and holds the symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d`
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence, Union
+from typing import Union
 
 import casadi as ca
 import numpy as np

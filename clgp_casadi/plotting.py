@@ -23,14 +23,14 @@ def _pyplot():  # type: ignore[no-untyped-def]
     return plt
 
 
-def mark_phases(ax: "Axes", res: "SimulationResult") -> None:
+def mark_phases(ax: Axes, res: SimulationResult) -> None:
     """Dashed lines at the phase boundaries (disturbance on, GP compensating)."""
     for a, _ in res.phases[1:]:
         if a < res.t[-1]:
             ax.axvline(a, color="0.4", ls="--", lw=0.8)
 
 
-def plot_simulation(res: "SimulationResult", path: str | Path) -> Path:
+def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
     """Four panels: tracking, error, weights vs w*, control terms; saved as PNG."""
     plt = _pyplot()
     fig, axs = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
@@ -62,7 +62,7 @@ def plot_simulation(res: "SimulationResult", path: str | Path) -> Path:
     return out
 
 
-def _tracking_panel(axs: "tuple[Axes, Axes]", res: "SimulationResult", title: str) -> None:
+def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -> None:
     """Top: reference and output with the phases; bottom: the tracking error in percent."""
     ax, ax_e = axs
     ax.plot(res.t, res.x_ref[:, 0], "k--", lw=1, label="reference $x_{ref}$")
@@ -96,7 +96,7 @@ def _save(fig, path: Path) -> Path:  # type: ignore[no-untyped-def]
     return path
 
 
-def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) -> list[Path]:
+def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> list[Path]:
     """The six panels of the paper's Figure 3 as separate PNG files in ``out_dir``.
 
     (a) average tracking error per case, (b)/(c) reference tracking for cases e and d,
@@ -112,7 +112,8 @@ def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) ->
     fig, ax = plt.subplots(figsize=size)
     names = [c for c in "abcde" if c in results]
     vals = [results[c].metrics["avg_tracking_error_pct"] for c in names]
-    bars = ax.bar([f"case {c}" for c in names], vals, color=["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)])
+    colors = ["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)]
+    bars = ax.bar([f"case {c}" for c in names], vals, color=colors)
     for bar, v in zip(bars, vals):
         ax.text(bar.get_x() + bar.get_width() / 2, v * 1.15, f"{v:.3g} %", ha="center", fontsize=8)
     ax.set_yscale("log")
@@ -165,7 +166,8 @@ def plot_figure3(results: dict[str, "SimulationResult"], out_dir: str | Path) ->
         if case in results:
             r = results[case]
             dt = float(r.t[1] - r.t[0])
-            ax.plot(r.t[:-1], r.terms["u_rob"], "-", color="#f4a6a6", lw=0.4, label=r"$u_{rob}$ (switching each sample)")
+            ax.plot(r.t[:-1], r.terms["u_rob"], "-", color="#f4a6a6", lw=0.4,
+                    label=r"$u_{rob}$ (switching each sample)")
             ax.plot(r.t[:-1], _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1)), "C3-", lw=1.0,
                     label=r"$u_{rob}$, 50 ms mean")
             ax.plot(r.t[:-1], r.terms["u_gp"], "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")

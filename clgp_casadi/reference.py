@@ -4,8 +4,9 @@
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Union
+from typing import Union
 
 import casadi as ca
 
@@ -55,7 +56,7 @@ class Reference:
         object.__setattr__(self, "expr", expr)
 
     @classmethod
-    def sinusoid(cls, amplitude: float = 0.5, omega: float = 1.0) -> "Reference":
+    def sinusoid(cls, amplitude: float = 0.5, omega: float = 1.0) -> Reference:
         """r(t) = amplitude * sin(omega t)."""
         a = positive_scalar("amplitude", amplitude)
         w = positive_scalar("omega", omega)

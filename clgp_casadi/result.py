@@ -56,7 +56,7 @@ class SimulationResult:
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
               law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray,
-              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float) -> "SimulationResult":
+              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float) -> SimulationResult:
         K = LOG.shape[0]
         dt = settings.dt
         t = np.arange(K + 1) * dt

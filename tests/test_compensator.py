@@ -7,10 +7,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from clgp_casadi.codegen import (CompileError, build_library, find_compiler,
-                                 generate_source, load_external)
-from clgp_casadi.compensator import (CallbackCompensator, CasadiMeanCompensator, Compensator,
-                                     ExternalCompensator, PredictorCallback)
+from clgp_casadi.codegen import CompileError, build_library, find_compiler, generate_source, load_external
+from clgp_casadi.compensator import (
+    CallbackCompensator,
+    CasadiMeanCompensator,
+    Compensator,
+    ExternalCompensator,
+    PredictorCallback,
+)
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp import GaussianProcess
 from clgp_casadi.gp_window import GPWindow

@@ -32,7 +32,8 @@ def test_best_replacement_is_exhaustive_optimum() -> None:
     Z0 = st.Z.copy()
     brute = []
     for j in range(4):
-        Z = Z0.copy(); Z[j] = phi
+        Z = Z0.copy()
+        Z[j] = phi
         brute.append(np.linalg.eigvalsh(Z.T @ Z)[0])
     changed = st.consider(phi, 0.0)
     if max(brute) > np.linalg.eigvalsh(Z0.T @ Z0)[0]:

@@ -44,8 +44,10 @@ def test_symbolic_P_derivative_by_finite_differences() -> None:
     J = ca.Function("J", [k], [ca.jacobian(ca.vec(f(k)), k)])
     k0 = design(3).k
     h = 1e-6
-    fd = np.column_stack([(np.asarray(f(k0 + h * e)).ravel(order="F") - np.asarray(f(k0 - h * e)).ravel(order="F")) / (2 * h)
-                          for e in np.eye(3)])
+    def vecP(k: np.ndarray) -> np.ndarray:
+        return np.asarray(f(k)).ravel(order="F")
+
+    fd = np.column_stack([(vecP(k0 + h * e) - vecP(k0 - h * e)) / (2 * h) for e in np.eye(3)])
     # central differences: O(h^2) truncation + O(eps/h) rounding ~ 1e-8 relative
     np.testing.assert_allclose(np.asarray(J(k0)), fd, rtol=1e-5, atol=1e-7)
 

@@ -7,8 +7,16 @@ import control as ct
 import numpy as np
 import pytest
 
-from clgp_casadi import (ClgpError, Plant, RankConditionWarning, SimulationDiverged, SimulationSettings,
-                         design, load_plant, simulate)
+from clgp_casadi import (
+    ClgpError,
+    Plant,
+    RankConditionWarning,
+    SimulationDiverged,
+    SimulationSettings,
+    design,
+    load_plant,
+    simulate,
+)
 from clgp_casadi.cases import CASES
 
 

@@ -108,8 +108,10 @@ def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> 
             x, t, steps = x0.copy(), t0, 4
             dt = h / steps
             for _ in range(steps):  # RK4: O(h^5) error per step, far below the FD error
-                k1 = rhs(t, x); k2 = rhs(t + dt / 2, x + dt / 2 * k1)
-                k3 = rhs(t + dt / 2, x + dt / 2 * k2); k4 = rhs(t + dt, x + dt * k3)
+                k1 = rhs(t, x)
+                k2 = rhs(t + dt / 2, x + dt / 2 * k1)
+                k3 = rhs(t + dt / 2, x + dt / 2 * k2)
+                k4 = rhs(t + dt, x + dt * k3)
                 x, t = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
             e = np.asarray(ref_fn(t)[0]).ravel() - x
             return float(e @ P @ e)
