@@ -1,0 +1,70 @@
+"""Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
+
+    clgp codegen PLANT --out DIR [--compile] [--gp-points 100] [--dt 0.001] [--gains k1,...]
+
+The handler returns the exit status: 0 written (and, with ``--compile``, built, loaded
+with ``ca.external`` and checked against CasADi); 1 the C compiler failed (its message on
+stderr). User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one
+line and exits 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+EXIT_COMPILE_FAILED = 1
+
+
+def _gains(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"gains must be comma-separated numbers, got {text!r}") from None
+
+
+def cmd_codegen(args: argparse.Namespace) -> int:
+    """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
+    from clgp_casadi.codegen import CompileError, generate_controller
+    from clgp_casadi.design import design
+    from clgp_casadi.loading import load_plant
+
+    plant = load_plant(args.plant)
+    des = design(plant, gains=args.gains)
+    try:
+        res = generate_controller(plant, args.out, design=des, dt=args.dt, gp_points=args.gp_points,
+                                  compile=args.compile)
+    except CompileError as exc:
+        print(f"clgp: error: {exc}", file=sys.stderr)
+        return EXIT_COMPILE_FAILED
+    print(f"{plant.name}: wrote {len(res.files)} files to {res.directory} "
+          f"(GP window N = {args.gp_points}, dt = {args.dt:g} s, gains {des.k.tolist()}):")
+    for path in res.files:
+        print(f"  {path.name:<32} {path.stat().st_size:>8} bytes")
+    print(f"  functions: {', '.join(res.exported)}")
+    if res.library is not None:
+        print(f"  library: {res.library.name} ({res.library.stat().st_size} bytes), loaded with "
+              f"ca.external: {plant.name}_step matches CasADi")
+    print(f"  build the standalone example: make -C {res.directory} && make -C {res.directory} run")
+    return 0
+
+
+def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``codegen`` to ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    p = subparsers.add_parser(
+        "codegen", help="generate the controller as standalone C (optionally compile it)",
+        description="Generate PLANT's controller (regressor, control law, CL update, GP mean, "
+        "V', robust gain and the fused step) as one C99 file plus header, a sizes header, a "
+        "main.c example, a Makefile and a README in DIR. Example: "
+        "clgp codegen chowdhary2010 --out build/c --compile && make -C build/c run")
+    p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--compile", action="store_true",
+                   help="also build a shared library with gcc -O3, load it with ca.external and check it")
+    p.add_argument("--gp-points", type=int, default=100, metavar="N",
+                   help="fixed GP window size N of the generated GP mean (default 100)")
+    p.add_argument("--dt", type=float, default=1e-3, help="sample time of the CL update in s (default 0.001)")
+    p.add_argument("--gains", type=_gains, default=None,
+                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
+    p.set_defaults(func=cmd_codegen)
+    return p
