@@ -12,12 +12,14 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from typing import Literal
 
 import casadi as ca
 import numpy as np
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
+from clgp_casadi.codegen import compile_function
 from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols
@@ -27,6 +29,10 @@ from clgp_casadi.gp_schedule import GPSchedule, OnlineGP
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference, ReferenceSpec, as_reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
+
+
+#: ``"casadi"``: the fused step in CasADi's VM; ``"compiled"``: the same step as gcc-built C.
+Backend = Literal["casadi", "compiled"]
 
 
 class RankConditionWarning(UserWarning):
@@ -128,20 +134,26 @@ def simulate(
     settings: SimulationSettings = SimulationSettings(),
     ablation: Ablation = "none",
     w0: np.ndarray | None = None,
+    backend: Backend = "casadi",
 ) -> SimulationResult:
     """Simulate one case (``"a"``..``"e"`` or a :class:`Case`) of the method on ``plant``.
 
     Raises :class:`SimulationDiverged` (with the time and state) if the loop diverges.
     BLAS runs single-threaded during the run (small matrices; see ``blas_threads``).
+    ``backend="compiled"`` evaluates the same fused step as C compiled with gcc and loaded
+    with ``ca.external`` (:func:`clgp_casadi.codegen.compile_function`, cached by source
+    hash; a build counts in ``wall_s``).
     """
+    if backend not in ("casadi", "compiled"):
+        raise ClgpError("backend", f"must be 'casadi' or 'compiled', got {backend!r}")
     with single_threaded_blas():
         return _simulate(plant, case, design=design, reference=reference, law=law, settings=settings,
-                         ablation=ablation, w0=w0)
+                         ablation=ablation, w0=w0, backend=backend)
 
 
 def _simulate(plant: Plant, case: str | Case, *, design: Design | None, reference: ReferenceSpec,
               law: LawSettings, settings: SimulationSettings, ablation: Ablation,
-              w0: np.ndarray | None) -> SimulationResult:
+              w0: np.ndarray | None, backend: Backend = "casadi") -> SimulationResult:
     case_obj = case if isinstance(case, Case) else get_case(case, ablation)
     des = design if design is not None else make_design(plant)
     ref = as_reference(reference)
@@ -150,6 +162,8 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
     N = settings.gp.window
     wall0 = time.perf_counter()
     step = build_simulation_step(cl, dt, settings.substeps, N if case_obj.gp else 1)
+    if backend == "compiled":
+        step = compile_function(step)
     buf, trigger = step.buffer()
     K = settings.steps()
 
