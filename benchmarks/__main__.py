@@ -1,0 +1,80 @@
+"""``python -m benchmarks [--quick] [--only SECTION ...]``: print the tables, write results.json.
+
+Sections: ``whole`` (run_cases vs a numpy/scikit-learn baseline), ``gp`` (fit, predict,
+window update vs scikit-learn), ``step`` (one control step: generated C, compiled library,
+CasADi VM, numpy; achieved GFLOP/s), ``scaling`` (wall time vs T, n, m, N), ``memory``
+(peak RSS). Every figure is a ratio against a baseline measured in the same run; nothing
+asserts a wall time. With ``--only``, the other sections of an existing results.json are
+kept, so a section can be rerun when the machine is quieter.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import format_target, load, machine
+
+SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step": "benchmarks.step_bench",
+            "scaling": "benchmarks.scaling", "memory": "benchmarks.memory"}
+RESULTS = Path(__file__).with_name("results.json")
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if hasattr(obj, "item") and getattr(obj, "ndim", 1) == 0:  # numpy scalar
+        return obj.item()
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, float) and obj != obj:
+        return None
+    return obj
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="fewer repeats and sizes (about a minute)")
+    p.add_argument("--only", action="append", choices=sorted(SECTIONS), metavar="SECTION",
+                   help=f"run only this section (repeatable): {', '.join(SECTIONS)}")
+    p.add_argument("--out", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
+    args = p.parse_args(argv)
+    chosen = args.only or list(SECTIONS)
+    results: dict[str, Any] = {}
+    if args.only and args.out.exists():
+        try:
+            results = json.loads(args.out.read_text())
+        except json.JSONDecodeError:
+            results = {}
+    results.setdefault("sections", {})
+    results["machine"] = None
+    info = results["machine"] = machine()
+    print(f"machine: {info['cpu']}, nproc {info['nproc']}, python {info['python']}, numpy {info['numpy']}, "
+          f"casadi {info['casadi']}, BLAS {info['blas']}")
+    t_all = time.perf_counter()
+    for name in chosen:
+        module = importlib.import_module(SECTIONS[name])
+        t0, load0 = time.perf_counter(), load()
+        out = module.run(quick=args.quick)
+        out.update({"wall_s": time.perf_counter() - t0, "quick": args.quick, "loadavg_start": load0,
+                    "loadavg_end": load(), "date": dt.datetime.now().isoformat(timespec="seconds"),
+                    "machine": info})
+        results["sections"][name] = _jsonable(out)
+        args.out.write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    print("\n== targets ==")
+    for name in chosen:
+        for t in results["sections"][name].get("targets", []):
+            print(f"[{name}] " + format_target(t))
+    print(f"\nwrote {args.out} ({time.perf_counter() - t_all:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
