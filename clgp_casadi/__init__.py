@@ -7,7 +7,14 @@ The public surface, re-exported explicitly::
 from __future__ import annotations
 
 from clgp_casadi.cases import CASES, Case, get_case
-from clgp_casadi.codegen import CompileError, build_library, load_external
+from clgp_casadi.codegen import (
+                                     CodegenResult,
+                                     CompileError,
+                                     build_library,
+                                     compile_function,
+                                     generate_controller,
+                                     load_external,
+)
 from clgp_casadi.compensator import (
                                      CallbackCompensator,
                                      CasadiMeanCompensator,
@@ -33,7 +40,8 @@ from clgp_casadi.verification import VerificationBox, VerificationReport, verify
 __all__ = [
     "CASES", "CallbackCompensator", "CasadiMeanCompensator", "Case", "ClgpError", "Compensator", "CompileError",
     "ControlLaw", "Design", "ExternalCompensator", "GPMeanParameters", "GPSchedule", "GPSettings", "GPWindow",
-    "GaussianProcess", "HistoryStack", "LawSettings", "PredictorCallback", "build_library", "load_external",
+    "GaussianProcess", "HistoryStack",
+    "CodegenResult", "compile_function", "generate_controller", "LawSettings", "PredictorCallback", "build_library", "load_external",
     "Plant", "RankConditionWarning", "Reference", "RobustSettings", "SimulationDiverged",
     "SimulationResult", "SimulationSettings", "StackSettings", "bundled_models", "design", "get_case",
     "load_plant", "lyapunov_function_of_gains", "simulate", "VerificationBox", "VerificationReport", "verify",

@@ -135,8 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures", help="directory for the PNG panels (default: figures)")
     p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}} here")
     p.set_defaults(func=_cmd_reproduce)
+    from clgp_casadi.cli_codegen import add_codegen_parser
     from clgp_casadi.cli_verify import add_campaign_parser, add_verify_parser
 
+    add_codegen_parser(sub)
     add_verify_parser(sub)
     add_campaign_parser(sub)
     return parser
