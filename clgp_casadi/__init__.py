@@ -38,12 +38,12 @@ from clgp_casadi.simulation import RankConditionWarning, SimulationSettings, sim
 from clgp_casadi.verification import VerificationBox, VerificationReport, verify
 
 __all__ = [
-    "CASES", "CallbackCompensator", "CasadiMeanCompensator", "Case", "ClgpError", "Compensator", "CompileError",
-    "ControlLaw", "Design", "ExternalCompensator", "GPMeanParameters", "GPSchedule", "GPSettings", "GPWindow",
-    "GaussianProcess", "HistoryStack",
-    "CodegenResult", "compile_function", "generate_controller", "LawSettings", "PredictorCallback", "build_library", "load_external",
-    "Plant", "RankConditionWarning", "Reference", "RobustSettings", "SimulationDiverged",
-    "SimulationResult", "SimulationSettings", "StackSettings", "bundled_models", "design", "get_case",
-    "load_plant", "lyapunov_function_of_gains", "simulate", "VerificationBox", "VerificationReport", "verify",
+    "build_library", "bundled_models", "CallbackCompensator", "CasadiMeanCompensator", "Case", "CASES",
+    "ClgpError", "CodegenResult", "Compensator", "compile_function", "CompileError", "ControlLaw", "design",
+    "Design", "ExternalCompensator", "GaussianProcess", "generate_controller", "get_case", "GPMeanParameters",
+    "GPSchedule", "GPSettings", "GPWindow", "HistoryStack", "LawSettings", "load_external", "load_plant",
+    "lyapunov_function_of_gains", "Plant", "PredictorCallback", "RankConditionWarning", "Reference",
+    "RobustSettings", "simulate", "SimulationDiverged", "SimulationResult", "SimulationSettings",
+    "StackSettings", "VerificationBox", "VerificationReport", "verify",
 ]
 __version__ = "0.1.0"
