@@ -9,9 +9,9 @@ and holds the symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d`
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Union
+from typing import TYPE_CHECKING, Any, Union, cast
 
 import casadi as ca
 import numpy as np
@@ -37,7 +37,7 @@ def _as_column(field_name: str, value: object) -> ca.SX:
             raise ClgpError(field_name, f"must be a vector, got shape {value.shape}")
         return ca.vec(value)
     try:
-        items = list(value)  # type: ignore[arg-type]
+        items = list(cast(Iterable[Any], value))  # not iterable: TypeError, reported below
     except TypeError:
         raise ClgpError(field_name, f"must return a list of scalar expressions, got {type(value).__name__}") from None
     if not items:
@@ -90,12 +90,19 @@ class Plant:
     regressor: RegressorSpec
     w_true: Sequence[float]
     disturbance: DisturbanceSpec = None
-    x: ca.SX | None = None
-    t: ca.SX | None = None
+    # None (the default) makes __post_init__ create fresh symbols, so on a constructed Plant
+    # ``x`` and ``t`` are always SX; the constructor's None is typed by the __init__ below.
+    x: ca.SX = None  # type: ignore[assignment]
+    t: ca.SX = None  # type: ignore[assignment]
     description: str = ""
     phi: ca.SX = field(init=False, repr=False, compare=False)
     d: ca.SX = field(init=False, repr=False, compare=False)
     w_star: np.ndarray = field(init=False, repr=False, compare=False)
+
+    if TYPE_CHECKING:  # the generated __init__, with x and t optional (test_plant checks it matches)
+        def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float],
+                     disturbance: DisturbanceSpec = None, x: ca.SX | None = None, t: ca.SX | None = None,
+                     description: str = "") -> None: ...
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):

@@ -46,6 +46,22 @@ def test_expression_form() -> None:
     assert float(p.disturbance_function()([1.0, 0.0], np.pi / 2)) == pytest.approx(1.0)
 
 
+def test_typed_init_matches_the_dataclass() -> None:
+    """Plant's TYPE_CHECKING ``__init__`` (x, t may be None) has the generated one's parameters."""
+    import inspect
+
+    from clgp_casadi import plant as plant_module
+
+    tree = ast.parse(inspect.getsource(plant_module))
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Plant")
+    guard = next(n for n in cls.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING")
+    init = next(n for n in guard.body if isinstance(n, ast.FunctionDef) and n.name == "__init__")
+    params = inspect.signature(Plant).parameters
+    assert [a.arg for a in init.args.args[1:]] == list(params)
+    assert [ast.literal_eval(d) for d in init.args.defaults] == [
+        p.default for p in params.values() if p.default is not inspect.Parameter.empty]
+
+
 @pytest.mark.parametrize(
     "kwargs, field",
     [
