@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import SupportsInt
 
 import casadi as ca
 import control as ct
 import numpy as np
 
 from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.plant import Plant
 
 #: Default closed-loop pole for orders other than 2 (all n poles there), in rad/s.
 DEFAULT_POLE = -3.0
@@ -107,7 +109,7 @@ class Design:
 
 
 def design(
-    plant_or_order: object,
+    plant_or_order: Plant | SupportsInt,
     gains: Sequence[float] | None = None,
     *,
     poles: Sequence[complex] | None = None,
@@ -121,7 +123,10 @@ def design(
     (``(Q_lqr, R_lqr)`` on the chain) may be given; none gives :func:`default_gains`.
     P solves ``A_cl^T P + P A_cl + Q + k^T R k = 0`` (python-control ``lyap``).
     """
-    n = int(getattr(plant_or_order, "order", plant_or_order))  # type: ignore[arg-type]
+    if isinstance(plant_or_order, Plant):
+        n = plant_or_order.order
+    else:  # the order itself (or any other object with an ``order``)
+        n = int(getattr(plant_or_order, "order", plant_or_order))
     if n < 1:
         raise ClgpError("order", f"must be >= 1, got {n}")
     chosen = [name for name, v in (("gains", gains), ("poles", poles), ("lqr", lqr)) if v is not None]
