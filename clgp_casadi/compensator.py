@@ -18,6 +18,7 @@ section 5); the control law subtracts it (``u = ... - u_GP``). Each form is a
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -125,7 +126,7 @@ class PredictorCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(1, 1)
 
-    def eval(self, arg: list[ca.DM]) -> list[ca.DM]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:
         x = np.asarray(arg[0], dtype=float).reshape(1, self.n)
         return [ca.DM(float(np.asarray(self.predictor.predict(x)).reshape(-1)[0]))]
 
