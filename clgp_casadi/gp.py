@@ -17,10 +17,10 @@ fit slower than scikit-learn's).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, overload
 
 import casadi as ca
 import numpy as np
@@ -49,7 +49,8 @@ def numpy_program(f: ca.Function) -> Callable[[list[Any]], list[list[Any]]]:
     floats or equally shaped arrays, and returns per output the list of its nonzeros. Each
     CasADi instruction (``@2 = exp(@1)``, ...) becomes one numpy call on whole arrays.
     """
-    program = []
+    # (kind, constant or numpy function, instruction inputs, instruction outputs)
+    program: list[tuple[int, Any, Sequence[int], Sequence[int]]] = []
     for i in range(f.n_instructions()):
         op, ins, out = f.instruction_id(i), f.instruction_input(i), f.instruction_output(i)
         if op == ca.OP_CONST:
@@ -256,6 +257,13 @@ def _as_training_data(X: object, y: object) -> tuple[np.ndarray, np.ndarray]:
     return Xa, ya
 
 
+@overload
+def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: None) -> tuple[np.ndarray, None]: ...
+@overload
+def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray | None
+              ) -> tuple[np.ndarray, np.ndarray | None]: ...
 def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray | None
               ) -> tuple[np.ndarray, np.ndarray | None]:
     """Posterior mean ``Ks alpha`` and latent variance ``kss - diag(Ks (L L^T)^-1 Ks^T)``.
@@ -343,6 +351,9 @@ class GaussianProcess:
                                bounds=list(zip(lo, hi)), options={"maxiter": s.maxiter})
                 if np.isfinite(res.fun) and (best is None or res.fun < best.fun):
                     best = res
+            if best is None:  # no start gave a finite likelihood (e.g. y^T alpha overflows)
+                raise ClgpError("y", "gives a non-finite log marginal likelihood from every start; "
+                                "are the targets too large?")
             theta0 = np.clip(best.x, lo, hi)
         self._set_theta(theta0, n)
         return self
@@ -466,10 +477,9 @@ class GaussianProcess:
         """
         Xa = self._check_x(X)
         Ks = se_kernel_matrix(Xa, self.X_train_, self.ell_, self.sf2_)
-        kss = se_kernel_diag(Xa, self.sf2_) if return_std else None
-        mean, var = posterior(self.L_, self.alpha_, Ks, kss)
         if not return_std:
-            return mean
+            return posterior(self.L_, self.alpha_, Ks, None)[0]
+        mean, var = posterior(self.L_, self.alpha_, Ks, se_kernel_diag(Xa, self.sf2_))
         return mean, np.sqrt(var + (self.sn2_ if include_noise else 0.0))
 
     def mean_parameters(self) -> GPMeanParameters:

@@ -145,6 +145,13 @@ def test_bad_training_data(X, y, field):
     assert err.value.field == field
 
 
+def test_non_finite_likelihood_names_y():
+    X = np.linspace(0.0, 1.0, 10)[:, None]
+    with np.errstate(all="ignore"), pytest.raises(ClgpError) as err:  # y^T alpha overflows
+        GaussianProcess(n_restarts=1).fit(X, 1e300 * np.sin(np.arange(10.0)))
+    assert err.value.field == "y"
+
+
 def test_bad_usage_errors():
     with pytest.raises(ClgpError, match="not fitted"):
         GaussianProcess().predict(np.zeros((1, 2)))
