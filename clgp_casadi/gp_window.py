@@ -144,31 +144,32 @@ class GPWindow:
     def _drop_oldest(self) -> None:
         if self._L is not None:
             self._L = cholesky_update(self._L[1:, 1:], self._L[1:, 0])
-        self._X, self._y = self._X[1:], self._y[1:]
+        self._X, self._y = self._points()[1:], self._y[1:]
 
     def _append_factor(self, x: np.ndarray) -> None:
-        ell, sf2, sn2 = self._hyper
+        ell, sf2, sn2 = self._hyperparameters()
         noise = sn2 + self._jitter
         kss = float(se_kernel_diag(x, sf2)[0])
         if self.size == 0:
             self._L = np.array([[np.sqrt(kss + noise)]])
             return
-        k = se_kernel_matrix(self._X, x, ell, sf2)[:, 0]
-        l = sla.solve_triangular(self._L, k, lower=True, check_finite=False)
+        X, L_old = self._points(), self._require_factor()
+        k = se_kernel_matrix(X, x, ell, sf2)[:, 0]
+        l = sla.solve_triangular(L_old, k, lower=True, check_finite=False)
         d2 = kss + noise - float(l @ l)
         if not d2 >= 0.5 * noise:  # exact pivot >= noise: accuracy lost, refactor
-            self._factor(np.vstack([self._X, x]))
+            self._factor(np.vstack([X, x]))
             return
         N = self.size
         L = np.zeros((N + 1, N + 1))
-        L[:N, :N] = self._L
+        L[:N, :N] = L_old
         L[N, :N] = l
         L[N, N] = np.sqrt(d2)
         self._L = L
 
     def _factor(self, X: np.ndarray) -> None:
         """Full O(N^3) factorization (refits and the rare accuracy fallback)."""
-        ell, sf2, sn2 = self._hyper
+        ell, sf2, sn2 = self._hyperparameters()
         self._L, self._jitter = cholesky_with_jitter(
             se_kernel_matrix(X, X, ell, sf2), sn2, self._jitter)
 
@@ -198,6 +199,18 @@ class GPWindow:
         return gp
 
     # ------------------------------------------------------------ inference
+    def _points(self) -> np.ndarray:
+        """The window inputs; None only before the first :meth:`add`."""
+        if self._X is None:
+            raise ClgpError("GPWindow", "has no points yet: add points first")
+        return self._X
+
+    def _hyperparameters(self) -> tuple[np.ndarray, float, float]:
+        """``(ell, sf2, sn2)``; None only before the first refit or set_hyperparameters."""
+        if self._hyper is None:
+            raise ClgpError("GPWindow", "has no hyperparameters: call refit() (or set_hyperparameters())")
+        return self._hyper
+
     def _require_factor(self) -> np.ndarray:
         if self._hyper is None or self._L is None or self.size == 0:
             raise ClgpError("GPWindow", "has no fitted posterior: add >= 2 points and "
@@ -208,15 +221,17 @@ class GPWindow:
                 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Posterior mean ``k(x, X) alpha`` (and latent std, noise excluded) at rows of ``X``."""
         L = self._require_factor()
-        ell, sf2, _ = self._hyper
+        ell, sf2, _ = self._hyperparameters()
+        Xw = self._points()
         Xa = np.atleast_2d(np.asarray(X, dtype=float))
-        if Xa.ndim != 2 or Xa.shape[1] != self._X.shape[1] or not np.all(np.isfinite(Xa)):
-            raise ClgpError("X", f"must be finite with {self._X.shape[1]} columns, "
+        if Xa.ndim != 2 or Xa.shape[1] != Xw.shape[1] or not np.all(np.isfinite(Xa)):
+            raise ClgpError("X", f"must be finite with {Xw.shape[1]} columns, "
                             f"got shape {Xa.shape}")
-        Ks = se_kernel_matrix(Xa, self._X, ell, sf2)
-        kss = se_kernel_diag(Xa, sf2) if return_std else None
-        mean, var = posterior(L, self.alpha, Ks, kss)
-        return (mean, np.sqrt(var)) if return_std else mean
+        Ks = se_kernel_matrix(Xa, Xw, ell, sf2)
+        if not return_std:
+            return posterior(L, self.alpha, Ks, None)[0]
+        mean, var = posterior(L, self.alpha, Ks, se_kernel_diag(Xa, sf2))
+        return mean, np.sqrt(var)
 
     def mean_parameters(self, N: int | None = None) -> GPMeanParameters:
         """``(X, alpha, ell, sf2)`` padded to N rows (default capacity) for ``gp_mean_function``.
@@ -228,9 +243,10 @@ class GPWindow:
         alpha = self.alpha
         if int(N) != N or N < self.size:
             raise ClgpError("N", f"must be an integer >= the window size {self.size}, got {N}")
-        X = np.zeros((int(N), self._X.shape[1]))
-        X[:self.size] = self._X
+        Xw = self._points()
+        X = np.zeros((int(N), Xw.shape[1]))
+        X[:self.size] = Xw
         a = np.zeros(int(N))
         a[:self.size] = alpha
-        ell, sf2, _ = self._hyper
+        ell, sf2, _ = self._hyperparameters()
         return GPMeanParameters(X, a, ell.copy(), sf2)
