@@ -31,7 +31,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -42,6 +42,10 @@ from clgp_casadi.gp_schedule import GPSchedule
 from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.simulation import SimulationSettings
 from clgp_casadi.verification import DEFAULT_FLOOR_FACTOR, VerificationBox
+
+if TYPE_CHECKING:
+    from clgp_casadi.design import Design
+    from clgp_casadi.plant import Plant
 
 Executor = Literal["dask", "process", "serial"]
 #: Columns that depend on the machine and load, not on the inputs.
@@ -119,9 +123,14 @@ def _dataclass_from(table: str, cls: type, data: dict[str, Any], **extra: Any) -
         raise ClgpError(table, str(exc)) from None
 
 
-def _wrap(key: str, fn: Callable[[], Any]) -> Any:
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
+
+
+def _wrap(key: str, fn: Callable[_P, _T], *args: _P.args, **kwargs: _P.kwargs) -> _T:
+    """``fn(*args, **kwargs)``, with a ClgpError's field reported under ``key``."""
     try:
-        return fn()
+        return fn(*args, **kwargs)
     except ClgpError as exc:
         raise ClgpError(key, f"{exc.field}: {exc.problem}") from None
 
@@ -148,7 +157,7 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
         path = Path(p)
         if base is not None and path.suffix == ".py" and not path.is_absolute():
             p = str(base / path)
-        plants.append((p, _wrap("campaign.plants", lambda p=p: load_plant(p))))
+        plants.append((p, _wrap("campaign.plants", load_plant, p)))
     cases = _as_list("campaign.cases", camp.get("cases", ["e"]))
     for c in cases:
         if c not in ("a", "b", "c", "d", "e"):
@@ -187,17 +196,17 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude", sweep.get("amplitude", 0.5)))
     omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", 1.0)))
     for g in gammas:
-        _wrap("sweep.gamma", lambda g=g: LawSettings(gamma=g))
+        _wrap("sweep.gamma", LawSettings, gamma=g)
     for r in rhos:
-        _wrap("sweep.rho", lambda r=r: RobustSettings(rho=r))
+        _wrap("sweep.rho", RobustSettings, rho=r)
     for mo in modes:
-        _wrap("sweep.robust_mode", lambda mo=mo: RobustSettings(mode=mo))
+        _wrap("sweep.robust_mode", RobustSettings, mode=mo)
     laws = [LawSettings(g, RobustSettings(rho=r, mode=mo)) for g in gammas for r in rhos for mo in modes]
     for a in amps:
-        _wrap("sweep.amplitude", lambda a=a: Reference.sinusoid(a, 1.0))
+        _wrap("sweep.amplitude", Reference.sinusoid, a, 1.0)
     for o in omegas:
-        _wrap("sweep.omega", lambda o=o: Reference.sinusoid(1.0, o))
-    settings = [_wrap("sweep.disturbance_scale", lambda s=s: replace(base_settings, disturbance_scale=s))
+        _wrap("sweep.omega", Reference.sinusoid, 1.0, o)
+    settings = [_wrap("sweep.disturbance_scale", replace, base_settings, disturbance_scale=s)
                 for s in scales]
 
     runs: list[RunSpec] = []
@@ -210,21 +219,21 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs))
 
 
-def _gain_list(plant: Any, entries: list[Any], poles: list[float],
-               design: Callable[..., Any]) -> list[tuple[float, ...]]:
+def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
+               design: Callable[..., Design]) -> list[tuple[float, ...]]:
     """Resolved gain vectors for one plant: "default", lists of order n, all poles at p."""
     out: list[tuple[float, ...]] = []
     for g in entries:
         if g == "default":
-            out.append(tuple(_wrap("sweep.gains", lambda: design(plant)).k.tolist()))
+            out.append(tuple(_wrap("sweep.gains", design, plant).k.tolist()))
         elif isinstance(g, list):
             if len(g) == plant.order:
                 k = _numbers("sweep.gains", g)
-                out.append(tuple(_wrap("sweep.gains", lambda k=k: design(plant, gains=k)).k.tolist()))
+                out.append(tuple(_wrap("sweep.gains", design, plant, gains=k).k.tolist()))
         else:
             raise ClgpError("sweep.gains", f"entries must be \"default\" or a list of numbers, got {g!r}")
     for p in poles:
-        out.append(tuple(_wrap("sweep.poles", lambda p=p: design(plant, poles=[p] * plant.order)).k.tolist()))
+        out.append(tuple(_wrap("sweep.poles", design, plant, poles=[p] * plant.order).k.tolist()))
     if not out:
         raise ClgpError("sweep.gains", f"no entry fits plant {plant.name} of order {plant.order}")
     return list(dict.fromkeys(out))
