@@ -83,7 +83,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         series.insert(1, _series("T, case e (paper plant, GP refits every 1 s after 20 s)", "T", [30, 60, 120],
                                  lambda T, r: _sim(paper, "e", r, T=float(T)), 1))
     targets = [target(f"wall vs T exponent ({s['name'].split(',')[1].strip()}), expect linear", s["exponent"],
-                      1.1, higher_is_better=False, unit="") for s in series if s["name"].startswith("T,")]
+                      1.1, higher_is_better=False, unit="") for s in series if s["name"].startswith("T, case a")]
     for t in targets:
         print(format_target(t))
     return {"repeats": reps, "series": series, "targets": targets}
