@@ -2,17 +2,20 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from clgp_casadi.result import SimulationResult
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot() -> ModuleType:
+    """``matplotlib.pyplot`` on the Agg backend, with the figures' style."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,8 +81,8 @@ def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -
     ax_e.set_ylim(1e-4, 50)
     ax_e.set_ylabel(r"$|e_1|$ / A (%)")
     ax_e.set_xlabel("time $t$ (s)")
-    for a in axs:
-        mark_phases(a, res)
+    for axis in axs:
+        mark_phases(axis, res)
 
 
 def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
@@ -87,7 +90,7 @@ def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
     return np.convolve(v, kernel, mode="same")
 
 
-def _save(fig, path: Path) -> Path:  # type: ignore[no-untyped-def]
+def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path)
     import matplotlib.pyplot as plt

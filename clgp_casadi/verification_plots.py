@@ -8,6 +8,7 @@ compensation) marked.  Right: histogram of the sampled V'/||e||^2 with the bound
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,7 +19,8 @@ if TYPE_CHECKING:
     from clgp_casadi.verification import TrajectoryCheck, VerificationReport
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot() -> ModuleType:
+    """``matplotlib.pyplot`` on the Agg backend, with the figures' style."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,9 +78,9 @@ def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
     lo, hi = np.floor(mag.min()), np.ceil(mag.max())
     edges_pos = np.logspace(lo, hi, 60)
     neg, pos = -r[r < 0], r[r >= 0]
-    ax.hist(neg, bins=edges_pos, color="C0", alpha=0.8, label=f"$V' < 0$ ({neg.size} samples)")
+    ax.hist(neg, bins=edges_pos.tolist(), color="C0", alpha=0.8, label=f"$V' < 0$ ({neg.size} samples)")
     if pos.size:
-        ax.hist(np.maximum(pos, edges_pos[0]), bins=edges_pos, color="C3", alpha=0.8,
+        ax.hist(np.maximum(pos, edges_pos[0]), bins=edges_pos.tolist(), color="C3", alpha=0.8,
                 label=f"$V' \\geq 0$: violations ({pos.size})")
     ax.axvline(-pw.vdot_bound, color="k", ls="--", lw=0.9,
                label=fr"$\lambda_{{min}}(S) = {-pw.vdot_bound:.3g}$ (bound on $-V'/\|e\|^2$)")
