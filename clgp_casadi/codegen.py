@@ -197,8 +197,7 @@ def lyapunov_dot_function(law: ControlLaw, name: str = "lyapunov_dot") -> ca.Fun
     e, r = ca.SX.sym("e", law.n), ca.SX.sym("r")
     vdot = ca.Function("vdot", [e, r], [lyapunov_derivative(law.design, e, r)])
     residual = ca.dot(law.w, law.phi) - a_meas + law.u_gp + law.u_rob
-    x: ca.SX = law.x  # type: ignore[assignment]  # Plant sets x in __post_init__
-    return ca.Function(name, [law.t, x, law.w, a_meas, law.u_gp, law.m_rob],
+    return ca.Function(name, [law.t, law.x, law.w, a_meas, law.u_gp, law.m_rob],
                        [law.V, vdot(law.e, residual), residual],
                        ["t", "x", "w", "a_meas", "u_gp", "m_rob"], ["V", "V_dot", "r"])
 

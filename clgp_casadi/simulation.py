@@ -23,13 +23,13 @@ from clgp_casadi.codegen import compile_function
 from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols
-from clgp_casadi.design import Design, design as make_design
+from clgp_casadi.design import Design
+from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
 from clgp_casadi.gp_schedule import GPSchedule, OnlineGP
 from clgp_casadi.plant import Plant
-from clgp_casadi.reference import Reference, ReferenceSpec, as_reference
+from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
-
 
 #: ``"casadi"``: the fused step in CasADi's VM; ``"compiled"``: the same step as gcc-built C.
 Backend = Literal["casadi", "compiled"]
@@ -169,8 +169,10 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
 
     x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
     w_init = case_obj.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
-    X = np.zeros((K + 1, n)); X[0] = x0
-    W = np.zeros((K + 1, m)); W[0] = w_init
+    X = np.zeros((K + 1, n))
+    X[0] = x0
+    W = np.zeros((K + 1, m))
+    W[0] = w_init
     LOG = np.zeros((K, len(LOG_FIELDS)))
     PHI = np.zeros((K, m))
     # Input buffers (CasADi is column-major: matrices are passed flattened in F order).
@@ -183,11 +185,12 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         "gp_sign": np.array([1.0 if settings.gp.target == "corrected" else -1.0]),
         "phi_last": np.zeros(m),
     }
+    # casadi's stub wants a size argument and numpy's arrays are buffers only at run time:
     for i, key in enumerate(args):
-        buf.set_arg(i, memoryview(args[key]))
+        buf.set_arg(i, memoryview(args[key]))  # type: ignore[call-arg, arg-type]
     out_x, out_w, out_log, out_phi = np.zeros(n), np.zeros(m), np.zeros(len(LOG_FIELDS)), np.zeros(m)
     for i, arr in enumerate((out_x, out_w, out_log, out_phi)):
-        buf.set_res(i, memoryview(arr))
+        buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
 
     stack = HistoryStack(m, settings.stack)
     k_learn_end = settings.index(settings.learning_end) if case_obj.learning else 0
