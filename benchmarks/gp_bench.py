@@ -125,8 +125,10 @@ def fit_section(quick: bool) -> dict[str, Any]:
           "check = clgp LML at sklearn's optimum - sklearn's LML")
     print(format_table(rows, cols))
     targets = []
+    # Targets on the single-threaded rows only: with the default (multi-threaded) BLAS the ratio
+    # measures how much the machine's load slows scikit-learn's threads down, not the fit.
     for r in rows:
-        if r["N"] == 100 and r.get("data") == "noisy" and "ratio" in r:
+        if r["N"] == 100 and r.get("data") == "noisy" and r["blas"] == "1 thread" and "ratio" in r:
             tol = LML_RTOL * abs(r["lml_sklearn"])
             targets.append(target(f"fit N=100, {r['restarts']} restarts, BLAS {r['blas']}: speed-up",
                                   r["ratio"], FIT_TARGET))
