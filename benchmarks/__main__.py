@@ -41,7 +41,7 @@ def _jsonable(obj: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="fewer repeats and sizes (about a minute)")
+    p.add_argument("--quick", action="store_true", help="fewer repeats and sizes (about two minutes instead of three)")
     p.add_argument("--only", action="append", choices=sorted(SECTIONS), metavar="SECTION",
                    help=f"run only this section (repeatable): {', '.join(SECTIONS)}")
     p.add_argument("--out", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")

@@ -142,10 +142,10 @@ def target(name: str, measured: float | None, goal: float, *, higher_is_better: 
 
 def format_target(t: dict[str, Any]) -> str:
     """One line: ``target: NAME: measured M, goal >= G -> MET``."""
-    u = t["unit"] if t["unit"] == "x" else f" {t['unit']}"
+    u = t["unit"] if t["unit"] in ("x", "") else f" {t['unit']}"
     m = "-" if t["measured"] is None else f"{t['measured']:.3g}{u}"
     miss = f" (misses by a factor {t['missing_factor']:.2f})" if "missing_factor" in t else ""
-    return (f"target: {t['target']}: measured {m}, goal {t['comparison']} {t['goal']:g}{u} -> "
+    return (f"target: {t['target']}: measured {m}, goal {t['comparison']} {t['goal']:.3g}{u} -> "
             f"{'MET' if t['met'] else 'NOT MET'}{miss}")
 
 

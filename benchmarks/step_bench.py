@@ -1,4 +1,5 @@
-"""Section 3, one control step: :func:`benchmarks.control_step.run` for orders 2, 4 and 8,
+"""Section 3, one control step: :func:`benchmarks.control_step.run` for orders 2, 4 and 8
+(2 and 8 with ``--quick``),
 plus the physical-limit figure, achieved GFLOP/s.
 
 ``control_step.run`` times the fused ``{plant}_step`` (law + GP mean over N = 100 points +
@@ -75,7 +76,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     params = inspect.signature(cs.run).parameters
     kwargs = {k: v for k, v in kwargs.items() if k in params}
     with _with_order8(cs):
-        rows = cs.run(orders=ORDERS, gp_points=GP_POINTS, **kwargs)
+        rows = cs.run(orders=(2, 8) if quick else ORDERS, gp_points=GP_POINTS, **kwargs)
     counts: dict[str, dict[str, Any]] = {}
     for r in rows:
         if r["plant"] not in counts:
