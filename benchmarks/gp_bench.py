@@ -209,27 +209,35 @@ def predict_section() -> dict[str, Any]:
 
 
 def _window_row(N: int, quick: bool) -> dict[str, Any]:
+    """Interleaved: one add, one fixed-hyperparameter fit of the window, and every 10th time a
+    full refit, so that a slow phase of the machine hits all three alike."""
     from clgp_casadi import GaussianProcess, GPWindow
 
-    X, y = make_data(N + 400, seed=1)
+    rounds = 30 if quick else 100
+    X, y = make_data(N + rounds, seed=1)
+    adds, fixed, full = [], [], []
     with single_threaded_blas():
         win = GPWindow(N)
         for i in range(N):
             win.add(X[i], y[i])
         win.refit()
         ell, sf2, sn2 = win.hyperparameters
-        adds = []
-        for i in range(N, N + (60 if quick else 200)):
+        gp_fixed = GaussianProcess(optimize=False, ell=tuple(ell), sf2=sf2, sn2=sn2)
+        for r, i in enumerate(range(N, N + rounds)):
             t0 = time.perf_counter()
             win.add(X[i], y[i])
             adds.append(time.perf_counter() - t0)
-        Xw, yw = win.X, win.y
-        fixed = GaussianProcess(optimize=False, ell=tuple(ell), sf2=sf2, sn2=sn2)
-        med, _, _ = median_times({"fixed": lambda: fixed.fit(Xw, yw)}, 15)
-        full, _, _ = median_times({"full": lambda: GaussianProcess().fit(Xw, yw)}, 3 if N <= 200 else 1)
-    add_s = float(np.median(adds))
-    return {"N": N, "add_us": 1e6 * add_s, "fixed_refit_us": 1e6 * med["fixed"],
-            "full_refit_us": 1e6 * full["full"], "vs_fixed": med["fixed"] / add_s, "vs_full": full["full"] / add_s}
+            Xw, yw = win.X, win.y
+            t0 = time.perf_counter()
+            gp_fixed.fit(Xw, yw)
+            fixed.append(time.perf_counter() - t0)
+            if r % 10 == 0 and (N <= 200 or r == 0):
+                t0 = time.perf_counter()
+                GaussianProcess().fit(Xw, yw)
+                full.append(time.perf_counter() - t0)
+    add_s, fixed_s, full_s = (float(np.median(v)) for v in (adds, fixed, full))
+    return {"N": N, "add_us": 1e6 * add_s, "fixed_refit_us": 1e6 * fixed_s, "full_refit_us": 1e6 * full_s,
+            "vs_fixed": fixed_s / add_s, "vs_full": full_s / add_s, "full_refits_timed": len(full)}
 
 
 def window_section(quick: bool) -> dict[str, Any]:
