@@ -8,6 +8,7 @@ can mask it.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -24,9 +25,11 @@ _WRAPPER = ("import resource, subprocess, sys\n"
 
 def peak_rss_kib(cmd: list[str], cwd: Path) -> tuple[int, int, float]:
     """(exit status, peak RSS in KiB, wall s) of ``cmd`` run in a fresh process."""
+    root = str(Path(__file__).resolve().parent.parent)  # the checkout, in case it is not installed
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", _WRAPPER, *cmd], capture_output=True, text=True,
-                         cwd=cwd, check=True).stdout.split()
+                         cwd=cwd, env=env, check=True).stdout.split()
     return int(out[0]), int(out[1]), time.perf_counter() - t0
 
 
