@@ -41,19 +41,18 @@ from clgp_casadi.gp import (
 def cholesky_update(L: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor of ``L L^T + v v^T`` in O(N^2) (returns a new array).
 
-    Givens-type sweep over the columns k: ``r = hypot(L_kk, v_k)``, ``c = r / L_kk``,
-    ``s = v_k / L_kk``, ``L_kk = r``, ``L_ik = (L_ik + s v_i) / c``, ``v_i = c v_i - s L_ik``.
+    ``L L^T + v v^T = R^T R`` with R the triangular factor of the QR decomposition of
+    ``[L^T; v^T]``. L^T is already triangular, so inserting the row v^T into the QR pair
+    ``(I, L^T)`` is one sweep of N Givens rotations (LAPACK, via ``scipy.linalg.qr_insert``);
+    the rows of R are then flipped to give a positive diagonal. This is an *update*, which
+    is numerically stable (unlike a downdate).
     """
-    U = np.array(L, dtype=float).T.copy()  # rows of U are the columns of L
-    v = np.array(v, dtype=float)
-    for k in range(U.shape[0]):
-        r = float(np.hypot(U[k, k], v[k]))
-        c, s = r / U[k, k], v[k] / U[k, k]
-        U[k, k] = r
-        if k + 1 < U.shape[0]:
-            U[k, k + 1:] = (U[k, k + 1:] + s * v[k + 1:]) / c
-            v[k + 1:] = c * v[k + 1:] - s * U[k, k + 1:]
-    return U.T.copy()
+    U = np.asarray(L, dtype=float).T
+    N = U.shape[0]
+    _, R = sla.qr_insert(np.eye(N), U, np.asarray(v, dtype=float), N, which="row", check_finite=False)
+    R = R[:N]
+    R *= np.where(np.diag(R) < 0, -1.0, 1.0)[:, None]
+    return np.ascontiguousarray(R.T)
 
 
 class GPWindow:
