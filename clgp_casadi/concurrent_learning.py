@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 
 from clgp_casadi.errors import ClgpError, positive_scalar
 
@@ -60,6 +61,7 @@ class HistoryStack:
         self.phi_last: np.ndarray | None = None
         self.recorded = 0
         self.replaced = 0
+        self._lam_cache: float | None = None
 
     def novelty(self, phi: np.ndarray) -> float:
         """||phi - phi_last||^2 / ||phi|| (inf for the first point)."""
@@ -92,15 +94,35 @@ class HistoryStack:
         Z = self.Z[: self.size]
         self.ZtZ = Z.T @ Z
         self.Zty = Z.T @ self.y[: self.size]
+        self._lam_cache = None
         return True
 
     def _best_replacement(self, phi: np.ndarray) -> int | None:
-        # All p candidate matrices ZtZ - phi_j phi_j^T + phi phi^T at once (batched eigvalsh).
+        """Index j whose replacement by phi most increases lambda_min, or None.
+
+        Exact pre-test (most candidates fail it): with B = Z^T Z + phi phi^T and the
+        current tau = lambda_min(Z^T Z), replacing z_j can beat tau only if
+        ``B - z_j z_j^T - tau I > 0``, i.e. (Schur complement) ``M = B - tau I > 0`` and
+        ``z_j^T M^-1 z_j < 1``. That costs one m x m Cholesky factor and one triangular
+        solve; only when some j passes are all p candidates ranked by a batched eigvalsh.
+        """
         base = self.ZtZ + np.outer(phi, phi)
+        tau = self._lambda_min_cached() * (1 + 1e-12)
+        L, info = sla.lapack.dpotrf(base - tau * np.eye(self.m), lower=1)
+        if info != 0:
+            return None  # M is not positive definite: no replacement can raise lambda_min
+        V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
+        if np.min(np.einsum("ij,ij->j", V, V)) >= 1.0 + 1e-9:  # margin: let eigvalsh decide ties
+            return None
         cand = base[None, :, :] - self.Z[:, :, None] * self.Z[:, None, :]
         lam = np.linalg.eigvalsh(cand)[:, 0]
         j = int(np.argmax(lam))
-        return j if lam[j] > self.lambda_min() * (1 + 1e-12) else None
+        return j if lam[j] > tau else None
+
+    def _lambda_min_cached(self) -> float:
+        if self._lam_cache is None:
+            self._lam_cache = self.lambda_min()
+        return self._lam_cache
 
     def lambda_min(self) -> float:
         """lambda_min(Z^T Z) (0 while rank-deficient)."""

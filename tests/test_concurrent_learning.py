@@ -57,3 +57,23 @@ def test_stack_settings_errors() -> None:
         StackSettings(capacity=0)
     with pytest.raises(ClgpError, match="eps_rec"):
         StackSettings(eps_rec=-1.0)
+
+
+def test_replacement_pretest_matches_brute_force() -> None:
+    """The Schur-complement pre-test only skips candidates that cannot raise lambda_min."""
+    rng = np.random.default_rng(7)
+    for m in (1, 3, 6):
+        st = HistoryStack(m, StackSettings(capacity=8, eps_rec=0.0))
+        for _ in range(8):
+            st.consider(rng.normal(size=m), 0.0)
+        for _ in range(300):
+            phi = rng.normal(size=m) * rng.uniform(0.1, 3.0)
+            Z0 = st.Z.copy()
+            lam0 = np.linalg.eigvalsh(Z0.T @ Z0)[0]
+            brute = [np.linalg.eigvalsh(np.vstack([np.delete(Z0, j, 0), phi]).T
+                                        @ np.vstack([np.delete(Z0, j, 0), phi]))[0] for j in range(8)]
+            changed = st.consider(phi, 0.0)
+            # rel. 1e-9: the two rank-one forms round differently near a tie
+            assert changed == (max(brute) > lam0 * (1 + 1e-9)) or abs(max(brute) - lam0) < 1e-9 * lam0
+            if changed:
+                assert st.lambda_min() == pytest.approx(max(brute), rel=1e-9)
