@@ -36,7 +36,7 @@ def mark_phases(ax: Axes, res: SimulationResult) -> None:
 def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
     """Four panels: tracking, error, weights vs w*, control terms; saved as PNG."""
     plt = _pyplot()
-    fig, axs = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    fig, axs = plt.subplots(4, 1, layout="constrained", figsize=(7, 9), sharex=True)
     t, tu = res.t, res.t[:-1]
     axs[0].plot(t, res.x_ref[:, 0], "k--", lw=1, label="reference $r$")
     axs[0].plot(t, res.x[:, 0], lw=1.2, label="output $x_1$")
@@ -57,7 +57,6 @@ def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
         ax.legend(loc="upper right", ncol=3)
     fig.suptitle(f"{res.plant.name}, case {res.case.name}: average tracking error "
                  f"{res.metrics['avg_tracking_error_pct']:.3f} %")
-    fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
@@ -91,7 +90,6 @@ def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.tight_layout()
     fig.savefig(path)
     import matplotlib.pyplot as plt
 
@@ -112,7 +110,7 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     paths = []
     size = (5.2, 3.3)
 
-    fig, ax = plt.subplots(figsize=size)
+    fig, ax = plt.subplots(layout="constrained", figsize=size)
     names = [c for c in "abcde" if c in results]
     vals = [results[c].metrics["avg_tracking_error_pct"] for c in names]
     colors = ["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)]
@@ -128,11 +126,12 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
 
     for case, tag in (("e", "b"), ("d", "c")):
         if case in results:
-            fig, axs2 = plt.subplots(2, 1, figsize=(5.2, 4.4), sharex=True, height_ratios=(2, 1))
+            fig, axs2 = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.4), sharex=True,
+                                     height_ratios=(2, 1))
             _tracking_panel(tuple(axs2), results[case], f"({tag}) Reference tracking, case {case}")
             paths.append(_save(fig, out / f"fig3{tag}_tracking_case_{case}.png"))
 
-    fig, ax = plt.subplots(figsize=size)
+    fig, ax = plt.subplots(layout="constrained", figsize=size)
     for case, ls in (("b", "-"), ("e", "--")):
         if case in results:
             r = results[case]
@@ -149,7 +148,7 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     ax.legend(ncol=2, loc="lower right")
     paths.append(_save(fig, out / "fig3d_weights.png"))
 
-    fig, axs = plt.subplots(2, 1, figsize=(5.2, 4.6), sharex=True)
+    fig, axs = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.6), sharex=True)
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -159,12 +158,12 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
             ax.plot(tu[sel], r.terms["u_gp"][sel], "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
-            ax.legend(loc="best", ncol=2)
-    axs[0].set_title("(e) GP estimate of the disturbance and model error")
+    fig.suptitle("(e) GP estimate of the disturbance and model error", fontsize=10)
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=2)
     axs[1].set_xlabel("time $t$ (s)")
     paths.append(_save(fig, out / "fig3e_gp_estimate.png"))
 
-    fig, axs = plt.subplots(2, 1, figsize=(5.2, 4.6), sharex=True)
+    fig, axs = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.6), sharex=True)
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -176,8 +175,8 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
             ax.plot(r.t[:-1], r.terms["u_gp"], "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
-            ax.legend(loc="lower left", ncol=2, fontsize=7)
-    axs[0].set_title("(f) Output of the robustness term")
+    fig.suptitle("(f) Output of the robustness term", fontsize=10)
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=7)
     axs[1].set_xlabel("time $t$ (s)")
     paths.append(_save(fig, out / "fig3f_robust_term.png"))
     return paths
