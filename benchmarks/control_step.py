@@ -97,13 +97,14 @@ int main(int argc, char **argv) {{
 """
 
 
-def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float) -> Callable[..., tuple]:
-    """The same step in numpy: ``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha, ell, sf2)
-    -> (u, w_next, u_gp, u_rob, s, V)`` with
+def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float, rho: float) -> Callable[..., tuple]:
+    """The same step in numpy: ``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha, ell, sf2, a)
+    -> (u, w_next, u_gp, u_rob, s, V, m_next)`` with
 
         u = -w^T phi + k e + r^(n) - mu(x) - u_rob,   e = x_ref - x,   s = (P b)^T e,
         u_rob = -m sgn(s),   mu = sum_j alpha_j sf2 exp(-|(x - X_j) / ell|^2 / 2),
         w_next = w - dt learn Gamma (phi s + ZtZ w - Zty),   V = e^T P e,
+        m_next = (1 + rho) |a - w^T phi - mu(x)|,
 
     and r^(j)(t) = A omega^j sin(omega t + j pi / 2) for r = A sin(omega t).
     """
@@ -113,7 +114,8 @@ def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float) -> C
     scale, phase = AMPLITUDE * OMEGA ** j, j * np.pi / 2
 
     def step(t: float, x: np.ndarray, w: np.ndarray, ZtZ: np.ndarray, Zty: np.ndarray, learn: float,
-             m_rob: float, X_gp: np.ndarray, alpha: np.ndarray, ell: np.ndarray, sf2: float) -> tuple:
+             m_rob: float, X_gp: np.ndarray, alpha: np.ndarray, ell: np.ndarray, sf2: float,
+             a: float) -> tuple:
         phi = regressor(x)
         ders = scale * np.sin(OMEGA * t + phase)
         e = ders[:n] - x
@@ -121,9 +123,10 @@ def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float) -> C
         z = (x - X_gp) / ell
         u_gp = sf2 * np.exp(-0.5 * np.einsum("ij,ij->i", z, z)) @ alpha
         u_rob = -m_rob * np.sign(s)
-        u = -w @ phi + k @ e + ders[n] - u_gp - u_rob
+        w_phi = w @ phi
+        u = -w_phi + k @ e + ders[n] - u_gp - u_rob
         w_next = w - DT * learn * gamma * (phi * s + ZtZ @ w - Zty)
-        return u, w_next, u_gp, u_rob, s, e @ P @ e
+        return u, w_next, u_gp, u_rob, s, e @ P @ e, (1 + rho) * abs(a - w_phi - u_gp)
 
     return step
 
@@ -131,7 +134,7 @@ def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float) -> C
 def _inputs(step: ca.Function, seed: int = 0) -> list[np.ndarray]:
     """Plausible step inputs: GP window in [-1, 1]^n, small alpha, unit hyperparameters."""
     rng = np.random.default_rng(seed)
-    values = {"t": [[0.1]], "learn": [[1.0]], "m_rob": [[0.05]], "sf2_gp": [[1.0]]}
+    values = {"t": [[0.1]], "learn": [[1.0]], "m_rob": [[0.05]], "sf2_gp": [[1.0]], "a_meas": [[0.3]]}
     out = []
     for i, name in enumerate(step.name_in()):
         shape = step.size_in(i)
@@ -169,15 +172,15 @@ def _buffer_loop(f: ca.Function, inputs: list[np.ndarray], iters: int, repeats: 
 
 
 def _numpy_loop(step: Callable[..., tuple], inputs: list[np.ndarray], iters: int, repeats: int) -> list[float]:
-    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2 = inputs
-    t, learn, m_rob, sf2 = float(t[0, 0]), float(learn[0, 0]), float(m_rob[0, 0]), float(sf2[0, 0])
+    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
+    t, learn, m_rob, sf2, a = (float(v[0, 0]) for v in (t, learn, m_rob, sf2, a))
     x, w, Zty, alpha, ell = x.ravel(), w.ravel().copy(), Zty.ravel(), alpha.ravel(), ell.ravel()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter_ns()
         for _ in range(iters):
             t += DT
-            w = step(t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2)[1]
+            w = step(t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a)[1]
         times.append((time.perf_counter_ns() - t0) / iters)
     return times
 
@@ -199,9 +202,9 @@ def _c_loop(res: CodegenResult, inputs: list[np.ndarray], iters: int, repeats: i
 
 def _check_numpy(step: ca.Function, np_step: Callable[..., tuple], inputs: list[np.ndarray]) -> float:
     """Largest scale-relative difference of the numpy outputs from CasADi's at ``inputs``."""
-    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2 = inputs
+    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
     got = np_step(float(t[0, 0]), x.ravel(), w.ravel(), ZtZ, Zty.ravel(), float(learn[0, 0]),
-                  float(m_rob[0, 0]), X, alpha.ravel(), ell.ravel(), float(sf2[0, 0]))
+                  float(m_rob[0, 0]), X, alpha.ravel(), ell.ravel(), float(sf2[0, 0]), float(a[0, 0]))
     want = step.call(inputs)
     err = 0.0
     for g, v in zip(got, want):
@@ -253,7 +256,7 @@ def run(orders: tuple[int, ...] = (2,), gp_points: int = 100, *, repeats: int = 
             step = res.functions["step"]
             inputs = _inputs(step)
 
-            np_step = make_numpy_step(name, des.k, des.P, law.gamma)
+            np_step = make_numpy_step(name, des.k, des.P, law.gamma, law.robust.rho)
             mismatch = _check_numpy(step, np_step, inputs)
             if mismatch > 1e-10:  # different operation order only; anything larger is a wrong baseline
                 raise RuntimeError(f"numpy baseline disagrees with CasADi on {name}: {mismatch:.3g}")

@@ -37,6 +37,7 @@ DESCRIPTIONS: dict[str, str] = {
     "u_rob": "robust term u_rob = -m sgn(b^T P e)",
     "s": "s = b^T P e",
     "V": "Lyapunov function V = e^T P e",
+    "m_next": "robust gain m = (1 + rho)|a - w^T phi - u_GP| for the next sample's m_rob",
     "V_dot": "V' = -e^T S e + 2 s r",
     "r": "residual r = w^T phi - a + u_GP + u_rob",
     "phi": "regressor phi(x)",
@@ -303,9 +304,10 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
         "comes from `f_checkout()`. Nothing is allocated; the return value is 0 on success. Each sample:",
         "",
         "1. read x_k (and the measured x_n', giving a_k = x_n' - u_(k-1));",
-        f"2. `{step.name()}(t_k, x_k, w_k, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp)` "
-        "-> u_k, w_(k+1), u_GP, u_rob, s, V; apply u_k;",
-        f"3. `{p}_robust_gain(a_k, x_k, w_k, X_gp, alpha_gp, ell_gp, sf2_gp)` -> m, the `m_rob` of the next sample;",
+        f"2. `{step.name()}(t_k, x_k, w_k, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, a_k)` "
+        "-> u_k, w_(k+1), u_GP, u_rob, s, V, m_next; apply u_k;",
+        "3. keep w_(k+1) and m_next (the `m_rob` of the next sample; 0 at the first sample). "
+        f"`{p}_robust_gain` computes m alone, for a loop that does not call the fused step;",
         "4. outside the control interrupt: record the history stack (ZtZ, Zty) and refit/update the "
         "GP window (X_gp, alpha_gp, ell_gp, sf2_gp); swap them in between samples.",
         "",

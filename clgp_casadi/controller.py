@@ -7,8 +7,9 @@ At sample k (period dt, zero-order hold):
     w_k+1  = w_k + dt * learn * w'(x_k, w_k)          (CL update, explicit Euler)
     m_k+1  = (1 + rho) |a_k - w_k^T phi(x_k) - u_GP,k|   (robust gain from the measured a_k)
 
-This is the Function that the simulator calls each step and that code generation
-emits as ``{plant}_step``.
+a_k = x_n'(t_k) - u_(k-1) is the measured free acceleration (it does not depend on u).
+The simulator and code generation (``{plant}_step``) build on these expressions; the
+step returns m_k+1 itself, so one call per sample evaluates the GP sum once.
 """
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.gp_kernel import gp_mean_expression
 from clgp_casadi.robustness import robust_gain
 
-STEP_INPUTS = ["t", "x", "w", "ZtZ", "Zty", "learn", "m_rob", "X_gp", "alpha_gp", "ell_gp", "sf2_gp"]
-STEP_OUTPUTS = ["u", "w_next", "u_gp", "u_rob", "s", "V"]
+STEP_INPUTS = ["t", "x", "w", "ZtZ", "Zty", "learn", "m_rob", "X_gp", "alpha_gp", "ell_gp", "sf2_gp", "a_meas"]
+STEP_OUTPUTS = ["u", "w_next", "u_gp", "u_rob", "s", "V", "m_next"]
 
 
 class ControllerSymbols:
@@ -46,11 +47,11 @@ class ControllerSymbols:
                        self.X_gp, self.alpha_gp, self.ell_gp, self.sf2_gp]
 
     def step_function(self, name: str = "step") -> ca.Function:
-        """``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp)
-        -> (u, w_next, u_gp, u_rob, s, V)``."""
+        """``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, a_meas)
+        -> (u, w_next, u_gp, u_rob, s, V, m_next)``; ``m_next`` is the ``m_rob`` of the next sample."""
         law = self.law
-        return ca.Function(name, self.inputs,
-                           [self.u, self.w_next, self.u_gp, self.u_rob, law.s, law.V],
+        return ca.Function(name, [*self.inputs, self.a_meas],
+                           [self.u, self.w_next, self.u_gp, self.u_rob, law.s, law.V, self.m_next],
                            STEP_INPUTS, STEP_OUTPUTS)
 
     def robust_gain_function(self, name: str = "robust_gain") -> ca.Function:
