@@ -14,15 +14,15 @@ if TYPE_CHECKING:
     from clgp_casadi.result import SimulationResult
 
 
-def _pyplot() -> ModuleType:
-    """``matplotlib.pyplot`` on the Agg backend, with the figures' style."""
+def pyplot(legend_fontsize: float = 8) -> ModuleType:
+    """``matplotlib.pyplot`` on the Agg backend, with the style of every figure of the package."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     plt.rcParams.update({"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200,
-                         "legend.fontsize": 8, "axes.titlesize": 10})
+                         "legend.fontsize": legend_fontsize, "axes.titlesize": 10})
     return plt
 
 
@@ -35,7 +35,7 @@ def mark_phases(ax: Axes, res: SimulationResult) -> None:
 
 def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
     """Four panels: tracking, error, weights vs w*, control terms; saved as PNG."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axs = plt.subplots(4, 1, layout="constrained", figsize=(7, 9), sharex=True)
     t, tu = res.t, res.t[:-1]
     axs[0].plot(t, res.x_ref[:, 0], "k--", lw=1, label="reference $r$")
@@ -104,7 +104,7 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     (d) weight estimates of cases b and e against w*, (e) the GP estimate u_GP against
     the true residual d - w~^T phi for d and e, (f) the robust term for d and e.
     """
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []

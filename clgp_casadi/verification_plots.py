@@ -8,27 +8,16 @@ compensation) marked.  Right: histogram of the sampled V'/||e||^2 with the bound
 from __future__ import annotations
 
 from pathlib import Path
-from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from clgp_casadi.plotting import pyplot
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from clgp_casadi.verification import TrajectoryCheck, VerificationReport
-
-
-def _pyplot() -> ModuleType:
-    """``matplotlib.pyplot`` on the Agg backend, with the figures' style."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update({"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200,
-                         "legend.fontsize": 7.5, "axes.titlesize": 10})
-    return plt
 
 
 def _positive(v: np.ndarray) -> np.ndarray:
@@ -94,7 +83,7 @@ def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
 
 def plot_verification(report: VerificationReport, path: str | Path) -> Path:
     """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``."""
-    plt = _pyplot()
+    plt = pyplot(legend_fontsize=7.5)
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})
     plot_lyapunov_trajectories(axs[0], report.trajectories)
     plot_vdot_histogram(axs[1], report)
