@@ -68,7 +68,7 @@ class SimulationResult:
         track = 100.0 * np.abs(e[:, 0]) / amplitude
         t_end = t[-1]
         bounds = [0.0, settings.disturbance_start, settings.gp.compensate_start,
-                  max(settings.T, settings.gp.compensate_start)]
+                  max(settings.T, settings.gp.compensate_start, 30.0)]  # "20-30" for T <= 30
         phases = tuple((a, b) for a, b in zip(bounds[:-1], bounds[1:]))
         phase_err: dict[str, float | None] = {}
         for a, b in phases:

@@ -137,3 +137,10 @@ def test_settings_errors(paper_plant: Plant) -> None:
         simulate(paper_plant, "z")
     with pytest.raises(ClgpError, match="x0"):
         simulate(paper_plant, "a", settings=SimulationSettings(T=0.1, x0=(0.0,)))
+
+
+def test_short_run_keeps_the_phase_keys(paper_plant: Plant) -> None:
+    m = simulate(paper_plant, "a", settings=SimulationSettings(T=12.0)).metrics
+    phases = m["phase_tracking_error_pct"]
+    assert set(phases) == {"0-10", "10-20", "20-30"}
+    assert phases["20-30"] is None and phases["10-20"] is not None  # reached only in part
