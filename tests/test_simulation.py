@@ -144,3 +144,11 @@ def test_short_run_keeps_the_phase_keys(paper_plant: Plant) -> None:
     phases = m["phase_tracking_error_pct"]
     assert set(phases) == {"0-10", "10-20", "20-30"}
     assert phases["20-30"] is None and phases["10-20"] is not None  # reached only in part
+
+
+def test_gp_window_too_small_at_first_fit(paper_plant: Plant) -> None:
+    from clgp_casadi import GPSchedule
+
+    settings = SimulationSettings(T=21.0, gp=GPSchedule(data_start=19.95, compensate_start=20.0))
+    with pytest.raises(ClgpError, match="gp window: has 1 points"):
+        simulate(paper_plant, "e", settings=settings)
