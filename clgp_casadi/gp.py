@@ -61,8 +61,9 @@ def numpy_program(f: ca.Function) -> Callable[[list[Any]], list[list[Any]]]:
             program.append((3, _BINARY[op], ins, out))
         elif op in _UNARY:
             program.append((4, _UNARY[op], ins, out))
-        else:  # pragma: no cover - the SE kernel uses none of the other operations
-            raise NotImplementedError(f"CasADi operation {op} in {f.name()}")
+        else:  # the SE kernel and its gradient use only the operations above
+            raise ValueError(f"numpy_program: CasADi operation {op} in {f.name()} has no numpy "
+                             f"counterpart in the replay table; add it to _BINARY or _UNARY")
     sizes = [f.nnz_out(j) for j in range(f.n_out())]
 
     def run(inputs: list[Any]) -> list[list[Any]]:

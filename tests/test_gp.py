@@ -187,3 +187,13 @@ def test_fit_time_vs_sklearn_report(capsys):
             print(f"\nGP fit, N=100, n=2, restarts={restarts}: ours {1e3 * np.median(ours):.1f} ms,"
                   f" sklearn {1e3 * np.median(theirs):.1f} ms, ratio "
                   f"{np.median(theirs) / np.median(ours):.1f}x")
+
+
+def test_numpy_program_rejects_unknown_operations() -> None:
+    import casadi as ca
+
+    from clgp_casadi.gp import numpy_program
+
+    x = ca.SX.sym("x")
+    with pytest.raises(ValueError, match="no numpy counterpart"):
+        numpy_program(ca.Function("f", [x], [ca.atan(x)]))
