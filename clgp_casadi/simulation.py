@@ -196,7 +196,7 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
     k_learn_end = settings.index(settings.learning_end) if case_obj.learning else 0
     k_dist = settings.index(settings.disturbance_start) if case_obj.disturbance else K + 1
     gp = OnlineGP(settings.gp, n, dt) if case_obj.gp else None
-    i_nov, i_target, i_m = (LOG_FIELDS.index(k) for k in ("novelty", "gp_target", "m_next"))
+    i_nov, i_target, i_m, i_a = (LOG_FIELDS.index(k) for k in ("novelty", "gp_target", "m_next", "a"))
     t_arr, x_arr, w_arr, m_arr = args["t"], args["x"], args["w"], args["m_rob"]
     args["learn"][0] = 1.0 if k_learn_end > 0 else 0.0
     stack_at_learning_end = None
@@ -216,7 +216,7 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         w_arr[:] = out_w
         m_arr[0] = out_log[i_m]
         if k < k_learn_end and out_log[i_nov] >= settings.stack.eps_rec:
-            if stack.consider(out_phi, out_log[LOG_FIELDS.index("a")]):
+            if stack.consider(out_phi, out_log[i_a]):
                 args["ZtZ"][:] = stack.ZtZ.ravel(order="F")
                 args["Zty"][:] = stack.Zty
                 args["phi_last"][:] = stack.phi_last
