@@ -167,7 +167,7 @@ def fit_profile(N: int = 100, fits: int = 20) -> dict[str, Any]:
 
 def predict_section() -> dict[str, Any]:
     from clgp_casadi import GaussianProcess
-    from clgp_casadi.codegen import build_library, load_external
+    from clgp_casadi.codegen.build import build_library, load_external
 
     X, y = make_data(100)
     with single_threaded_blas():
@@ -211,7 +211,8 @@ def predict_section() -> dict[str, Any]:
 def _window_row(N: int, quick: bool) -> dict[str, Any]:
     """Interleaved: one add, one fixed-hyperparameter fit of the window, and every 10th time a
     full refit, so that a slow phase of the machine hits all three alike."""
-    from clgp_casadi import GaussianProcess, GPWindow
+    from clgp_casadi import GaussianProcess
+    from clgp_casadi.gp.window import GPWindow
 
     rounds = 30 if quick else 100
     X, y = make_data(N + rounds, seed=1)

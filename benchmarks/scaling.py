@@ -61,7 +61,7 @@ def _series(name: str, key: str, xs: list[Any], make: Any, repeats: int) -> dict
 
 def run(quick: bool = False) -> dict[str, Any]:
     from clgp_casadi import load_plant
-    from clgp_casadi.gp_schedule import GPSchedule
+    from clgp_casadi.gp.schedule import GPSchedule
 
     print(header("4. scaling of simulate() wall time (median of repeats; exponent from a log-log fit)"))
     reps = 1 if quick else 3

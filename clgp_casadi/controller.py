@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.gp_kernel import gp_mean_expression
+from clgp_casadi.gp.kernel import gp_mean_expression
 from clgp_casadi.robustness import robust_gain
 
 STEP_INPUTS = ["t", "x", "w", "ZtZ", "Zty", "learn", "m_rob", "X_gp", "alpha_gp", "ell_gp", "sf2_gp", "a_meas"]

@@ -19,14 +19,14 @@ import numpy as np
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
-from clgp_casadi.codegen import compile_function
+from clgp_casadi.codegen.build import compile_function
 from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols
 from clgp_casadi.design import Design
 from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
-from clgp_casadi.gp_schedule import GPSchedule, OnlineGP
+from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
@@ -141,7 +141,7 @@ def simulate(
     Raises :class:`SimulationDiverged` (with the time and state) if the loop diverges.
     BLAS runs single-threaded during the run (small matrices; see ``blas_threads``).
     ``backend="compiled"`` evaluates the same fused step as C compiled with gcc and loaded
-    with ``ca.external`` (:func:`clgp_casadi.codegen.compile_function`, cached by source
+    with ``ca.external`` (:func:`clgp_casadi.codegen.build.compile_function`, cached by source
     hash; a build counts in ``wall_s``).
     """
     if backend not in ("casadi", "compiled"):

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from clgp_casadi import generate_controller, load_plant
-from clgp_casadi.codegen import example_inputs
+from clgp_casadi.codegen.controller import example_inputs
 
 
 def main(out_dir: str | None = None) -> float:

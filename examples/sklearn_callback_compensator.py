@@ -11,7 +11,8 @@ import numpy as np
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-from clgp_casadi import CallbackCompensator, ControlLaw, Reference, design, load_plant
+from clgp_casadi import CallbackCompensator, Reference, design, load_plant
+from clgp_casadi.control_law import ControlLaw
 
 
 def main() -> float:

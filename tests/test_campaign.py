@@ -8,13 +8,8 @@ import math
 import pytest
 
 from clgp_casadi import ClgpError
-from clgp_casadi.campaign import (
-    TIMING_COLUMNS,
-    load_config,
-    parse_config,
-    run_campaign,
-    write_outputs,
-)
+from clgp_casadi.campaign.config import TIMING_COLUMNS, load_config, parse_config
+from clgp_casadi.campaign.run import run_campaign, write_outputs
 
 # Short runs with the paper's phases compressed into T = 2 s: learning and no disturbance
 # until 1 s, then the disturbance; GP data from 1 s, compensating from 1.5 s.
@@ -111,7 +106,7 @@ def test_outputs_round_trip(tmp_path, process_result) -> None:  # type: ignore[n
 
 
 def test_cli_campaign(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    from clgp_casadi.cli_verify import add_campaign_parser
+    from clgp_casadi.cli.campaign import add_campaign_parser
 
     cfg = tmp_path / "c.toml"
     edits = {"rho = [0.01, -0.5]": "rho = [0.01]",
@@ -168,7 +163,7 @@ def test_missing_and_invalid_files(tmp_path) -> None:  # type: ignore[no-untyped
 
 
 def test_executor_errors(monkeypatch, config_file) -> None:  # type: ignore[no-untyped-def]
-    from clgp_casadi import campaign
+    from clgp_casadi.campaign import run as campaign
 
     cfg = load_config(config_file)
     with pytest.raises(ClgpError, match="scheduler"):

@@ -18,17 +18,9 @@ import numpy as np
 import pytest
 
 from clgp_casadi import ClgpError, bundled_models, design, load_plant, simulate
-from clgp_casadi.cli_codegen import add_codegen_parser
-from clgp_casadi.codegen import (
-    COMPONENTS,
-    JACOBIAN_COMPONENTS,
-    CompileError,
-    build_library,
-    compile_library,
-    find_compiler,
-    generate_controller,
-    load_external,
-)
+from clgp_casadi.cli.codegen import add_codegen_parser
+from clgp_casadi.codegen.build import CompileError, build_library, compile_library, find_compiler, load_external
+from clgp_casadi.codegen.controller import COMPONENTS, JACOBIAN_COMPONENTS, generate_controller
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 #: A small window keeps each model's compile short; the N = 100 build is in the standalone tests.
@@ -155,7 +147,7 @@ def test_step_is_the_composition_of_the_components(built) -> None:
 def test_lyapunov_dot_is_the_error_dynamics_derivative(paper_plant) -> None:
     """V' = -e^T S e + 2 s r with r = w^T phi - a + u_GP + u_rob (numpy, from the design)."""
     des = design(paper_plant)
-    from clgp_casadi.codegen import controller_functions
+    from clgp_casadi.codegen.controller import controller_functions
     from clgp_casadi.control_law import ControlLaw
     from clgp_casadi.reference import Reference
 
@@ -179,7 +171,7 @@ def test_generation_is_deterministic(tmp_path) -> None:
     for pa, pb in zip(a.files, b.files):
         assert pa.read_bytes() == pb.read_bytes(), pa.name
     # another interpreter (different hash seed) through the CLI handler: same bytes
-    code = ("import argparse,sys; from clgp_casadi.cli_codegen import add_codegen_parser; "
+    code = ("import argparse,sys; from clgp_casadi.cli.codegen import add_codegen_parser; "
             "p=argparse.ArgumentParser(); add_codegen_parser(p.add_subparsers()); "
             "a=p.parse_args(sys.argv[1:]); sys.exit(a.func(a))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
@@ -242,7 +234,7 @@ def test_cli_compile_end_to_end(tmp_path, capsys, monkeypatch) -> None:
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gp-points", "3", "--gains", "5"]) == 0
     assert len(sorted(out.glob("speed_drag_controller_*.so"))) == 2
     # compiler failures are surfaced as one message and exit status 1
-    monkeypatch.setattr("clgp_casadi.codegen.find_compiler", lambda compiler="gcc": None)
+    monkeypatch.setattr("clgp_casadi.codegen.build.find_compiler", lambda compiler="gcc": None)
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gains", "6"]) == 1
     assert "not found" in capsys.readouterr().err
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from clgp_casadi import ControlLaw, LawSettings, Plant, Reference, design
-from clgp_casadi.control_law import lyapunov_derivative
+from clgp_casadi import LawSettings, Plant, Reference, design
+from clgp_casadi.control_law import ControlLaw, lyapunov_derivative
 
 
 def _law(plant: Plant) -> ControlLaw:

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from clgp_casadi import ClgpError, design, lyapunov_function_of_gains
-from clgp_casadi.design import integrator_chain
+from clgp_casadi import ClgpError, design
+from clgp_casadi.design import integrator_chain, lyapunov_function_of_gains
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 8])

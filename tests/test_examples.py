@@ -49,7 +49,7 @@ def test_sklearn_callback_compensator() -> None:
 
 
 def test_campaign_config_is_valid() -> None:
-    from clgp_casadi.campaign import load_config
+    from clgp_casadi.campaign.config import load_config
 
     config = load_config(EXAMPLES / "campaign.toml")
     assert config is not None

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp import GaussianProcess, GPSettings, se_kernel_matrix
-from clgp_casadi.gp_kernel import gp_mean_function, se_kernel_function
+from clgp_casadi.gp.kernel import gp_mean_function, se_kernel_function
+from clgp_casadi.gp.regression import GaussianProcess, GPSettings, se_kernel_matrix
 
 sk_gp = pytest.importorskip("sklearn.gaussian_process")
 sk_k = pytest.importorskip("sklearn.gaussian_process.kernels")
@@ -192,7 +192,7 @@ def test_fit_time_vs_sklearn_report(capsys):
 def test_numpy_program_rejects_unknown_operations() -> None:
     import casadi as ca
 
-    from clgp_casadi.gp import numpy_program
+    from clgp_casadi.gp.regression import numpy_program
 
     x = ca.SX.sym("x")
     with pytest.raises(ValueError, match="no numpy counterpart"):

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp import GaussianProcess, se_kernel_matrix
-from clgp_casadi.gp_kernel import gp_mean_function
-from clgp_casadi.gp_window import GPWindow, cholesky_update
+from clgp_casadi.gp.kernel import gp_mean_function
+from clgp_casadi.gp.regression import GaussianProcess, se_kernel_matrix
+from clgp_casadi.gp.window import GPWindow, cholesky_update
 
 
 def target(x: np.ndarray) -> float:

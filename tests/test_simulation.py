@@ -7,17 +7,9 @@ import control as ct
 import numpy as np
 import pytest
 
-from clgp_casadi import (
-    ClgpError,
-    Plant,
-    RankConditionWarning,
-    SimulationDiverged,
-    SimulationSettings,
-    design,
-    load_plant,
-    simulate,
-)
+from clgp_casadi import ClgpError, Plant, SimulationDiverged, SimulationSettings, design, load_plant, simulate
 from clgp_casadi.cases import CASES
+from clgp_casadi.simulation import RankConditionWarning
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from clgp_casadi import (
     design,
 )
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.verification import (
+from clgp_casadi.verification.checks import (
     LYAP_RTOL,
     VerificationBox,
     pointwise_check,
@@ -184,7 +184,7 @@ def test_boundary_layer_is_not_certified(paper_plant: Plant) -> None:
 
 
 def test_cli_verify_and_plot(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    from clgp_casadi.cli_verify import add_verify_parser
+    from clgp_casadi.cli.verify import add_verify_parser
 
     parser = argparse.ArgumentParser()
     add_verify_parser(parser.add_subparsers(dest="command"))

@@ -1,10 +1,9 @@
-"""Argparse wiring of ``clgp verify`` and ``clgp campaign`` (called by :mod:`clgp_casadi.cli`).
+"""``clgp verify``: numerical Lyapunov verification of one plant and design.
 
     clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ...]
-    clgp campaign CONFIG [--out DIR] [--executor {dask,process,serial}] [--scheduler ADDRESS]
 
-Handlers return the exit status: 0 verified / campaign finished with every run verified,
-1 a verification failed (violations, non-Hurwitz gains, ...) or some campaign run failed.
+The handler returns the exit status: 0 verified, 1 a check failed (violations,
+non-Hurwitz gains, ...).
 User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one line, exits 2.
 """
 from __future__ import annotations
@@ -16,9 +15,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from clgp_casadi.cli_args import add_design_options, add_run_options, float_list
-
-EXIT_FAILED = 1
+from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
+from clgp_casadi.cli.common import EXIT_FAILED
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -29,7 +27,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from clgp_casadi.reference import Reference
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings
-    from clgp_casadi.verification import VerificationBox, verify
+    from clgp_casadi.verification.checks import VerificationBox, verify
 
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
@@ -49,7 +47,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(report.to_json(), indent=2) + "\n")
     if args.plot:
-        from clgp_casadi.verification_plots import plot_verification
+        from clgp_casadi.verification.plots import plot_verification
 
         plot_verification(report, args.plot)
     return 0 if report.passed else EXIT_FAILED
@@ -110,35 +108,3 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def cmd_campaign(args: argparse.Namespace) -> int:
-    """``clgp campaign``: run the sweep, write the table and summary; 0 if every run verified."""
-    from clgp_casadi.campaign import load_config, run_campaign, write_outputs
-
-    config = load_config(args.config)
-    if args.verify_samples is not None:
-        config = config.with_verify_samples(args.verify_samples)
-    result = run_campaign(config, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
-                          progress=not args.no_progress)
-    paths = write_outputs(result, args.out)
-    print(result.summary_text())
-    print("wrote " + ", ".join(str(p) for p in paths))
-    return 0 if result.all_passed else EXIT_FAILED
-
-
-def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``campaign`` to ``subparsers``; sets ``func=cmd_campaign``."""
-    p = subparsers.add_parser(
-        "campaign", help="sweep plants, gains, Gamma_W, rho, disturbances, references and seeds",
-        description="Run a TOML-configured sweep of simulate + verify runs (dask.distributed if installed, "
-        "else local processes); write results.csv and summary.md. "
-        "Example: clgp campaign sweep.toml --out runs/ --executor process")
-    p.add_argument("config", help="campaign TOML file (see docs/verification.md)")
-    p.add_argument("--out", default="campaign_out", help="output directory (default campaign_out)")
-    p.add_argument("--executor", choices=["dask", "process", "serial"], default=None,
-                   help="dask (default if dask.distributed is installed), process or serial")
-    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler (implies dask)")
-    p.add_argument("--workers", type=int, default=None, help="local workers (default: number of cores)")
-    p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.set_defaults(func=cmd_campaign)
-    return p

@@ -15,8 +15,8 @@ from typing import Any, Literal
 import numpy as np
 
 from clgp_casadi.errors import ClgpError, positive_scalar
-from clgp_casadi.gp import GPSettings
-from clgp_casadi.gp_window import GPWindow
+from clgp_casadi.gp.regression import GPSettings
+from clgp_casadi.gp.window import GPWindow
 
 GPTarget = Literal["corrected", "paper"]
 

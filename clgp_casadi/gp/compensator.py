@@ -6,14 +6,14 @@ section 5); the control law subtracts it (``u = ... - u_GP``). Each form is a
 ``function()`` gives the CasADi Function ``x[n] -> u_gp``. All three give the same numbers:
 
 1. :class:`CasadiMeanCompensator` -- the pure CasADi expression
-   :func:`clgp_casadi.gp_kernel.gp_mean_function` with the window as constant inputs
+   :func:`clgp_casadi.gp.kernel.gp_mean_function` with the window as constant inputs
    (differentiable, code-generable; the reference for the other two).
 2. :class:`CallbackCompensator` -- a :class:`PredictorCallback` (``ca.Callback``) around
    any Python object with ``predict(X)``, e.g. our :class:`GaussianProcess` or a
    scikit-learn regressor: for prototyping, no derivatives unless finite differences are
    enabled in ``opts``.
 3. :class:`ExternalCompensator` -- ``gp_mean_function(n, N)`` compiled to a shared library
-   (:func:`clgp_casadi.codegen.build_library`) and loaded with ``ca.external``. The window
+   (:func:`clgp_casadi.codegen.build.build_library`) and loaded with ``ca.external``. The window
    stays a Function input, so one library serves every refit of the same size.
 """
 from __future__ import annotations
@@ -25,10 +25,10 @@ from typing import Any, Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.codegen import build_library, load_external
+from clgp_casadi.codegen.build import build_library, load_external
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp import GPMeanParameters
-from clgp_casadi.gp_kernel import gp_mean_function
+from clgp_casadi.gp.kernel import gp_mean_function
+from clgp_casadi.gp.regression import GPMeanParameters
 
 
 @runtime_checkable

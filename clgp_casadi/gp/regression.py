@@ -7,7 +7,7 @@ Model (zero prior mean, Rasmussen & Williams ch. 2 and 5)::
 
 Every kernel value used here -- training matrix, hyperparameter gradient, prediction
 cross-covariances -- comes from *executing the CasADi SX algorithm* of
-:func:`clgp_casadi.gp_kernel.se_kernel` and of its CasADi AD gradient on numpy arrays: one
+:func:`clgp_casadi.gp.kernel.se_kernel` and of its CasADi AD gradient on numpy arrays: one
 vectorized numpy call per CasADi instruction, over all point pairs at once
 (:class:`_PairKernel`). Only the pairwise scaled differences ``z`` are formed in numpy.
 There is no second, hand-written kernel formula, and the numbers are the CasADi
@@ -29,7 +29,7 @@ from scipy.optimize import minimize
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp_kernel import gp_mean_function, se_kernel
+from clgp_casadi.gp.kernel import gp_mean_function, se_kernel
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 _BINARY: dict[int, Callable[[Any, Any], Any]] = {

@@ -1,4 +1,4 @@
-"""Campaigns: sweeps of simulate + verify runs, on dask.distributed or local processes.
+"""Running a campaign: each run simulates and verifies, on dask.distributed or local processes.
 
 A TOML file (``clgp campaign CONFIG``) names the plants and the swept values; the run
 list is the Cartesian product, in this order (the run id is the position)::
@@ -18,238 +18,25 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import itertools
 import json
-import math
 import os
 import sys
 import time
-import tomllib
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from clgp_casadi.concurrent_learning import StackSettings
-from clgp_casadi.control_law import LawSettings
+from clgp_casadi.campaign.config import CampaignConfig, Executor, RunSpec
 from clgp_casadi.errors import ClgpError, SimulationDiverged
-from clgp_casadi.gp_schedule import GPSchedule
-from clgp_casadi.robustness import RobustSettings
-from clgp_casadi.simulation import SimulationSettings
-from clgp_casadi.verification import DEFAULT_FLOOR_FACTOR, VerificationBox
 
 if TYPE_CHECKING:
-    from clgp_casadi.design import Design
-    from clgp_casadi.plant import Plant
-
-Executor = Literal["dask", "process", "serial"]
-#: Columns that depend on the machine and load, not on the inputs.
-TIMING_COLUMNS = ("sim_wall_s", "verify_wall_s")
-_SWEEP_KEYS = ("gains", "poles", "gamma", "rho", "robust_mode", "disturbance_scale", "amplitude", "omega")
-_CAMPAIGN_KEYS = ("name", "plants", "cases", "seeds", "x0_spread", "verify_samples", "verify_trajectories",
-                  "floor_factor")
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run: everything a worker needs, as picklable values."""
-
-    run_id: int
-    plant: str
-    case: str
-    gains: tuple[float, ...]
-    law: LawSettings
-    amplitude: float
-    omega: float
-    seed: int
-    x0_spread: float
-    settings: SimulationSettings
-    verify_samples: int
-    verify_trajectories: bool
-    box: VerificationBox
-    floor_factor: float
-
-
-@dataclass(frozen=True)
-class CampaignConfig:
-    """A validated campaign: the run list and where it came from."""
-
-    name: str
-    runs: tuple[RunSpec, ...]
-
-    def with_verify_samples(self, n: int) -> CampaignConfig:
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")
-        return replace(self, runs=tuple(replace(r, verify_samples=n) for r in self.runs))
-
-
-# -- configuration --------------------------------------------------------------------
-def _as_list(key: str, value: Any) -> list[Any]:
-    out = value if isinstance(value, list) else [value]
-    if not out:
-        raise ClgpError(key, "must not be an empty list")
-    return out
-
-
-def _check_keys(table: str, data: dict[str, Any], allowed: Iterable[str]) -> None:
-    allowed = tuple(allowed)
-    for k in data:
-        if k not in allowed:
-            raise ClgpError(f"{table}.{k}", f"unknown key (allowed: {', '.join(allowed)})")
-
-
-def _numbers(key: str, values: list[Any]) -> list[float]:
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ClgpError(key, f"entries must be finite numbers, got {v!r}")
-    return [float(v) for v in values]
-
-
-def _dataclass_from(table: str, cls: type, data: dict[str, Any], **extra: Any) -> Any:
-    names = [f.name for f in fields(cls) if f.name not in extra]
-    _check_keys(table, data, names)
-    try:
-        return cls(**data, **extra)
-    except ClgpError as exc:
-        # Settings name their fields for humans ("gp window"); map back to the TOML key.
-        match = [n for n in names if exc.field in (n, n.replace("_", " ")) or exc.field.endswith(" " + n)]
-        raise ClgpError(f"{table}.{match[0] if match else exc.field}", exc.problem) from None
-    except TypeError as exc:
-        raise ClgpError(table, str(exc)) from None
-
-
-_P = ParamSpec("_P")
-_T = TypeVar("_T")
-
-
-def _wrap(key: str, fn: Callable[_P, _T], *args: _P.args, **kwargs: _P.kwargs) -> _T:
-    """``fn(*args, **kwargs)``, with a ClgpError's field reported under ``key``."""
-    try:
-        return fn(*args, **kwargs)
-    except ClgpError as exc:
-        raise ClgpError(key, f"{exc.field}: {exc.problem}") from None
-
-
-def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConfig:
-    """Validate a parsed TOML dictionary and expand it into the run list."""
-    from clgp_casadi.design import design
-    from clgp_casadi.loading import load_plant
-    from clgp_casadi.reference import Reference
-
-    _check_keys("config", data, ("campaign", "sweep", "simulation", "box"))
-    camp = data.get("campaign")
-    if not isinstance(camp, dict):
-        raise ClgpError("campaign", "the config needs a [campaign] table with at least `plants`")
-    _check_keys("campaign", camp, _CAMPAIGN_KEYS)
-    sweep = data.get("sweep", {})
-    _check_keys("sweep", sweep, _SWEEP_KEYS)
-    if "plants" not in camp:
-        raise ClgpError("campaign.plants", "is required (a list of model names or plant files)")
-    plants = []
-    for p in _as_list("campaign.plants", camp["plants"]):
-        if not isinstance(p, str):
-            raise ClgpError("campaign.plants", f"entries must be strings, got {p!r}")
-        path = Path(p)
-        if base is not None and path.suffix == ".py" and not path.is_absolute():
-            p = str(base / path)
-        plants.append((p, _wrap("campaign.plants", load_plant, p)))
-    cases = _as_list("campaign.cases", camp.get("cases", ["e"]))
-    for c in cases:
-        if c not in ("a", "b", "c", "d", "e"):
-            raise ClgpError("campaign.cases", f"entries must be one of a, b, c, d, e, got {c!r}")
-    seeds = _as_list("campaign.seeds", camp.get("seeds", [0]))
-    if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
-        raise ClgpError("campaign.seeds", f"must be integers >= 0, got {seeds!r}")
-    x0_spread = _numbers("campaign.x0_spread", [camp.get("x0_spread", 0.0)])[0]
-    if x0_spread < 0:
-        raise ClgpError("campaign.x0_spread", f"must be >= 0, got {x0_spread}")
-    n_verify = camp.get("verify_samples", 10_000)
-    if isinstance(n_verify, bool) or not isinstance(n_verify, int) or n_verify < 1:
-        raise ClgpError("campaign.verify_samples", f"must be an integer >= 1, got {n_verify!r}")
-    traj = camp.get("verify_trajectories", True)
-    if not isinstance(traj, bool):
-        raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
-    floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", DEFAULT_FLOOR_FACTOR)])[0]
-
-    sim = dict(data.get("simulation", {}))
-    sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
-    nested = {k: _dataclass_from(f"simulation.{k}", cls, d) for k, (cls, d) in sub.items()}
-    if "x0" in sim or "disturbance_scale" in sim:
-        raise ClgpError("simulation", "x0 and disturbance_scale are set by campaign.x0_spread and "
-                        "sweep.disturbance_scale")
-    base_settings = _dataclass_from("simulation", SimulationSettings, sim, x0=None, **nested)
-    box = _dataclass_from("box", VerificationBox, {k: tuple(v) if isinstance(v, list) else v
-                                                   for k, v in data.get("box", {}).items()})
-
-    gains_entries = _as_list("sweep.gains", sweep.get("gains", [] if "poles" in sweep else ["default"]))
-    poles = _numbers("sweep.poles", _as_list("sweep.poles", sweep.get("poles", []))) if "poles" in sweep else []
-    gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", 3.0)))
-    rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", 0.01)))
-    modes = _as_list("sweep.robust_mode", sweep.get("robust_mode", "sign"))
-    scales = _numbers("sweep.disturbance_scale",
-                      _as_list("sweep.disturbance_scale", sweep.get("disturbance_scale", 1.0)))
-    amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude", sweep.get("amplitude", 0.5)))
-    omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", 1.0)))
-    for g in gammas:
-        _wrap("sweep.gamma", LawSettings, gamma=g)
-    for r in rhos:
-        _wrap("sweep.rho", RobustSettings, rho=r)
-    for mo in modes:
-        _wrap("sweep.robust_mode", RobustSettings, mode=mo)
-    laws = [LawSettings(g, RobustSettings(rho=r, mode=mo)) for g in gammas for r in rhos for mo in modes]
-    for a in amps:
-        _wrap("sweep.amplitude", Reference.sinusoid, a, 1.0)
-    for o in omegas:
-        _wrap("sweep.omega", Reference.sinusoid, 1.0, o)
-    settings = [_wrap("sweep.disturbance_scale", replace, base_settings, disturbance_scale=s)
-                for s in scales]
-
-    runs: list[RunSpec] = []
-    for name, plant in plants:
-        ks = _gain_list(plant, gains_entries, poles, design)
-        for case, k, law, st, a, o, seed in itertools.product(cases, ks, laws, settings, amps, omegas, seeds):
-            runs.append(RunSpec(run_id=len(runs), plant=name, case=case, gains=k, law=law, amplitude=a, omega=o,
-                                seed=int(seed), x0_spread=x0_spread, settings=st, verify_samples=n_verify,
-                                verify_trajectories=traj, box=box, floor_factor=floor_factor))
-    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs))
-
-
-def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
-               design: Callable[..., Design]) -> list[tuple[float, ...]]:
-    """Resolved gain vectors for one plant: "default", lists of order n, all poles at p."""
-    out: list[tuple[float, ...]] = []
-    for g in entries:
-        if g == "default":
-            out.append(tuple(_wrap("sweep.gains", design, plant).k.tolist()))
-        elif isinstance(g, list):
-            if len(g) == plant.order:
-                k = _numbers("sweep.gains", g)
-                out.append(tuple(_wrap("sweep.gains", design, plant, gains=k).k.tolist()))
-        else:
-            raise ClgpError("sweep.gains", f"entries must be \"default\" or a list of numbers, got {g!r}")
-    for p in poles:
-        out.append(tuple(_wrap("sweep.poles", design, plant, poles=[p] * plant.order).k.tolist()))
-    if not out:
-        raise ClgpError("sweep.gains", f"no entry fits plant {plant.name} of order {plant.order}")
-    return list(dict.fromkeys(out))
-
-
-def load_config(path: str | Path) -> CampaignConfig:
-    """Read and validate a campaign TOML file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ClgpError("config", f"no such file: {p}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ClgpError("config", f"{p} is not valid TOML: {exc}") from None
-    return parse_config(data, base=p.parent)
-
+    pass
 
 # -- one run --------------------------------------------------------------------------
 #: BLAS thread settings of every campaign worker.  The GP hyperparameter fit's last digits
@@ -281,7 +68,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.loading import load_plant
     from clgp_casadi.reference import Reference
     from clgp_casadi.simulation import RankConditionWarning, simulate
-    from clgp_casadi.verification import trajectory_check, verify
+    from clgp_casadi.verification.checks import trajectory_check, verify
 
     row: dict[str, Any] = {
         "run_id": spec.run_id, "plant": spec.plant, "case": spec.case,

@@ -17,7 +17,7 @@ from clgp_casadi.plotting import pyplot
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from clgp_casadi.verification import TrajectoryCheck, VerificationReport
+    from clgp_casadi.verification.checks import TrajectoryCheck, VerificationReport
 
 
 def _positive(v: np.ndarray) -> np.ndarray:

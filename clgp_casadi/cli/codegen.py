@@ -13,7 +13,7 @@ import argparse
 import sys
 from typing import Any
 
-EXIT_COMPILE_FAILED = 1
+from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 
 
 def _gains(text: str) -> list[float]:
@@ -25,7 +25,8 @@ def _gains(text: str) -> list[float]:
 
 def cmd_codegen(args: argparse.Namespace) -> int:
     """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
-    from clgp_casadi.codegen import CompileError, generate_controller
+    from clgp_casadi.codegen.build import CompileError
+    from clgp_casadi.codegen.controller import generate_controller
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
 

@@ -27,7 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from clgp_casadi.errors import ClgpError, finite_vector
-from clgp_casadi.gp import (
+from clgp_casadi.gp.regression import (
     GaussianProcess,
     GPMeanParameters,
     GPSettings,

@@ -1,0 +1,27 @@
+"""``clgp reproduce``: the paper's cases a-e, the table and Figure 3."""
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from clgp_casadi.cli.common import write_json
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from clgp_casadi.reproduce import format_table, reproduce
+
+    results = reproduce(args.out)
+    print(format_table(results))
+    write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
+    return 0
+
+
+def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``reproduce`` to ``subparsers``; sets ``func=cmd_reproduce``."""
+    p = subparsers.add_parser("reproduce", help="the paper's cases a-e: table and Figure 3 (a)-(f)",
+                       description="Run cases a-e on the paper preset, print the table and write the six "
+                       "panels of the paper's Figure 3 as PNG. Example: clgp reproduce --out figures --json r.json")
+    p.add_argument("--out", default="figures", help="directory for the PNG panels (default: figures)")
+    p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}} here")
+    p.set_defaults(func=cmd_reproduce)
+    return p

@@ -1,0 +1,83 @@
+"""``clgp simulate``: one case of the method on a plant; the metrics as text and JSON."""
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from typing import Any
+
+from clgp_casadi.cli.args import add_design_options, add_run_options
+from clgp_casadi.cli.common import write_json
+
+
+def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
+    from clgp_casadi.concurrent_learning import StackSettings
+    from clgp_casadi.control_law import LawSettings
+    from clgp_casadi.design import design
+    from clgp_casadi.gp.schedule import GPSchedule
+    from clgp_casadi.loading import load_plant
+    from clgp_casadi.reference import Reference
+    from clgp_casadi.robustness import RobustSettings
+    from clgp_casadi.simulation import SimulationSettings
+
+    plant = load_plant(args.plant)
+    des = design(plant, gains=args.gains, poles=args.poles)
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode))
+    settings = SimulationSettings(
+        T=args.T, dt=args.dt, disturbance_scale=args.disturbance_scale,
+        stack=StackSettings(capacity=args.stack_size, eps_rec=args.eps_rec),
+        gp=GPSchedule(target=args.gp_target),
+    )
+    return {"plant": plant, "design": des, "law": law, "settings": settings,
+            "reference": Reference.sinusoid(args.amplitude, args.omega)}
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from clgp_casadi.simulation import simulate
+
+    inputs = simulation_inputs(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = simulate(case=args.case, ablation=args.ablation, **inputs)
+    for w in caught:
+        print(f"clgp: warning: {w.message}", file=sys.stderr)
+    m = res.metrics
+    phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
+                       for k, v in m["phase_tracking_error_pct"].items())
+    print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
+    print(f"  w_final = [{', '.join(f'{v:.4f}' for v in m['w_final'])}], w* = {m['w_true']}, "
+          f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")
+    print(f"  stack size {m['stack']['size']}, rank {m['stack']['rank']}, lambda_min {m['stack']['lambda_min']:.4g}; "
+          f"wall {m['wall_s']:.2f} s")
+    write_json(args.json, m)
+    if args.plot:
+        from clgp_casadi.plotting import plot_simulation
+
+        plot_simulation(res, args.plot)
+    return 0
+
+
+def add_simulation_options(p: argparse.ArgumentParser) -> None:
+    add_run_options(p)
+    add_design_options(p)
+    p.add_argument("--stack-size", type=int, default=100, help="history-stack capacity (default 100)")
+    p.add_argument("--eps-rec", type=float, default=1e-4, help="stack novelty threshold (default 1e-4)")
+    p.add_argument("--disturbance-scale", type=float, default=1.0, help="multiplies d(x, t) (default 1)")
+    p.add_argument("--gp-target", choices=["corrected", "paper"], default="corrected",
+                   help="GP training-target sign: corrected (default) or the paper's literal one")
+
+
+def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``simulate`` to ``subparsers``; sets ``func=cmd_simulate``."""
+    p = subparsers.add_parser("simulate", help="simulate one paper case on a plant",
+                       description="Simulate case a-e of the paper on PLANT (bundled name or plant file). "
+                       "Example: clgp simulate chowdhary2010 --case b --json b.json --plot b.png")
+    p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
+    p.add_argument("--case", required=True, choices=["a", "b", "c", "d", "e"])
+    p.add_argument("--ablation", choices=["none", "gp-only", "robust-only"], default="none",
+                   help="gp-only: GP without robust term; robust-only: robust term without GP")
+    p.add_argument("--json", help="write the metrics JSON here")
+    p.add_argument("--plot", help="write a PNG of the run here")
+    add_simulation_options(p)
+    p.set_defaults(func=cmd_simulate)
+    return p
