@@ -4,9 +4,11 @@
     u_FBL = -w^T phi(x),  u_SFB = k e,  u_ref = r^(n)(t),  u_GP = mu(x),
     u_rob = -m sgn(b^T P e)                       e = x_ref(t) - x
 
-With w~ = w - w* this gives ``e' = (A - b k) e + b (w~^T phi - d + u_GP + u_rob)``.
-:class:`ControlLaw` holds the symbols and expressions; every Function (simulation
-step, generated C, verification) is derived from them.
+:class:`ControlLaw` holds only what the controller knows (the regressor structure phi,
+the design, the reference, the estimate w); the true plant (w*, d) is not in it.  The
+closed loop, its error dynamics, residual and V' are derived from this u and the
+plant's right-hand side in :mod:`clgp_casadi.closed_loop`; every Function (simulation
+step, generated C, verification) comes from these expressions.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from clgp_casadi.concurrent_learning import cl_update
 from clgp_casadi.design import Design
 from clgp_casadi.errors import positive_scalar
 from clgp_casadi.plant import Plant
-from clgp_casadi.reference import Reference
+from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.robustness import RobustSettings, robust_term
 
 
@@ -36,12 +38,16 @@ class LawSettings:
 class ControlLaw:
     """Symbolic control law, CL update and Lyapunov function for one plant and design.
 
+    From ``plant`` it uses only what the controller knows: the order n, the regressor
+    phi(x) and the name.  ``reference`` is a :class:`~clgp_casadi.reference.Reference`
+    or, for verification, a :class:`~clgp_casadi.reference.FreeReference`.
+
     Symbols: ``t``, ``x`` (n), ``w`` (m), ``u_gp``, ``m_rob`` (robust gain m),
     ``ZtZ`` (m x m), ``Zty`` (m).  Expressions: ``phi``, ``x_ref``, ``u_ref``, ``e``,
     ``s = b^T P e``, the terms of u, ``u``, ``w_dot`` and ``V = e^T P e``.
     """
 
-    def __init__(self, plant: Plant, design: Design, reference: Reference,
+    def __init__(self, plant: Plant, design: Design, reference: Reference | FreeReference,
                  settings: LawSettings = LawSettings()) -> None:
         n, m = plant.order, plant.m
         if design.n != n:
@@ -70,14 +76,6 @@ class ControlLaw:
         self.V = ca.bilin(P, self.e, self.e)
 
     # -- Functions ---------------------------------------------------------------------
-    def regressor_function(self) -> ca.Function:
-        """``regressor(x) -> phi``."""
-        return ca.Function("regressor", [self.x], [self.phi], ["x"], ["phi"])
-
-    def fbl_function(self) -> ca.Function:
-        """``fbl(x, w) -> u_fbl = -w^T phi(x)``."""
-        return ca.Function("fbl", [self.x, self.w], [self.u_fbl], ["x", "w"], ["u_fbl"])
-
     def control_law_function(self) -> ca.Function:
         """``control_law(t, x, w, u_gp, m_rob) -> (u, u_fbl, u_sfb, u_ref, u_rob, e, s)``."""
         return ca.Function(
@@ -94,32 +92,3 @@ class ControlLaw:
             "cl_update", [self.t, self.x, self.w, self.ZtZ, self.Zty], [self.w_dot],
             ["t", "x", "w", "ZtZ", "Zty"], ["w_dot"],
         )
-
-    def lyapunov_function(self) -> ca.Function:
-        """``lyapunov(t, x) -> (V, e)``, V = e^T P e."""
-        return ca.Function("lyapunov", [self.t, self.x], [self.V, self.e], ["t", "x"], ["V", "e"])
-
-    def plant_rhs(self, x: ca.SX, u: ca.SX, t: ca.SX, dist_on: ca.SX) -> ca.SX:
-        """True plant x' = A x + b (u + w*^T phi(x) + dist_on d(x, t)) (simulator only)."""
-        f = ca.Function("f_true", [self.plant.x, self.plant.t],
-                        [ca.dot(ca.DM(self.plant.w_star), self.plant.phi), self.plant.d])
-        wphi, d = f(x, t)
-        a = wphi + dist_on * d
-        return ca.vertcat(x[1:], u + a) if self.n > 1 else u + a
-
-    def free_acceleration(self, x: ca.SX, t: ca.SX, dist_on: ca.SX) -> ca.SX:
-        """a = x_n' - u = w*^T phi(x) + d(x, t): the measured free acceleration (simulator)."""
-        return self.plant_rhs(x, ca.SX(0), t, dist_on)[-1]
-
-
-def error_dynamics(design: Design, e: ca.SX, residual: ca.SX) -> ca.SX:
-    """e' = (A - b k) e + b r with r = w~^T phi - d + u_GP + u_rob."""
-    return ca.DM(design.A_cl) @ e + ca.DM(design.b) * residual
-
-
-def lyapunov_derivative(design: Design, e: ca.SX, residual: ca.SX) -> ca.SX:
-    """V' = dV/de . e' = -e^T S e + 2 (b^T P e) r, derived symbolically from V = e^T P e."""
-    V = ca.bilin(ca.DM(design.P), e, e)
-    return ca.jtimes(V, e, error_dynamics(design, e, residual))
-
-

@@ -1,10 +1,13 @@
 """The plant: an n-th order, linearly parameterized integrator chain.
 
-    x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + u + d(x, t)
+    x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + g u + d(x, t)
 
-or, in matrix form, ``x' = A x + b (u + w*^T phi(x) + d)`` with A the shift matrix
-and b = e_n.  A :class:`Plant` is a value: it is validated once, at construction,
-and holds the symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d``.
+or, in matrix form, ``x' = A x + b (a + g u)`` with A the shift matrix, b = e_n and
+the free acceleration ``a = x_n' - g u = w*^T phi(x) + d(x, t)`` (g = 1).  A
+:class:`Plant` is a value: it is validated once, at construction, and holds the
+symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d``.  It alone owns the
+physics (:meth:`Plant.rhs`, :meth:`Plant.free_acceleration`): the controller
+(:mod:`clgp_casadi.control_law`) never sees w* or d.
 """
 from __future__ import annotations
 
@@ -98,6 +101,7 @@ class Plant:
     phi: ca.SX = field(init=False, repr=False, compare=False)
     d: ca.SX = field(init=False, repr=False, compare=False)
     w_star: np.ndarray = field(init=False, repr=False, compare=False)
+    _free_acceleration: ca.Function = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, with x and t optional (test_plant checks it matches)
         def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float],
@@ -134,6 +138,10 @@ class Plant:
         object.__setattr__(self, "phi", phi)
         object.__setattr__(self, "d", d)
         object.__setattr__(self, "w_star", w)
+        d_scale = ca.SX.sym("d_scale")
+        a = ca.dot(ca.DM(w), phi) + d_scale * d
+        object.__setattr__(self, "_free_acceleration", ca.Function(
+            f"{self.name}_free_acceleration", [t, x, d_scale], [a], ["t", "x", "d_scale"], ["a"]))
 
     @staticmethod
     def _call(field_name: str, spec: object, *args: ca.SX) -> object:
@@ -150,6 +158,75 @@ class Plant:
     def m(self) -> int:
         """Number of regressor entries (unknown weights)."""
         return int(self.phi.numel())
+
+    def free_acceleration(self, t: Any, x: Any, d_scale: Any = 1.0) -> Any:
+        """The free acceleration ``a = x_n' - g u = w*^T phi(x) + d_scale d(x, t)``.
+
+        Parameters
+        ----------
+        t, x : SX, MX or numbers
+            Time and state (length n).
+        d_scale : SX, MX or number
+            Factor of the disturbance d (0 before the disturbance phase).
+
+        Returns
+        -------
+        SX, MX or DM
+            The scalar a, of the type of the arguments (CasADi Function call).
+        """
+        return self._free_acceleration(t, x, d_scale)
+
+    def gain(self, x: Any) -> Any:
+        """The input gain ``g`` of ``x_n' = a + g u``: g = 1 (the paper's plant; the slot of a known g(x)).
+
+        Parameters
+        ----------
+        x : SX, MX or numbers
+            The state (unused while g is constant).
+
+        Returns
+        -------
+        float
+            1.0.
+        """
+        return 1.0
+
+    def chain_rhs(self, x: Any, u: Any, a: Any) -> Any:
+        """``x' = A x + b (a + g u)``: the integrator chain driven by free acceleration ``a``.
+
+        Parameters
+        ----------
+        x : SX or MX
+            The state (length n).
+        u : SX or MX
+            The input.
+        a : SX or MX
+            The free acceleration ``x_n' - g u`` (:meth:`free_acceleration`, or a value).
+
+        Returns
+        -------
+        SX or MX
+            x', length n.
+        """
+        last = a + self.gain(x) * u
+        return ca.vertcat(x[1:], last) if self.order > 1 else last
+
+    def rhs(self, t: Any, x: Any, u: Any, d_scale: Any = 1.0) -> Any:
+        """The true right-hand side ``x' = A x + b (w*^T phi(x) + g u + d_scale d(x, t))``.
+
+        Parameters
+        ----------
+        t, x, u : SX or MX
+            Time, state (length n) and input.
+        d_scale : SX, MX or number
+            Factor of the disturbance (0 before the disturbance phase).
+
+        Returns
+        -------
+        SX or MX
+            x', length n (known to the simulator only: it contains w* and d).
+        """
+        return self.chain_rhs(x, u, self.free_acceleration(t, x, d_scale))
 
     def regressor_function(self) -> ca.Function:
         """``regressor(x) -> phi(x)`` as a CasADi Function."""

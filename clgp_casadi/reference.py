@@ -76,10 +76,62 @@ class Reference:
             out.append(ca.jacobian(out[-1], self.t))
         return out
 
+    def time_derivative(self, expr: ca.SX) -> ca.SX:
+        """The partial derivative of ``expr`` in ``t`` (the reference's own time dependence).
+
+        Parameters
+        ----------
+        expr : SX
+            An expression of ``t`` and other, separately handled, symbols.
+
+        Returns
+        -------
+        SX
+            ``d expr / d t`` with every other symbol held fixed.
+        """
+        return ca.jacobian(expr, self.t)
+
     def function(self, n: int) -> ca.Function:
         """``reference(t) -> (x_ref[n], u_ref)``, x_ref = [r..r^(n-1)], u_ref = r^(n)."""
         ders = self.derivatives(n)
         return ca.Function("reference", [self.t], [ca.vertcat(*ders[:n]), ders[n]], ["t"], ["x_ref", "u_ref"])
+
+
+class FreeReference:
+    """The reference at one instant, its derivatives free symbols (for verification).
+
+    ``xi = [r, r', ..., r^(n)]`` is an SX symbol of length n + 1; :meth:`derivatives`
+    returns its entries and :meth:`time_derivative` applies the chain
+    ``d/dt = d/dt|_xi + sum_{j<n} xi_{j+1} d/d xi_j``, exact for every expression of
+    ``xi_0..xi_{n-1}`` (such as the tracking error ``e = x_ref - x``).  Sampling ``xi``
+    covers every reference at once.
+    """
+
+    label = "free"
+
+    def __init__(self, order: int) -> None:
+        self.order = int(order)
+        self.t = ca.SX.sym("t")
+        self.xi = ca.SX.sym("xi", self.order + 1)
+
+    def derivatives(self, n: int) -> list[ca.SX]:
+        """[xi_0, ..., xi_n] (n must be the order given at construction)."""
+        if n != self.order:
+            raise ValueError(f"free reference is of order {self.order}, asked for {n}")
+        return [self.xi[j] for j in range(n + 1)]
+
+    def time_derivative(self, expr: ca.SX) -> ca.SX:
+        """``d expr / dt`` along ``xi_j' = xi_{j+1}``.
+
+        Raises
+        ------
+        ValueError
+            If ``expr`` depends on ``xi_n`` = r^(n), whose derivative r^(n+1) is not a symbol.
+        """
+        n = self.order
+        if ca.depends_on(expr, self.xi[n]):
+            raise ValueError("expression depends on r^(n); its time derivative needs r^(n+1)")
+        return ca.jacobian(expr, self.t) + ca.jtimes(expr, self.xi[:n], self.xi[1:])
 
 
 ReferenceSpec = Union[Reference, Callable[[ca.SX], ca.SX], None]

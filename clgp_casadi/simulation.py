@@ -102,13 +102,14 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int) -> 
     history-stack novelty and the next robust gain.
     """
     ctrl = ControllerSymbols(law, dt, N)
-    xs, us, ts, ds = ca.SX.sym("xs", law.n), ca.SX.sym("us"), ca.SX.sym("ts"), ca.SX.sym("ds")
-    f = ca.Function("plant", [xs, us, ts, ds], [law.plant_rhs(xs, us, ts, ds)])
+    plant = law.plant
+    ts, xs, us, ds = ca.SX.sym("ts"), ca.SX.sym("xs", law.n), ca.SX.sym("us"), ca.SX.sym("ds")
+    f = ca.Function("plant", [xs, us, ts, ds], [plant.rhs(ts, xs, us, ds)])
     d_scale, robust_on, gp_sign = ca.SX.sym("d_scale"), ca.SX.sym("robust_on"), ca.SX.sym("gp_sign")
     phi_last = ca.SX.sym("phi_last", law.m)
     u = ctrl.u
     x_next = _rk4(f, law.x, u, law.t, dt, substeps, d_scale)
-    a = law.free_acceleration(law.x, law.t, d_scale)
+    a = plant.free_acceleration(law.t, law.x, d_scale)
     m_next = robust_on * ca.substitute(ctrl.m_next, ctrl.a_meas, a)
     dphi = law.phi - phi_last
     norm_phi = ca.norm_2(law.phi)

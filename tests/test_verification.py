@@ -25,6 +25,7 @@ from clgp_casadi.verification.checks import (
     pointwise_check,
     unchecked_design,
     vdot_function,
+    verification_loop,
     verify,
 )
 
@@ -88,7 +89,7 @@ def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> 
     u_fn = law.control_law_function()
     ref_fn = ref.function(plant.order)
     phi_fn, d_fn = plant.regressor_function(), plant.disturbance_function()
-    vdot_fn = vdot_function(plant, des, robust)
+    vdot_fn = vdot_function(verification_loop(plant, des, LawSettings(robust=robust)))
     n, P = plant.order, des.P
     checked = 0
     for _ in range(40):
@@ -121,7 +122,8 @@ def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> 
             continue
         h = 1e-5
         fd = (V_at(h) - V_at(-h)) / (2 * h)
-        vdot, *_ = vdot_fn(e0, x0, w - plant.w_star, float(d_fn(x0, t0)), u_gp)
+        u_ref = float(ref_fn(t0)[1])  # r^(n)(t0)
+        vdot, *_ = vdot_fn(e0, x0, w - plant.w_star, float(d_fn(x0, t0)), u_gp, u_ref)
         # Central FD error ~ h^2 V'(3) / 6 + eps V / h is ~1e-8 relative here (measured max 7e-8
         # over the five plants, |V'| ~ 5..3000); a wrong sign or term would be O(1) relative.
         assert float(vdot) == pytest.approx(fd, rel=1e-6, abs=1e-5), (t0, x0, w, u_gp)
@@ -157,9 +159,12 @@ def test_box_validation_names_the_field() -> None:
     with pytest.raises(ClgpError, match="box x"):
         VerificationBox(x=(1.0, float("nan")))
     with pytest.raises(ClgpError, match="box w_tilde"):
-        pointwise_check(_speed_drag(), design(1), samples=10, box=VerificationBox(w_tilde=(1.0, 2.0)))
+        pointwise_check(verification_loop(_speed_drag(), design(1)), samples=10,
+                        box=VerificationBox(w_tilde=(1.0, 2.0)))
     with pytest.raises(ClgpError, match="samples"):
-        pointwise_check(_speed_drag(), design(1), samples=0)
+        pointwise_check(verification_loop(_speed_drag(), design(1)), samples=0)
+    with pytest.raises(ClgpError, match="box u_ref"):
+        VerificationBox(u_ref=(2.0, 1.0))
 
 
 def _speed_drag() -> Plant:
@@ -169,9 +174,10 @@ def _speed_drag() -> Plant:
 
 
 def test_same_seed_same_samples(paper_plant: Plant) -> None:
-    a = pointwise_check(paper_plant, design(paper_plant), samples=1000, seed=3)
-    b = pointwise_check(paper_plant, design(paper_plant), samples=1000, seed=3)
-    c = pointwise_check(paper_plant, design(paper_plant), samples=1000, seed=4)
+    loop = verification_loop(paper_plant, design(paper_plant))
+    a = pointwise_check(loop, samples=1000, seed=3)
+    b = pointwise_check(loop, samples=1000, seed=3)
+    c = pointwise_check(loop, samples=1000, seed=4)
     assert np.array_equal(a.ratios, b.ratios) and not np.array_equal(a.ratios, c.ratios)
 
 

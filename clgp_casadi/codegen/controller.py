@@ -15,6 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.build import (
     CompileError,
@@ -22,7 +23,7 @@ from clgp_casadi.codegen.build import (
     generate_source,
     load_external,
 )
-from clgp_casadi.control_law import ControlLaw, LawSettings, lyapunov_derivative
+from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols
 from clgp_casadi.design import Design
 from clgp_casadi.design import design as make_design
@@ -47,24 +48,31 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
 
 
 def lyapunov_dot_function(law: ControlLaw, name: str = "lyapunov_dot") -> ca.Function:
-    """``lyapunov_dot(t, x, w, a_meas, u_gp, m_rob) -> (V, V_dot, r)``.
+    """``lyapunov_dot(t, x, w, a_meas, u_gp, m_rob) -> (V, V_dot, r)``, from the closed loop.
 
-    V' from :func:`~clgp_casadi.control_law.lyapunov_derivative`,
-    ``V' = -e^T S e + 2 (b^T P e) r`` with the residual of the error dynamics
-    ``r = w~^T phi - d + u_GP + u_rob`` written in measurable quantities: the free
-    acceleration ``a_meas = x_n' - u = w*^T phi + d`` gives ``w~^T phi - d = w^T phi - a``, so
+    :class:`~clgp_casadi.closed_loop.ClosedLoop` derives, with the measured free
+    acceleration ``a_meas = x_n' - g u`` in place of the plant's,
 
-        r = w^T phi(x) - a_meas + u_gp + u_rob(t, x, m_rob).
+        V = e^T P e,   V' = dV/dt along x' = A x + b (a_meas + g u),   r = b^T (e' - A_cl e),
 
+    which for the paper's law is ``r = w^T phi(x) - a_meas + u_GP + u_rob(t, x, m_rob)``.
     With a measured (or simulated) ``a_meas`` this is the actual V' at the sample; ``m_rob``
-    is the robust gain in force (the ``m_rob`` input of ``step``).
+    is the robust gain in force (the ``m_rob`` input of ``step``).  No w* or d enters.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The law whose loop is differentiated.
+    name : str
+        Name of the Function (``{plant}_lyapunov_dot`` when exported).
+
+    Returns
+    -------
+    casadi.Function
     """
-    a_meas = ca.SX.sym("a_meas")
-    e, r = ca.SX.sym("e", law.n), ca.SX.sym("r")
-    vdot = ca.Function("vdot", [e, r], [lyapunov_derivative(law.design, e, r)])
-    residual = ca.dot(law.w, law.phi) - a_meas + law.u_gp + law.u_rob
-    return ca.Function(name, [law.t, law.x, law.w, a_meas, law.u_gp, law.m_rob],
-                       [law.V, vdot(law.e, residual), residual],
+    loop = ClosedLoop(law)
+    return ca.Function(name, [law.t, law.x, law.w, loop.a, law.u_gp, law.m_rob],
+                       [loop.V, loop.V_dot, loop.residual],
                        ["t", "x", "w", "a_meas", "u_gp", "m_rob"], ["V", "V_dot", "r"])
 
 

@@ -5,19 +5,19 @@ Three layers of evidence, none of them a proof:
 1. **Static checks** of the design: ``A_cl = A - b k`` Hurwitz (its eigenvalues), P
    symmetric positive definite (smallest eigenvalue), ``S = Q + k^T R k > 0`` and the
    residual ``||A_cl^T P + P A_cl + S||_F``.
-2. **Pointwise decrease**: with ``V = e^T P e`` and ``s = b^T P e``,
-
-       V' = -e^T S e + 2 s (w~^T phi(x) - d + u_GP + u_rob),
-       u_rob = -m sgn(s),   m = (1 + rho) |w~^T phi(x) - d + u_GP|,
-
-   evaluated from the one symbolic expression
-   (:func:`clgp_casadi.control_law.lyapunov_derivative` with
-   :func:`clgp_casadi.robustness.robust_term` and :func:`~clgp_casadi.robustness.robust_gain`)
-   on N random samples of ``(e, x, w~, d, u_GP)`` from a :class:`VerificationBox`, all
-   at once through ``Function.map``.  For ``rho > 0`` in sign mode the theory gives
-   ``V' <= -e^T S e <= -lambda_min(S) ||e||^2``; a sample with ``V' >= 0`` and
-   ``||e|| > 0`` is a violation.  In the sampled test the residual is known exactly, so
-   m is designed from it (the controller uses a one-sample-old measurement instead).
+2. **Pointwise decrease**: V' is the one derived closed loop
+   (:class:`clgp_casadi.closed_loop.ClosedLoop`): ``V' = dV/dt`` along the true plant
+   ``x' = A x + b (w*^T phi(x) + d + g u)`` under the law's u, with the reference free
+   (:class:`~clgp_casadi.reference.FreeReference`, ``x_ref = e + x``, ``r^(n)`` sampled),
+   ``w = w* + w~`` and the robust gain the controller computes from the measured free
+   acceleration, ``m = (1 + rho) |a - w^T phi - u_GP|``.  It is evaluated on N random
+   samples of ``(e, x, w~, d, u_GP, r^(n))`` from a :class:`VerificationBox`, all at once
+   through ``Function.map``.  For ``rho > 0`` in sign mode the theory (docs/theory.md)
+   gives ``V' <= -e^T S e <= -lambda_min(S) ||e||^2``; a sample with ``V' >= 0`` and
+   ``||e|| > 0`` is a violation.  A law that does not cancel what it should (a wrong
+   sign, a missing term) shows up here, since nothing of the argument is retyped.  In the
+   sampled test the free acceleration is exact (the controller uses a one-sample-old
+   measurement instead).
 3. **Trajectories** (:func:`trajectory_check`): V(t) along simulated runs of cases b, d,
    e, the fraction of samples where V decreases while ||e|| is above a noise floor, and
    the composite ``V + w~^T Gamma^-1 w~`` during learning.
@@ -38,14 +38,14 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from clgp_casadi.control_law import LawSettings, lyapunov_derivative
+from clgp_casadi.closed_loop import ClosedLoop
+from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, integrator_chain
 from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant import Plant
-from clgp_casadi.reference import ReferenceSpec
+from clgp_casadi.reference import FreeReference, ReferenceSpec
 from clgp_casadi.result import SimulationResult
-from clgp_casadi.robustness import RobustSettings, robust_gain, robust_term
 from clgp_casadi.simulation import SimulationSettings, simulate
 
 #: Noise floor of the trajectory check, in units of dt (1 + |u_rob,k|): a step counts when
@@ -83,11 +83,12 @@ class VerificationBox:
 
     e, x, w_tilde : half-widths (scalar for all components, or one per component):
         ``|e_i| <= e``, ``|x_i| <= x``, ``|w~_j| <= w_tilde``.
-    d, u_gp : (low, high) ranges of the disturbance and of the GP compensation.
+    d, u_gp, u_ref : (low, high) ranges of the disturbance, of the GP compensation and
+        of the reference's n-th derivative r^(n).
     small_e_fraction : this fraction of the e samples is shrunk by a factor
         ``10^U(-small_e_decades, 0)``, so that small errors (where the robust term
         matters most relative to ``e^T S e``) are well represented.
-    Defaults: e in [-1, 1]^n, x in [-2, 2]^n, w~ in [-1, 1]^m, d, u_GP in [-2, 2],
+    Defaults: e in [-1, 1]^n, x in [-2, 2]^n, w~ in [-1, 1]^m, d, u_GP, r^(n) in [-2, 2],
     half the e samples spread over 6 decades.
     """
 
@@ -96,6 +97,7 @@ class VerificationBox:
     w_tilde: float | tuple[float, ...] = 1.0
     d: tuple[float, float] = (-2.0, 2.0)
     u_gp: tuple[float, float] = (-2.0, 2.0)
+    u_ref: tuple[float, float] = (-2.0, 2.0)
     small_e_fraction: float = 0.5
     small_e_decades: float = 6.0
 
@@ -105,13 +107,14 @@ class VerificationBox:
             _half_widths(name, value, 1 if np.ndim(value) == 0 else len(value))
         _interval("d", self.d)
         _interval("u_gp", self.u_gp)
+        _interval("u_ref", self.u_ref)
         if not 0.0 <= float(self.small_e_fraction) <= 1.0:
             raise ClgpError("box small_e_fraction", f"must be in [0, 1], got {self.small_e_fraction}")
         if not float(self.small_e_decades) >= 0.0:
             raise ClgpError("box small_e_decades", f"must be >= 0, got {self.small_e_decades}")
 
     def sample(self, n: int, m: int, N: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp`` (1 x N)."""
+        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp, u_ref`` (1 x N)."""
         be, bx, bw = (_half_widths(k, getattr(self, k), s) for k, s in (("e", n), ("x", n), ("w_tilde", m)))
         e = rng.uniform(-1.0, 1.0, (n, N)) * be[:, None]
         small = rng.random(N) < self.small_e_fraction
@@ -122,12 +125,14 @@ class VerificationBox:
             "w_tilde": rng.uniform(-1.0, 1.0, (m, N)) * bw[:, None],
             "d": rng.uniform(*_interval("d", self.d), (1, N)),
             "u_gp": rng.uniform(*_interval("u_gp", self.u_gp), (1, N)),
+            "u_ref": rng.uniform(*_interval("u_ref", self.u_ref), (1, N)),
         }
 
     def to_json(self) -> dict[str, Any]:
         return {"e": np.asarray(self.e, float).tolist(), "x": np.asarray(self.x, float).tolist(),
                 "w_tilde": np.asarray(self.w_tilde, float).tolist(), "d": list(map(float, self.d)),
-                "u_gp": list(map(float, self.u_gp)), "small_e_fraction": float(self.small_e_fraction),
+                "u_gp": list(map(float, self.u_gp)), "u_ref": list(map(float, self.u_ref)),
+                "small_e_fraction": float(self.small_e_fraction),
                 "small_e_decades": float(self.small_e_decades)}
 
 
@@ -199,26 +204,60 @@ def static_checks(design: Design) -> StaticChecks:
 
 
 # -- pointwise decrease ---------------------------------------------------------------
-def vdot_function(plant: Plant, design: Design, robust: RobustSettings = RobustSettings()) -> ca.Function:
-    """``vdot(e, x, w_tilde, d, u_gp) -> (vdot, e2, s, r0)`` with the designed robust gain.
+def verification_loop(plant: Plant, design: Design, law: LawSettings = LawSettings()) -> ClosedLoop:
+    """The closed loop the pointwise test samples: the law with a free reference.
 
-    ``r0 = w~^T phi(x) - d + u_GP``, ``m = (1 + rho)|r0|`` (:func:`robust_gain` with the
-    measured ``a - w^T phi = d - w~^T phi``), ``u_rob = robust_term(s, m)``, and
-    ``vdot = lyapunov_derivative(design, e, r0 + u_rob)``; ``e2 = ||e||^2``, ``s = b^T P e``.
+    Parameters
+    ----------
+    plant, design, law : Plant, Design, LawSettings
+        As for :class:`~clgp_casadi.control_law.ControlLaw`.
+
+    Returns
+    -------
+    ClosedLoop
+        Of ``ControlLaw(plant, design, FreeReference(n), law)``.
     """
-    n, m = plant.order, plant.m
+    return ClosedLoop(ControlLaw(plant, design, FreeReference(plant.order), law))
+
+
+def vdot_function(loop: ClosedLoop) -> ca.Function:
+    """``vdot(e, x, w_tilde, d, u_gp, u_ref) -> (vdot, e2, s, r0)`` from the derived loop.
+
+    Substitutes into ``loop.V_dot`` (the loop's law must have a
+    :class:`~clgp_casadi.reference.FreeReference`): the reference ``x_ref = e + x``,
+    ``r^(n) = u_ref``; the weights ``w = w* + w~``; the true free acceleration
+    ``a = w*^T phi(x) + d`` (:meth:`ClosedLoop.truth`); and the robust gain the controller
+    computes from it, ``m = (1 + rho) |a - w^T phi - u_GP|`` (``loop.m_measured``).
+    ``e2 = ||e||^2``, ``s = b^T P e``, ``r0`` = the residual ``b^T (e' - A_cl e)`` without
+    the robust term (m = 0).
+
+    Raises
+    ------
+    TypeError
+        If the loop's reference is not a FreeReference.
+    """
+    law = loop.law
+    ref = law.reference
+    if not isinstance(ref, FreeReference):
+        raise TypeError("vdot_function needs a loop built on a FreeReference (see verification_loop)")
+    n, m = law.n, law.m
     e = ca.SX.sym("e", n)
     wt = ca.SX.sym("w_tilde", m)
-    d = ca.SX.sym("d")
-    u_gp = ca.SX.sym("u_gp")
-    wt_phi = ca.dot(wt, plant.phi)
-    r0 = wt_phi - d + u_gp
-    # a - w^T phi - u_GP with a = w*^T phi + d and w = w* + w~ is d - w~^T phi - u_GP = -r0.
-    m_rob = robust_gain(d, wt_phi, u_gp, robust.rho)
-    s = ca.dot(ca.DM(design.Pb), e)
-    vdot = lyapunov_derivative(design, e, r0 + robust_term(s, m_rob, robust))
-    return ca.Function("vdot", [e, plant.x, wt, d, u_gp], [vdot, ca.dot(e, e), s, r0],
-                       ["e", "x", "w_tilde", "d", "u_gp"], ["vdot", "e2", "s", "r0"])
+    u_gp, u_ref = ca.SX.sym("u_gp"), ca.SX.sym("u_ref")
+    w_star = ca.DM(law.plant.w_star)
+
+    def sampled(expr: ca.SX, m_rob: ca.SX) -> ca.SX:
+        expr = ca.substitute(expr, law.m_rob, m_rob)
+        expr = loop.truth(expr)
+        return ca.substitute([expr], [ref.xi, law.w, law.u_gp, law.t],
+                             [ca.vertcat(e + law.x, u_ref), w_star + wt, u_gp, ca.SX(0)])[0]
+
+    m_rob = sampled(loop.m_measured, ca.SX(0))
+    vdot = sampled(loop.V_dot, m_rob)
+    r0 = sampled(loop.residual, ca.SX(0))
+    s = sampled(law.s, ca.SX(0))
+    return ca.Function("vdot", [e, law.x, wt, loop.d, u_gp, u_ref], [vdot, ca.dot(e, e), s, r0],
+                       ["e", "x", "w_tilde", "d", "u_gp", "u_ref"], ["vdot", "e2", "s", "r0"])
 
 
 @dataclass(frozen=True)
@@ -241,18 +280,41 @@ class PointwiseCheck:
                 "worst": self.worst, "wall_s": self.wall_s}
 
 
-def pointwise_check(plant: Plant, design: Design, *, samples: int = 100_000,
-                    box: VerificationBox = VerificationBox(), robust: RobustSettings = RobustSettings(),
-                    seed: int = 0) -> PointwiseCheck:
-    """Evaluate V' on ``samples`` random points of ``box`` (one mapped CasADi call)."""
+def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
+                    box: VerificationBox = VerificationBox(), seed: int = 0) -> PointwiseCheck:
+    """Evaluate the derived V' on ``samples`` random points of ``box`` (one mapped call).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop to test, from :func:`verification_loop` (or a law built by hand on a
+        :class:`~clgp_casadi.reference.FreeReference`).
+    samples : int
+        N >= 1.
+    box : VerificationBox
+        Where ``(e, x, w~, d, u_GP, r^(n))`` are drawn.
+    seed : int
+        Seed of the sampling (the check is deterministic).
+
+    Returns
+    -------
+    PointwiseCheck
+        Violations are samples with ``V' >= 0`` and ``e != 0``.
+
+    Raises
+    ------
+    ClgpError
+        ``samples`` not a positive integer, or V' not finite in the box.
+    """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ClgpError("samples", f"must be an integer >= 1, got {samples!r}")
     t0 = time.perf_counter()
     N = int(samples)
-    data = box.sample(plant.order, plant.m, N, np.random.default_rng(seed))
-    F = vdot_function(plant, design, robust).map(N)
+    law = loop.law
+    data = box.sample(law.n, law.m, N, np.random.default_rng(seed))
+    F = vdot_function(loop).map(N)
     vdot, e2, s, r0 = (np.asarray(v).ravel() for v in
-                       F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"]))
+                       F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"], data["u_ref"]))
     nonzero = e2 > 0
     ratios = vdot[nonzero] / e2[nonzero]
     bad = (vdot >= 0) & nonzero
@@ -265,7 +327,7 @@ def pointwise_check(plant: Plant, design: Design, *, samples: int = 100_000,
     return PointwiseCheck(
         samples=N, violations=int(bad.sum()),
         max_vdot_over_e2=float(ratios.max()) if ratios.size else float("nan"),
-        vdot_bound=-float(np.linalg.eigvalsh(design.S).min()), worst=worst,
+        vdot_bound=-float(np.linalg.eigvalsh(law.design.S).min()), worst=worst,
         wall_s=time.perf_counter() - t0, ratios=ratios,
     )
 
@@ -447,7 +509,7 @@ def verify(
     if des.n != plant.order:
         raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.order}")
     static = static_checks(des)
-    point = pointwise_check(plant, des, samples=samples, box=box, robust=law.robust, seed=seed)
+    point = pointwise_check(verification_loop(plant, des, law), samples=samples, box=box, seed=seed)
     trajs: tuple[TrajectoryCheck, ...] = ()
     if trajectories:
         trajs = trajectory_checks(plant, des, cases=cases, law=law, settings=settings, reference=reference,
