@@ -21,14 +21,15 @@ class ClgpError(ValueError):
 class SimulationDiverged(RuntimeError):
     """The closed loop left the divergence bound (or produced a non-finite state)."""
 
-    def __init__(self, t: float, x: np.ndarray, bound: float) -> None:
+    def __init__(self, t: float, x: np.ndarray, bound: float, note: str = "") -> None:
+        self.note = note
         self.t = float(t)
         self.x = np.asarray(x, dtype=float).copy()
         self.bound = float(bound)
         state = ", ".join(f"{v:.4g}" for v in self.x)
         super().__init__(
             f"simulation diverged at t = {self.t:.4f} s: x = [{state}] "
-            f"(|x| > {self.bound:g} or not finite)"
+            f"(|x| > {self.bound:g} or not finite)" + (f"; {note}" if note else "")
         )
 
 

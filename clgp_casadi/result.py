@@ -12,7 +12,8 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
 
 #: Per-sample quantities logged by the simulation step, in this order.
-LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next")
+LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next",
+              "u_applied", "saturated", "stack_y")
 
 
 def _phase_label(t0: float, t1: float) -> str:
@@ -56,7 +57,8 @@ class SimulationResult:
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
               law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray,
-              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float) -> SimulationResult:
+              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float,
+              warnings: list[str] | None = None) -> SimulationResult:
         K = LOG.shape[0]
         dt = settings.dt
         t = np.arange(K + 1) * dt
@@ -93,8 +95,14 @@ class SimulationResult:
             "settings": {"T": settings.T, "dt": dt, "gains": design.k.tolist(), "gamma": law.gamma,
                          "rho": law.robust.rho, "robust_mode": law.robust.mode, "reference": reference.label,
                          "stack_capacity": settings.stack.capacity, "eps_rec": settings.stack.eps_rec,
-                         "gp_target": settings.gp.target},
+                         "gp_target": settings.gp.target, "x0": None if settings.x0 is None else list(settings.x0),
+                         "meas_noise": list(settings.sensors.meas_noise), "seed": settings.sensors.seed,
+                         "accel": settings.sensors.accel, "u_max": settings.actuator.u_max,
+                         "rate_max": settings.actuator.rate_max, "delay": settings.actuator.delay},
             "gp": gp,
+            # fraction of samples where the actuator applied something else than the (delayed) command
+            "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
+            "warnings": list(warnings or []),
         }
         return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
                    phi=PHI, phases=phases, metrics=metrics)

@@ -17,6 +17,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.actuator import ActuatorSettings, actuator_step
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.codegen.build import compile_function
@@ -27,9 +28,11 @@ from clgp_casadi.design import Design
 from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
 from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
+from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
+from clgp_casadi.sensing import SensorSettings, observer_step
 
 #: ``"casadi"``: the fused step in CasADi's VM; ``"compiled"``: the same step as gcc-built C.
 Backend = Literal["casadi", "compiled"]
@@ -37,6 +40,10 @@ Backend = Literal["casadi", "compiled"]
 
 class RankConditionWarning(UserWarning):
     """The history stack never reached full rank: the weights cannot converge."""
+
+
+class SaturationWarning(UserWarning):
+    """The actuator limited the applied u (saturation or rate limit) on some samples."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,8 @@ class SimulationSettings:
     divergence_bound: float = 1e6
     stack: StackSettings = field(default_factory=StackSettings)
     gp: GPSchedule = field(default_factory=GPSchedule)
+    sensors: SensorSettings = field(default_factory=SensorSettings)
+    actuator: ActuatorSettings = field(default_factory=ActuatorSettings)
 
     def __post_init__(self) -> None:
         positive_scalar("T", self.T)
@@ -93,35 +102,74 @@ def _rk4(f: ca.Function, x: ca.SX, u: ca.SX, t: ca.SX, dt: float, substeps: int,
     return x
 
 
-def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int) -> ca.Function:
+def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
+                          sensors: SensorSettings = SensorSettings(),
+                          actuator: ActuatorSettings = ActuatorSettings()) -> ca.Function:
     """``sim_step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, d_scale,
-    robust_on, gp_sign, phi_last) -> (x_next, w_next, log, phi)``.
+    robust_on, gp_sign, phi_last, noise, act, sense) -> (x_next, w_next, log, phi, act_next,
+    sense_next, stack_phi)``.
 
-    ``log`` holds :data:`LOG_FIELDS`: the terms of u, s, V, the measured free
-    acceleration a = w*^T phi + d, the GP target y = gp_sign (a - w^T phi), the
-    history-stack novelty and the next robust gain.
+    ``x`` is the true state; the controller sees ``x_meas = x + noise[:n]`` and the free
+    acceleration ``a`` of :mod:`clgp_casadi.sensing` (measured with ``noise[n]``, or the
+    observer's estimate).  The command passes the actuator (:mod:`clgp_casadi.actuator`,
+    state ``act``) before the plant integration; the weight update pauses on saturated
+    samples.  ``sense`` is the observer and integral-CL state (empty when x_n' is measured).
+    ``log`` holds :data:`LOG_FIELDS`: the terms of u, s, V, a, the GP target
+    y = gp_sign (a - w^T phi), the stack novelty, the next robust gain, the applied u, the
+    saturation flag and the stack target; ``(stack_phi, stack_y)`` is the pair the history
+    stack may record (phi(x_meas), a; or the integral-CL window averages).
     """
+    n, m = law.n, law.m
     ctrl = ControllerSymbols(law, dt, N)
     plant = law.plant
-    ts, xs, us, ds = ca.SX.sym("ts"), ca.SX.sym("xs", law.n), ca.SX.sym("us"), ca.SX.sym("ds")
+    ts, xs, us, ds = ca.SX.sym("ts"), ca.SX.sym("xs", n), ca.SX.sym("us"), ca.SX.sym("ds")
     f = ca.Function("plant", [xs, us, ts, ds], [plant.rhs(ts, xs, us, ds)])
     d_scale, robust_on, gp_sign = ca.SX.sym("d_scale"), ca.SX.sym("robust_on"), ca.SX.sym("gp_sign")
-    phi_last = ca.SX.sym("phi_last", law.m)
-    u = ctrl.u
-    x_next = _rk4(f, law.x, u, law.t, dt, substeps, d_scale)
-    a = plant.free_acceleration(law.t, law.x, d_scale)
-    m_next = robust_on * ca.substitute(ctrl.m_next, ctrl.a_meas, a)
-    dphi = law.phi - phi_last
-    norm_phi = ca.norm_2(law.phi)
+    phi_last = ca.SX.sym("phi_last", m)
+    noise = ca.SX.sym("noise", n + 1)
+    act = ca.SX.sym("act", actuator.state_size)
+    estimated = sensors.accel == "estimated"
+    icl = IntegralCLState(m, max(int(round(sensors.icl_window / dt)), 1))
+    sense = ca.SX.sym("sense", (2 + icl.size) if estimated else 0)
+    # the controller's view: every law expression evaluated at the measured state
+    a_sym = ca.SX.sym("a_in")
+    ctrl_fn = ca.Function("ctrl", [*ctrl.inputs, ctrl.a_meas],
+                          [ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next,
+                           law.u_fbl, law.u_sfb, law.u_ref, law.phi, ctrl.w_phi])
+    x_true = law.x
+    x_meas = x_true + noise[:n]
+    inputs = [law.t, x_true, *ctrl.inputs[2:]]
+    (u, w_next, u_gp, u_rob, s, V, m_next, u_fbl, u_sfb, u_ref, phi, w_phi) = ctrl_fn(
+        law.t, x_meas, *ctrl.inputs[2:], a_sym)
+    u_prev = act[0]
+    g_meas = plant.gain(x_meas)  # the known input gain, as the controller evaluates it
+    if estimated:
+        z_next = observer_step(sense[:2], x_meas[n - 1], w_phi + g_meas * u_prev,
+                               sensors.observer_bandwidth, dt)
+        a = w_phi + z_next[1]
+        icl_next, stack_phi, stack_y = integral_cl_step(sense[2:], phi, g_meas, u_prev, x_meas[n - 1], icl, dt)
+        sense_next = ca.vertcat(z_next, icl_next)
+    else:
+        # x_n'(t_k^-) + n_a - g(x_meas) u_(k-1) = a(x) + (g(x) - g(x_meas)) u_(k-1) + n_a
+        a = plant.free_acceleration(law.t, x_true, d_scale) + (plant.gain(x_true) - g_meas) * u_prev + noise[n]
+        stack_phi, stack_y, sense_next = phi, a, sense
+    m_next = robust_on * ca.substitute(m_next, a_sym, a)
+    u_app, act_next, saturated = actuator_step(u, act, actuator, dt)
+    if not actuator.ideal:  # no learning from saturated samples (the update is gated as a whole)
+        w_next = law.w + (1 - saturated) * (w_next - law.w)
+    x_next = _rk4(f, x_true, u_app, law.t, dt, substeps, d_scale)
+    dphi = stack_phi - phi_last
+    norm_phi = ca.norm_2(stack_phi)
     novelty = ca.if_else(norm_phi > 0, ca.dot(dphi, dphi) / norm_phi, 0)
-    gp_target = gp_sign * (a - ctrl.w_phi)
-    values = {"u": u, "u_fbl": law.u_fbl, "u_sfb": law.u_sfb, "u_ref": law.u_ref, "u_gp": ctrl.u_gp,
-              "u_rob": ctrl.u_rob, "s": law.s, "V": law.V, "a": a, "gp_target": gp_target,
-              "novelty": novelty, "m_next": m_next}
+    gp_target = gp_sign * (a - w_phi)
+    values = {"u": u, "u_fbl": u_fbl, "u_sfb": u_sfb, "u_ref": u_ref, "u_gp": u_gp,
+              "u_rob": u_rob, "s": s, "V": V, "a": a, "gp_target": gp_target,
+              "novelty": novelty, "m_next": m_next, "u_applied": u_app, "saturated": saturated,
+              "stack_y": stack_y}
     log = ca.vertcat(*[values[k] for k in LOG_FIELDS])
     return ca.Function(
-        "sim_step", ctrl.inputs + [d_scale, robust_on, gp_sign, phi_last],
-        [x_next, ctrl.w_next, log, law.phi],
+        "sim_step", inputs + [d_scale, robust_on, gp_sign, phi_last, noise, act, sense],
+        [x_next, w_next, log, phi, act_next, sense_next, stack_phi],
     )
 
 
@@ -162,13 +210,15 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
     n, m, dt = plant.order, plant.m, settings.dt
     N = settings.gp.window
     wall0 = time.perf_counter()
-    step = build_simulation_step(cl, dt, settings.substeps, N if case_obj.gp else 1)
+    sens, actu = settings.sensors, settings.actuator
+    K = settings.steps()
+    x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
+    noise = sens.noise_samples(K, n) if sens.noisy else None
+    step = build_simulation_step(cl, dt, settings.substeps, N if case_obj.gp else 1, sens, actu)
     if backend == "compiled":
         step = compile_function(step)
     buf, trigger = step.buffer()
-    K = settings.steps()
 
-    x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
     w_init = case_obj.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
     X = np.zeros((K + 1, n))
     X[0] = x0
@@ -184,22 +234,27 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         "ell_gp": np.ones(n), "sf2_gp": np.ones(1), "d_scale": np.zeros(1),
         "robust_on": np.array([1.0 if case_obj.robust else 0.0]),
         "gp_sign": np.array([1.0 if settings.gp.target == "corrected" else -1.0]),
-        "phi_last": np.zeros(m),
+        "phi_last": np.zeros(m), "noise": np.zeros(n + 1), "act": np.zeros(actu.state_size),
+        "sense": _initial_sensor_state(plant, sens, x0 + (noise[0, :n] if noise is not None else 0.0), dt),
     }
     # casadi's stub wants a size argument and numpy's arrays are buffers only at run time:
     for i, key in enumerate(args):
         buf.set_arg(i, memoryview(args[key]))  # type: ignore[call-arg, arg-type]
     out_x, out_w, out_log, out_phi = np.zeros(n), np.zeros(m), np.zeros(len(LOG_FIELDS)), np.zeros(m)
-    for i, arr in enumerate((out_x, out_w, out_log, out_phi)):
+    out_act, out_sense, out_zphi = np.zeros(actu.state_size), np.zeros(args["sense"].size), np.zeros(m)
+    for i, arr in enumerate((out_x, out_w, out_log, out_phi, out_act, out_sense, out_zphi)):
         buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
 
     stack = HistoryStack(m, settings.stack)
     k_learn_end = settings.index(settings.learning_end) if case_obj.learning else 0
     k_dist = settings.index(settings.disturbance_start) if case_obj.disturbance else K + 1
     gp = OnlineGP(settings.gp, n, dt) if case_obj.gp else None
-    i_nov, i_target, i_m, i_a = (LOG_FIELDS.index(k) for k in ("novelty", "gp_target", "m_next", "a"))
+    i_nov, i_target, i_m, i_ys = (LOG_FIELDS.index(k) for k in ("novelty", "gp_target", "m_next", "stack_y"))
     t_arr, x_arr, w_arr, m_arr = args["t"], args["x"], args["w"], args["m_rob"]
+    noise_arr, act_arr, sense_arr = args["noise"], args["act"], args["sense"]
     args["learn"][0] = 1.0 if k_learn_end > 0 else 0.0
+    # integral CL: a pair is valid once its window [t - Dt, t] lies inside the run
+    k_stack_from = max(int(round(sens.icl_window / dt)), 1) if sens.accel == "estimated" else 0
     stack_at_learning_end = None
     check_every = 100
     for k in range(K):
@@ -208,6 +263,8 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
             args["learn"][0] = 0.0
         if k == k_dist:
             args["d_scale"][0] = settings.disturbance_scale
+        if noise is not None:
+            noise_arr[:] = noise[k]
         trigger()
         X[k + 1] = out_x
         W[k + 1] = out_w
@@ -216,29 +273,62 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         x_arr[:] = out_x
         w_arr[:] = out_w
         m_arr[0] = out_log[i_m]
-        if k < k_learn_end and out_log[i_nov] >= settings.stack.eps_rec:
-            if stack.consider(out_phi, out_log[i_a]):
+        act_arr[:] = out_act
+        sense_arr[:] = out_sense
+        if k_stack_from <= k < k_learn_end and out_log[i_nov] >= settings.stack.eps_rec:
+            if stack.consider(out_zphi, out_log[i_ys]):
                 args["ZtZ"][:] = stack.ZtZ.ravel(order="F")
                 args["Zty"][:] = stack.Zty
                 args["phi_last"][:] = stack.phi_last
         if k + 1 == k_learn_end:
             stack_at_learning_end = stack.summary(law.gamma)
-        if gp is not None and gp.on_sample(k, X[k], out_log[i_target]):
-            args["X_gp"][:], args["alpha_gp"][:], args["ell_gp"][:], args["sf2_gp"][:] = gp.mean_parameters()
+        if gp is not None:
+            x_meas = X[k] + noise[k, :n] if noise is not None else X[k]
+            if gp.on_sample(k, x_meas, out_log[i_target]):
+                args["X_gp"][:], args["alpha_gp"][:], args["ell_gp"][:], args["sf2_gp"][:] = gp.mean_parameters()
         if (k + 1) % check_every == 0 or k + 1 == K:
-            _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
+            try:
+                _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
+            except SimulationDiverged as exc:
+                raise SimulationDiverged(exc.t, exc.x, exc.bound, _saturation_note(LOG[: k + 1])) from None
     if case_obj.learning and stack_at_learning_end is None:
         stack_at_learning_end = stack.summary(law.gamma)
     wall = time.perf_counter() - wall0
     stack_info = stack_at_learning_end if stack_at_learning_end is not None else stack.summary(law.gamma)
+    run_warnings: list[str] = []
     if case_obj.learning and stack_info["rank"] < m:
-        warnings.warn(
-            f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
-            "the rank condition fails and w cannot converge to w*", RankConditionWarning, stacklevel=2)
+        msg = (f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
+               "the rank condition fails and w cannot converge to w*")
+        run_warnings.append(msg)
+        warnings.warn(msg, RankConditionWarning, stacklevel=2)
+    msg = _saturation_note(LOG)
+    if msg:
+        run_warnings.append(msg)
+        warnings.warn(msg, SaturationWarning, stacklevel=2)
     return SimulationResult.build(
         plant=plant, case=case_obj, design=des, reference=ref, settings=settings, law=law,
         X=X, W=W, LOG=LOG, PHI=PHI, stack=stack_info, gp=gp.summary() if gp else None, wall_s=wall,
+        warnings=run_warnings,
     )
+
+
+def _saturation_note(LOG: np.ndarray) -> str:
+    """The saturation warning for the samples logged so far ("" if the actuator never limited u)."""
+    saturated = LOG[:, LOG_FIELDS.index("saturated")]
+    if not saturated.any():
+        return ""
+    return (f"actuator limited u in {100 * float(saturated.mean()):.1f} % of the samples "
+            "(learning paused there; see saturated_fraction)")
+
+
+def _initial_sensor_state(plant: Plant, sens: SensorSettings, x_meas0: np.ndarray, dt: float) -> np.ndarray:
+    """Observer [xh, rh] = [x_n,meas(0), 0] and the integral-CL state at k = 0 (empty if measured)."""
+    if sens.accel != "estimated":
+        return np.zeros(0)
+    n = plant.order
+    phi0 = np.asarray(plant.regressor_function()(x_meas0)).ravel()
+    icl = IntegralCLState(plant.m, max(int(round(sens.icl_window / dt)), 1))
+    return np.concatenate([[x_meas0[n - 1], 0.0], icl.initial(phi0, 1.0, float(x_meas0[n - 1]))])
 
 
 def _check_divergence(X: np.ndarray, upto: int, block: int, dt: float, bound: float) -> None:

@@ -6,11 +6,12 @@ import sys
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import add_design_options, add_run_options
+from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
 from clgp_casadi.cli.common import write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
+    from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
     from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
@@ -18,6 +19,7 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.loading import load_plant
     from clgp_casadi.reference import Reference
     from clgp_casadi.robustness import RobustSettings
+    from clgp_casadi.sensing import SensorSettings
     from clgp_casadi.simulation import SimulationSettings
 
     plant = load_plant(args.plant)
@@ -26,7 +28,9 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     settings = SimulationSettings(
         T=args.T, dt=args.dt, disturbance_scale=args.disturbance_scale,
         stack=StackSettings(capacity=args.stack_size, eps_rec=args.eps_rec),
-        gp=GPSchedule(target=args.gp_target),
+        gp=GPSchedule(target=args.gp_target), x0=None if args.x0 is None else tuple(args.x0),
+        sensors=SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel),
+        actuator=ActuatorSettings(u_max=args.u_max, rate_max=args.rate_max, delay=args.delay),
     )
     return {"plant": plant, "design": des, "law": law, "settings": settings,
             "reference": Reference.sinusoid(args.amplitude, args.omega)}
@@ -42,6 +46,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"clgp: warning: {w.message}", file=sys.stderr)
     m = res.metrics
+    m["warnings"] = [str(w.message) for w in caught]  # every warning shown (the run's own included)
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
@@ -49,6 +54,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")
     print(f"  stack size {m['stack']['size']}, rank {m['stack']['rank']}, lambda_min {m['stack']['lambda_min']:.4g}; "
           f"wall {m['wall_s']:.2f} s")
+    if m["saturated_fraction"] > 0:
+        print(f"  actuator limited u in {100 * m['saturated_fraction']:.2f} % of the samples")
     write_json(args.json, m)
     if args.plot:
         from clgp_casadi.plotting import plot_simulation
@@ -65,6 +72,22 @@ def add_simulation_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance-scale", type=float, default=1.0, help="multiplies d(x, t) (default 1)")
     p.add_argument("--gp-target", choices=["corrected", "paper"], default="corrected",
                    help="GP training-target sign: corrected (default) or the paper's literal one")
+    add_interface_options(p)
+
+
+def add_interface_options(p: argparse.ArgumentParser) -> None:
+    """The real plant interface: --x0, sensors (--meas-noise, --seed, --accel), actuator."""
+    p.add_argument("--x0", type=float_list("x0"), default=None, help="initial state X1,...,Xn (default 0)")
+    p.add_argument("--meas-noise", type=float_list("meas-noise"), default=[0.0], metavar="S[,S2..]",
+                   help="white measurement-noise standard deviation: one for all, one per state, "
+                   "or one per state and one for x_n' (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0); runs are reproducible")
+    p.add_argument("--accel", choices=["measured", "estimated"], default="measured",
+                   help="measured: x_n' is measured (the paper); estimated: integral concurrent learning "
+                   "and an observer's estimate of x_n'")
+    p.add_argument("--u-max", type=float, default=None, help="actuator saturation |u| <= U (default none)")
+    p.add_argument("--rate-max", type=float, default=None, help="actuator rate limit |u'| <= R (default none)")
+    p.add_argument("--delay", type=int, default=0, help="input delay in samples (default 0)")
 
 
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:

@@ -1,0 +1,81 @@
+"""The actuator between the control law and the plant: delay, rate limit, saturation.
+
+The law computes the command c_k; the actuator applies, held over [t_k, t_k + dt],
+
+    v_k = c_(k-K)                                           (K samples of input delay)
+    u_k = sat_U( u_(k-1) + sat_(R dt)(v_k - u_(k-1)) )      (rate limit R, then |u| <= U)
+
+with sat_L(z) = min(L, max(-L, z)).  The actuator state ``[u_(k-1), c_(k-K), ..., c_(k-1)]``
+(length K + 1) is carried by the fused simulation step, so the whole chain is one CasADi
+expression (and C).  A sample is *saturated* when the applied u_k differs from the
+delayed command v_k (by the magnitude or by the rate limit).
+
+What the learning does with a saturated sample (see docs/theory.md, "Real sensors and
+actuators"): the targets of the history stack and of the GP, and the robust gain, use the
+*applied* u (the actuator model is known, so u_k is known exactly), so they stay exact; the
+weight update is paused on saturated samples, because there the tracking error reflects the
+actuator limit, not a model error, and the term -Gamma phi b^T P e would wind the weights up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+
+@dataclass(frozen=True)
+class ActuatorSettings:
+    """Actuator limits: ``u_max`` (|u| <= U), ``rate_max`` (|u'| <= R), ``delay`` (K samples).
+
+    ``None`` means no limit; the default is the paper's ideal actuator.
+    """
+
+    u_max: float | None = None
+    rate_max: float | None = None
+    delay: int = 0
+
+    def __post_init__(self) -> None:
+        if self.u_max is not None:
+            positive_scalar("u-max", self.u_max)
+        if self.rate_max is not None:
+            positive_scalar("rate-max", self.rate_max)
+        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
+            raise ClgpError("delay", f"must be an integer number of samples >= 0, got {self.delay!r}")
+
+    @property
+    def ideal(self) -> bool:
+        """True when u is applied instantly and without limit (the paper's actuator)."""
+        return self.u_max is None and self.rate_max is None and self.delay == 0
+
+    @property
+    def state_size(self) -> int:
+        """Length K + 1 of the actuator state [u_(k-1), c_(k-K), ..., c_(k-1)]."""
+        return int(self.delay) + 1
+
+
+def _sat(z: ca.SX, limit: ca.SX | float) -> ca.SX:
+    return ca.fmin(limit, ca.fmax(-limit, z))
+
+
+def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: float
+                  ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Apply one command: ``(u_k, state_next, saturated)`` from c_k and the actuator state.
+
+    ``u_k = sat_U(u_(k-1) + sat_(R dt)(c_(k-K) - u_(k-1)))``; ``state_next`` is
+    ``[u_k, c_(k-K+1), ..., c_k]``; ``saturated`` is 1 where u_k != c_(k-K), else 0.
+    """
+    K = int(settings.delay)
+    u_prev = state[0]
+    v = state[1] if K > 0 else command
+    u = v
+    if settings.rate_max is not None:
+        step = float(settings.rate_max) * dt  # v itself when within reach (no rounding of u_prev + (v - u_prev))
+        u = ca.if_else(ca.fabs(v - u_prev) <= step, v, u_prev + step * ca.sign(v - u_prev))
+    if settings.u_max is not None:
+        u = _sat(u, float(settings.u_max))
+    queue = [state[i] for i in range(2, K + 1)] + ([command] if K > 0 else [])
+    saturated = ca.if_else(u != v, 1, 0)
+    return u, ca.vertcat(u, *queue), saturated

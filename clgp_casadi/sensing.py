@@ -1,0 +1,109 @@
+"""What the controller measures: noisy state, and x_n' measured or estimated.
+
+Measurement model at sample k (white, Gaussian, reproducible from ``seed``):
+
+    x_meas,k = x_k + n_k,              n_k ~ N(0, diag(sigma_1^2 .. sigma_n^2))
+    a_meas,k = x_n'(t_k^-) + n_a,k - g(x_meas,k) u_(k-1)      (``accel="measured"``)
+
+a = x_n' - g u is the free acceleration the robust gain and the GP target need (it does not
+depend on u).  With ``accel="estimated"`` x_n' is not measured: a model-aided extended
+state observer (ESO) estimates the residual r = a - w^T phi(x) from x_n,meas alone,
+
+    xh' = w^T phi(x) + g(x) u + rh + 2 omega (x_n,meas - xh),     rh' = omega^2 (x_n,meas - xh)
+
+(both observer poles at -omega), discretized exactly for a zero-order-hold input, and
+``a_hat = w^T phi + rh``.  The history stack then learns from integrals instead
+(:mod:`clgp_casadi.integral_cl`).  Why this estimator: docs/theory.md, "Real sensors and
+actuators".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from clgp_casadi.errors import ClgpError, positive_scalar
+
+AccelMode = Literal["measured", "estimated"]
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """Sensors of the loop (default: the paper's exact full-state and x_n' measurement).
+
+    meas_noise : standard deviation of the white measurement noise: one value (every state
+        and x_n'), n values (one per state; x_n' gets sigma_n) or n + 1 (the last for x_n').
+    seed : noise seed; a run is reproducible from it.
+    accel : ``"measured"`` (x_n' measured, the paper) or ``"estimated"`` (integral CL and
+        the observer above).
+    observer_bandwidth : omega of the ESO, rad/s (default 50: see docs/theory.md).
+    icl_window : Delta t of integral concurrent learning, s (default 0.1).
+    """
+
+    meas_noise: tuple[float, ...] = (0.0,)
+    seed: int = 0
+    accel: AccelMode = "measured"
+    observer_bandwidth: float = 50.0
+    icl_window: float = 0.1
+
+    def __post_init__(self) -> None:
+        try:
+            noise = tuple(float(v) for v in np.atleast_1d(np.asarray(self.meas_noise, dtype=float)))
+        except (TypeError, ValueError):
+            raise ClgpError("meas-noise", f"must be numbers, got {self.meas_noise!r}") from None
+        if not noise:
+            raise ClgpError("meas-noise", "needs at least one standard deviation")
+        for v in noise:
+            if not np.isfinite(v) or v < 0:
+                raise ClgpError("meas-noise", f"standard deviations must be finite and >= 0, got {v}")
+        object.__setattr__(self, "meas_noise", noise)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ClgpError("seed", f"must be an integer >= 0, got {self.seed!r}")
+        if self.accel not in ("measured", "estimated"):
+            raise ClgpError("accel", f"must be 'measured' or 'estimated', got {self.accel!r}")
+        positive_scalar("observer_bandwidth", self.observer_bandwidth)
+        positive_scalar("icl_window", self.icl_window)
+
+    @property
+    def noisy(self) -> bool:
+        return any(v > 0 for v in self.meas_noise)
+
+    def noise_std(self, n: int) -> np.ndarray:
+        """Standard deviations of [x_1 .. x_n, x_n'] (length n + 1)."""
+        s = self.meas_noise
+        if len(s) == 1:
+            return np.full(n + 1, s[0])
+        if len(s) == n:
+            return np.array([*s, s[-1]])
+        if len(s) == n + 1:
+            return np.array(s)
+        raise ClgpError("meas-noise", f"needs 1, {n} (one per state) or {n + 1} (and x_n') values, got {len(s)}")
+
+    def noise_samples(self, K: int, n: int) -> np.ndarray:
+        """K x (n + 1) noise of [x, x_n'] per sample, from ``numpy.random.default_rng(seed)``."""
+        std = self.noise_std(n)
+        return np.random.default_rng(self.seed).standard_normal((K, n + 1)) * std
+
+
+def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretization (Ad, Bd) of the ESO ``z' = A_o z + B_o [x_n,meas; known]``.
+
+    z = [xh, rh], ``A_o = [[-2 omega, 1], [-omega^2, 0]]``, ``B_o = [[2 omega, 1], [omega^2, 0]]``
+    (``known`` = w^T phi + g u, the modelled part of x_n'); Ad = e^(A_o dt),
+    Bd = int_0^dt e^(A_o s) ds B_o, both from one matrix exponential.
+    """
+    A = np.array([[-2 * omega, 1.0], [-omega**2, 0.0]])
+    B = np.array([[2 * omega, 1.0], [omega**2, 0.0]])
+    M = np.zeros((4, 4))
+    M[:2, :2], M[:2, 2:] = A, B
+    E = sla.expm(M * dt)
+    return E[:2, :2], E[:2, 2:]
+
+
+def observer_step(z: ca.SX, xn_meas: ca.SX, known: ca.SX, omega: float, dt: float) -> ca.SX:
+    """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_(k-1)]: the ESO over one sample."""
+    Ad, Bd = observer_matrices(omega, dt)
+    return ca.DM(Ad) @ z + ca.DM(Bd) @ ca.vertcat(xn_meas, known)
