@@ -99,22 +99,23 @@ int main(int argc, char **argv) {{
 
 
 def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float, rho: float) -> Callable[..., tuple]:
-    """The same step in numpy: ``step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha, ell, sf2, a)
+    """The same step in numpy: ``step(t, x, w, cl_M, Zty, learn, m_rob, X_gp, alpha, ell, sf2, a)
     -> (u, w_next, u_gp, u_rob, s, V, m_next)`` with
 
         u = -w^T phi + k e + r^(n) - mu(x) - u_rob,   e = x_ref - x,   s = (P b)^T e,
         u_rob = -m sgn(s),   mu = sum_j alpha_j sf2 exp(-|(x - X_j) / ell|^2 / 2),
-        w_next = w - dt learn Gamma (phi s + ZtZ w - Zty),   V = e^T P e,
+        w_next = w + learn (cl_M (w + dt Gamma (Zty - phi s)) - w),   V = e^T P e,
         m_next = (1 + rho) |a - w^T phi - mu(x)|,
 
-    and r^(j)(t) = A omega^j sin(omega t + j pi / 2) for r = A sin(omega t).
+    (the implicit CL step, cl_M = (I + dt Gamma Z^T Z)^-1) and r^(j)(t) = A omega^j
+    sin(omega t + j pi / 2) for r = A sin(omega t).
     """
     regressor, Pb = NUMPY_REGRESSORS[plant], P[:, -1].copy()
     n = k.size
     j = np.arange(n + 1)
     scale, phase = AMPLITUDE * OMEGA ** j, j * np.pi / 2
 
-    def step(t: float, x: np.ndarray, w: np.ndarray, ZtZ: np.ndarray, Zty: np.ndarray, learn: float,
+    def step(t: float, x: np.ndarray, w: np.ndarray, cl_M: np.ndarray, Zty: np.ndarray, learn: float,
              m_rob: float, X_gp: np.ndarray, alpha: np.ndarray, ell: np.ndarray, sf2: float,
              a: float) -> tuple:
         phi = regressor(x)
@@ -126,7 +127,7 @@ def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float, rho:
         u_rob = -m_rob * np.sign(s)
         w_phi = w @ phi
         u = -w_phi + k @ e + ders[n] - u_gp - u_rob
-        w_next = w - DT * learn * gamma * (phi * s + ZtZ @ w - Zty)
+        w_next = w + learn * (cl_M @ (w + DT * gamma * (Zty - phi * s)) - w)
         return u, w_next, u_gp, u_rob, s, e @ P @ e, (1 + rho) * abs(a - w_phi - u_gp)
 
     return step
@@ -143,7 +144,7 @@ def _inputs(step: ca.Function, seed: int = 0) -> list[np.ndarray]:
             v = np.array(values[name], dtype=float)
         elif name == "ell_gp":
             v = np.ones(shape)
-        elif name == "ZtZ":
+        elif name == "cl_M":
             v = np.eye(shape[0])
         else:
             v = rng.uniform(-1, 1, shape) * (0.1 if name == "alpha_gp" else 1.0)
@@ -173,7 +174,7 @@ def _buffer_loop(f: ca.Function, inputs: list[np.ndarray], iters: int, repeats: 
 
 
 def _numpy_loop(step: Callable[..., tuple], inputs: list[np.ndarray], iters: int, repeats: int) -> list[float]:
-    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
+    t, x, w, cl_M, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
     t, learn, m_rob, sf2, a = (float(v[0, 0]) for v in (t, learn, m_rob, sf2, a))
     x, w, Zty, alpha, ell = x.ravel(), w.ravel().copy(), Zty.ravel(), alpha.ravel(), ell.ravel()
     times = []
@@ -181,7 +182,7 @@ def _numpy_loop(step: Callable[..., tuple], inputs: list[np.ndarray], iters: int
         t0 = time.perf_counter_ns()
         for _ in range(iters):
             t += DT
-            w = step(t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a)[1]
+            w = step(t, x, w, cl_M, Zty, learn, m_rob, X, alpha, ell, sf2, a)[1]
         times.append((time.perf_counter_ns() - t0) / iters)
     return times
 
@@ -203,8 +204,8 @@ def _c_loop(res: CodegenResult, inputs: list[np.ndarray], iters: int, repeats: i
 
 def _check_numpy(step: ca.Function, np_step: Callable[..., tuple], inputs: list[np.ndarray]) -> float:
     """Largest scale-relative difference of the numpy outputs from CasADi's at ``inputs``."""
-    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
-    got = np_step(float(t[0, 0]), x.ravel(), w.ravel(), ZtZ, Zty.ravel(), float(learn[0, 0]),
+    t, x, w, cl_M, Zty, learn, m_rob, X, alpha, ell, sf2, a = inputs
+    got = np_step(float(t[0, 0]), x.ravel(), w.ravel(), cl_M, Zty.ravel(), float(learn[0, 0]),
                   float(m_rob[0, 0]), X, alpha.ravel(), ell.ravel(), float(sf2[0, 0]), float(a[0, 0]))
     want = step.call(inputs)
     err = 0.0

@@ -7,10 +7,26 @@ The paper writes phi(x) inside the sum; the recorded phi(x_j) is right (with phi
 sum does not vanish at w = w* and the estimate is biased).  With the stack matrix
 Z = [phi_1 .. phi_p]^T and targets y, the sum equals ``Z^T Z w - Z^T y``, so the update
 takes the fixed-size sufficient statistics (Z^T Z, Z^T y) whatever the stack size.
+
+Discretization over a sample dt (docs/theory.md, "Discretizing the CL update"):
+
+- ``explicit`` (the paper's Euler step): ``w+ = w + dt w'``.  The stack term is a linear
+  ODE with matrix J = dw'/dw = -Gamma Z^T Z, so the step is stable only while
+  ``dt Gamma lambda_max(Z^T Z) < 2``; lambda_max grows with the stack size and with the
+  signal amplitude (phi ~ x^3 at large x), and past the bound w oscillates with growth
+  factor ``|1 - dt Gamma lambda_max|`` per sample.
+- ``implicit`` (default): backward Euler on the part linear in w, explicit in the rest,
+  ``w+ = (I - dt J)^-1 (w + dt c)`` with ``c = w'(w = 0)``, i.e.
+  ``w+ = (I + dt Gamma Z^T Z)^-1 (w + dt Gamma (Z^T y - phi s))``.  The matrix has
+  eigenvalues in (0, 1] for any Z^T Z >= 0, so the step is contractive for every dt Gamma
+  lambda_max and keeps the fixed point ``Z^T Z w = Z^T y - phi s`` of the continuous law.
+  The inverse changes only when the stack does: it is the step's input ``cl_M``, computed
+  on stack events (``ControllerSymbols.cl_matrix_function``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -22,6 +38,52 @@ from clgp_casadi.errors import ClgpError, positive_scalar
 def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: float) -> ca.SX:
     """w' = -Gamma (phi s + Z^T Z w - Z^T y),  s = b^T P e,  Gamma = gamma I."""
     return -gamma * (phi * s + ZtZ @ w - Zty)
+
+
+#: Discretization of the CL update over one sample (see the module docstring).
+CLStep = Literal["implicit", "explicit"]
+CL_STEPS: tuple[str, ...] = ("implicit", "explicit")
+#: The explicit step is stable while dt Gamma lambda_max(Z^T Z) is below this bound.
+EXPLICIT_STABILITY_BOUND = 2.0
+
+
+def _stack_jacobian(w_dot: ca.SX, w: ca.SX) -> ca.SX:
+    """J = dw'/dw (= -Gamma Z^T Z): the linear part of the law in w."""
+    return ca.jacobian(w_dot, w)
+
+
+def cl_step_matrix(w_dot: ca.SX, w: ca.SX, dt: float, method: CLStep) -> ca.SX:
+    """The step's stack matrix ``cl_M``, an expression of Z^T Z only.
+
+    implicit: ``cl_M = (I - dt J)^-1 = (I + dt Gamma Z^T Z)^-1``; explicit: ``cl_M = J =
+    -Gamma Z^T Z``.  J is the symbolic Jacobian of the law, so both follow from ``w_dot``.
+    """
+    J = _stack_jacobian(w_dot, w)
+    if ca.depends_on(J, w):
+        raise ValueError("the CL law must be affine in w for its discretization")
+    if method == "implicit":
+        return ca.inv(ca.SX.eye(w.numel()) - dt * J)
+    return J
+
+
+def cl_step(w_dot: ca.SX, w: ca.SX, cl_M: ca.SX, dt: float, method: CLStep) -> ca.SX:
+    """One sample of the CL law, ``w_k -> w_k+1``, with ``cl_M`` from :func:`cl_step_matrix`.
+
+    implicit: ``w+ = cl_M (w + dt c)``, c = w'(w = 0) (backward Euler on J w);
+    explicit: ``w+ = w + dt (cl_M w + c)`` (= w + dt w', the paper's Euler step).
+    Both cost one m x m matrix-vector product per sample.
+    """
+    c = ca.substitute(w_dot, w, ca.SX.zeros(w.numel()))
+    if method == "implicit":
+        return ca.mtimes(cl_M, w + dt * c)
+    if method == "explicit":
+        return w + dt * (ca.mtimes(cl_M, w) + c)
+    raise ClgpError("cl_step", f"must be one of {', '.join(CL_STEPS)}, got {method!r}")
+
+
+def explicit_step_number(dt: float, gamma: float, lambda_max: float) -> float:
+    """dt Gamma lambda_max(Z^T Z): the explicit step is stable below 2."""
+    return float(dt * gamma * lambda_max)
 
 
 @dataclass(frozen=True)
@@ -61,7 +123,7 @@ class HistoryStack:
         self.phi_last: np.ndarray | None = None
         self.recorded = 0
         self.replaced = 0
-        self._lam_cache: float | None = None
+        self._eig_cache: tuple[float, float] | None = None
 
     def novelty(self, phi: np.ndarray) -> float:
         """||phi - phi_last||^2 / ||phi|| (inf for the first point)."""
@@ -94,7 +156,7 @@ class HistoryStack:
         Z = self.Z[: self.size]
         self.ZtZ = Z.T @ Z
         self.Zty = Z.T @ self.y[: self.size]
-        self._lam_cache = None
+        self._eig_cache = None
         return True
 
     def _best_replacement(self, phi: np.ndarray) -> int | None:
@@ -120,15 +182,21 @@ class HistoryStack:
         return j if lam[j] > tau else None
 
     def _lambda_min_cached(self) -> float:
-        if self._lam_cache is None:
-            self._lam_cache = self.lambda_min()
-        return self._lam_cache
+        return self.eigen_extremes()[0]
+
+    def eigen_extremes(self) -> tuple[float, float]:
+        """(lambda_min, lambda_max) of Z^T Z, cached until the stack changes."""
+        if self._eig_cache is None:
+            if self.size == 0:
+                self._eig_cache = (0.0, 0.0)
+            else:
+                lam = np.linalg.eigvalsh(self.ZtZ)
+                self._eig_cache = (float(max(lam[0], 0.0)), float(lam[-1]))
+        return self._eig_cache
 
     def lambda_min(self) -> float:
         """lambda_min(Z^T Z) (0 while rank-deficient)."""
-        if self.size == 0:
-            return 0.0
-        return float(max(np.linalg.eigvalsh(self.ZtZ)[0], 0.0))
+        return self.eigen_extremes()[0]
 
     def rank(self) -> int:
         """Numerical rank of Z (the rank condition needs rank = m)."""

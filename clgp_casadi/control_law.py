@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from clgp_casadi.concurrent_learning import cl_update
+from clgp_casadi.concurrent_learning import CL_STEPS, CLStep, cl_update
 from clgp_casadi.design import Design
-from clgp_casadi.errors import positive_scalar
+from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.robustness import RobustSettings, robust_term
@@ -26,13 +26,22 @@ from clgp_casadi.robustness import RobustSettings, robust_term
 
 @dataclass(frozen=True)
 class LawSettings:
-    """Settings of the adaptive law: Gamma = gamma I (paper: Gamma_W = 3) and the robust term."""
+    """Settings of the adaptive law.
+
+    gamma : Gamma = gamma I (paper: Gamma_W = 3).  robust : the robust term.
+    cl_step : discretization of the CL update over a sample: ``"implicit"`` (default,
+        backward Euler on the stack term, stable for every dt Gamma lambda_max(Z^T Z)) or
+        ``"explicit"`` (the paper's Euler step, stable while dt Gamma lambda_max < 2).
+    """
 
     gamma: float = 3.0
     robust: RobustSettings = field(default_factory=RobustSettings)
+    cl_step: CLStep = "implicit"
 
     def __post_init__(self) -> None:
         positive_scalar("gamma", self.gamma)
+        if self.cl_step not in CL_STEPS:
+            raise ClgpError("cl_step", f"must be one of {', '.join(CL_STEPS)}, got {self.cl_step!r}")
 
 
 class ControlLaw:

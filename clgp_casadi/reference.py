@@ -61,7 +61,7 @@ class Reference:
         a = positive_scalar("amplitude", amplitude)
         w = positive_scalar("omega", omega)
         t = ca.SX.sym("t")
-        return cls(a * ca.sin(w * t), t, label=f"{a:g} sin({w:g} t)")
+        return cls(a * ca.sin(w * t), t, label=f"{a:g}*sin(t)" if w == 1.0 else f"{a:g}*sin({w:g}*t)")
 
     def derivatives(self, n: int) -> list[ca.SX]:
         """[r, r', ..., r^(n)]; raises if some r^(j), j < n, is not differentiable."""

@@ -7,20 +7,25 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
 
+from clgp_casadi.control_law import LawSettings
 from clgp_casadi.loading import load_plant
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.simulation import simulate
 
 PAPER_PLANT = "chowdhary2010"
+#: The paper's law: Gamma_W = 3 and its explicit Euler CL step (dt Gamma lambda_max reaches 0.34
+#: on this preset, inside the bound 2; the implicit default changes the table by < 1e-3 %).
+PAPER_LAW = LawSettings(cl_step="explicit")
 
 
 def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], None] | None = None,
               plant_name: str = PAPER_PLANT) -> dict[str, SimulationResult]:
-    """Simulate the given cases on the paper preset (defaults of every setting)."""
+    """Simulate the given cases on the paper preset (defaults of every setting, the paper's
+    explicit CL step :data:`PAPER_LAW`)."""
     plant = load_plant(plant_name)
     out: dict[str, SimulationResult] = {}
     for c in cases:
-        out[c] = simulate(plant, c)
+        out[c] = simulate(plant, c, law=PAPER_LAW)
         if progress is not None:
             progress(c, out[c])
     return out

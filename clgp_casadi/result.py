@@ -8,6 +8,7 @@ import numpy as np
 
 from clgp_casadi.cases import Case
 from clgp_casadi.design import Design
+from clgp_casadi.diagnostics import per_weight_error_pct
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
 
@@ -87,12 +88,18 @@ class SimulationResult:
             "phase_tracking_error_pct": phase_err,
             "w_final": W[-1].tolist(), "w_true": w_star.tolist(),
             "param_error_pct_end_of_learning": 100.0 * float(np.linalg.norm(w_end - w_star)) / nrm,
+            "param_error_per_weight_pct": per_weight_error_pct(w_end, w_star),
             "stack": {"size": int(stack["size"]), "lambda_min": float(stack["lambda_min"]),
-                      "rank": int(stack["rank"]), "time_constant_s": _finite_or_none(stack["time_constant_s"])},
+                      "rank": int(stack["rank"]), "time_constant_s": _finite_or_none(stack["time_constant_s"]),
+                      "predicted_param_error_pct": _finite_or_none(stack.get("predicted_param_error_pct",
+                                                                             float("nan")))},
+            "reference": reference.label,
+            "warnings": list(warnings or []),
             "mean_abs_u_gp_last_phase": float(np.mean(np.abs(terms["u_gp"][last]))) if last.any() else 0.0,
             "mean_abs_u_rob_last_phase": float(np.mean(np.abs(terms["u_rob"][last]))) if last.any() else 0.0,
             "wall_s": float(wall_s),
             "settings": {"T": settings.T, "dt": dt, "gains": design.k.tolist(), "gamma": law.gamma,
+                         "cl_step": law.cl_step,
                          "rho": law.robust.rho, "robust_mode": law.robust.mode, "reference": reference.label,
                          "stack_capacity": settings.stack.capacity, "eps_rec": settings.stack.eps_rec,
                          "gp_target": settings.gp.target, "x0": None if settings.x0 is None else list(settings.x0),
@@ -102,7 +109,6 @@ class SimulationResult:
             "gp": gp,
             # fraction of samples where the actuator applied something else than the (delayed) command
             "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
-            "warnings": list(warnings or []),
         }
         return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
                    phi=PHI, phases=phases, metrics=metrics)

@@ -10,7 +10,6 @@ recording during learning, GP data every ``sample_period`` and GP refits.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -21,11 +20,21 @@ from clgp_casadi.actuator import ActuatorSettings, actuator_step
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.codegen.build import compile_function
-from clgp_casadi.concurrent_learning import HistoryStack, StackSettings
+from clgp_casadi.concurrent_learning import EXPLICIT_STABILITY_BOUND, HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols
 from clgp_casadi.design import Design
 from clgp_casadi.design import design as make_design
+from clgp_casadi.diagnostics import (
+    PREDICTED_ERROR_LIMIT_PCT,
+    ConvergenceWarning,
+    ExplicitStepWarning,
+    RankConditionWarning,
+    SaturationWarning,
+    WarningLog,
+    convergence_remedy,
+    predicted_error_pct,
+)
 from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
 from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
@@ -38,12 +47,8 @@ from clgp_casadi.sensing import SensorSettings, observer_step
 Backend = Literal["casadi", "compiled"]
 
 
-class RankConditionWarning(UserWarning):
-    """The history stack never reached full rank: the weights cannot converge."""
-
-
-class SaturationWarning(UserWarning):
-    """The actuator limited the applied u (saturation or rate limit) on some samples."""
+__all__ = ["Backend", "RankConditionWarning", "SaturationWarning", "SimulationSettings", "build_simulation_step",
+           "simulate"]
 
 
 @dataclass(frozen=True)
@@ -105,7 +110,7 @@ def _rk4(f: ca.Function, x: ca.SX, u: ca.SX, t: ca.SX, dt: float, substeps: int,
 def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
                           sensors: SensorSettings = SensorSettings(),
                           actuator: ActuatorSettings = ActuatorSettings()) -> ca.Function:
-    """``sim_step(t, x, w, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, d_scale,
+    """``sim_step(t, x, w, cl_M, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, d_scale,
     robust_on, gp_sign, phi_last, noise, act, sense) -> (x_next, w_next, log, phi, act_next,
     sense_next, stack_phi)``.
 
@@ -173,6 +178,50 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     )
 
 
+class _LearningMonitor:
+    """Stack statistics along the learning phase: int lambda_min dt and the explicit-step number."""
+
+    def __init__(self, law: LawSettings, dt: float) -> None:
+        self.law, self.dt = law, dt
+        self.t_last, self.lam_min, self.integral = 0.0, 0.0, 0.0
+        self.step_number = 0.0  # max dt Gamma lambda_max
+        self.t_unstable: float | None = None  # first t it passed the bound
+        self.lam_max, self.lam_max_cross = 0.0, 0.0
+
+    def stack_changed(self, t: float, stack: HistoryStack) -> None:
+        self.integral += self.lam_min * (t - self.t_last)
+        self.t_last = t
+        self.lam_min, lam_max = stack.eigen_extremes()
+        number = self.dt * self.law.gamma * lam_max
+        if number > self.step_number:
+            self.step_number, self.lam_max = number, lam_max
+        if self.t_unstable is None and number >= EXPLICIT_STABILITY_BOUND:
+            self.t_unstable, self.lam_max_cross = t, lam_max
+
+    def finish(self, t_end: float) -> float:
+        """int_0^t_end lambda_min dt (lambda_min piecewise constant between stack changes)."""
+        return self.integral + self.lam_min * max(t_end - self.t_last, 0.0)
+
+    def explicit_unstable(self) -> bool:
+        return self.law.cl_step == "explicit" and self.t_unstable is not None
+
+    def explicit_message(self, diverged: bool = False) -> str:
+        """The stability bound that was passed and the remedies (after divergence, lambda_max of
+        the points recorded while diverging is meaningless: quote the one at the crossing)."""
+        lam = self.lam_max_cross if diverged else self.lam_max
+        g_max = EXPLICIT_STABILITY_BOUND / (self.dt * lam)
+        dt_max = EXPLICIT_STABILITY_BOUND / (self.law.gamma * lam)
+        reached = (f"passed {EXPLICIT_STABILITY_BOUND:g} at t = {self.t_unstable:.4f} s (lambda_max {lam:.4g}; "
+                   "w then grows by |1 - dt*gamma*lambda_max| per sample)" if diverged else
+                   f"reached {self.step_number:.3g} >= {EXPLICIT_STABILITY_BOUND:g} (lambda_max {lam:.4g}, "
+                   f"first at t = {self.t_unstable:.4f} s)")
+        fix = (f"a gamma and dt with dt*gamma*lambda_max < {EXPLICIT_STABILITY_BOUND:g} for lambda_max >= {lam:.4g}"
+               if diverged else f"gamma < {g_max:.3g} or dt < {dt_max:.3g} s")
+        return (f"explicit CL step outside its stability bound: dt*gamma*lambda_max(Z^T Z) {reached}; "
+                f"use the implicit step (cl_step='implicit', --cl-step implicit), or {fix} "
+                "(lambda_max grows with the stack and the signal amplitude)")
+
+
 def simulate(
     plant: Plant,
     case: str | Case = "e",
@@ -227,8 +276,14 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
     LOG = np.zeros((K, len(LOG_FIELDS)))
     PHI = np.zeros((K, m))
     # Input buffers (CasADi is column-major: matrices are passed flattened in F order).
+    cl_matrix = ControllerSymbols(cl, dt, 1).cl_matrix_function()
+
+    def stack_matrix(ZtZ: np.ndarray) -> np.ndarray:
+        return np.asarray(cl_matrix(ZtZ), dtype=float).ravel(order="F")
+
     args = {
-        "t": np.zeros(1), "x": x0.copy(), "w": w_init.copy(), "ZtZ": np.zeros(m * m), "Zty": np.zeros(m),
+        "t": np.zeros(1), "x": x0.copy(), "w": w_init.copy(), "cl_M": stack_matrix(np.zeros((m, m))),
+        "Zty": np.zeros(m),
         "learn": np.zeros(1), "m_rob": np.zeros(1),
         "X_gp": np.zeros((N if case_obj.gp else 1) * n), "alpha_gp": np.zeros(N if case_obj.gp else 1),
         "ell_gp": np.ones(n), "sf2_gp": np.ones(1), "d_scale": np.zeros(1),
@@ -256,6 +311,8 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
     # integral CL: a pair is valid once its window [t - Dt, t] lies inside the run
     k_stack_from = max(int(round(sens.icl_window / dt)), 1) if sens.accel == "estimated" else 0
     stack_at_learning_end = None
+    monitor = _LearningMonitor(law, dt)
+    log = WarningLog()
     check_every = 100
     for k in range(K):
         t_arr[0] = k * dt
@@ -277,9 +334,10 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         sense_arr[:] = out_sense
         if k_stack_from <= k < k_learn_end and out_log[i_nov] >= settings.stack.eps_rec:
             if stack.consider(out_zphi, out_log[i_ys]):
-                args["ZtZ"][:] = stack.ZtZ.ravel(order="F")
+                args["cl_M"][:] = stack_matrix(stack.ZtZ)
                 args["Zty"][:] = stack.Zty
                 args["phi_last"][:] = stack.phi_last
+                monitor.stack_changed((k + 1) * dt, stack)
         if k + 1 == k_learn_end:
             stack_at_learning_end = stack.summary(law.gamma)
         if gp is not None:
@@ -289,26 +347,37 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
         if (k + 1) % check_every == 0 or k + 1 == K:
             try:
                 _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
-            except SimulationDiverged as exc:
-                raise SimulationDiverged(exc.t, exc.x, exc.bound, _saturation_note(LOG[: k + 1])) from None
+            except SimulationDiverged as exc:  # name the causes and the remedies in the one error line
+                notes = [_saturation_note(LOG[: k + 1])]
+                if monitor.explicit_unstable():
+                    notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
+                raise SimulationDiverged(exc.t, exc.x, exc.bound, "; ".join(n for n in notes if n)) from None
     if case_obj.learning and stack_at_learning_end is None:
         stack_at_learning_end = stack.summary(law.gamma)
     wall = time.perf_counter() - wall0
     stack_info = stack_at_learning_end if stack_at_learning_end is not None else stack.summary(law.gamma)
-    run_warnings: list[str] = []
-    if case_obj.learning and stack_info["rank"] < m:
-        msg = (f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
-               "the rank condition fails and w cannot converge to w*")
-        run_warnings.append(msg)
-        warnings.warn(msg, RankConditionWarning, stacklevel=2)
+    if case_obj.learning:
+        t_learn = min(k_learn_end, K) * dt
+        predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn))
+        stack_info = {**stack_info, "predicted_param_error_pct": predicted}
+        if stack_info["rank"] < m:
+            log.warn(RankConditionWarning,
+                     f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
+                     "the rank condition fails and w cannot converge to w*", stacklevel=3)
+        elif predicted > PREDICTED_ERROR_LIMIT_PCT:
+            g_max = (EXPLICIT_STABILITY_BOUND / (dt * monitor.lam_max)
+                     if law.cl_step == "explicit" and monitor.lam_max > 0 else None)
+            log.warn(ConvergenceWarning, convergence_remedy(predicted, law.gamma, float(stack_info["lambda_min"]),
+                                                            t_learn, g_max), stacklevel=3)
+        if monitor.explicit_unstable():
+            log.warn(ExplicitStepWarning, monitor.explicit_message(), stacklevel=3)
     msg = _saturation_note(LOG)
     if msg:
-        run_warnings.append(msg)
-        warnings.warn(msg, SaturationWarning, stacklevel=2)
+        log.warn(SaturationWarning, msg, stacklevel=3)
     return SimulationResult.build(
         plant=plant, case=case_obj, design=des, reference=ref, settings=settings, law=law,
         X=X, W=W, LOG=LOG, PHI=PHI, stack=stack_info, gp=gp.summary() if gp else None, wall_s=wall,
-        warnings=run_warnings,
+        warnings=log.messages,
     )
 
 

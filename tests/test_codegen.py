@@ -127,19 +127,21 @@ def test_generated_work_sizes_fit_the_sizes_header(built) -> None:
 
 @needs_gcc
 def test_step_is_the_composition_of_the_components(built) -> None:
-    """The fused step equals control_law(..., gp_mean(...), m_rob) and w + dt learn cl_update."""
+    """The fused step equals control_law(..., gp_mean(...), m_rob) and the implicit CL step
+    w + learn (cl_M (w + dt c) - w), c = cl_update at w = 0 (the law without its stack term in w)."""
     res, _ = built["wing_rock"]
     f = res.functions
-    t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a = _random_inputs(f["step"], np.random.default_rng(5))
+    t, x, w, cl_M, Zty, learn, m_rob, X, alpha, ell, sf2, a = _random_inputs(f["step"], np.random.default_rng(5))
     flat = lambda vals: [np.array(v, dtype=float).ravel() for v in vals]  # noqa: E731
-    u, w_next, u_gp, u_rob, s, V, m_next = flat(f["step"](t, x, w, ZtZ, Zty, learn, m_rob, X, alpha, ell, sf2, a))
+    u, w_next, u_gp, u_rob, s, V, m_next = flat(f["step"](t, x, w, cl_M, Zty, learn, m_rob, X, alpha, ell, sf2, a))
     mu = flat([f["gp_mean"](x, X, alpha, ell, sf2)])[0]
     law = flat(f["control_law"](t, x, w, mu, m_rob))
-    w_dot = flat([f["cl_update"](t, x, w, ZtZ, Zty)])[0]
+    c = flat([f["cl_update"](t, x, np.zeros_like(w), np.zeros_like(cl_M), Zty)])[0]
     # the same expressions evaluated in a different grouping: round-off only
     np.testing.assert_allclose(np.concatenate([u, u_gp, u_rob, s]),
                                np.concatenate([law[0], mu, law[4], law[6]]), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(w_next, w.ravel() + 1e-3 * learn.ravel() * w_dot, rtol=1e-12, atol=1e-15)
+    w_impl = np.asarray(cl_M) @ (w.ravel() + 1e-3 * c)
+    np.testing.assert_allclose(w_next, w.ravel() + learn.ravel() * (w_impl - w.ravel()), rtol=1e-12, atol=1e-15)
     m_alone = flat([f["robust_gain"](a, x, w, X, alpha, ell, sf2)])[0]
     np.testing.assert_allclose(m_next, m_alone, rtol=1e-12, atol=1e-15)  # same expression, same graph
 

@@ -28,13 +28,16 @@ def complex_list(text: str) -> list[complex]:
 
 
 def add_design_options(p: argparse.ArgumentParser) -> None:
-    """--gains | --poles, --gamma, --rho, --robust-mode."""
+    """--gains | --poles, --gamma, --cl-step, --rho, --robust-mode."""
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gains", type=float_list("gains"), default=None,
                    help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3); "
                    "write --gains=-1,2 for a leading minus")
     g.add_argument("--poles", type=complex_list, default=None, help="closed-loop poles, e.g. --poles=-2,-3,-4")
     p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
+    p.add_argument("--cl-step", choices=["implicit", "explicit"], default="implicit",
+                   help="CL discretization: implicit (default; backward Euler on the stack term, stable "
+                   "for any dt*gamma*lambda_max) or explicit (the paper's Euler step, needs dt*gamma*lambda_max < 2)")
     p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
     p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign",
                    help="sgn(b^T P e) (default) or the boundary layer sat(b^T P e / delta)")

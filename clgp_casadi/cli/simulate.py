@@ -24,7 +24,8 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
 
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
-    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode))
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
+                      cl_step=args.cl_step)
     settings = SimulationSettings(
         T=args.T, dt=args.dt, disturbance_scale=args.disturbance_scale,
         stack=StackSettings(capacity=args.stack_size, eps_rec=args.eps_rec),
@@ -43,17 +44,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
-    for w in caught:
-        print(f"clgp: warning: {w.message}", file=sys.stderr)
     m = res.metrics
-    m["warnings"] = [str(w.message) for w in caught]  # every warning shown (the run's own included)
+    shown = list(dict.fromkeys(str(w.message) for w in caught))  # every warning shown, once, in order
+    for text in shown:
+        print(f"clgp: warning: {text}", file=sys.stderr)
+    m["warnings"] = shown
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
     print(f"  w_final = [{', '.join(f'{v:.4f}' for v in m['w_final'])}], w* = {m['w_true']}, "
           f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")
-    print(f"  stack size {m['stack']['size']}, rank {m['stack']['rank']}, lambda_min {m['stack']['lambda_min']:.4g}; "
-          f"wall {m['wall_s']:.2f} s")
+    print(f"  per-weight error at end of learning [{', '.join(f'{v:.3g}' for v in m['param_error_per_weight_pct'])}] %")
+    st = m["stack"]
+    tau = f"{st['time_constant_s']:.3g} s" if st["time_constant_s"] is not None else "inf"
+    print(f"  stack size {st['size']}, rank {st['rank']}, lambda_min {st['lambda_min']:.4g}, "
+          f"time constant {tau}; reference r(t) = {m['reference']}; wall {m['wall_s']:.2f} s")
     if m["saturated_fraction"] > 0:
         print(f"  actuator limited u in {100 * m['saturated_fraction']:.2f} % of the samples")
     write_json(args.json, m)

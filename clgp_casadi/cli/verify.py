@@ -31,7 +31,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
-    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode))
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
+                      cl_step=args.cl_step)
     box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
                           u_gp=tuple(args.box_u_gp))
     with warnings.catch_warnings(record=True) as caught:

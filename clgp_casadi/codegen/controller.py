@@ -34,7 +34,7 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 
 #: Exported components, in the order they are emitted: ``{plant}_{component}``.
-COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "gp_mean",
+COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
                                "lyapunov_dot", "robust_gain", "step")
 #: Components whose Jacobian ``jac_{plant}_{component}`` is emitted too, so the function
 #: loaded with ``ca.external`` can be differentiated (sign/fabs-switched ones are not).
@@ -88,6 +88,7 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int) -> dict[str
         "regressor": law.plant.regressor_function(),
         "control_law": _renamed(law.control_law_function(), f"{p}_control_law"),
         "cl_update": _renamed(law.cl_update_function(), f"{p}_cl_update"),
+        "cl_matrix": ctrl.cl_matrix_function(f"{p}_cl_matrix"),
         "gp_mean": gp_mean_function(law.n, gp_points, f"{p}_gp_mean"),
         "lyapunov_dot": lyapunov_dot_function(law, f"{p}_lyapunov_dot"),
         "robust_gain": ctrl.robust_gain_function(f"{p}_robust_gain"),
@@ -148,7 +149,7 @@ def example_inputs(step: ca.Function) -> list[np.ndarray]:
             v = np.ones(shape)
         elif name == "m_rob":
             v = np.full(shape, 0.05)
-        elif name == "ZtZ":
+        elif name == "cl_M":
             v = np.eye(shape[0])
         else:
             v = rng.uniform(-1.0, 1.0, shape) * (0.1 if name == "alpha_gp" else 1.0)
@@ -175,7 +176,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     plant : Plant, or a bundled model name / plant file path.
     design : gains and P (default :func:`clgp_casadi.design.design` defaults).
     reference : r(t), baked into the code (default 0.5 sin t).
-    dt : sample time of the CL Euler update in ``{plant}_step`` (s).
+    dt : sample time of the CL step in ``{plant}_step`` and ``{plant}_cl_matrix`` (s).
     gp_points : N, the fixed GP window size of ``{plant}_gp_mean`` and ``{plant}_step``.
     """
     if not isinstance(plant, Plant):

@@ -19,6 +19,7 @@ DESCRIPTIONS: dict[str, str] = {
     "x": "measured state x = [x_1..x_n]",
     "w": "current weight estimate w",
     "ZtZ": "history stack Z^T Z (m x m, column-major)",
+    "cl_M": "CL stack matrix from <plant>_cl_matrix(ZtZ): (I + dt Gamma Z^T Z)^-1 (implicit) or -Gamma Z^T Z",
     "Zty": "history stack Z^T y",
     "learn": "1 while concurrent learning runs, 0 freezes w",
     "m_rob": "robust gain m in force (0 disables u_rob)",
@@ -33,7 +34,7 @@ DESCRIPTIONS: dict[str, str] = {
     "u_gp": "GP compensation u_GP = mu(x)",
     "a_meas": "measured free acceleration a = x_n' - u",
     "u": "control input u = u_FBL + u_SFB + u_ref - u_GP - u_rob",
-    "w_next": "w for the next sample: w + dt learn w'",
+    "w_next": "w for the next sample: w + learn (cl_step(w) - w)",
     "u_rob": "robust term u_rob = -m sgn(b^T P e)",
     "s": "s = b^T P e",
     "V": "Lyapunov function V = e^T P e",
@@ -304,11 +305,12 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
         "comes from `f_checkout()`. Nothing is allocated; the return value is 0 on success. Each sample:",
         "",
         "1. read x_k (and the measured x_n', giving a_k = x_n' - u_(k-1));",
-        f"2. `{step.name()}(t_k, x_k, w_k, ZtZ, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, a_k)` "
+        f"2. `{step.name()}(t_k, x_k, w_k, cl_M, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, a_k)` "
         "-> u_k, w_(k+1), u_GP, u_rob, s, V, m_next; apply u_k;",
         "3. keep w_(k+1) and m_next (the `m_rob` of the next sample; 0 at the first sample). "
         f"`{p}_robust_gain` computes m alone, for a loop that does not call the fused step;",
-        "4. outside the control interrupt: record the history stack (ZtZ, Zty) and refit/update the "
+        "4. outside the control interrupt: record the history stack (ZtZ, Zty), and when it changes "
+        f"recompute `cl_M = {p}_cl_matrix(ZtZ)`; refit/update the "
         "GP window (X_gp, alpha_gp, ell_gp, sf2_gp); swap them in between samples.",
         "",
         "## Functions",

@@ -1,0 +1,84 @@
+"""Learning diagnostics of a run and the warnings shown to the user.
+
+Every warning of a run goes through one :class:`WarningLog`: it is issued with
+:func:`warnings.warn` (so Python filters and ``pytest.warns`` see it) and kept, in order,
+for the ``"warnings"`` key of the simulate JSON.  A new kind of warning is a subclass of
+:class:`ClgpWarning` and one ``log.warn(...)`` call.
+
+Parameter convergence (docs/theory.md, "Parameter convergence"): while d = 0 the stack
+term of the CL law gives ``w~' = -Gamma Z^T Z w~`` (w~ = w - w*), hence
+
+    ||w~(T)|| <= exp(-Gamma int_0^T lambda_min(Z^T Z(t)) dt) ||w~(0)||,
+
+the predicted end-of-learning error, computed without knowing w*.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+#: The predicted end-of-learning parameter error (%) above which a run warns.
+PREDICTED_ERROR_LIMIT_PCT = 1.0
+
+
+class ClgpWarning(UserWarning):
+    """Base class of the toolkit's warnings."""
+
+
+class RankConditionWarning(ClgpWarning):
+    """The history stack never reached full rank: the weights cannot converge."""
+
+
+class SaturationWarning(ClgpWarning):
+    """The actuator limited the applied u (saturation or rate limit) on some samples."""
+
+
+class ExplicitStepWarning(ClgpWarning):
+    """The explicit CL step left its stability bound dt Gamma lambda_max(Z^T Z) < 2."""
+
+
+class ConvergenceWarning(ClgpWarning):
+    """The weights are predicted not to converge within the learning window."""
+
+
+class WarningLog:
+    """Warnings of one run, in the order shown: ``log.warn(Category, message)``."""
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+
+    def warn(self, category: type[ClgpWarning], message: str, stacklevel: int = 1) -> None:
+        """Issue ``message`` (``warnings.warn``, attributed ``stacklevel`` frames above the
+        caller) and keep it for the JSON."""
+        self.messages.append(message)
+        warnings.warn(message, category, stacklevel=stacklevel + 2)
+
+
+def per_weight_error_pct(w: np.ndarray, w_star: np.ndarray) -> list[float]:
+    """``100 |w_i - w*_i| / |w*_i|``, or ``100 |w_i - w*_i|`` where ``w*_i = 0``."""
+    w, w_star = np.asarray(w, dtype=float), np.asarray(w_star, dtype=float)
+    err = np.abs(w - w_star)
+    scale = np.where(w_star != 0.0, np.abs(w_star), 1.0)
+    return (100.0 * err / scale).tolist()
+
+
+def predicted_error_pct(gamma: float, lambda_min_integral: float) -> float:
+    """``100 exp(-Gamma int lambda_min dt)``: predicted ||w~(T)|| / ||w~(0)|| in %."""
+    return 100.0 * math.exp(-gamma * max(lambda_min_integral, 0.0))
+
+
+def convergence_remedy(predicted_pct: float, gamma: float, lambda_min: float, window_s: float,
+                       gamma_max: float | None) -> str:
+    """The warning text for a predicted end-of-learning error above the limit, with remedies."""
+    tau = math.inf if lambda_min <= 0 else 1.0 / (gamma * lambda_min)
+    need = math.log(predicted_pct / PREDICTED_ERROR_LIMIT_PCT)  # extra e-foldings needed
+    more_s = need * tau
+    bound = ("" if gamma_max is None else
+             f" (the explicit step needs gamma < 2/(dt lambda_max) = {gamma_max:.3g})")
+    return (f"predicted parameter error at the end of learning {predicted_pct:.3g} % > "
+            f"{PREDICTED_ERROR_LIMIT_PCT:g} % (stack lambda_min {lambda_min:.3g}, time constant "
+            f"{tau:.3g} s, learning window {window_s:g} s): lengthen the learning window by about "
+            f"{more_s:.3g} s, or use `--reference auto` (design_reference) for more excitation, or "
+            f"raise gamma{bound}")
