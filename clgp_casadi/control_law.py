@@ -1,6 +1,6 @@
 """The feedback-linearizing tracking law, built once as CasADi expressions.
 
-    u     = u_FBL + u_SFB + u_ref - u_GP - u_rob
+    u     = (u_FBL + u_SFB + u_ref - u_GP - u_rob) / g(x)      (g: the known input gain, default 1)
     u_FBL = -w^T phi(x),  u_SFB = k e,  u_ref = r^(n)(t),  u_GP = mu(x),
     u_rob = -m sgn(b^T P e)                       e = x_ref(t) - x
 
@@ -48,12 +48,13 @@ class ControlLaw:
     """Symbolic control law, CL update and Lyapunov function for one plant and design.
 
     From ``plant`` it uses only what the controller knows: the order n, the regressor
-    phi(x) and the name.  ``reference`` is a :class:`~clgp_casadi.reference.Reference`
+    phi(x), the known input gain g(x) and the name.  ``reference`` is a :class:`~clgp_casadi.reference.Reference`
     or, for verification, a :class:`~clgp_casadi.reference.FreeReference`.
 
     Symbols: ``t``, ``x`` (n), ``w`` (m), ``u_gp``, ``m_rob`` (robust gain m),
     ``ZtZ`` (m x m), ``Zty`` (m).  Expressions: ``phi``, ``x_ref``, ``u_ref``, ``e``,
-    ``s = b^T P e``, the terms of u, ``u``, ``w_dot`` and ``V = e^T P e``.
+    ``s = b^T P e``, the terms of u, ``v`` (their sum, the demanded g u), ``u = v / g(x)``,
+    ``w_dot`` and ``V = e^T P e``.
     """
 
     def __init__(self, plant: Plant, design: Design, reference: Reference | FreeReference,
@@ -80,7 +81,9 @@ class ControlLaw:
         self.u_fbl = -ca.dot(self.w, self.phi)
         self.u_sfb = ca.dot(ca.DM(design.k), self.e)
         self.u_rob = robust_term(self.s, self.m_rob, settings.robust)
-        self.u = self.u_fbl + self.u_sfb + self.u_ref - self.u_gp - self.u_rob
+        # v: the acceleration the law asks for; the known input gain turns it into u (g u = v)
+        self.v = self.u_fbl + self.u_sfb + self.u_ref - self.u_gp - self.u_rob
+        self.u = self.v / plant.gain(self.x) if plant.has_input_gain else self.v
         self.w_dot = cl_update(self.phi, self.s, self.w, self.ZtZ, self.Zty, settings.gamma)
         self.V = ca.bilin(P, self.e, self.e)
 

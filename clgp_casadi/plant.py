@@ -1,9 +1,10 @@
 """The plant: an n-th order, linearly parameterized integrator chain.
 
-    x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + g u + d(x, t)
+    x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + g(x) u + d(x, t)
 
 or, in matrix form, ``x' = A x + b (a + g u)`` with A the shift matrix, b = e_n and
-the free acceleration ``a = x_n' - g u = w*^T phi(x) + d(x, t)`` (g = 1).  A
+the free acceleration ``a = x_n' - g u = w*^T phi(x) + d(x, t)``; the known input gain
+g(x) is 1 unless the plant gives ``input_gain``.  A
 :class:`Plant` is a value: it is validated once, at construction, and holds the
 symbolic regressor ``phi`` (CasADi SX, m x 1) and disturbance ``d``.  It alone owns the
 physics (:meth:`Plant.rhs`, :meth:`Plant.free_acceleration`): the controller
@@ -23,6 +24,7 @@ from clgp_casadi.errors import ClgpError, finite_vector
 
 RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]]
 DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
+GainSpec = Union[Callable[[ca.SX], ca.SX], ca.SX, float, None]
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -67,7 +69,7 @@ def _check_free_symbols(field_name: str, expr: ca.SX, allowed: Sequence[ca.SX]) 
 
 @dataclass(frozen=True)
 class Plant:
-    """An n-th order linearly parameterized plant ``x_n' = w*^T phi(x) + u + d(x, t)``.
+    """An n-th order linearly parameterized plant ``x_n' = w*^T phi(x) + g(x) u + d(x, t)``.
 
     Parameters
     ----------
@@ -86,6 +88,10 @@ class Plant:
         The state and time symbols used by expression-valued ``regressor``/``disturbance``.
     description : str
         One line for ``clgp models``.
+    input_gain : callable, SX, float or None
+        The known input gain ``g(x)`` (default 1): a function of the state symbol or an
+        expression of ``x``.  The law divides by it, so it must not vanish where the loop
+        runs; :meth:`check_input_gain` tests a set of states (``verify`` its box).
     """
 
     name: str
@@ -98,15 +104,17 @@ class Plant:
     x: ca.SX = None  # type: ignore[assignment]
     t: ca.SX = None  # type: ignore[assignment]
     description: str = ""
+    input_gain: GainSpec = None
     phi: ca.SX = field(init=False, repr=False, compare=False)
     d: ca.SX = field(init=False, repr=False, compare=False)
     w_star: np.ndarray = field(init=False, repr=False, compare=False)
     _free_acceleration: ca.Function = field(init=False, repr=False, compare=False)
+    _gain: ca.Function | None = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, with x and t optional (test_plant checks it matches)
         def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float],
                      disturbance: DisturbanceSpec = None, x: ca.SX | None = None, t: ca.SX | None = None,
-                     description: str = "") -> None: ...
+                     description: str = "", input_gain: GainSpec = None) -> None: ...
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
@@ -142,6 +150,24 @@ class Plant:
         a = ca.dot(ca.DM(w), phi) + d_scale * d
         object.__setattr__(self, "_free_acceleration", ca.Function(
             f"{self.name}_free_acceleration", [t, x, d_scale], [a], ["t", "x", "d_scale"], ["a"]))
+        object.__setattr__(self, "_gain", self._gain_function(x))
+
+    def _gain_function(self, x: ca.SX) -> ca.Function | None:
+        """``g(x)`` as a Function (None for the default g = 1), validated."""
+        if self.input_gain is None:
+            return None
+        spec = self._call("input_gain", self.input_gain, x)
+        g = _as_column("input_gain", [spec] if isinstance(spec, (int, float, np.number)) else spec)
+        if g.numel() != 1:
+            raise ClgpError("input_gain", f"must be a scalar expression, got {g.numel()} entries")
+        _check_free_symbols("input_gain", g, [x])
+        if g.is_zero():
+            raise ClgpError("input_gain", "is identically zero: the input has no effect on x_n'")
+        fn = ca.Function(f"{self.name}_input_gain", [x], [g], ["x"], ["g"])
+        g0 = float(fn(np.zeros(x.numel())))
+        if not np.isfinite(g0) or g0 == 0.0:
+            raise ClgpError("input_gain", f"must be finite and nonzero at x = 0, got g(0) = {g0}")
+        return fn
 
     @staticmethod
     def _call(field_name: str, spec: object, *args: ca.SX) -> object:
@@ -176,20 +202,57 @@ class Plant:
         """
         return self._free_acceleration(t, x, d_scale)
 
+    @property
+    def has_input_gain(self) -> bool:
+        """True if the plant has a known input gain g(x) other than the default 1."""
+        return self._gain is not None
+
     def gain(self, x: Any) -> Any:
-        """The input gain ``g`` of ``x_n' = a + g u``: g = 1 (the paper's plant; the slot of a known g(x)).
+        """The known input gain ``g(x)`` of ``x_n' = a + g(x) u`` (1.0 without ``input_gain``).
 
         Parameters
         ----------
         x : SX, MX or numbers
-            The state (unused while g is constant).
+            The state (length n).
 
         Returns
         -------
-        float
-            1.0.
+        float, SX, MX or DM
+            1.0 for the default; otherwise g(x), of the type of ``x`` (CasADi Function call).
         """
-        return 1.0
+        return 1.0 if self._gain is None else self._gain(x)
+
+    def check_input_gain(self, points: np.ndarray, where: str = "at the given states") -> None:
+        """Raise unless g(x) is finite, nonzero and of one sign at every column of ``points``.
+
+        A sign change between two points means a zero between them (g is continuous), so
+        it is an error too, even if no point hits the zero.
+
+        Parameters
+        ----------
+        points : ndarray, n x N
+            States to test.
+        where : str
+            Words for the error message (e.g. "in the verification box").
+
+        Raises
+        ------
+        ClgpError
+            ``input_gain``, naming a state where g vanishes (or changes sign).
+        """
+        if self._gain is None:
+            return
+        pts = np.asarray(points, dtype=float).reshape(self.order, -1)
+        g = np.asarray(self._gain.map(pts.shape[1])(pts)).ravel()
+        bad = ~np.isfinite(g) | (np.abs(g) <= 1e-12 * max(float(np.nanmax(np.abs(g))), 1e-300))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ClgpError("input_gain", f"vanishes {where}: g = {g[i]:.3g} at x = {pts[:, i].tolist()}; "
+                            "the law divides by g; shrink the region")
+        if g.min() < 0 < g.max():
+            i, j = int(np.argmin(g)), int(np.argmax(g))
+            raise ClgpError("input_gain", f"changes sign {where} (so it vanishes between x = {pts[:, i].tolist()} "
+                            f"and x = {pts[:, j].tolist()}): the law divides by g; shrink the region")
 
     def chain_rhs(self, x: Any, u: Any, a: Any) -> Any:
         """``x' = A x + b (a + g u)``: the integrator chain driven by free acceleration ``a``.
@@ -227,6 +290,12 @@ class Plant:
             x', length n (known to the simulator only: it contains w* and d).
         """
         return self.chain_rhs(x, u, self.free_acceleration(t, x, d_scale))
+
+    def input_gain_function(self) -> ca.Function:
+        """``input_gain(x) -> g(x)`` as a CasADi Function (constant 1 without ``input_gain``)."""
+        if self._gain is not None:
+            return self._gain
+        return ca.Function(f"{self.name}_input_gain", [self.x], [ca.SX(1)], ["x"], ["g"])
 
     def regressor_function(self) -> ca.Function:
         """``regressor(x) -> phi(x)`` as a CasADi Function."""

@@ -38,7 +38,7 @@ def test_error_dynamics_at_random_points(plant: Plant) -> None:
         phi = np.asarray(f_phi(x)).ravel()
         d = float(f_d(x, t))
         a = plant.w_star @ phi + d
-        x_dot = np.append(x[1:], a + u[0])
+        x_dot = np.append(x[1:], a + float(plant.gain(x)) * u[0])  # x_n' = a + g(x) u
         e_dot = np.asarray(ref(t)[0]).ravel()[1:] - x_dot
         r_paper = (w - plant.w_star) @ phi - d + u_gp + u_rob[0]
         got_x, got_e, got_r, _, _ = (np.asarray(v).ravel() for v in f_loop(t, x, w, u_gp, m_rob, a))

@@ -35,7 +35,10 @@ REQUIRED_KEYS = {"hurwitz", "p_min_eig", "lyap_residual", "samples", "violations
 
 
 def test_bundled_models_pass_static_and_pointwise(plant: Plant) -> None:
-    rep = verify(plant, samples=SAMPLES, trajectories=False)
+    # a plant whose input gain vanishes in the default x box (the cart-pole at |theta| = pi/2)
+    # is verified inside the region where its law is defined
+    box = VerificationBox(x=1.2) if plant.has_input_gain else VerificationBox()
+    rep = verify(plant, samples=SAMPLES, trajectories=False, box=box)
     j = rep.to_json()
     assert REQUIRED_KEYS <= set(j)
     assert rep.passed, rep.reasons()
@@ -80,7 +83,7 @@ def test_non_hurwitz_gains_are_caught(paper_plant: Plant) -> None:
 
 
 def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> None:
-    """V' from the verifier vs (V(t0 + h) - V(t0 - h)) / 2h along x' = A x + b (u + w*^T phi + d)."""
+    """V' from the verifier vs (V(t0 + h) - V(t0 - h)) / 2h along x' = A x + b (g(x) u + w*^T phi + d)."""
     rng = np.random.default_rng(1)
     des = design(plant)
     robust = RobustSettings(rho=0.01)
@@ -103,7 +106,7 @@ def test_vdot_matches_finite_difference_along_true_closed_loop(plant: Plant) -> 
         def rhs(t: float, x: np.ndarray, w: np.ndarray = w, u_gp: float = u_gp, m_rob: float = m_rob) -> np.ndarray:
             u = float(u_fn(t, x, w, u_gp, m_rob)[0])
             a = float(plant.w_star @ np.asarray(phi_fn(x)).ravel() + float(d_fn(x, t)))
-            return np.append(x[1:], u + a)
+            return np.append(x[1:], float(plant.gain(x)) * u + a)  # x_n' = a + g(x) u
 
         def V_at(h: float, x0: np.ndarray = x0, t0: float = t0, rhs=rhs) -> float:  # type: ignore[no-untyped-def]
             x, t, steps = x0.copy(), t0, 4

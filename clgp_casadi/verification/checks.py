@@ -128,6 +128,16 @@ class VerificationBox:
             "u_ref": rng.uniform(*_interval("u_ref", self.u_ref), (1, N)),
         }
 
+    def x_grid(self, n: int, per_axis: int = 11, max_points: int = 100_000) -> np.ndarray:
+        """A regular grid of the x box (n x G; ``per_axis`` points per axis, corners included),
+        thinned to 3 points per axis when it would exceed ``max_points`` (empty beyond that)."""
+        bx = _half_widths("x", self.x, n)
+        k = next((k for k in (per_axis, 3) if k**n <= max_points), 0)
+        if k == 0:
+            return np.zeros((n, 0))
+        axes = [np.linspace(-b, b, k) for b in bx]
+        return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
+
     def to_json(self) -> dict[str, Any]:
         return {"e": np.asarray(self.e, float).tolist(), "x": np.asarray(self.x, float).tolist(),
                 "w_tilde": np.asarray(self.w_tilde, float).tolist(), "d": list(map(float, self.d)),
@@ -304,7 +314,9 @@ def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
     Raises
     ------
     ClgpError
-        ``samples`` not a positive integer, or V' not finite in the box.
+        ``samples`` not a positive integer, V' not finite in the box, or (``input_gain``)
+        the plant's known input gain vanishing or changing sign on the samples or on a
+        grid of the x box (:meth:`~clgp_casadi.plant.Plant.check_input_gain`).
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ClgpError("samples", f"must be an integer >= 1, got {samples!r}")
@@ -312,6 +324,7 @@ def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
     N = int(samples)
     law = loop.law
     data = box.sample(law.n, law.m, N, np.random.default_rng(seed))
+    law.plant.check_input_gain(np.hstack([data["x"], box.x_grid(law.n)]), "in the verification box")
     F = vdot_function(loop).map(N)
     vdot, e2, s, r0 = (np.asarray(v).ravel() for v in
                        F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"], data["u_ref"]))
