@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import SupportsInt
+from typing import Any, SupportsInt
 
 import casadi as ca
 import control as ct
@@ -89,8 +89,28 @@ class Design:
     S: np.ndarray
     P: np.ndarray
 
+    def __post_init__(self) -> None:
+        # a value: private, read-only copies (a caller's later writes cannot change it)
+        for name in ("k", "A", "b", "A_cl", "Q", "S", "P"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "R", float(self.R))
+
+    @classmethod
+    def for_plant(cls, plant: Plant | SupportsInt, **options: Any) -> Design:
+        """``design(plant, **options)``, for code whose ``design=`` parameter shadows the function.
+
+        Returns
+        -------
+        Design
+            See :func:`design`.
+        """
+        return design(plant, **options)
+
     @property
     def n(self) -> int:
+        """The order n (length of k)."""
         return int(self.k.size)
 
     @property

@@ -1,6 +1,7 @@
 """The simulation result: time series, metrics, and the JSON of interfaces.md."""
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,7 +54,7 @@ class SimulationResult:
 
     def to_json(self) -> dict[str, Any]:
         """The interfaces.md simulate JSON (plain Python types only)."""
-        return self.metrics
+        return copy.deepcopy(self.metrics)
 
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,

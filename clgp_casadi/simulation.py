@@ -10,8 +10,9 @@ recording during learning, GP data every ``sample_period`` and GP refits.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, Union, get_args
 
 import casadi as ca
 import numpy as np
@@ -22,9 +23,8 @@ from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.codegen.build import compile_function
 from clgp_casadi.concurrent_learning import EXPLICIT_STABILITY_BOUND, HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
-from clgp_casadi.controller import ControllerSymbols
+from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
-from clgp_casadi.design import design as make_design
 from clgp_casadi.diagnostics import (
     PREDICTED_ERROR_LIMIT_PCT,
     ConvergenceWarning,
@@ -36,6 +36,7 @@ from clgp_casadi.diagnostics import (
     predicted_error_pct,
 )
 from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
+from clgp_casadi.gp.compensator import Compensator, compensator_function
 from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
 from clgp_casadi.plant import Plant
@@ -109,10 +110,16 @@ def _rk4(f: ca.Function, x: ca.SX, u: ca.SX, t: ca.SX, dt: float, substeps: int,
 
 def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
                           sensors: SensorSettings = SensorSettings(),
-                          actuator: ActuatorSettings = ActuatorSettings()) -> ca.Function:
-    """``sim_step(t, x, w, cl_M, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, d_scale,
-    robust_on, gp_sign, phi_last, noise, act, sense) -> (x_next, w_next, log, phi, act_next,
-    sense_next, stack_phi)``.
+                          actuator: ActuatorSettings = ActuatorSettings(),
+                          compensator: ca.Function | None = None) -> ca.Function:
+    """``sim_step(t, x, w, cl_M, Zty, learn, m_rob, <slot>, d_scale, robust_on, gp_sign,
+    phi_last, noise, act, sense) -> (x_next, w_next, log, phi, act_next, sense_next, stack_phi)``.
+
+    ``<slot>`` is the u_GP slot: the online GP's window ``X_gp, alpha_gp, ell_gp, sf2_gp``
+    (N points) or, with ``compensator`` (a Function ``x -> u_gp``), ``gp_on`` and
+    u_GP = C(x_meas) while gp_on (:func:`~clgp_casadi.controller.plug_compensator`).
+    ``x_next`` solves the true plant ``x' = plant.rhs(t, x, u_k, d_scale)`` under the held
+    applied input (RK4, ``substeps`` steps).
 
     ``x`` is the true state; the controller sees ``x_meas = x + noise[:n]`` and the free
     acceleration ``a`` of :mod:`clgp_casadi.sensing` (measured with ``noise[n]``, or the
@@ -125,7 +132,7 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     stack may record (phi(x_meas), a; or the integral-CL window averages).
     """
     n, m = law.n, law.m
-    ctrl = ControllerSymbols(law, dt, N)
+    ctrl = ControllerSymbols(law, dt, N, window=compensator is None)
     plant = law.plant
     ts, xs, us, ds = ca.SX.sym("ts"), ca.SX.sym("xs", n), ca.SX.sym("us"), ca.SX.sym("ds")
     f = ca.Function("plant", [xs, us, ts, ds], [plant.rhs(ts, xs, us, ds)])
@@ -172,10 +179,16 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
               "novelty": novelty, "m_next": m_next, "u_applied": u_app, "saturated": saturated,
               "stack_y": stack_y}
     log = ca.vertcat(*[values[k] for k in LOG_FIELDS])
-    return ca.Function(
+    step = ca.Function(
         "sim_step", inputs + [d_scale, robust_on, gp_sign, phi_last, noise, act, sense],
         [x_next, w_next, log, phi, act_next, sense_next, stack_phi],
+        [*ctrl.input_names, "d_scale", "robust_on", "gp_sign", "phi_last", "noise", "act", "sense"],
+        ["x_next", "w_next", "log", "phi", "act_next", "sense_next", "stack_phi"],
     )
+    if compensator is None:
+        return step
+    # the compensator sees what the controller sees: the measured state
+    return plug_compensator(step, compensator, gate=True, state=lambda v: v["x"] + v["noise"][:n])
 
 
 class _LearningMonitor:
@@ -233,86 +246,232 @@ def simulate(
     ablation: Ablation = "none",
     w0: np.ndarray | None = None,
     backend: Backend = "casadi",
+    compensator: Compensator | ca.Function | None = None,
 ) -> SimulationResult:
     """Simulate one case (``"a"``..``"e"`` or a :class:`Case`) of the method on ``plant``.
 
-    Raises :class:`SimulationDiverged` (with the time and state) if the loop diverges.
+    The sampled loop (period dt, zero-order hold): at t_k the controller computes
+
+        u_k = -w_k^T phi(x_k) + k e_k + r^(n)(t_k) - u_GP,k - u_rob,k,
+
+    the true plant ``x' = A x + b (w*^T phi(x) + g u_k + d_scale d(x, t))`` is integrated
+    over [t_k, t_k+1] (RK4), and CL updates w (explicit Euler) while learning.
+
+    Parameters
+    ----------
+    plant : Plant
+    case : str or Case
+        ``"a"``..``"e"`` (the paper's cases, docs/theory.md) or a :class:`Case`.
+    design : Design, optional
+        Gains and P (default ``Design.for_plant(plant)``, the defaults of :func:`design`).
+    reference : Reference or callable, optional
+        r(t) (default 0.5 sin t).
+    law, settings : LawSettings, SimulationSettings
+    ablation : {"none", "gp-only", "robust-only"}
+        Applied to a case given by name; with a :class:`Case` it must be ``"none"``.
+    w0 : array, optional
+        Initial weights (default: the case's).
+    backend : {"casadi", "compiled"}
+        ``"compiled"`` evaluates the same fused step as C compiled with gcc and loaded
+        with ``ca.external`` (:func:`clgp_casadi.codegen.build.compile_function`, cached by
+        source hash; a build counts in ``wall_s``).
+    compensator : Compensator or casadi.Function, optional
+        Replaces the online GP in the u_GP slot: ``u_GP = C(x_meas)`` from the schedule's
+        ``compensate_start`` on (when the online GP would start).  Any of the forms of
+        :mod:`clgp_casadi.gp.compensator`, or a Function ``x[n] -> u_gp``.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ClgpError
+        Bad input (the field is named), an ablation with a Case object, or a compensator
+        for a case without GP compensation.
+    SimulationDiverged
+        With the time and state, if ``max |x_i|`` exceeds ``settings.divergence_bound``.
+
+    Notes
+    -----
     BLAS runs single-threaded during the run (small matrices; see ``blas_threads``).
-    ``backend="compiled"`` evaluates the same fused step as C compiled with gcc and loaded
-    with ``ca.external`` (:func:`clgp_casadi.codegen.build.compile_function`, cached by source
-    hash; a build counts in ``wall_s``).
     """
-    if backend not in ("casadi", "compiled"):
-        raise ClgpError("backend", f"must be 'casadi' or 'compiled', got {backend!r}")
+    if backend not in get_args(Backend):
+        raise ClgpError("backend", f"must be one of {', '.join(get_args(Backend))}, got {backend!r}")
+    if isinstance(case, Case):
+        if ablation != "none":
+            raise ClgpError("ablation", f"applies to a case given by name, not to the Case object {case.name!r}; "
+                            "use get_case(name, ablation)")
+        case_obj = case
+    else:
+        case_obj = get_case(case, ablation)
+    comp = None
+    if compensator is not None:
+        if not case_obj.gp:
+            raise ClgpError("compensator", f"case {case_obj.name} has no u_GP slot (gp=False); "
+                            "use a case with GP compensation (d, e) or ablation='gp-only'")
+        comp = compensator_function(compensator, plant.order)
     with single_threaded_blas():
-        return _simulate(plant, case, design=design, reference=reference, law=law, settings=settings,
-                         ablation=ablation, w0=w0, backend=backend)
+        return _simulate(plant, case_obj, design=design, reference=reference, law=law, settings=settings,
+                         w0=w0, backend=backend, compensator=comp)
 
 
-def _simulate(plant: Plant, case: str | Case, *, design: Design | None, reference: ReferenceSpec,
-              law: LawSettings, settings: SimulationSettings, ablation: Ablation,
-              w0: np.ndarray | None, backend: Backend = "casadi") -> SimulationResult:
-    case_obj = case if isinstance(case, Case) else get_case(case, ablation)
-    des = design if design is not None else make_design(plant)
-    ref = as_reference(reference)
-    cl = ControlLaw(plant, des, ref, law)
+class _Loop:
+    """The buffered step and its input/output arrays, by name (CasADi is column-major:
+    matrices are passed flattened in F order)."""
+
+    def __init__(self, step: ca.Function, initial: dict[str, np.ndarray]) -> None:
+        self.buf, self.trigger = step.buffer()
+        self.args = {name: np.zeros(step.nnz_in(i)) for i, name in enumerate(step.name_in())}
+        for name, value in initial.items():
+            self.args[name][:] = value
+        # casadi's stub wants a size argument and numpy's arrays are buffers only at run time:
+        for i, name in enumerate(step.name_in()):
+            self.buf.set_arg(i, memoryview(self.args[name]))  # type: ignore[call-arg, arg-type]
+        self.out = {name: np.zeros(step.nnz_out(i)) for i, name in enumerate(step.name_out())}
+        for i, name in enumerate(step.name_out()):
+            self.buf.set_res(i, memoryview(self.out[name]))  # type: ignore[call-arg, arg-type]
+
+
+class _WindowSlot:
+    """The online GP in the u_GP slot (or nothing, for a case without GP: alpha = 0)."""
+
+    def __init__(self, gp: OnlineGP | None) -> None:
+        self.gp = gp
+
+    def on_sample(self, k: int, x_meas: np.ndarray, target: float, args: dict[str, np.ndarray]) -> None:
+        if self.gp is not None and self.gp.on_sample(k, x_meas, target):
+            args["X_gp"][:], args["alpha_gp"][:], args["ell_gp"][:], args["sf2_gp"][:] = self.gp.mean_parameters()
+
+    def summary(self) -> dict[str, Any] | None:
+        return self.gp.summary() if self.gp is not None else None
+
+
+class _FunctionSlot:
+    """A compensator Function in the u_GP slot, switched on from sample ``k_on``."""
+
+    def __init__(self, k_on: int) -> None:
+        self.k_on = k_on
+
+    def on_sample(self, k: int, x_meas: np.ndarray, target: float, args: dict[str, np.ndarray]) -> None:
+        if k + 1 == self.k_on:
+            args["gp_on"][0] = 1.0
+
+    def summary(self) -> dict[str, Any] | None:
+        return None  # no online GP ran: the compensator is the caller's
+
+
+_Slot = Union[_WindowSlot, _FunctionSlot]
+
+
+def _prepare(plant: Plant, case: Case, cl: ControlLaw, settings: SimulationSettings, w0: np.ndarray | None,
+             backend: Backend, compensator: ca.Function | None,
+             noise: np.ndarray | None) -> tuple[_Loop, _Slot]:
+    """Build the step Function, its buffers with the initial inputs, and the u_GP slot."""
     n, m, dt = plant.order, plant.m, settings.dt
-    N = settings.gp.window
-    wall0 = time.perf_counter()
     sens, actu = settings.sensors, settings.actuator
-    K = settings.steps()
-    x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
-    noise = sens.noise_samples(K, n) if sens.noisy else None
-    step = build_simulation_step(cl, dt, settings.substeps, N if case_obj.gp else 1, sens, actu)
+    N = settings.gp.window if case.gp else 1
+    step = build_simulation_step(cl, dt, settings.substeps, N, sens, actu, compensator)
     if backend == "compiled":
         step = compile_function(step)
-    buf, trigger = step.buffer()
+    x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
+    w_init = case.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
+    initial = {"x": x0, "w": w_init, "cl_M": _stack_matrix(cl, dt)(np.zeros((m, m))),
+               "robust_on": np.array([1.0 if case.robust else 0.0]),
+               "gp_sign": np.array([1.0 if settings.gp.target == "corrected" else -1.0]),
+               "sense": _initial_sensor_state(plant, sens, x0 + (noise[0, :n] if noise is not None else 0.0), dt)}
+    k_comp = settings.index(settings.gp.compensate_start)
+    slot: _Slot
+    if compensator is None:
+        initial.update({"ell_gp": np.ones(n), "sf2_gp": np.ones(1)})
+        slot = _WindowSlot(OnlineGP(settings.gp, n, dt) if case.gp else None)
+    else:
+        initial["gp_on"] = np.array([1.0 if k_comp <= 0 else 0.0])
+        slot = _FunctionSlot(k_comp)
+    return _Loop(step, initial), slot
 
-    w_init = case_obj.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
+
+def _stack_matrix(cl: ControlLaw, dt: float) -> Callable[[np.ndarray], np.ndarray]:
+    """``ZtZ -> cl_M`` flattened column-major (the step's stack input, recomputed on change)."""
+    cl_matrix = ControllerSymbols(cl, dt, 1).cl_matrix_function()
+    return lambda ZtZ: np.asarray(cl_matrix(ZtZ), dtype=float).ravel(order="F")
+
+
+def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: ReferenceSpec,
+              law: LawSettings, settings: SimulationSettings, w0: np.ndarray | None,
+              backend: Backend, compensator: ca.Function | None) -> SimulationResult:
+    des = design if design is not None else Design.for_plant(plant)
+    ref = as_reference(reference)
+    cl = ControlLaw(plant, des, ref, law)
+    n, m, K, dt = plant.order, plant.m, settings.steps(), settings.dt
+    wall0 = time.perf_counter()
+    noise = settings.sensors.noise_samples(K, n) if settings.sensors.noisy else None
+    loop, slot = _prepare(plant, case, cl, settings, w0, backend, compensator, noise)
     X = np.zeros((K + 1, n))
-    X[0] = x0
+    X[0] = loop.args["x"]
     W = np.zeros((K + 1, m))
-    W[0] = w_init
+    W[0] = loop.args["w"]
     LOG = np.zeros((K, len(LOG_FIELDS)))
     PHI = np.zeros((K, m))
-    # Input buffers (CasADi is column-major: matrices are passed flattened in F order).
-    cl_matrix = ControllerSymbols(cl, dt, 1).cl_matrix_function()
-
-    def stack_matrix(ZtZ: np.ndarray) -> np.ndarray:
-        return np.asarray(cl_matrix(ZtZ), dtype=float).ravel(order="F")
-
-    args = {
-        "t": np.zeros(1), "x": x0.copy(), "w": w_init.copy(), "cl_M": stack_matrix(np.zeros((m, m))),
-        "Zty": np.zeros(m),
-        "learn": np.zeros(1), "m_rob": np.zeros(1),
-        "X_gp": np.zeros((N if case_obj.gp else 1) * n), "alpha_gp": np.zeros(N if case_obj.gp else 1),
-        "ell_gp": np.ones(n), "sf2_gp": np.ones(1), "d_scale": np.zeros(1),
-        "robust_on": np.array([1.0 if case_obj.robust else 0.0]),
-        "gp_sign": np.array([1.0 if settings.gp.target == "corrected" else -1.0]),
-        "phi_last": np.zeros(m), "noise": np.zeros(n + 1), "act": np.zeros(actu.state_size),
-        "sense": _initial_sensor_state(plant, sens, x0 + (noise[0, :n] if noise is not None else 0.0), dt),
-    }
-    # casadi's stub wants a size argument and numpy's arrays are buffers only at run time:
-    for i, key in enumerate(args):
-        buf.set_arg(i, memoryview(args[key]))  # type: ignore[call-arg, arg-type]
-    out_x, out_w, out_log, out_phi = np.zeros(n), np.zeros(m), np.zeros(len(LOG_FIELDS)), np.zeros(m)
-    out_act, out_sense, out_zphi = np.zeros(actu.state_size), np.zeros(args["sense"].size), np.zeros(m)
-    for i, arr in enumerate((out_x, out_w, out_log, out_phi, out_act, out_sense, out_zphi)):
-        buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
-
     stack = HistoryStack(m, settings.stack)
-    k_learn_end = settings.index(settings.learning_end) if case_obj.learning else 0
-    k_dist = settings.index(settings.disturbance_start) if case_obj.disturbance else K + 1
-    gp = OnlineGP(settings.gp, n, dt) if case_obj.gp else None
+    monitor = _LearningMonitor(law, dt)
+    stack_info = _run(loop, slot, stack, monitor, _stack_matrix(cl, dt), case, settings, noise, X, W, LOG, PHI)
+    wall = time.perf_counter() - wall0
+    log = WarningLog()
+    if case.learning:
+        stack_info = _learning_diagnostics(stack_info, monitor, law, settings, K, m, log)
+    msg = _saturation_note(LOG)
+    if msg:
+        log.warn(SaturationWarning, msg, stacklevel=3)
+    return SimulationResult.build(
+        plant=plant, case=case, design=des, reference=ref, settings=settings, law=law,
+        X=X, W=W, LOG=LOG, PHI=PHI, stack=stack_info, gp=slot.summary(), wall_s=wall,
+        warnings=log.messages,
+    )
+
+
+def _learning_diagnostics(stack_info: dict[str, Any], monitor: _LearningMonitor, law: LawSettings,
+                          settings: SimulationSettings, K: int, m: int, log: WarningLog) -> dict[str, Any]:
+    """The predicted parameter error, and the rank / convergence / explicit-step warnings."""
+    dt = settings.dt
+    t_learn = min(settings.index(settings.learning_end), K) * dt
+    predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn))
+    stack_info = {**stack_info, "predicted_param_error_pct": predicted}
+    if stack_info["rank"] < m:
+        log.warn(RankConditionWarning,
+                 f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
+                 "the rank condition fails and w cannot converge to w*", stacklevel=4)
+    elif predicted > PREDICTED_ERROR_LIMIT_PCT:
+        g_max = (EXPLICIT_STABILITY_BOUND / (dt * monitor.lam_max)
+                 if law.cl_step == "explicit" and monitor.lam_max > 0 else None)
+        log.warn(ConvergenceWarning, convergence_remedy(predicted, law.gamma, float(stack_info["lambda_min"]),
+                                                        t_learn, g_max), stacklevel=4)
+    if monitor.explicit_unstable():
+        log.warn(ExplicitStepWarning, monitor.explicit_message(), stacklevel=4)
+    return stack_info
+
+
+def _run(loop: _Loop, slot: _Slot, stack: HistoryStack, monitor: _LearningMonitor,
+         stack_matrix: Callable[[np.ndarray], np.ndarray], case: Case, settings: SimulationSettings,
+         noise: np.ndarray | None, X: np.ndarray, W: np.ndarray, LOG: np.ndarray,
+         PHI: np.ndarray) -> dict[str, Any]:
+    """The per-sample loop: one fused call, then the events (stack, u_GP slot, divergence).
+
+    Returns the history-stack summary at the end of learning (or of the run).
+    """
+    K, n, dt, args, out = LOG.shape[0], X.shape[1], settings.dt, loop.args, loop.out
+    out_x, out_w, out_log, out_phi = out["x_next"], out["w_next"], out["log"], out["phi"]
+    out_act, out_sense, out_zphi = out["act_next"], out["sense_next"], out["stack_phi"]
+    k_learn_end = settings.index(settings.learning_end) if case.learning else 0
+    k_dist = settings.index(settings.disturbance_start) if case.disturbance else K + 1
     i_nov, i_target, i_m, i_ys = (LOG_FIELDS.index(k) for k in ("novelty", "gp_target", "m_next", "stack_y"))
     t_arr, x_arr, w_arr, m_arr = args["t"], args["x"], args["w"], args["m_rob"]
     noise_arr, act_arr, sense_arr = args["noise"], args["act"], args["sense"]
     args["learn"][0] = 1.0 if k_learn_end > 0 else 0.0
     # integral CL: a pair is valid once its window [t - Dt, t] lies inside the run
+    sens = settings.sensors
     k_stack_from = max(int(round(sens.icl_window / dt)), 1) if sens.accel == "estimated" else 0
     stack_at_learning_end = None
-    monitor = _LearningMonitor(law, dt)
-    log = WarningLog()
     check_every = 100
     for k in range(K):
         t_arr[0] = k * dt
@@ -322,7 +481,7 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
             args["d_scale"][0] = settings.disturbance_scale
         if noise is not None:
             noise_arr[:] = noise[k]
-        trigger()
+        loop.trigger()
         X[k + 1] = out_x
         W[k + 1] = out_w
         LOG[k] = out_log
@@ -339,11 +498,8 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
                 args["phi_last"][:] = stack.phi_last
                 monitor.stack_changed((k + 1) * dt, stack)
         if k + 1 == k_learn_end:
-            stack_at_learning_end = stack.summary(law.gamma)
-        if gp is not None:
-            x_meas = X[k] + noise[k, :n] if noise is not None else X[k]
-            if gp.on_sample(k, x_meas, out_log[i_target]):
-                args["X_gp"][:], args["alpha_gp"][:], args["ell_gp"][:], args["sf2_gp"][:] = gp.mean_parameters()
+            stack_at_learning_end = stack.summary(monitor.law.gamma)
+        slot.on_sample(k, X[k] + noise[k, :n] if noise is not None else X[k], out_log[i_target], args)
         if (k + 1) % check_every == 0 or k + 1 == K:
             try:
                 _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
@@ -352,33 +508,7 @@ def _simulate(plant: Plant, case: str | Case, *, design: Design | None, referenc
                 if monitor.explicit_unstable():
                     notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
                 raise SimulationDiverged(exc.t, exc.x, exc.bound, "; ".join(n for n in notes if n)) from None
-    if case_obj.learning and stack_at_learning_end is None:
-        stack_at_learning_end = stack.summary(law.gamma)
-    wall = time.perf_counter() - wall0
-    stack_info = stack_at_learning_end if stack_at_learning_end is not None else stack.summary(law.gamma)
-    if case_obj.learning:
-        t_learn = min(k_learn_end, K) * dt
-        predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn))
-        stack_info = {**stack_info, "predicted_param_error_pct": predicted}
-        if stack_info["rank"] < m:
-            log.warn(RankConditionWarning,
-                     f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "
-                     "the rank condition fails and w cannot converge to w*", stacklevel=3)
-        elif predicted > PREDICTED_ERROR_LIMIT_PCT:
-            g_max = (EXPLICIT_STABILITY_BOUND / (dt * monitor.lam_max)
-                     if law.cl_step == "explicit" and monitor.lam_max > 0 else None)
-            log.warn(ConvergenceWarning, convergence_remedy(predicted, law.gamma, float(stack_info["lambda_min"]),
-                                                            t_learn, g_max), stacklevel=3)
-        if monitor.explicit_unstable():
-            log.warn(ExplicitStepWarning, monitor.explicit_message(), stacklevel=3)
-    msg = _saturation_note(LOG)
-    if msg:
-        log.warn(SaturationWarning, msg, stacklevel=3)
-    return SimulationResult.build(
-        plant=plant, case=case_obj, design=des, reference=ref, settings=settings, law=law,
-        X=X, W=W, LOG=LOG, PHI=PHI, stack=stack_info, gp=gp.summary() if gp else None, wall_s=wall,
-        warnings=log.messages,
-    )
+    return stack_at_learning_end if stack_at_learning_end is not None else stack.summary(monitor.law.gamma)
 
 
 def _saturation_note(LOG: np.ndarray) -> str:

@@ -280,3 +280,32 @@ def test_compiled_simulation_backend_reproduces_casadi(tmp_path, monkeypatch, na
         assert m_got["phase_tracking_error_pct"][k] == pytest.approx(v, rel=1e-9)
     np.testing.assert_allclose(m_got["w_final"], m_ref["w_final"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=1e-9)
+
+
+@needs_gcc
+def test_external_compensator_in_the_u_gp_slot(tmp_path, paper_plant) -> None:  # type: ignore[no-untyped-def]
+    """A generated Function in the slot is emitted with the step (compiled, checked against
+    CasADi by compile=True); a ca.external is called by its symbol; a Callback is refused."""
+    from clgp_casadi.gp.compensator import CallbackCompensator, ExternalCompensator
+
+    oracle = ca.Function("oracle", [paper_plant.x], [paper_plant.d])
+    res = generate_controller(paper_plant, tmp_path / "sx", compensator=oracle, compile=True)
+    step = res.load("step")
+    assert "X_gp" not in step.name_in() and "gp_mean" not in res.functions
+    rng = np.random.default_rng(2)
+    args = [rng.uniform(-1, 1, step.size_in(i)) for i in range(step.n_in())]
+    x = args[step.name_in().index("x")]
+    u_gp = float(step.call(args)[step.name_out().index("u_gp")])
+    # the compiled slot evaluates d(x) = cos(x1) + x2: libm cos vs CasADi, round-off only
+    assert u_gp == pytest.approx(np.cos(x[0, 0]) + x[1, 0], rel=1e-13)
+    X, alpha = rng.uniform(-1, 1, (3, 2)), rng.uniform(-1, 1, 3)
+    ext = ExternalCompensator((X, alpha, np.ones(2), 1.0), tmp_path / "lib", name="ucomp")
+    res2 = generate_controller(paper_plant, tmp_path / "ext", compensator=ext.function())
+    assert "ucomp_mean_n2_N3(" in res2.c_file.read_text()  # the external's C symbol is called
+
+    class Zero:
+        def predict(self, X: np.ndarray) -> np.ndarray:
+            return np.zeros(len(X))
+
+    with pytest.raises(ClgpError, match="compensator"):
+        generate_controller(paper_plant, tmp_path / "cb", compensator=CallbackCompensator(Zero(), 2).function())

@@ -24,10 +24,10 @@ from clgp_casadi.codegen.build import (
     load_external,
 )
 from clgp_casadi.control_law import ControlLaw, LawSettings
-from clgp_casadi.controller import ControllerSymbols
+from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
-from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.gp.compensator import compensator_function
 from clgp_casadi.gp.kernel import gp_mean_function
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
@@ -76,24 +76,48 @@ def lyapunov_dot_function(law: ControlLaw, name: str = "lyapunov_dot") -> ca.Fun
                        ["t", "x", "w", "a_meas", "u_gp", "m_rob"], ["V", "V_dot", "r"])
 
 
-def controller_functions(law: ControlLaw, dt: float, gp_points: int) -> dict[str, ca.Function]:
+def controller_functions(law: ControlLaw, dt: float, gp_points: int,
+                         compensator: ca.Function | None = None) -> dict[str, ca.Function]:
     """The exported Functions ``{plant}_{component}`` for :data:`COMPONENTS`, by component.
 
     All are built from ``law`` (and :class:`~clgp_casadi.controller.ControllerSymbols`
     for the fused step with a GP window of ``gp_points`` points); nothing is re-typed.
+    With ``compensator`` (a Function ``x -> u_gp``), ``step`` and ``robust_gain`` take
+    u_GP = C(x) instead of the window inputs, and ``gp_mean`` is not exported.
+
+    Parameters
+    ----------
+    law : ControlLaw
+    dt : float
+        Sample time of the CL step in ``step`` and ``cl_matrix``.
+    gp_points : int
+        N, the GP window size (unused with ``compensator``).
+    compensator : casadi.Function, optional
+        The u_GP slot (see :func:`~clgp_casadi.gp.compensator.compensator_function`).
+
+    Returns
+    -------
+    dict of str to casadi.Function
     """
     p = law.plant.name
-    ctrl = ControllerSymbols(law, dt, gp_points)
-    return {
+    out = {
         "regressor": law.plant.regressor_function(),
         "control_law": _renamed(law.control_law_function(), f"{p}_control_law"),
         "cl_update": _renamed(law.cl_update_function(), f"{p}_cl_update"),
-        "cl_matrix": ctrl.cl_matrix_function(f"{p}_cl_matrix"),
-        "gp_mean": gp_mean_function(law.n, gp_points, f"{p}_gp_mean"),
-        "lyapunov_dot": lyapunov_dot_function(law, f"{p}_lyapunov_dot"),
-        "robust_gain": ctrl.robust_gain_function(f"{p}_robust_gain"),
-        "step": ctrl.step_function(f"{p}_step"),
     }
+    if compensator is None:
+        ctrl = ControllerSymbols(law, dt, gp_points)
+        out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
+        step, gain = ctrl.step_function(f"{p}_step"), ctrl.robust_gain_function(f"{p}_robust_gain")
+    else:
+        ctrl = ControllerSymbols(law, dt, 1, window=False)
+        step = plug_compensator(ctrl.step_function(f"{p}_step"), compensator)
+        gain = plug_compensator(ctrl.robust_gain_function(f"{p}_robust_gain"), compensator)
+    out["cl_matrix"] = ctrl.cl_matrix_function(f"{p}_cl_matrix")
+    out["lyapunov_dot"] = lyapunov_dot_function(law, f"{p}_lyapunov_dot")
+    out["robust_gain"] = gain
+    out["step"] = step
+    return out
 
 
 # -- the controller: emit ----------------------------------------------------------------
@@ -160,7 +184,7 @@ def example_inputs(step: ca.Function) -> list[np.ndarray]:
 def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Design | None = None,
                         reference: ReferenceSpec = None, law: LawSettings = LawSettings(),
                         dt: float = 1e-3, gp_points: int = 100, compile: bool = False,
-                        compiler: str = "gcc") -> CodegenResult:
+                        compiler: str = "gcc", compensator: ca.Function | None = None) -> CodegenResult:
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
@@ -178,6 +202,23 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     reference : r(t), baked into the code (default 0.5 sin t).
     dt : sample time of the CL step in ``{plant}_step`` and ``{plant}_cl_matrix`` (s).
     gp_points : N, the fixed GP window size of ``{plant}_gp_mean`` and ``{plant}_step``.
+    compensator : casadi.Function, optional
+        An external compensator for the u_GP slot (``x[n] -> u_gp``): a generated (SX/MX)
+        Function is emitted into the C file as a dependency of ``{plant}_step``; a
+        ``ca.external`` one is called by its C symbol, which the build must link (its
+        library).  The step then has no window inputs.  A Python Callback cannot be
+        generated.
+
+    Returns
+    -------
+    CodegenResult
+
+    Raises
+    ------
+    ClgpError
+        Bad input, naming the field (``gp_points``, ``dt``, ``out``, ``compensator``).
+    CompileError
+        ``compile=True`` and gcc fails or the loaded step disagrees with CasADi.
     """
     if not isinstance(plant, Plant):
         plant = load_plant(plant)
@@ -187,12 +228,15 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ClgpError("out", f"is not a directory: {out}")
-    des = design if design is not None else make_design(plant)
+    des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
-    functions = controller_functions(cl, dt, int(gp_points))
+    comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
+    functions = controller_functions(cl, dt, int(gp_points), comp_fn)
     emitted: list[ca.Function] = []
     for comp in COMPONENTS:
+        if comp not in functions:
+            continue
         emitted.append(functions[comp])
         if comp in JACOBIAN_COMPONENTS:
             emitted.append(functions[comp].jacobian())
@@ -223,6 +267,15 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         result = replace(result, library=lib)
         _check_loaded(result.load("step"), step, inputs)
     return result
+
+
+def _codegen_compensator(compensator: ca.Function, n: int) -> ca.Function:
+    """Validate a compensator for C generation (sizes; no Python Callback)."""
+    f = compensator_function(compensator, n)
+    if f.class_name() == "CallbackInternal":
+        raise ClgpError("compensator", f"{f.name()} cannot be generated as C (a Python Callback?); "
+                        "pass a CasADi SX/MX Function or a ca.external")
+    return f
 
 
 def _check_loaded(ext: ca.Function, ref: ca.Function, inputs: Sequence[np.ndarray]) -> None:

@@ -305,13 +305,15 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
         "comes from `f_checkout()`. Nothing is allocated; the return value is 0 on success. Each sample:",
         "",
         "1. read x_k (and the measured x_n', giving a_k = x_n' - u_(k-1));",
-        f"2. `{step.name()}(t_k, x_k, w_k, cl_M, Zty, learn, m_rob, X_gp, alpha_gp, ell_gp, sf2_gp, a_k)` "
+        f"2. `{step.name()}({', '.join(step.name_in())})` "
         "-> u_k, w_(k+1), u_GP, u_rob, s, V, m_next; apply u_k;",
         "3. keep w_(k+1) and m_next (the `m_rob` of the next sample; 0 at the first sample). "
         f"`{p}_robust_gain` computes m alone, for a loop that does not call the fused step;",
         "4. outside the control interrupt: record the history stack (ZtZ, Zty), and when it changes "
-        f"recompute `cl_M = {p}_cl_matrix(ZtZ)`; refit/update the "
-        "GP window (X_gp, alpha_gp, ell_gp, sf2_gp); swap them in between samples.",
+        f"recompute `cl_M = {p}_cl_matrix(ZtZ)`; "
+        + ("refit/update the GP window (X_gp, alpha_gp, ell_gp, sf2_gp); swap them in between samples."
+           if "X_gp" in step.name_in() else
+           "u_GP comes from the compensator compiled into (or linked with) the step."),
         "",
         "## Functions",
         "",

@@ -159,3 +159,40 @@ class ExternalCompensator(_Bound):
         self.library = build_library([gp_mean_function(self.n, N, fname)], fname,
                                      Path(directory), compiler=compiler)
         self._function = _bind(load_external(fname, self.library), self.params, name)
+
+
+def compensator_function(compensator: Compensator | ca.Function, n: int) -> ca.Function:
+    """The ``x[n] -> u_gp`` Function of a compensator for the u_GP slot.
+
+    Parameters
+    ----------
+    compensator : Compensator or casadi.Function
+        One of the three forms above (its ``function()``), or any Function with one
+        input of n entries (the state) and one scalar output (u_GP).
+    n : int
+        The plant order.
+
+    Returns
+    -------
+    casadi.Function
+        ``u_gp = compensator(x)``; the control law subtracts it (``u = ... - u_GP``).
+
+    Raises
+    ------
+    ClgpError
+        (field ``compensator``) for anything else, or the wrong input/output sizes.
+    """
+    if isinstance(compensator, ca.Function):
+        f = compensator
+    elif callable(getattr(compensator, "function", None)):
+        f = compensator.function()
+    else:
+        raise ClgpError("compensator", "must be a Compensator or a casadi.Function x -> u_gp, "
+                        f"got {type(compensator).__name__}")
+    if not isinstance(f, ca.Function) or f.n_in() != 1 or f.n_out() != 1:
+        raise ClgpError("compensator", "must be a Function with one input (x) and one output (u_gp)")
+    if f.numel_in(0) != n or not f.sparsity_in(0).is_vector() or not f.sparsity_in(0).is_dense():
+        raise ClgpError("compensator", f"input must be the dense state of {n} entries, got shape {f.size_in(0)}")
+    if f.numel_out(0) != 1:
+        raise ClgpError("compensator", f"output must be scalar, got shape {f.size_out(0)}")
+    return f

@@ -41,7 +41,6 @@ import scipy.linalg
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, integrator_chain
-from clgp_casadi.design import design as make_design
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import FreeReference, ReferenceSpec
@@ -518,7 +517,7 @@ def verify(
     (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``).
     """
     t0 = time.perf_counter()
-    des = design if design is not None else make_design(plant)
+    des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
         raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.order}")
     static = static_checks(des)
