@@ -107,3 +107,15 @@ def observer_step(z: ca.SX, xn_meas: ca.SX, known: ca.SX, omega: float, dt: floa
     """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_(k-1)]: the ESO over one sample."""
     Ad, Bd = observer_matrices(omega, dt)
     return ca.DM(Ad) @ z + ca.DM(Bd) @ ca.vertcat(xn_meas, known)
+
+
+def observer_function(omega: float, dt: float) -> ca.Function:
+    """``accel_observer(z, xn_meas, known) -> (z_next, r_hat)``: one ESO sample (for code generation).
+
+    ``known`` = w^T phi(x_meas) + g(x_meas) u_(k-1); the free-acceleration estimate is
+    ``a_hat = w^T phi + r_hat``.
+    """
+    z, xn, known = ca.SX.sym("z", 2), ca.SX.sym("xn_meas"), ca.SX.sym("known")
+    z_next = observer_step(z, xn, known, omega, dt)
+    return ca.Function("accel_observer", [z, xn, known], [z_next, z_next[1]],
+                       ["z", "xn_meas", "known"], ["z_next", "r_hat"])
