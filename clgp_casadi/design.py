@@ -41,14 +41,31 @@ def default_gains(n: int) -> np.ndarray:
 
 
 def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
-    """k such that eig(A - b k) = poles (Ackermann's formula, python-control)."""
-    p = np.asarray(poles, dtype=complex)
+    """k such that eig(A - b k) = poles (Ackermann's formula, python-control).
+
+    k is real, so complex poles must come in conjugate pairs (``-1+2j, -1-2j``); an
+    unpaired complex pole is an error, never silently dropped to its real part.
+    """
+    if isinstance(poles, (str, bytes)):
+        raise ClgpError("poles", f"must be a list of numbers, got {poles!r}")
+    try:
+        p = np.asarray(poles, dtype=complex).ravel()
+    except (TypeError, ValueError):
+        raise ClgpError("poles", f"must be a list of numbers, got {poles!r}") from None
     if p.size != n:
         raise ClgpError("poles", f"need {n} poles for order {n}, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise ClgpError("poles", f"must be finite, got {p.tolist()}")
     if np.any(p.real >= 0):
         raise ClgpError("poles", f"must all have negative real part, got {p.tolist()}")
+    # Conjugate pairing: the multiset of poles equals that of their conjugates.  Sorting both
+    # by (real, imag) and comparing entrywise is exact for poles typed as a +- bj.
+    key = np.lexsort((p.imag, p.real))
+    keyc = np.lexsort((-p.imag, p.real))
+    if not np.allclose(p[key], np.conj(p[keyc]), rtol=1e-12, atol=0.0):
+        unpaired = [complex(v) for v in p if v.imag != 0 and not np.any(np.isclose(p, np.conj(v), rtol=1e-12, atol=0))]
+        raise ClgpError("poles", f"complex poles must come in conjugate pairs (a+bj with a-bj), "
+                        f"unpaired: {unpaired or p.tolist()}")
     A, b = integrator_chain(n)
     return np.asarray(ct.acker(A, b, p), dtype=float).ravel()
 
@@ -145,8 +162,15 @@ def design(
     """
     if isinstance(plant_or_order, Plant):
         n = plant_or_order.order
-    else:  # the order itself (or any other object with an ``order``)
-        n = int(getattr(plant_or_order, "order", plant_or_order))
+    elif isinstance(plant_or_order, (int, np.integer)) and not isinstance(plant_or_order, bool):
+        n = int(plant_or_order)
+    elif isinstance(plant_or_order, (str, bytes)):
+        raise ClgpError("plant", f"must be a Plant (load_plant({plant_or_order!r})) or an order, "
+                        f"got {plant_or_order!r}")
+    elif isinstance(getattr(plant_or_order, "order", None), (int, np.integer)):  # a Plant-like object
+        n = int(plant_or_order.order)  # type: ignore[attr-defined]
+    else:
+        raise ClgpError("order", f"must be a Plant or an integer order >= 1, got {plant_or_order!r}")
     if n < 1:
         raise ClgpError("order", f"must be >= 1, got {n}")
     chosen = [name for name, v in (("gains", gains), ("poles", poles), ("lqr", lqr)) if v is not None]

@@ -61,3 +61,16 @@ def positive_scalar(field: str, value: object, allow_zero: bool = False) -> floa
     if v < 0 or (v == 0 and not allow_zero):
         raise ClgpError(field, f"must be {'>= 0' if allow_zero else '> 0'}, got {v}")
     return v
+
+
+def check_types(**arguments: tuple[object, type | tuple[type, ...]]) -> None:
+    """Raise a :class:`ClgpError` naming the first argument whose value is not of its type.
+
+    ``check_types(plant=(plant, Plant), law=(law, LawSettings))``.
+    """
+    for name, (value, types) in arguments.items():
+        if not isinstance(value, types):
+            allowed = types if isinstance(types, tuple) else (types,)
+            names = " or ".join("None" if t is type(None) else t.__name__ for t in allowed)
+            hint = f" (load it with load_plant({value!r}))" if name == "plant" and isinstance(value, str) else ""
+            raise ClgpError(name, f"must be a {names}, got {type(value).__name__} {value!r:.60}{hint}")

@@ -37,9 +37,15 @@ def _import_file(path: Path, module_name: str) -> object:
         spec.loader.exec_module(module)
     except ClgpError:
         raise
-    except Exception as exc:
-        raise ClgpError("plant file", f"{path} failed to import: {type(exc).__name__}: {exc}") from None
+    except (Exception, SystemExit) as exc:  # SystemExit: a file that calls sys.exit() at import
+        raise ClgpError("plant file", f"{path} failed to import: {_describe(exc)}") from None
     return module
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _plant_from_module(module: object, where: str) -> Plant:
@@ -50,8 +56,8 @@ def _plant_from_module(module: object, where: str) -> Plant:
         plant = factory()
     except ClgpError:
         raise
-    except Exception as exc:
-        raise ClgpError("plant file", f"make_plant() in {where} failed: {type(exc).__name__}: {exc}") from None
+    except (Exception, SystemExit) as exc:  # SystemExit: make_plant() called sys.exit()
+        raise ClgpError("plant file", f"make_plant() in {where} failed: {_describe(exc)}") from None
     if not isinstance(plant, Plant):
         raise ClgpError("plant file", f"make_plant() in {where} returned {type(plant).__name__}, not clgp_casadi.Plant")
     return plant
@@ -59,6 +65,8 @@ def _plant_from_module(module: object, where: str) -> Plant:
 
 def load_plant(name_or_path: str | Path) -> Plant:
     """Load a bundled model by name (e.g. ``"chowdhary2010"``) or a plant file by path."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise ClgpError("plant", f"must be a model name or a path, got {type(name_or_path).__name__}")
     text = str(name_or_path)
     path = Path(text)
     if text in bundled_models():

@@ -26,7 +26,18 @@ RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]
 DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
 GainSpec = Union[Callable[[ca.SX], ca.SX], ca.SX, float, None]
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: Plant names: a letter, then letters and digits, single underscores between them (no
+#: leading, trailing or doubled ``_``), at most :data:`NAME_MAX_LENGTH` characters.  Generated
+#: C symbols and CasADi Functions are named ``{name}_...``; CasADi rejects doubled
+#: underscores and C99 guarantees only 63 significant characters of an identifier.
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*")
+NAME_MAX_LENGTH = 40
+#: Where phi and d must be finite at construction: x = 0 and points of [-1, 1]^n (fixed
+#: seed), t in [0, 30] s.  A NaN or an unbounded expression there (0/0, 1/x, sqrt(x),
+#: log(x)) would poison the first samples of every simulation (NaN * 0 is NaN).
+CHECK_POINTS = 64
+CHECK_BOX = 1.0
+CHECK_T_MAX = 30.0
 
 
 def _as_column(field_name: str, value: object) -> ca.SX:
@@ -41,6 +52,8 @@ def _as_column(field_name: str, value: object) -> ca.SX:
         if not value.is_vector():
             raise ClgpError(field_name, f"must be a vector, got shape {value.shape}")
         return ca.vec(value)
+    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+        return ca.SX(float(value))  # a constant
     try:
         items = list(cast(Iterable[Any], value))  # not iterable: TypeError, reported below
     except TypeError:
@@ -67,6 +80,34 @@ def _check_free_symbols(field_name: str, expr: ca.SX, allowed: Sequence[ca.SX]) 
         raise ClgpError(field_name, f"depends on unknown symbols {free}; use only the state (and time)")
 
 
+def check_name(name: object) -> str:
+    """Raise a :class:`ClgpError` unless ``name`` is a valid plant name (see :data:`_NAME`)."""
+    if not isinstance(name, str):
+        raise ClgpError("name", f"must be a string, got {type(name).__name__}")
+    if len(name) > NAME_MAX_LENGTH:
+        raise ClgpError("name", f"must have at most {NAME_MAX_LENGTH} characters, got {len(name)}")
+    if not _NAME.fullmatch(name):
+        raise ClgpError("name", "must start with a letter and hold only letters, digits and single "
+                        f"underscores between them (no leading, trailing or doubled _), got {name!r}")
+    return name
+
+
+def _check_finite_on_box(field_name: str, expr: ca.SX, x: ca.SX, t: ca.SX, n: int) -> None:
+    """Raise unless ``expr(x, t)`` is finite at x = 0 and :data:`CHECK_POINTS` points of the box."""
+    rng = np.random.default_rng(0)
+    X = np.hstack([np.zeros((n, 1)), rng.uniform(-CHECK_BOX, CHECK_BOX, (n, CHECK_POINTS))])
+    T = np.hstack([[[0.0]], rng.uniform(0.0, CHECK_T_MAX, (1, CHECK_POINTS))])
+    f = ca.Function("check", [x, t], [expr]).map(X.shape[1])
+    with np.errstate(all="ignore"):
+        vals = np.asarray(f(X, T))
+    bad = ~np.isfinite(vals).all(axis=0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ClgpError(field_name, f"is not finite at x = {np.round(X[:, i], 4).tolist()}, t = {T[0, i]:.4g} "
+                        f"(value {vals[:, i].tolist()}); it must be defined (finite) for every state in "
+                        f"[-{CHECK_BOX:g}, {CHECK_BOX:g}]^n and t >= 0")
+
+
 @dataclass(frozen=True)
 class Plant:
     """An n-th order linearly parameterized plant ``x_n' = w*^T phi(x) + g(x) u + d(x, t)``.
@@ -74,7 +115,9 @@ class Plant:
     Parameters
     ----------
     name : str
-        Identifier, also the prefix of generated C symbols (``{name}_control_law``).
+        Identifier, also the prefix of generated C symbols (``{name}_control_law``): a
+        letter, then letters and digits with single underscores between them, at most
+        40 characters (``chowdhary2010``, ``wing_rock``; not ``_p``, ``p_``, ``my__p``).
     order : int
         n >= 1, the length of the integrator chain.
     regressor : callable or SX
@@ -83,7 +126,11 @@ class Plant:
     w_true : sequence of float
         The true weights w* (length m), known to the simulator only.
     disturbance : callable, SX, float or None
-        ``d(x, t)``, the unknown environment, active from the disturbance phase on.
+        ``d(x, t)``, the unknown environment, active from the disturbance phase on
+        (a number is a constant disturbance).
+
+    ``phi`` and ``d`` must be finite at x = 0 and on sample points of [-1, 1]^n
+    (t in [0, 30] s): a NaN there, 1/x, sqrt(x) or log(x) is rejected at construction.
     x, t : SX, optional
         The state and time symbols used by expression-valued ``regressor``/``disturbance``.
     description : str
@@ -117,8 +164,7 @@ class Plant:
                      description: str = "", input_gain: GainSpec = None) -> None: ...
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not _NAME.match(self.name):
-            raise ClgpError("name", f"must be a C identifier (letters, digits, _), got {self.name!r}")
+        check_name(self.name)
         if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
             raise ClgpError("order", f"must be an integer, got {self.order!r}")
         if self.order < 1:
@@ -134,12 +180,16 @@ class Plant:
         _check_free_symbols("regressor", phi, [x])
         if self.disturbance is None:
             d = ca.SX(0)
+        elif isinstance(self.disturbance, (int, float, np.number)) and not isinstance(self.disturbance, bool):
+            d = ca.SX(float(self.disturbance))  # a constant disturbance
         else:
             d = _as_column("disturbance", self._call("disturbance", self.disturbance, x, t))
             if d.numel() != 1:
                 raise ClgpError("disturbance", f"must be a scalar expression, got {d.numel()} entries")
             _check_free_symbols("disturbance", d, [x, t])
         w = finite_vector("w_true", self.w_true, length=phi.numel())
+        _check_finite_on_box("regressor", phi, x, t, n)
+        _check_finite_on_box("disturbance", d, x, t, n)
         object.__setattr__(self, "order", n)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "t", t)

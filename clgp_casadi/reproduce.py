@@ -49,9 +49,11 @@ def format_table(results: dict[str, SimulationResult]) -> str:
     return "\n".join(lines)
 
 
-def reproduce(out_dir: str | Path | None = "figures", stream: TextIO = sys.stderr) -> dict[str, SimulationResult]:
-    """Run a-e with a per-case progress line on ``stream``; write Figure 3 into ``out_dir``."""
+def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = None) -> dict[str, SimulationResult]:
+    """Run a-e with a per-case progress line on ``stream`` (default: stderr at call time);
+    write Figure 3 into ``out_dir``."""
     t0 = time.perf_counter()
+    stream = sys.stderr if stream is None else stream
 
     def progress(c: str, r: SimulationResult) -> None:
         print(f"[{'abcde'.index(c) + 1}/5] case {c}: {r.metrics['avg_tracking_error_pct']:.3f} % "

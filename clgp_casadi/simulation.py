@@ -35,7 +35,7 @@ from clgp_casadi.diagnostics import (
     convergence_remedy,
     predicted_error_pct,
 )
-from clgp_casadi.errors import ClgpError, SimulationDiverged, finite_vector, positive_scalar
+from clgp_casadi.errors import ClgpError, SimulationDiverged, check_types, finite_vector, positive_scalar
 from clgp_casadi.gp.compensator import Compensator, compensator_function
 from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
@@ -50,6 +50,35 @@ Backend = Literal["casadi", "compiled"]
 
 __all__ = ["Backend", "RankConditionWarning", "SaturationWarning", "SimulationSettings", "build_simulation_step",
            "simulate"]
+
+#: Largest run accepted, in samples T / dt (1e8: ~30 min of the fused step at 20 us).
+MAX_STEPS = 1e8
+#: Share of the physical memory a run's time series may take.
+MEMORY_FRACTION = 0.5
+
+
+def run_memory_bytes(steps: float, n: int, m: int) -> float:
+    """Bytes of the recorded time series of ``steps`` samples: x, w (K+1 rows), log and phi
+    (K rows), float64."""
+    return 8.0 * (steps + 1) * (n + m) + 8.0 * steps * (len(LOG_FIELDS) + m)
+
+
+def physical_memory_bytes() -> float:
+    """Physical memory of this machine (``os.sysconf``); 8 GiB where it is unknown."""
+    import os
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8.0 * 2 ** 30
+
+
+def format_bytes(v: float) -> str:
+    """``1.5e10`` -> ``"14 GiB"``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if v < 1024 or unit == "PiB":
+            return f"{v:.3g} {unit}"
+        v /= 1024
+    return f"{v:.3g} PiB"
 
 
 @dataclass(frozen=True)
@@ -89,6 +118,19 @@ class SimulationSettings:
 
     def steps(self) -> int:
         return int(round(self.T / self.dt))
+
+    def check_size(self, n: int, m: int) -> None:
+        """Raise a :class:`ClgpError` if the time series of a run (T / dt samples of the
+        state, weights, log and regressor, :func:`run_memory_bytes`) would not fit in
+        :data:`MEMORY_FRACTION` of the physical memory."""
+        K = self.T / self.dt
+        need = run_memory_bytes(K, n, m)
+        have = physical_memory_bytes()
+        if K > MAX_STEPS or need > MEMORY_FRACTION * have:
+            field_name = "dt" if self.dt < 1e-6 else "T"
+            raise ClgpError(field_name, f"T / dt = {K:.3g} samples need {format_bytes(need)} of memory for the "
+                            f"time series (limit {MAX_STEPS:.0e} samples and {MEMORY_FRACTION:.0%} of "
+                            f"{format_bytes(have)}); use a shorter T or a larger dt")
 
     def index(self, t: float) -> int:
         """Sample index of time t (rounded to the grid)."""
@@ -296,6 +338,11 @@ def simulate(
     -----
     BLAS runs single-threaded during the run (small matrices; see ``blas_threads``).
     """
+    check_types(plant=(plant, Plant), case=(case, (str, Case)), design=(design, (Design, type(None))),
+                law=(law, LawSettings), settings=(settings, SimulationSettings))
+    if ablation not in ("none", "gp-only", "robust-only"):
+        raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
+    settings.check_size(plant.order, plant.m)
     if backend not in get_args(Backend):
         raise ClgpError("backend", f"must be one of {', '.join(get_args(Backend))}, got {backend!r}")
     if isinstance(case, Case):
@@ -499,7 +546,12 @@ def _run(loop: _Loop, slot: _Slot, stack: HistoryStack, monitor: _LearningMonito
                 monitor.stack_changed((k + 1) * dt, stack)
         if k + 1 == k_learn_end:
             stack_at_learning_end = stack.summary(monitor.law.gamma)
-        slot.on_sample(k, X[k] + noise[k, :n] if noise is not None else X[k], out_log[i_target], args)
+        x_meas = X[k] + noise[k, :n] if noise is not None else X[k]
+        try:
+            slot.on_sample(k, x_meas, out_log[i_target], args)
+        except ClgpError:  # the GP refused non-finite data: report the divergence if that is why
+            _raise_if_diverged(k, x_meas, X, out_log[i_target], dt, settings.divergence_bound)
+            raise
         if (k + 1) % check_every == 0 or k + 1 == K:
             try:
                 _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
@@ -528,6 +580,14 @@ def _initial_sensor_state(plant: Plant, sens: SensorSettings, x_meas0: np.ndarra
     phi0 = np.asarray(plant.regressor_function()(x_meas0)).ravel()
     icl = IntegralCLState(plant.m, max(int(round(sens.icl_window / dt)), 1))
     return np.concatenate([[x_meas0[n - 1], 0.0], icl.initial(phi0, 1.0, float(x_meas0[n - 1]))])
+
+
+def _raise_if_diverged(k: int, x_meas: np.ndarray, X: np.ndarray, target: float, dt: float, bound: float) -> None:
+    """Raise :class:`SimulationDiverged` if the state so far, the measurement or the GP target
+    of sample k is not finite (or the state left the bound)."""
+    _check_divergence(X, k + 1, k + 1, dt, bound)
+    if not np.isfinite(target) or not np.all(np.isfinite(x_meas)):
+        raise SimulationDiverged(k * dt, X[k], bound)
 
 
 def _check_divergence(X: np.ndarray, upto: int, block: int, dt: float, bound: float) -> None:

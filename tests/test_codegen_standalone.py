@@ -116,6 +116,9 @@ def test_example_rejects_wrong_input_counts(examples) -> None:
     assert short.returncode == 1 and "expected" in short.stderr
     long = _run(res, " ".join(numbers + ["1.0"]))
     assert long.returncode == 1 and "more" in long.stderr
+    for bad in ("nan", "inf", "-inf"):  # scanf reads them as numbers; the example must refuse them
+        nonfinite = _run(res, " ".join([bad] + numbers[1:]))
+        assert nonfinite.returncode == 1 and "not finite" in nonfinite.stderr
 
 
 def test_no_casadi_runtime_and_no_allocation(examples) -> None:

@@ -30,7 +30,7 @@ from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.simulation import SimulationSettings
-from clgp_casadi.verification.checks import DEFAULT_FLOOR_FACTOR, VerificationBox
+from clgp_casadi.verification.checks import DEFAULT_FLOOR_FACTOR, VerificationBox, check_samples_memory
 
 if TYPE_CHECKING:
     from clgp_casadi.design import Design
@@ -70,10 +70,13 @@ class CampaignConfig:
 
     name: str
     runs: tuple[RunSpec, ...]
+    #: Largest (order, m) over the plants: sizes the memory check of ``verify_samples``.
+    plant_size: tuple[int, int] = (1, 1)
 
     def with_verify_samples(self, n: int) -> CampaignConfig:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")
+        _wrap("verify_samples", check_samples_memory, n, *self.plant_size)
         return replace(self, runs=tuple(replace(r, verify_samples=n) for r in self.runs))
 
 
@@ -131,6 +134,9 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     from clgp_casadi.reference import Reference
 
     _check_keys("config", data, ("campaign", "sweep", "simulation", "box"))
+    for table in ("sweep", "simulation", "box"):
+        if not isinstance(data.get(table, {}), dict):
+            raise ClgpError(table, f"must be a table ([{table}]), got {data[table]!r}")
     camp = data.get("campaign")
     if not isinstance(camp, dict):
         raise ClgpError("campaign", "the config needs a [campaign] table with at least `plants`")
@@ -160,6 +166,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     n_verify = camp.get("verify_samples", 10_000)
     if isinstance(n_verify, bool) or not isinstance(n_verify, int) or n_verify < 1:
         raise ClgpError("campaign.verify_samples", f"must be an integer >= 1, got {n_verify!r}")
+    plant_size = (max(p.order for _, p in plants), max(p.m for _, p in plants))
+    _wrap("campaign.verify_samples", check_samples_memory, n_verify, *plant_size)
     traj = camp.get("verify_trajectories", True)
     if not isinstance(traj, bool):
         raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
@@ -175,7 +183,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     box = _dataclass_from("box", VerificationBox, {k: tuple(v) if isinstance(v, list) else v
                                                    for k, v in data.get("box", {}).items()})
 
-    gains_entries = _as_list("sweep.gains", sweep.get("gains", [] if "poles" in sweep else ["default"]))
+    gains_entries = _as_list("sweep.gains", sweep["gains"]) if "gains" in sweep else (
+        [] if "poles" in sweep else ["default"])
     poles = _numbers("sweep.poles", _as_list("sweep.poles", sweep.get("poles", []))) if "poles" in sweep else []
     gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", 3.0)))
     rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", 0.01)))
@@ -198,6 +207,11 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     settings = [_wrap("sweep.disturbance_scale", replace, base_settings, disturbance_scale=s)
                 for s in scales]
 
+    orders = {plant.order for _, plant in plants}
+    for entry in gains_entries:
+        if isinstance(entry, list) and len(entry) not in orders:
+            raise ClgpError("sweep.gains", f"{entry} has {len(entry)} entries but the plants have order "
+                            f"{' or '.join(map(str, sorted(orders)))}: a gains list applies to plants of its length")
     runs: list[RunSpec] = []
     for name, plant in plants:
         ks = _gain_list(plant, gains_entries, poles, design)
@@ -205,12 +219,15 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
             runs.append(RunSpec(run_id=len(runs), plant=name, case=case, gains=k, law=law, amplitude=a, omega=o,
                                 seed=int(seed), x0_spread=x0_spread, settings=st, verify_samples=n_verify,
                                 verify_trajectories=traj, box=box, floor_factor=floor_factor))
-    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs))
+    for st in settings:
+        _wrap("simulation", st.check_size, *plant_size)
+    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs), plant_size=plant_size)
 
 
 def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
                design: Callable[..., Design]) -> list[tuple[float, ...]]:
-    """Resolved gain vectors for one plant: "default", lists of order n, all poles at p."""
+    """Resolved gain vectors for one plant: "default", the lists of length n (the order; the
+    caller has checked that every list fits some plant), all poles at p."""
     out: list[tuple[float, ...]] = []
     for g in entries:
         if g == "default":

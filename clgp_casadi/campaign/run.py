@@ -23,20 +23,22 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from clgp_casadi.campaign.config import CampaignConfig, Executor, RunSpec
-from clgp_casadi.errors import ClgpError, SimulationDiverged
+from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
 
-if TYPE_CHECKING:
-    pass
+
+class LargeCampaignWarning(UserWarning):
+    """The campaign has more than :data:`LARGE_CAMPAIGN_RUNS` runs."""
+
 
 # -- one run --------------------------------------------------------------------------
 #: BLAS thread settings of every campaign worker.  The GP hyperparameter fit's last digits
@@ -144,7 +146,80 @@ def dask_available() -> bool:
     return True
 
 
-def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress) -> list[dict[str, Any]]:
+#: Seconds ``--scheduler`` waits for the scheduler to answer (``--scheduler-timeout``).
+DEFAULT_SCHEDULER_TIMEOUT = 10.0
+#: Campaigns with more runs than this print a warning with the estimated time first.
+LARGE_CAMPAIGN_RUNS = 10_000
+#: Estimate of the cost of a run: seconds per simulated sample (paper preset: ~1 s for
+#: 30000 samples of case e, GP refits included) and per pointwise verification sample.
+SECONDS_PER_STEP = 3.3e-5
+SECONDS_PER_VERIFY_SAMPLE = 1e-6
+#: Called with each row as its run finishes (``write_outputs`` of a partial table, a log).
+RowSink = Callable[[dict[str, Any]], None]
+
+
+def check_scheduler(address: str, timeout: float) -> str:
+    """Return ``address`` as ``scheme://host:port`` after checking, within ``timeout`` seconds,
+    that the host resolves and something accepts TCP connections on the port; else a
+    :class:`ClgpError` naming ``scheduler``."""
+    import socket
+    from urllib.parse import urlsplit
+
+    text = address.strip() if "://" in address else f"tcp://{address.strip()}"
+    try:
+        url = urlsplit(text)
+        port = url.port
+    except ValueError:
+        port, url = None, None
+    if url is None or url.scheme not in ("tcp", "tls") or not url.hostname or port is None or " " in text:
+        raise ClgpError("scheduler", f"must be an address tcp://HOST:PORT (or HOST:PORT), got {address!r}")
+    try:
+        socket.getaddrinfo(url.hostname, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise ClgpError("scheduler", f"cannot resolve host {url.hostname!r} of {address}: {exc.strerror}") from None
+    try:
+        socket.create_connection((url.hostname, port), timeout=timeout).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise ClgpError("scheduler", f"no dask scheduler reachable at {address} within {timeout:g} s "
+                        f"({reason})") from None
+    return text
+
+
+def estimate_seconds(runs: Sequence[RunSpec], workers: int) -> float:
+    """Rough wall time of ``runs`` on ``workers``: :data:`SECONDS_PER_STEP` per simulated
+    sample plus :data:`SECONDS_PER_VERIFY_SAMPLE` per pointwise sample."""
+    total = sum(r.settings.steps() * SECONDS_PER_STEP + r.verify_samples * SECONDS_PER_VERIFY_SAMPLE for r in runs)
+    return total / max(workers, 1)
+
+
+def large_campaign_message(config: CampaignConfig, workers: int) -> str | None:
+    """The warning for a campaign of more than :data:`LARGE_CAMPAIGN_RUNS` runs (else None)."""
+    if len(config.runs) <= LARGE_CAMPAIGN_RUNS:
+        return None
+    eta = estimate_seconds(config.runs, workers)
+    return (f"campaign {config.name} has {len(config.runs)} runs (more than {LARGE_CAMPAIGN_RUNS}): estimated "
+            f"{_format_duration(eta)} on {workers} worker(s); finished runs are kept if you stop it with Ctrl-C")
+
+
+def _format_duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 2 * 86400:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is handled by the parent, which keeps the finished rows."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress,
+              rows: list[dict[str, Any]], sink: RowSink | None, timeout: float) -> None:
     from distributed import Client, LocalCluster
     from distributed import as_completed as dask_completed
 
@@ -153,42 +228,51 @@ def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=f"{timeout}s")
+        except (OSError, TimeoutError) as exc:
+            raise ClgpError("scheduler", f"cannot connect to {scheduler} within {timeout:g} s: "
+                            f"{type(exc).__name__}: {exc}") from None
     try:
         futures = client.map(execute_run, list(runs), pure=False)
-        rows = []
         for fut in dask_completed(futures):
-            rows.append(fut.result())
-            bar.step()
-        return rows
+            _collect(fut.result(), rows, sink, bar)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress) -> list[dict[str, Any]]:
+def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: _Progress) -> None:
+    rows.append(row)
+    if sink is not None:
+        sink(row)
+    bar.step()
+
+
+def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: list[dict[str, Any]],
+                 sink: RowSink | None) -> None:
     import multiprocessing
 
-    rows = []
     saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
     os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at start-up
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_sigint)
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
-                rows.append(fut.result())
-                bar.step()
+        for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
+            _collect(fut.result(), rows, sink, bar)
+        pool.shutdown(wait=True)
     except BrokenProcessPool:
         raise ClgpError("executor", "a worker process died; spawned workers re-import the main module, so a "
                         "script must guard its entry point with `if __name__ == '__main__':` "
                         "(or use --executor serial)") from None
     finally:
+        pool.shutdown(wait=False, cancel_futures=True)  # on Ctrl-C: drop the queued runs, keep the rows
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    return rows
 
 
 @dataclass(frozen=True)
@@ -201,6 +285,12 @@ class CampaignResult:
     workers: int
     wall_s: float
     columns: tuple[str, ...] = field(default=())
+    #: Runs in the configuration; more than ``len(rows)`` when the campaign was interrupted.
+    planned: int = -1
+
+    @property
+    def interrupted(self) -> bool:
+        return 0 <= self.planned != len(self.rows)
 
     @property
     def all_passed(self) -> bool:
@@ -220,7 +310,8 @@ class CampaignResult:
 
     def summary_text(self, top: int = 10) -> str:
         n_fail = sum(1 for r in self.rows if not (r.get("status") == "ok" and r.get("passed")))
-        head = (f"campaign {self.name}: {len(self.rows)} runs, {n_fail} failed or unverified; "
+        done = f" (interrupted: {len(self.rows)} of {self.planned} runs)" if self.interrupted else ""
+        head = (f"campaign {self.name}{done}: {len(self.rows)} runs, {n_fail} failed or unverified; "
                 f"{self.executor} executor, {self.workers} workers, {self.wall_s:.1f} s "
                 f"({self.runs_per_minute:.1f} runs/min)")
         cols = ["run_id", "plant", "case", "gains", "gamma", "rho", "disturbance_scale", "amplitude", "omega",
@@ -239,8 +330,16 @@ def _fmt(v: Any) -> str:
 
 
 def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, workers: int | None = None,
-                 scheduler: str | None = None, progress: bool = True) -> CampaignResult:
-    """Execute every run of ``config``; ``executor`` defaults to dask when it is installed."""
+                 scheduler: str | None = None, progress: bool = True, sink: RowSink | None = None,
+                 scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT) -> CampaignResult:
+    """Execute every run of ``config``; ``executor`` defaults to dask when it is installed.
+
+    ``sink(row)`` is called as each run finishes (rows arrive in completion order), so a
+    caller can write results incrementally.  Ctrl-C (KeyboardInterrupt) stops the campaign
+    and returns the rows finished so far (``result.interrupted``).  A ``scheduler`` address
+    is checked first (:func:`check_scheduler`, ``scheduler_timeout`` seconds).  Above
+    :data:`LARGE_CAMPAIGN_RUNS` runs a warning with :func:`estimate_seconds` comes first.
+    """
     if scheduler is not None and executor not in (None, "dask"):
         raise ClgpError("scheduler", f"needs the dask executor, got --executor {executor}")
     chosen = executor or ("dask" if dask_available() else "process")
@@ -252,21 +351,31 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
     if n_workers < 1:
         raise ClgpError("workers", f"must be >= 1, got {workers}")
+    timeout = positive_scalar("scheduler timeout", scheduler_timeout)
+    if scheduler is not None:
+        scheduler = check_scheduler(scheduler, timeout)
+    message = large_campaign_message(config, 1 if chosen == "serial" else n_workers)
+    if message is not None:
+        warnings.warn(message, LargeCampaignWarning, stacklevel=2)
     bar = _Progress(len(config.runs), progress)
     t0 = time.perf_counter()
-    if chosen == "serial":
-        rows = []
-        for r in config.runs:
-            rows.append(execute_run(r))
-            bar.step()
-    elif chosen == "process":
-        rows = _run_process(config.runs, n_workers, bar)
-    else:
-        rows = _run_dask(config.runs, n_workers, scheduler, bar)
+    rows: list[dict[str, Any]] = []
+    try:
+        if chosen == "serial":
+            for r in config.runs:
+                _collect(execute_run(r), rows, sink, bar)
+        elif chosen == "process":
+            _run_process(config.runs, n_workers, bar, rows, sink)
+        else:
+            _run_dask(config.runs, n_workers, scheduler, bar, rows, sink, timeout)
+    except KeyboardInterrupt:
+        if progress:
+            sys.stderr.write("\n")
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["run_id"])
     return CampaignResult(name=config.name, rows=tuple(rows), executor=chosen,
-                          workers=1 if chosen == "serial" else n_workers, wall_s=wall, columns=_columns(rows))
+                          workers=1 if chosen == "serial" else n_workers, wall_s=wall, columns=_columns(rows),
+                          planned=len(config.runs))
 
 
 def _columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:

@@ -2,7 +2,8 @@
 
 Exit status: 0 success; 1 a verification that found violations or a campaign run that
 failed; 2 bad arguments or an invalid plant (one line on stderr); 3 a simulation that
-diverged (time and state on stderr).
+diverged (time and state on stderr); 130 interrupted (Ctrl-C; a campaign keeps the runs
+finished so far).
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from collections.abc import Sequence
 
 from clgp_casadi.cli.campaign import add_campaign_parser
 from clgp_casadi.cli.codegen import add_codegen_parser
-from clgp_casadi.cli.common import EXIT_DIVERGED, EXIT_USAGE, Parser
+from clgp_casadi.cli.common import EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_USAGE, Parser
 from clgp_casadi.cli.models import add_models_parser
 from clgp_casadi.cli.reproduce import add_reproduce_parser
 from clgp_casadi.cli.simulate import add_simulate_parser
@@ -45,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimulationDiverged as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
+    except KeyboardInterrupt:
+        print("clgp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -8,24 +8,48 @@ User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one lin
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import sys
+import warnings
+from pathlib import Path
 from typing import Any
 
-from clgp_casadi.cli.common import EXIT_FAILED
+from clgp_casadi.cli.common import EXIT_FAILED, EXIT_INTERRUPTED, check_output_dir, json_safe
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
     """``clgp campaign``: run the sweep, write the table and summary; 0 if every run verified."""
     from clgp_casadi.campaign.config import load_config
-    from clgp_casadi.campaign.run import run_campaign, write_outputs
+    from clgp_casadi.campaign.run import LargeCampaignWarning, large_campaign_message, run_campaign, write_outputs
 
+    check_output_dir("--out", args.out)
     config = load_config(args.config)
     if args.verify_samples is not None:
         config = config.with_verify_samples(args.verify_samples)
-    result = run_campaign(config, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
-                          progress=not args.no_progress)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "results.jsonl"
+    workers = 1 if args.executor == "serial" else (args.workers or os.cpu_count() or 1)
+    message = large_campaign_message(config, workers)
+    if message is not None:
+        print(f"clgp: warning: {message}", file=sys.stderr)
+    with log.open("w") as fh, warnings.catch_warnings():
+        warnings.simplefilter("ignore", LargeCampaignWarning)  # printed above, before the first run
+
+        def sink(row: dict[str, Any]) -> None:  # each finished run, at once: nothing is lost on a stop
+            fh.write(json.dumps(json_safe(row), allow_nan=False) + "\n")
+            fh.flush()
+
+        result = run_campaign(config, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+                              progress=not args.no_progress, sink=sink, scheduler_timeout=args.scheduler_timeout)
     paths = write_outputs(result, args.out)
     print(result.summary_text())
-    print("wrote " + ", ".join(str(p) for p in paths))
+    print("wrote " + ", ".join(str(p) for p in [*paths, log]))
+    if result.interrupted:
+        print(f"clgp: interrupted after {len(result.rows)} of {result.planned} runs; their results are in "
+              f"{args.out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0 if result.all_passed else EXIT_FAILED
 
 
@@ -34,13 +58,17 @@ def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "campaign", help="sweep plants, gains, Gamma_W, rho, disturbances, references and seeds",
         description="Run a TOML-configured sweep of simulate + verify runs (dask.distributed if installed, "
-        "else local processes); write results.csv and summary.md. "
+        "else local processes); write results.csv and summary.md, and results.jsonl as each run finishes "
+        "(Ctrl-C keeps the finished runs). "
         "Example: clgp campaign sweep.toml --out runs/ --executor process")
     p.add_argument("config", help="campaign TOML file (see docs/verification.md)")
     p.add_argument("--out", default="campaign_out", help="output directory (default campaign_out)")
     p.add_argument("--executor", choices=["dask", "process", "serial"], default=None,
                    help="dask (default if dask.distributed is installed), process or serial")
-    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler (implies dask)")
+    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler, tcp://HOST:PORT "
+                   "(implies dask; checked before any run)")
+    p.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the scheduler to answer (default 10)")
     p.add_argument("--workers", type=int, default=None, help="local workers (default: number of cores)")
     p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -14,6 +14,15 @@ import sys
 from typing import Any
 
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
+from clgp_casadi.cli.common import check_output_dir
+from clgp_casadi.errors import ClgpError
+
+#: Largest GP window the generated C may embed, and the size above which codegen warns.
+#: Measured: ~1.9 KB of C per window point at order 2 (218 KB at N = 100, 1.9 MB at 1000),
+#: so 20000 points are ~40 MB of C that gcc takes minutes over.
+MAX_GP_POINTS = 20_000
+WARN_GP_POINTS = 2_000
+C_BYTES_PER_GP_POINT = 1900
 
 
 def _gains(text: str) -> list[float]:
@@ -23,6 +32,17 @@ def _gains(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"gains must be comma-separated numbers, got {text!r}") from None
 
 
+def check_gp_points(n: int) -> None:
+    """Raise above MAX_GP_POINTS; warn (stderr) above WARN_GP_POINTS with the estimated size."""
+    size = n * C_BYTES_PER_GP_POINT / 2 ** 20
+    if n > MAX_GP_POINTS:
+        raise ClgpError("--gp-points", f"{n} points would generate ~{size:.0f} MB of C (~{C_BYTES_PER_GP_POINT} "
+                        f"bytes per point); at most {MAX_GP_POINTS}")
+    if n > WARN_GP_POINTS:
+        print(f"clgp: warning: --gp-points {n} generates ~{size:.0f} MB of C; compiling it takes long",
+              file=sys.stderr)
+
+
 def cmd_codegen(args: argparse.Namespace) -> int:
     """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
     from clgp_casadi.codegen.build import CompileError
@@ -30,6 +50,8 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
 
+    check_output_dir("--out", args.out)
+    check_gp_points(args.gp_points)
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains)
     try:

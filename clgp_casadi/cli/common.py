@@ -1,26 +1,132 @@
-"""Shared pieces of the ``clgp`` subcommands: the one-line-error parser, exit codes, JSON output."""
+"""Shared pieces of the ``clgp`` subcommands: the one-line-error parser, exit codes, JSON output,
+and the check of every output path before anything is computed."""
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from clgp_casadi.errors import ClgpError
+
 #: Exit status of ``clgp``: 0 success; 1 a verification that failed, a campaign run that failed
-#: or a compiler error; 2 bad arguments or an invalid plant; 3 a simulation that diverged.
+#: or a compiler error; 2 bad arguments or an invalid plant; 3 a simulation that diverged;
+#: 130 interrupted (Ctrl-C).
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+#: Formats ``--plot`` writes (matplotlib picks the format from the suffix).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
+#: A value that argparse would read as an option but is a number (list): -2,-3 / -1+2j / -.5 / -inf.
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line and exit status 2."""
+    """argparse that reports a usage error as one line and exit status 2, and reads
+    ``--poles -2,-3,-4`` (a value with a leading minus) as ``--poles=-2,-3,-4``."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
+    def parse_known_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                         namespace: argparse.Namespace | None = None) -> tuple[argparse.Namespace, list[str]]:
+        argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(join_negative_values(self._actions, argv), namespace)
+
+
+def join_negative_values(actions: Iterable[argparse.Action], argv: list[str]) -> list[str]:
+    """``["--gains", "-1,2"]`` -> ``["--gains=-1,2"]`` for options that take one value."""
+    takes_value = {s for a in actions if a.option_strings and a.nargs is None for s in a.option_strings}
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--":
+            out += argv[i:]
+            break
+        if a in takes_value and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
 
 def write_json(path: str | None, data: dict[str, Any]) -> None:
+    """Write ``data`` as JSON (non-finite numbers as null) to ``path`` if given."""
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
+        Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_can_create_under(option: str, target: Path) -> None:
+    """The missing part of ``target`` can be created: its nearest existing ancestor is a
+    directory in which a (removed at once) probe directory can be made."""
+    anc = _nearest_existing(target.parent if not target.exists() else target)
+    if not anc.is_dir():
+        raise ClgpError(option, f"cannot write {target}: {anc} is a file, not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".clgp-probe-", dir=anc))
+    except OSError as exc:
+        raise ClgpError(option, f"cannot write {target}: {anc} is not writable ({exc.strerror})") from None
+
+
+def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | None = None) -> None:
+    """Raise a :class:`ClgpError` naming ``option`` unless ``path`` can be written as a file.
+
+    Checked before anything is computed, so a bad path never loses a result: not an existing
+    directory, a known suffix (``--plot``), and a writable location."""
+    if not path:
+        return
+    p = Path(path)
+    if p.is_dir() or path.endswith(os.sep):
+        raise ClgpError(option, f"{path} is a directory; give a file name")
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise ClgpError(option, f"{path} must end in one of {', '.join(suffixes)}")
+    if p.exists():
+        if not os.access(p, os.W_OK):
+            raise ClgpError(option, f"cannot write {path}: permission denied")
+        return
+    _check_can_create_under(option, p)
+
+
+def check_output_dir(option: str, path: str | None) -> None:
+    """Raise a :class:`ClgpError` naming ``option`` unless ``path`` is (or can be made) a writable directory."""
+    if not path:
+        return
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ClgpError(option, f"{path} is a file, not a directory")
+    if p.is_dir():
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".clgp-probe-", dir=p))
+        except OSError as exc:
+            raise ClgpError(option, f"cannot write into {path} ({exc.strerror})") from None
+        return
+    _check_can_create_under(option, p)

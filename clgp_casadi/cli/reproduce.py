@@ -4,12 +4,14 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from clgp_casadi.cli.common import write_json
+from clgp_casadi.cli.common import check_output_dir, check_output_file, write_json
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from clgp_casadi.reproduce import format_table, reproduce
 
+    check_output_dir("--out", args.out)
+    check_output_file("--json", args.json)
     results = reproduce(args.out)
     print(format_table(results))
     write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})

@@ -7,7 +7,7 @@ import warnings
 from typing import Any
 
 from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
-from clgp_casadi.cli.common import write_json
+from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
@@ -40,6 +40,8 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from clgp_casadi.simulation import simulate
 
+    check_output_file("--json", args.json)
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     inputs = simulation_inputs(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -105,7 +107,7 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--ablation", choices=["none", "gp-only", "robust-only"], default="none",
                    help="gp-only: GP without robust term; robust-only: robust term without GP")
     p.add_argument("--json", help="write the metrics JSON here")
-    p.add_argument("--plot", help="write a PNG of the run here")
+    p.add_argument("--plot", help="write a figure of the run here (.png, .pdf, .svg, ...)")
     add_simulation_options(p)
     p.set_defaults(func=cmd_simulate)
     return p

@@ -9,14 +9,12 @@ User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one lin
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
-from pathlib import Path
 from typing import Any
 
 from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
-from clgp_casadi.cli.common import EXIT_FAILED
+from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, write_json
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -29,6 +27,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from clgp_casadi.simulation import SimulationSettings
     from clgp_casadi.verification.checks import VerificationBox, verify
 
+    check_output_file("--json", args.json)
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
@@ -44,9 +44,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"clgp: warning: {w.message}", file=sys.stderr)
     print(format_report(report.to_json()))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(report.to_json(), indent=2) + "\n")
+    write_json(args.json, report.to_json())
     if args.plot:
         from clgp_casadi.verification.plots import plot_verification
 

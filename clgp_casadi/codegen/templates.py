@@ -139,6 +139,7 @@ def example_main(info: ControllerInfo, step: ca.Function) -> str:
  * Exit status: 0 ok, 1 bad input, 2 work sizes too small, 3 the step failed.
  *
  * No dynamic allocation: all buffers are static, sized by {p}_controller_sizes.h. */
+#include <math.h>
 #include <stdio.h>
 
 #include "{p}_controller.h"
@@ -172,6 +173,10 @@ int main(void) {{
     for (j = 0; j < nnz_in[i]; ++j, ++k) {{
       if (scanf("%lf", &v) != 1) {{
         fprintf(stderr, "expected %d numbers on stdin, got %ld\\n", {F}_NNZ_IN_TOTAL, k);
+        return 1;
+      }}
+      if (!isfinite(v)) {{
+        fprintf(stderr, "input number %ld is not finite\\n", k + 1);
         return 1;
       }}
       in_data[k] = (casadi_real)v;

@@ -460,8 +460,17 @@ class GaussianProcess:
 
     def _check_x(self, X: object) -> np.ndarray:
         self._check_fitted()
-        Xa = np.atleast_2d(np.asarray(X, dtype=float))
         n = self.X_train_.shape[1]
+        try:
+            Xa = np.asarray(X, dtype=float)
+        except (TypeError, ValueError):
+            raise ClgpError("X", "must be an array of numbers") from None
+        # As in fit: a 1-D X is N points of dimension 1 when n = 1 (a column); for n > 1 a
+        # 1-D X of length n is one point (a row).
+        if Xa.ndim == 0:
+            Xa = Xa.reshape(1, 1)
+        elif Xa.ndim == 1:
+            Xa = Xa[:, None] if n == 1 else Xa[None, :]
         if Xa.shape[-1] != n or Xa.ndim != 2:
             raise ClgpError("X", f"must have {n} columns (input dimension), got {Xa.shape}")
         if not np.all(np.isfinite(Xa)):

@@ -38,10 +38,11 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from clgp_casadi.cases import CASES
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, integrator_chain
-from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.errors import ClgpError, check_types, finite_vector, positive_scalar
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import FreeReference, ReferenceSpec
 from clgp_casadi.result import SimulationResult
@@ -66,6 +67,8 @@ def _half_widths(name: str, value: float | Sequence[float], size: int) -> np.nda
         raise ClgpError(f"box {name}", f"needs 1 or {size} half-widths, got {arr.size}")
     if np.any(arr < 0):
         raise ClgpError(f"box {name}", f"half-widths must be >= 0, got {arr.tolist()}")
+    if name == "e" and np.any(arr == 0):
+        raise ClgpError("box e", f"half-widths must be > 0 (at e = 0, V' = 0 proves nothing), got {arr.tolist()}")
     return arr
 
 
@@ -269,6 +272,17 @@ def vdot_function(loop: ClosedLoop) -> ca.Function:
                        ["e", "x", "w_tilde", "d", "u_gp", "u_ref"], ["vdot", "e2", "s", "r0"])
 
 
+def check_samples_memory(samples: int, n: int, m: int) -> None:
+    """Raise a :class:`ClgpError` if ``samples`` points (inputs, outputs and ratios, float64)
+    would take more than :data:`~clgp_casadi.simulation.MEMORY_FRACTION` of the physical memory."""
+    from clgp_casadi.simulation import MEMORY_FRACTION, format_bytes, physical_memory_bytes
+    need = 8.0 * samples * (2 * n + m + 2 + 4 + 2)  # e, x, w~, d, u_GP; 4 outputs; ratios, mask
+    have = physical_memory_bytes()
+    if need > MEMORY_FRACTION * have:
+        raise ClgpError("samples", f"{samples} samples need {format_bytes(need)} of memory (limit "
+                        f"{MEMORY_FRACTION:.0%} of {format_bytes(have)}); use fewer samples")
+
+
 @dataclass(frozen=True)
 class PointwiseCheck:
     """Result of the sampled test of ``V' < 0``."""
@@ -319,9 +333,10 @@ def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ClgpError("samples", f"must be an integer >= 1, got {samples!r}")
+    law = loop.law
+    check_samples_memory(int(samples), law.n, law.m)
     t0 = time.perf_counter()
     N = int(samples)
-    law = loop.law
     data = box.sample(law.n, law.m, N, np.random.default_rng(seed))
     law.plant.check_input_gain(np.hstack([data["x"], box.x_grid(law.n)]), "in the verification box")
     F = vdot_function(loop).map(N)
@@ -453,8 +468,10 @@ class VerificationReport:
 
     @property
     def passed(self) -> bool:
-        """Static checks pass and no sampled point has V' >= 0."""
-        return self.static.passed and self.pointwise.violations == 0
+        """Static checks pass, no sampled point has V' >= 0, and every reported figure is
+        finite (NaN is never a pass)."""
+        finite = np.isfinite([self.static.p_min_eig, self.static.lyap_residual_rel, self.pointwise.max_vdot_over_e2])
+        return self.static.passed and self.pointwise.violations == 0 and bool(finite.all())
 
     def reasons(self) -> list[str]:
         """Why the verification failed (empty when it passed)."""
@@ -467,6 +484,8 @@ class VerificationReport:
             out.append(f"S is not positive definite (min eigenvalue {st.s_min_eig:.4g})")
         if st.lyap_residual_rel > LYAP_RTOL:
             out.append(f"Lyapunov residual {st.lyap_residual_rel:.3g} (relative) > {LYAP_RTOL:g}")
+        if not np.isfinite(self.pointwise.max_vdot_over_e2):
+            out.append(f"max V'/||e||^2 is {self.pointwise.max_vdot_over_e2} (not finite)")
         if self.pointwise.violations:
             out.append(f"V' >= 0 at {self.pointwise.violations} of {self.pointwise.samples} samples "
                        f"(max V'/||e||^2 = {self.pointwise.max_vdot_over_e2:.4g})")
@@ -516,6 +535,14 @@ def verify(
     ``settings`` and applies :func:`trajectory_check`
     (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``).
     """
+    check_types(plant=(plant, Plant), design=(design, (Design, type(None))), box=(box, VerificationBox),
+                law=(law, LawSettings), settings=(settings, SimulationSettings))
+    if isinstance(cases, str):
+        cases = tuple(c.strip() for c in cases.split(",") if c.strip())
+    for c in cases if trajectories else ():
+        if c not in CASES:
+            raise ClgpError("cases", f"entries must be one of {', '.join(CASES)}, got {c!r}")
+    floor_factor = positive_scalar("floor_factor", floor_factor, allow_zero=True)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
