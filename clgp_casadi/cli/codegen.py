@@ -1,6 +1,7 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
-    clgp codegen PLANT --out DIR [--compile] [--gp-points 100] [--dt 0.001] [--gains k1,...]
+    clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--dt 0.001]
+                 [--gains k1,... | --poles p1,...] [--gamma G] [--rho R] [--robust-mode M] [--case e]
 
 The handler returns the exit status: 0 written (and, with ``--compile``, built, loaded
 with ``ca.external`` and checked against CasADi); 1 the C compiler failed (its message on
@@ -13,6 +14,7 @@ import argparse
 import sys
 from typing import Any
 
+from clgp_casadi.cli.args import add_design_options
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -23,13 +25,6 @@ from clgp_casadi.errors import ClgpError
 MAX_GP_POINTS = 20_000
 WARN_GP_POINTS = 2_000
 C_BYTES_PER_GP_POINT = 1900
-
-
-def _gains(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"gains must be comma-separated numbers, got {text!r}") from None
 
 
 def check_gp_points(n: int) -> None:
@@ -47,16 +42,21 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
     from clgp_casadi.codegen.build import CompileError
     from clgp_casadi.codegen.controller import generate_controller
+    from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
+    from clgp_casadi.robustness import RobustSettings
 
     check_output_dir("--out", args.out)
     check_gp_points(args.gp_points)
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains)
+    des = design(plant, gains=args.gains, poles=args.poles)
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
+                      cl_step=args.cl_step)
     try:
-        res = generate_controller(plant, args.out, design=des, dt=args.dt, gp_points=args.gp_points,
-                                  compile=args.compile)
+        res = generate_controller(plant, args.out, design=des, law=law, dt=args.dt,
+                                  gp_points=args.gp_points, compile=args.compile, force=args.force,
+                                  case=args.case)
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_COMPILE_FAILED
@@ -69,6 +69,8 @@ def cmd_codegen(args: argparse.Namespace) -> int:
         print(f"  library: {res.library.name} ({res.library.stat().st_size} bytes), loaded with "
               f"ca.external: {plant.name}_step matches CasADi")
     print(f"  build the standalone example: make -C {res.directory} && make -C {res.directory} run")
+    if res.learner_files:
+        print(f"  closed loop of case {args.case} in C: make -C {res.directory} sim && {res.sim}")
     return 0
 
 
@@ -87,7 +89,10 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--gp-points", type=int, default=100, metavar="N",
                    help="fixed GP window size N of the generated GP mean (default 100)")
     p.add_argument("--dt", type=float, default=1e-3, help="sample time of the CL update in s (default 0.001)")
-    p.add_argument("--gains", type=_gains, default=None,
-                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite files in DIR that codegen did not write (default: refuse)")
+    add_design_options(p)
+    p.add_argument("--case", choices=["a", "b", "c", "d", "e"], default="e",
+                   help="the case `make -C DIR sim` simulates in C (default e)")
     p.set_defaults(func=cmd_codegen)
     return p

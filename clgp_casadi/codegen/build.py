@@ -1,12 +1,16 @@
 """Compile CasADi Functions to C shared libraries, load them back, cache them (a leaf module).
 
-Caching: a library's file name carries a hash of the generated source, the compiler and
-its flags, ``{name}_{hash16}.so``. An unchanged source reuses the library; any change
-gives a new file name, so a stale library is never loaded (this also sidesteps the
-dynamic loader, which returns an already loaded library for a path it has seen). Sources
-are generated in a private directory first, so concurrent builds of the same name in
-one directory cannot compile each other's source. Nothing is compiled at import time and
-the working directory is never changed.
+Caching: a library's file name carries a hash of the generated source, the compiler (its
+path and ``--version`` text), its flags and the CasADi version, ``{name}_{hash16}.so``. An
+unchanged source reuses the library; any change gives a new file name, so a stale library
+is never loaded (this also sidesteps the dynamic loader, which returns an already loaded
+library for a path it has seen). Every library is compiled to a private temporary file and
+renamed into place atomically, so a concurrent reader never sees half a library. A cached
+library is checked when loaded back (it must load and have the Function's signature); one
+that fails is removed and rebuilt, so a damaged cache heals instead of failing every later
+run. Sources are generated in a private directory first, so concurrent builds of the same
+name in one directory cannot compile each other's source. Nothing is compiled at import
+time and the working directory is never changed.
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -26,8 +31,10 @@ from clgp_casadi.errors import ClgpError
 #: Flags every build uses: strict ISO C99, all warnings as errors (as CasADi's own tests).
 #: ``-Wno-unused-parameter`` is the one exception, and needed: CasADi's generated
 #: functions share one signature ``(arg, res, iw, w, mem)`` and leave some of it unused.
-BASE_FLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra",
-                               "-Werror", "-pedantic", "-Wno-unused-parameter")
+#: ``-fno-semantic-interposition`` lets gcc inline and call CasADi's static helpers
+#: (``casadi_sq``, ...) directly inside the ``-fPIC`` library instead of through the PLT.
+BASE_FLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-fno-semantic-interposition", "-shared", "-std=c99",
+                               "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wno-unused-parameter")
 _C_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -71,44 +78,64 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
     return directory / f"{name}.c"
 
 
-def compile_library(c_file: Path, name: str, directory: Path, *, compiler: str = "gcc",
-                    extra_flags: Sequence[str] = ()) -> Path:
-    """Compile ``c_file`` to ``directory/{name}_{hash16}.so`` (gcc, :data:`BASE_FLAGS`).
+@lru_cache(maxsize=8)
+def compiler_identity(cc: str) -> str:
+    """``cc --version`` (first line), part of the cache key: a compiler upgrade rebuilds."""
+    try:
+        proc = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return cc
+    return f"{cc} {(proc.stdout.splitlines() or [''])[0]}"
 
-    The hash covers the source bytes, the compiler and every flag; an existing library
-    of that name is reused. The compiler gets an argument list (no shell) and writes a
-    temporary file that is renamed atomically. Raises :class:`CompileError` with the
-    compiler's stderr if compilation fails or the compiler is missing.
+
+def library_key(source: bytes, cc: str, flags: Sequence[str]) -> str:
+    """16 hex digits of sha256 over the source, the compiler identity, flags and CasADi version."""
+    digest = hashlib.sha256()
+    for part in (source, compiler_identity(cc).encode(), "\0".join(flags).encode(),
+                 ca.CasadiMeta.version().encode()):
+        digest.update(part)
+        digest.update(b"\0")
+    return digest.hexdigest()[:16]
+
+
+def compile_library(c_file: Path, name: str, directory: Path, *, compiler: str = "gcc",
+                    extra_flags: Sequence[str] = (), rebuild: bool = False) -> Path:
+    """Compile ``c_file`` to ``directory/{name}_{key}.so`` (gcc, :data:`BASE_FLAGS`).
+
+    ``key`` is :func:`library_key`; an existing library of that name is reused unless
+    ``rebuild``. The compiler gets an argument list (no shell) and writes a private
+    temporary file (``mkstemp``) that is renamed atomically. Raises :class:`CompileError`
+    with the compiler's stderr if compilation fails or the compiler is missing.
     """
     cc = find_compiler(compiler)
     if cc is None:
         raise CompileError(f"C compiler {compiler!r} not found on PATH")
     flags = list(BASE_FLAGS) + [str(f) for f in extra_flags]
-    digest = hashlib.sha256()
-    for part in (Path(c_file).read_bytes(), compiler.encode(), "\0".join(flags).encode()):
-        digest.update(part)
-        digest.update(b"\0")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    lib = directory / f"{name}_{digest.hexdigest()[:16]}.so"
-    if lib.exists():
+    lib = directory / f"{name}_{library_key(Path(c_file).read_bytes(), cc, flags)}.so"
+    if lib.exists() and not rebuild:
         return lib
-    tmp = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{lib.name}.", suffix=".tmp", dir=directory)
+    os.close(fd)
+    tmp = Path(tmp_name)
     cmd = [cc, *flags, str(c_file), "-o", str(tmp), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise CompileError(f"compiling {c_file} failed ({' '.join(cmd)})", proc.stderr)
+        os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
+    finally:
         tmp.unlink(missing_ok=True)
-        raise CompileError(f"compiling {c_file} failed ({' '.join(cmd)})", proc.stderr)
-    os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
     return lib
 
 
 def build_library(functions: Sequence[ca.Function], name: str, directory: Path, *,
                   compiler: str = "gcc", extra_flags: Sequence[str] = (),
-                  with_jacobians: bool = False) -> Path:
+                  with_jacobians: bool = False, rebuild: bool = False) -> Path:
     """Generate ``functions`` into one C file and compile it to a shared library.
 
-    Returns ``directory/{name}_{hash}.so`` (:func:`compile_library`); ``directory/{name}.c``
+    Returns ``directory/{name}_{key}.so`` (:func:`compile_library`); ``directory/{name}.c``
     and ``.h`` are left beside it. The source is generated in a private directory and
     compiled from there, so parallel builds cannot mix sources. ``with_jacobians`` as in
     :func:`generate_source`.
@@ -117,7 +144,8 @@ def build_library(functions: Sequence[ca.Function], name: str, directory: Path, 
     directory.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=directory) as private:
         c_file = generate_source(functions, name, Path(private), with_jacobians=with_jacobians)
-        lib = compile_library(c_file, name, directory, compiler=compiler, extra_flags=extra_flags)
+        lib = compile_library(c_file, name, directory, compiler=compiler, extra_flags=extra_flags,
+                              rebuild=rebuild)
         for src in (c_file, c_file.with_suffix(".h")):
             os.replace(src, directory / src.name)
     return lib
@@ -139,14 +167,34 @@ def default_cache_dir() -> Path:
     return Path(base) / "clgp_casadi"
 
 
+def same_signature(f: ca.Function, g: ca.Function) -> bool:
+    """Whether ``g`` has ``f``'s input/output names and sparsity patterns."""
+    if (f.n_in(), f.n_out()) != (g.n_in(), g.n_out()) or f.name_in() != g.name_in() \
+            or f.name_out() != g.name_out():
+        return False
+    return all(f.sparsity_in(i) == g.sparsity_in(i) for i in range(f.n_in())) and \
+        all(f.sparsity_out(i) == g.sparsity_out(i) for i in range(f.n_out()))
+
+
 def compile_function(f: ca.Function, directory: Path | None = None, *,
                      compiler: str = "gcc") -> ca.Function:
-    """``f`` compiled to C (cached by source hash in ``directory``) and loaded back.
+    """``f`` compiled to C (cached by :func:`library_key` in ``directory``) and loaded back.
 
     The result is a ``ca.external`` with the same inputs and outputs, evaluating the
     same operations in double precision; ``Function.buffer()`` works on it as on ``f``.
+    Load-back check: a cached library that does not load, or whose Function does not have
+    ``f``'s signature, is rebuilt once (a damaged or foreign file never sticks).
     """
     directory = default_cache_dir() if directory is None else Path(directory)
-    return load_external(f.name(), build_library([f], f.name(), directory, compiler=compiler))
-
-
+    lib = build_library([f], f.name(), directory, compiler=compiler)
+    try:
+        loaded = load_external(f.name(), lib)
+        if same_signature(f, loaded):
+            return loaded
+    except RuntimeError:
+        pass
+    lib = build_library([f], f.name(), directory, compiler=compiler, rebuild=True)
+    loaded = load_external(f.name(), lib)
+    if not same_signature(f, loaded):
+        raise CompileError(f"library {lib} does not provide {f.name()} with its signature")
+    return loaded

@@ -8,6 +8,7 @@ Compilation and loading live in :mod:`clgp_casadi.codegen.build`.
 """
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -15,6 +16,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.build import (
@@ -23,6 +25,8 @@ from clgp_casadi.codegen.build import (
     generate_source,
     load_external,
 )
+from clgp_casadi.codegen.learner import LearnerSettings, learner_functions, learner_texts, plant_functions
+from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
@@ -32,10 +36,12 @@ from clgp_casadi.gp.kernel import gp_mean_function
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
+from clgp_casadi.simulation import SimulationSettings
 
 #: Exported components, in the order they are emitted: ``{plant}_{component}``.
 COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
-                               "lyapunov_dot", "robust_gain", "step")
+                               "lyapunov_dot", "robust_gain", "step", "step_record", "gp_kernel",
+                               "gp_kernel_grad")
 #: Components whose Jacobian ``jac_{plant}_{component}`` is emitted too, so the function
 #: loaded with ``ca.external`` can be differentiated (sign/fabs-switched ones are not).
 JACOBIAN_COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "gp_mean")
@@ -108,6 +114,7 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
     if compensator is None:
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
+        out.update(learner_functions(law, dt, gp_points))
         step, gain = ctrl.step_function(f"{p}_step"), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)
@@ -142,12 +149,18 @@ class CodegenResult:
     functions: dict[str, ca.Function]
     exported: tuple[str, ...]
     library: Path | None = None
+    learner_files: tuple[Path, ...] = ()
 
     @property
     def files(self) -> tuple[Path, ...]:
         """The generated text files (not the library)."""
         return (self.c_file, self.header, self.sizes_header, self.main, self.makefile,
-                self.readme, self.example_input)
+                self.readme, self.example_input, *self.learner_files)
+
+    @property
+    def sim(self) -> Path:
+        """The closed-loop simulation binary that ``make -C directory sim`` builds."""
+        return self.directory / f"{self.plant}_sim"
 
     def load(self, component: str) -> ca.Function:
         """``ca.external`` of ``{plant}_{component}`` (or ``jac_...``) from the library."""
@@ -184,7 +197,11 @@ def example_inputs(step: ca.Function) -> list[np.ndarray]:
 def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Design | None = None,
                         reference: ReferenceSpec = None, law: LawSettings = LawSettings(),
                         dt: float = 1e-3, gp_points: int = 100, compile: bool = False,
-                        compiler: str = "gcc", compensator: ca.Function | None = None) -> CodegenResult:
+                        compiler: str = "gcc", compensator: ca.Function | None = None,
+                        force: bool = False, case: str | Case = "e",
+                        settings: SimulationSettings | None = None, refit_maxiter: int = 200,
+                        fixed_hyperparameters: tuple[Sequence[float], float, float] | None = None,
+                        ) -> CodegenResult:
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
@@ -192,6 +209,9 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     ``{plant}_controller_sizes.h`` (dimensions and work sizes as macros), ``main.c`` (one
     fused step from numbers on stdin), ``Makefile``, ``example_input.txt`` and ``README.md``.
     The output is deterministic: the same arguments give byte-identical files.
+    Everything is generated in a private directory first and moved into ``out_dir`` under
+    a lock (:mod:`clgp_casadi.codegen.output`): concurrent runs never mix their files, and
+    a file in ``out_dir`` that codegen did not write is never replaced unless ``force``.
     ``compile=True`` also builds ``{plant}_controller_{hash}.so`` (:func:`compile_library`)
     and checks ``{plant}_step`` loaded with ``ca.external`` against the in-process Function.
 
@@ -207,7 +227,15 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         Function is emitted into the C file as a dependency of ``{plant}_step``; a
         ``ca.external`` one is called by its C symbol, which the build must link (its
         library).  The step then has no window inputs.  A Python Callback cannot be
-        generated.
+        generated. The C learner and ``make sim`` are then not generated (they run
+        the online GP window).
+    force : overwrite files in ``out_dir`` that codegen did not write (or that were edited).
+    case, settings : what ``make sim`` simulates (default case e, :class:`SimulationSettings`
+        defaults with the GP window ``gp_points`` and sample time ``dt``); the learner's
+        schedule (CL end, GP data, refits) and stack capacity come from them too.
+    refit_maxiter : iteration limit of the C learner's projected-BFGS hyperparameter refit.
+    fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
+        refactors the window with these values (a budgeted online GP).
 
     Returns
     -------
@@ -232,6 +260,24 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
     comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
+    case_obj = case if isinstance(case, Case) else get_case(case)
+    sim_settings = settings if settings is not None else SimulationSettings()
+    # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
+    # GP case stops at its first refit with that error, as Python's would)
+    sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
+    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy or sim_settings.sensors.accel != "measured":
+        raise ClgpError("settings", "the C learner and simulation support measured x_n', no measurement "
+                        "noise and the ideal actuator only (sensors/actuator options are not generated yet)")
+    if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
+        raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
+    fixed = None
+    if fixed_hyperparameters is not None:
+        f_ell, f_sf2, f_sn2 = fixed_hyperparameters
+        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
+        if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
+            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
+        fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
+    learner = LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed)
     functions = controller_functions(cl, dt, int(gp_points), comp_fn)
     emitted: list[ca.Function] = []
     for comp in COMPONENTS:
@@ -241,30 +287,48 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         if comp in JACOBIAN_COMPONENTS:
             emitted.append(functions[comp].jacobian())
     name = f"{plant.name}_controller"
-    c_file = generate_source(emitted, name, out)
     step = functions["step"]
     inputs = example_inputs(step)
     info = tpl.ControllerInfo(plant=plant.name, n=plant.order, m=plant.m, gp_points=int(gp_points),
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
                               law=law, casadi_version=ca.CasadiMeta.version())
+    with_learner = comp_fn is None  # the learner runs the online GP window
+    plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else []
+    with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
+        c_private = generate_source(emitted, name, Path(private))
+        files = {c_private.name: c_private.read_bytes(), f"{name}.h": c_private.with_suffix(".h").read_bytes()}
+        if with_learner:
+            c_plant = generate_source(plant_fns, f"{plant.name}_plant", Path(private))
+            files.update({c_plant.name: c_plant.read_bytes(),
+                          f"{plant.name}_plant.h": c_plant.with_suffix(".h").read_bytes()})
     texts = {
         f"{name}_sizes.h": tpl.sizes_header(info, emitted),
         "main.c": tpl.example_main(info, step),
-        "Makefile": tpl.makefile(info, step),
+        "Makefile": tpl.makefile(info, step, sim=with_learner),
         "example_input.txt": tpl.example_input(step, inputs),
         "README.md": tpl.readme(info, emitted, step),
     }
-    for fname, text in texts.items():
-        (out / fname).write_text(text, encoding="utf-8", newline="\n")
+    extra: tuple[str, ...] = ()
+    if with_learner:
+        called = [functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix")]
+        w0 = case_obj.initial_weights(plant.w_star)
+        texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
+        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", "clgp_learner.h",
+                 "clgp_learner.c", f"{plant.name}_sim.c")
+    files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
+    c_file = out / f"{name}.c"
     result = CodegenResult(
         plant=plant.name, directory=out, c_file=c_file, header=c_file.with_suffix(".h"),
         sizes_header=out / f"{name}_sizes.h", main=out / "main.c", makefile=out / "Makefile",
         readme=out / "README.md", example_input=out / "example_input.txt", functions=functions,
-        exported=tuple(f.name() for f in emitted),
+        exported=tuple(f.name() for f in emitted), learner_files=tuple(out / f for f in extra),
     )
+    with locked(out):
+        write_files(out, files, force=force)
+        if compile:
+            lib = compile_library(c_file, name, out, compiler=compiler)
+            result = replace(result, library=lib)
     if compile:
-        lib = compile_library(c_file, name, out, compiler=compiler)
-        result = replace(result, library=lib)
         _check_loaded(result.load("step"), step, inputs)
     return result
 

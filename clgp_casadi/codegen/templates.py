@@ -212,8 +212,22 @@ int main(void) {{
 """
 
 
-def makefile(info: ControllerInfo, step: ca.Function) -> str:
-    """``Makefile``: the example with the strict flags, ``run``, ``lib``, ``clean``."""
+def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True) -> str:
+    """``Makefile``: the example with the strict flags, ``run``, ``lib``, ``sim``, ``clean``.
+
+    Without ``sim`` (a controller with an external compensator, no learner), ``make sim``
+    says so and fails.
+    """
+    text = _makefile(info)
+    if not sim:
+        head, _, _ = text.partition("clgp_learner.o:")
+        text = (head + "sim:\n\t@echo 'no closed-loop simulation: this controller has an external "
+                "compensator (no online GP learner)'; exit 1\n\nclean:\n\trm -f $(EXAMPLE) main.o "
+                f"{info.plant}_controller.o lib{info.plant}_controller.so\n\n.PHONY: all lib run sim clean\n")
+    return text
+
+
+def _makefile(info: ControllerInfo) -> str:
     p = info.plant
     return f"""\
 # Standalone build of the generated {p} controller (clgp_casadi). Needs a C99 compiler
@@ -221,6 +235,7 @@ def makefile(info: ControllerInfo, step: ca.Function) -> str:
 #   make        build {p}_step_example (warnings are errors)
 #   make run    one control step on example_input.txt, prints u and the other outputs
 #   make lib    shared library lib{p}_controller.so
+#   make sim    {p}_sim: the closed loop (plant, controller, learner) in C; ./{p}_sim [--T s]
 #   make clean
 CC = gcc
 # The one relaxation: CasADi's functions share the signature (arg, res, iw, w, mem)
@@ -229,6 +244,8 @@ STRICT = -std=c99 -Wall -Wextra -Werror -pedantic -Wno-unused-parameter
 CFLAGS = -O2
 LDLIBS = -lm
 EXAMPLE = {p}_step_example
+SIM = {p}_sim
+LEARNER_H = clgp_learner.h clgp_learner_config.h {p}_controller.h
 
 all: $(EXAMPLE)
 
@@ -242,17 +259,31 @@ main.o: main.c {p}_controller.h {p}_controller_sizes.h
 \t$(CC) $(STRICT) $(CFLAGS) -c {p}_controller.c -o $@
 
 lib{p}_controller.so: {p}_controller.c
-\t$(CC) $(STRICT) $(CFLAGS) -fPIC -shared {p}_controller.c -o $@ $(LDLIBS)
+\t$(CC) $(STRICT) $(CFLAGS) -fPIC -fno-semantic-interposition -shared {p}_controller.c -o $@ $(LDLIBS)
 
 lib: lib{p}_controller.so
+
+clgp_learner.o: clgp_learner.c $(LEARNER_H)
+\t$(CC) $(STRICT) $(CFLAGS) -c clgp_learner.c -o $@
+
+{p}_plant.o: {p}_plant.c
+\t$(CC) $(STRICT) $(CFLAGS) -c {p}_plant.c -o $@
+
+{p}_sim.o: {p}_sim.c $(LEARNER_H) {p}_plant.h
+\t$(CC) $(STRICT) $(CFLAGS) -c {p}_sim.c -o $@
+
+$(SIM): {p}_sim.o clgp_learner.o {p}_controller.o {p}_plant.o
+\t$(CC) $(CFLAGS) -o $@ {p}_sim.o clgp_learner.o {p}_controller.o {p}_plant.o $(LDLIBS)
+
+sim: $(SIM)
 
 run: $(EXAMPLE)
 \t./$(EXAMPLE) < example_input.txt
 
 clean:
-\trm -f $(EXAMPLE) main.o {p}_controller.o lib{p}_controller.so
+\trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o clgp_learner.o {p}_sim.o lib{p}_controller.so
 
-.PHONY: all lib run clean
+.PHONY: all lib run sim clean
 """
 
 

@@ -3,22 +3,32 @@
 This is the single definition of the kernel: the hyperparameter fit, the online
 window, the in-loop compensator and the generated C all evaluate it from here.
 
-    k(x, x') = sf2 * exp(-1/2 * sum_i (x_i - x'_i)^2 / ell_i^2)
+    k(x, x') = sf2 * exp(sum_i c_i (x_i - x'_i)^2),   c_i = -1/(2 ell_i^2)
 
 (ARD: one length scale per input; isotropic = all ``ell_i`` equal.)  The GP
 posterior mean over a window ``X`` (N x n) with weights ``alpha = (K + sn2 I)^-1 y`` is
 
-    mu(x) = sum_j alpha_j k(x, X_j).
+    mu(x) = sf2 * sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2).
+
+Written this way, the coefficients ``c_i`` are formed once per evaluation (n divisions,
+not N n) and ``sf2`` multiplies the sum once (not each of the N terms): per window point
+the mean costs n subtractions, squares, multiplications and additions and one ``exp`` --
+what a hand-written C loop does.
 """
 from __future__ import annotations
 
 import casadi as ca
 
 
+def kernel_coefficients(ell: ca.SX) -> ca.SX:
+    """c_i = -1 / (2 ell_i^2), the exponent's coefficients of the SE kernel."""
+    return -0.5 / (ell * ell)
+
+
 def se_kernel(x: ca.SX, x2: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
-    """k(x, x') = sf2 exp(-1/2 sum_i ((x_i - x'_i)/ell_i)^2) for column vectors x, x'."""
-    z = (x - x2) / ell
-    return sf2 * ca.exp(-0.5 * ca.dot(z, z))
+    """k(x, x') = sf2 exp(sum_i c_i (x_i - x'_i)^2), c_i = -1/(2 ell_i^2), for column vectors."""
+    d = x - x2
+    return sf2 * ca.exp(ca.dot(kernel_coefficients(ell), d * d))
 
 
 def se_kernel_function(n: int) -> ca.Function:
@@ -32,10 +42,18 @@ def se_kernel_function(n: int) -> ca.Function:
 
 
 def gp_mean_expression(x: ca.SX, X: ca.SX, alpha: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
-    """mu(x) = sum_j alpha_j k(x, X_j), X given row-wise (N x n)."""
+    """mu(x) = sf2 sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2), X given row-wise (N x n).
+
+    Equal to ``sum_j alpha_j se_kernel(x, X_j, ell, sf2)``, with ``c`` formed once and
+    ``sf2`` factored out of the sum.
+    """
     N = X.shape[0]
-    kvec = ca.vertcat(*[se_kernel(x, X[j, :].T, ell, sf2) for j in range(N)])
-    return ca.dot(kvec, alpha)
+    c = kernel_coefficients(ell)
+    terms = []
+    for j in range(N):
+        d = x - X[j, :].T
+        terms.append(alpha[j] * ca.exp(ca.dot(c, d * d)))
+    return sf2 * ca.sum1(ca.vertcat(*terms))
 
 
 def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:

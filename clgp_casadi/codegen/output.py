@@ -1,0 +1,99 @@
+"""The output directory of ``clgp codegen``: locked, atomic, never overwriting a user's file.
+
+Writing a generated set of files into ``--out`` happens under an exclusive ``flock`` on
+``DIR/.clgp-codegen.lock``, so two concurrent runs into one directory are serialized and
+each leaves a consistent set (never ``.c`` from one run and ``sizes.h`` from the other).
+Each file is written to a private temporary file and renamed into place (atomic on POSIX).
+
+``DIR/.clgp-codegen.json``, the manifest, records every file codegen wrote with its sha256.
+A file about to be replaced must be one of them, unchanged since; anything else -- a
+user's ``README.md``, ``Makefile`` or ``main.c``, or a generated file edited since -- is
+refused with one :class:`~clgp_casadi.errors.ClgpError` unless ``force=True``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+
+from clgp_casadi.errors import ClgpError
+
+MANIFEST = ".clgp-codegen.json"
+LOCK = ".clgp-codegen.lock"
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+@contextmanager
+def locked(directory: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``directory`` (``flock``; a no-op without fcntl)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - non-POSIX
+        yield
+        return
+    with open(directory / LOCK, "a+b") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def read_manifest(directory: Path) -> dict[str, str]:
+    """``{file name: sha256}`` of the files codegen wrote into ``directory`` ({} if none)."""
+    try:
+        data = json.loads((Path(directory) / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    files = data.get("files", {}) if isinstance(data, dict) else {}
+    return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else {}
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a private temporary file and ``os.replace``."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def foreign_files(directory: Path, names: list[str], manifest: Mapping[str, str]) -> list[str]:
+    """Those of ``names`` that exist in ``directory`` but were not written by codegen as they are."""
+    bad = []
+    for name in names:
+        path = directory / name
+        if path.exists() and (name not in manifest or not path.is_file()
+                              or _sha256(path.read_bytes()) != manifest[name]):
+            bad.append(name)
+    return bad
+
+
+def write_files(directory: Path, files: Mapping[str, bytes], *, force: bool = False) -> None:
+    """Write ``files`` (name -> bytes) into ``directory``; call under :func:`locked`.
+
+    Refuses (one ClgpError naming ``out``) if one of them would replace a file codegen did
+    not write, unless ``force``. Updates the manifest after the files are in place.
+    """
+    directory = Path(directory)
+    manifest = read_manifest(directory)
+    if not force:
+        bad = foreign_files(directory, sorted(files), manifest)
+        if bad:
+            raise ClgpError("out", f"{directory} holds {', '.join(bad)} not written by clgp codegen "
+                            "(or edited since); pass --force (force=True) to overwrite")
+    for name, data in files.items():
+        atomic_write(directory / name, data)
+        manifest[name] = _sha256(data)
+    atomic_write(directory / MANIFEST, (json.dumps({"files": dict(sorted(manifest.items()))},
+                                                   indent=1) + "\n").encode())

@@ -1,0 +1,123 @@
+"""``make sim``: the closed loop in C (generated plant, C learner) against ``simulate`` in Python,
+on every bundled model and a plant written here; the C learner's pieces against Python's."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import textwrap
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clgp_casadi import bundled_models, load_plant, simulate
+from clgp_casadi.codegen.build import find_compiler
+from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.gp.schedule import GPSchedule
+from clgp_casadi.simulation import SimulationSettings
+
+pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,
+                                reason="gcc and make needed")
+USER_PLANT = textwrap.dedent("""\
+    import casadi as ca
+    from clgp_casadi import Plant
+
+    def make_plant():
+        return Plant(name="user_sim3", order=3,
+                     regressor=lambda x: [ca.tanh(x[0]), x[1] * x[2], 1.0, ca.cos(x[2])],
+                     w_true=[0.5, -0.2, 0.1, 0.3],
+                     disturbance=lambda x, t: 0.3 * ca.sin(2 * t) + 0.1 * x[0])
+""")
+#: Case e on a compressed schedule (all phases; 8 refits of a 20-point window in 8 s), so the
+#: comparison covers the stack, the window updates and the refits at a fraction of 30 s.
+SHORT = SimulationSettings(T=8.0, learning_end=4.0, disturbance_start=4.0,
+                           gp=GPSchedule(data_start=4.0, sample_period=0.05, compensate_start=5.0,
+                                         window=20, refit_period=0.4))
+PLANTS = bundled_models() + ["user_file"]
+
+
+@pytest.fixture(scope="module")
+def sims(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """Generate every plant's C simulation, build them two at a time, run them."""
+    root = tmp_path_factory.mktemp("sims")
+    plant_file = root / "user_sim3.py"
+    plant_file.write_text(USER_PLANT)
+    plants = {name: load_plant(plant_file if name == "user_file" else name) for name in PLANTS}
+    res = {name: generate_controller(p, root / name, gp_points=SHORT.gp.window, settings=SHORT)
+           for name, p in plants.items()}
+
+    def build(name: str) -> dict:
+        r = res[name]
+        subprocess.run(["make", "-s", "-C", str(r.directory), "sim"], check=True, capture_output=True)
+        out = subprocess.run([str(r.sim)], check=True, capture_output=True, text=True).stdout
+        return json.loads(out)
+
+    with ThreadPoolExecutor(2) as pool:
+        got = dict(zip(PLANTS, pool.map(build, PLANTS)))
+    return {name: (plants[name], res[name], got[name]) for name in PLANTS}
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_c_simulation_matches_python(sims, name: str) -> None:
+    plant, _, c = sims[name]
+    py = simulate(plant, "e", settings=SHORT).metrics
+    # The loop's own conditioning, measured: w(0) moved by -1e-13 and by 1e-12. On some plants
+    # (the order-3 and order-4 ones) the history stack's discrete replace/keep decisions
+    # amplify that to 1e-3..1e-1 in w_final and ~1 % in the tracking error; no two
+    # floating-point implementations can agree better than that there, so the tolerance is
+    # the larger of the target (1e-6 in w, 1 % relative in the error) and 10x the spread.
+    w_spread = e_spread = 0.0
+    for dw in (-1e-13, 1e-12):
+        pert = simulate(plant, "e", settings=SHORT, w0=np.full(plant.m, dw)).metrics
+        w_spread = max(w_spread, float(np.max(np.abs(np.subtract(pert["w_final"], py["w_final"])))))
+        e_spread = max(e_spread, abs(pert["avg_tracking_error_pct"] / py["avg_tracking_error_pct"] - 1.0))
+    # the refit optimizers differ (projected BFGS in C, L-BFGS-B in Python) but stop at the
+    # same optimum up to their tolerances, which moves u_GP, and the error, far below 1 %
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=max(1e-2, 10 * e_spread))
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=max(1e-6, 10 * w_spread))
+    if name in ("chowdhary2010", "speed_drag", "wing_rock"):  # well conditioned: the targets hold
+        assert w_spread < 1e-9
+    assert set(c["phase_tracking_error_pct"]) == set(py["phase_tracking_error_pct"])
+    assert c["stack"]["size"] == py["stack"]["size"]
+    assert c["gp"]["fits"] == py["gp"]["fits"] > 0
+    assert c["gp"]["window_updates"] == py["gp"]["window_updates"]
+    assert c["dropped_samples"] == 0
+
+
+def test_paper_case_e_full_length(tmp_path: Path) -> None:
+    """The paper's 30 s case e with N = 100, as ``clgp codegen`` writes it by default."""
+    res = generate_controller("chowdhary2010", tmp_path)
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
+    py = simulate(load_plant("chowdhary2010"), "e").metrics
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    assert set(c["phase_tracking_error_pct"]) == {"0-10", "10-20", "20-30"}
+    # --T shortens the run; a bad value is one error line and exit status 2
+    short = json.loads(subprocess.run([str(res.sim), "--T", "12"], check=True, capture_output=True,
+                                      text=True).stdout)
+    assert short["T"] == 12 and short["phase_tracking_error_pct"]["20-30"] is None
+    bad = subprocess.run([str(res.sim), "--T", "x"], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+def test_sim_is_valgrind_clean(sims) -> None:
+    _, res, _ = sims["chowdhary2010"]
+    proc = subprocess.run(["valgrind", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=all",
+                           str(res.sim), "--T", "3.5"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr
+
+
+def test_fixed_hyperparameters_option(tmp_path: Path) -> None:
+    """The budgeted GP: no optimizer in C, each refit only refactors with the given values."""
+    s = replace(SHORT, T=6.0)
+    res = generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s,
+                              fixed_hyperparameters=((1.0, 2.0), 0.5, 1e-4))
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
+    assert c["gp"]["fits"] > 0 and c["gp"]["likelihood_evaluations"] == 0
