@@ -20,7 +20,7 @@ from clgp_casadi.cases import Case
 from clgp_casadi.codegen.learner_c import LEARNER_C, LEARNER_H
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.controller import STEP_INPUTS, STEP_OUTPUTS, ControllerSymbols
+from clgp_casadi.controller import STEP_OUTPUTS, ControllerSymbols
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.kernel import se_kernel, se_kernel_function
 from clgp_casadi.gp.regression import GPSettings
@@ -38,7 +38,7 @@ def step_record_function(ctrl: ControllerSymbols, name: str) -> ca.Function:
     law = ctrl.law
     return ca.Function(name, [*ctrl.inputs, ctrl.a_meas],
                        [ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next,
-                        law.phi, ctrl.w_phi], STEP_INPUTS, [*STEP_OUTPUTS, "phi", "w_phi"])
+                        law.phi, ctrl.w_phi], [*ctrl.input_names, "a_meas"], [*STEP_OUTPUTS, "phi", "w_phi"])
 
 
 def kernel_gradient_function(n: int, name: str) -> ca.Function:
