@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Union
@@ -62,6 +63,19 @@ class Reference:
         w = positive_scalar("omega", omega)
         t = ca.SX.sym("t")
         return cls(a * ca.sin(w * t), t, label=f"{a:g}*sin(t)" if w == 1.0 else f"{a:g}*sin({w:g}*t)")
+
+    @classmethod
+    def parse(cls, text: str) -> Reference:
+        """r(t) from a formula in t, e.g. ``"0.5*sin(t) + 0.2*sin(3.1*t)"``, parsed safely
+        (:func:`clgp_casadi.expression.parse_expression`: a whitelist, never ``eval``)."""
+        from clgp_casadi.expression import parse_expression
+
+        t = ca.SX.sym("t")
+        ref = cls(parse_expression(text, t), t, label=" ".join(text.split()))
+        r0 = float(ca.Function("r0", [t], [ref.expr])(0.0))
+        if not math.isfinite(r0):
+            raise ClgpError("reference", f"is not finite at t = 0 (r(0) = {r0}): {text!r}")
+        return ref
 
     def derivatives(self, n: int) -> list[ca.SX]:
         """[r, r', ..., r^(n)]; raises if some r^(j), j < n, is not differentiable."""
@@ -134,13 +148,16 @@ class FreeReference:
         return ca.jacobian(expr, self.t) + ca.jtimes(expr, self.xi[:n], self.xi[1:])
 
 
-ReferenceSpec = Union[Reference, Callable[[ca.SX], ca.SX], None]
+ReferenceSpec = Union[Reference, str, Callable[[ca.SX], ca.SX], None]
 
 
 def as_reference(spec: ReferenceSpec) -> Reference:
-    """Default reference (0.5 sin t), a :class:`Reference`, or a callable t -> expression."""
+    """Default reference (0.5 sin t), a :class:`Reference`, a formula in t (:meth:`Reference.parse`)
+    or a callable t -> expression."""
     if spec is None:
         return Reference.sinusoid()
     if isinstance(spec, Reference):
         return spec
+    if isinstance(spec, str):
+        return Reference.parse(spec)
     return Reference(spec)  # type: ignore[arg-type]

@@ -44,8 +44,14 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
-    """--T, --dt, --amplitude, --omega (the paper preset by default)."""
+    """--T, --dt, --amplitude, --omega, --reference, --state-limit (the paper preset by default)."""
     p.add_argument("--T", type=float, default=30.0, help="duration in s (default 30)")
     p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
     p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude A in r = A sin(omega t)")
     p.add_argument("--omega", type=float, default=1.0, help="reference frequency omega in rad/s (default 1)")
+    p.add_argument("--reference", metavar="EXPR|auto", default=None,
+                   help="r(t) as a formula in t, e.g. \"0.5*sin(t)+0.2*sin(3.1*t)\" (numbers, t, pi, e, "
+                   "+ - * / **, sin cos tan exp log sqrt tanh sinh cosh atan; replaces --amplitude/--omega), "
+                   "or auto: a sum of sines designed to excite the history stack (see --state-limit)")
+    p.add_argument("--state-limit", type=float_list("state-limit"), default=None, metavar="L1[,L2..]",
+                   help="with --reference auto: bounds on |r|, |r'|, ... (default 1 on |r| only)")

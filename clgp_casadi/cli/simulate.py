@@ -17,7 +17,6 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.design import design
     from clgp_casadi.gp.schedule import GPSchedule
     from clgp_casadi.loading import load_plant
-    from clgp_casadi.reference import Reference
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.sensing import SensorSettings
     from clgp_casadi.simulation import SimulationSettings
@@ -34,7 +33,29 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
         actuator=ActuatorSettings(u_max=args.u_max, rate_max=args.rate_max, delay=args.delay),
     )
     return {"plant": plant, "design": des, "law": law, "settings": settings,
-            "reference": Reference.sinusoid(args.amplitude, args.omega)}
+            "reference": chosen_reference(args, plant, des, law, settings)}
+
+
+def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, settings: Any) -> Any:
+    """r(t) of ``--reference`` (a formula, or ``auto``: designed) or of ``--amplitude/--omega``."""
+    from clgp_casadi.reference import Reference
+
+    if args.reference is None:
+        if args.state_limit is not None:
+            from clgp_casadi.errors import ClgpError
+
+            raise ClgpError("state-limit", "applies only with --reference auto")
+        return Reference.sinusoid(args.amplitude, args.omega)
+    if args.reference.strip() != "auto":
+        return Reference.parse(args.reference)
+    from clgp_casadi.excitation import ExcitationSettings, design_reference
+
+    ex = ExcitationSettings() if args.state_limit is None else ExcitationSettings(state_limit=tuple(args.state_limit))
+    chosen = design_reference(plant, design=des, law=law, settings=settings, excitation=ex, confirm=False)
+    pr = chosen.proxy
+    print(f"designed reference r(t) = {chosen.expression} (proxy stack lambda_min {pr['lambda_min']:.3g}, "
+          f"default 0.5*sin(t): {pr['default_lambda_min']:.3g}; search {pr['wall_s']:.2f} s)")
+    return chosen.reference
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -19,10 +19,10 @@ from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file
 
 def cmd_verify(args: argparse.Namespace) -> int:
     """``clgp verify``: print the summary, write JSON / PNG; 0 if verified, else 1."""
+    from clgp_casadi.cli.simulate import chosen_reference
     from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
-    from clgp_casadi.reference import Reference
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings
     from clgp_casadi.verification.checks import VerificationBox, verify
@@ -33,14 +33,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
     des = design(plant, gains=args.gains, poles=args.poles)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
+    sim_settings = SimulationSettings(T=args.T, dt=args.dt)
+    reference = chosen_reference(args, plant, des, law, sim_settings)
     box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
                           u_gp=tuple(args.box_u_gp))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         report = verify(plant, des, samples=args.samples, box=box, law=law, seed=args.seed,
                         trajectories=not args.no_trajectories, cases=tuple(args.cases.split(",")),
-                        settings=SimulationSettings(T=args.T, dt=args.dt),
-                        reference=Reference.sinusoid(args.amplitude, args.omega), floor_factor=args.floor_factor)
+                        settings=sim_settings, reference=reference, floor_factor=args.floor_factor)
     for w in caught:
         print(f"clgp: warning: {w.message}", file=sys.stderr)
     print(format_report(report.to_json()))

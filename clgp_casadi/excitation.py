@@ -1,0 +1,229 @@
+"""Excitation by design: a reference r(t) that makes the history stack well conditioned.
+
+The CL weights converge as ``||w~(T)|| <= exp(-Gamma int_0^T lambda_min(Z^T Z) dt) ||w~(0)||``
+(docs/theory.md, "Parameter convergence and its prediction"), so a reference is good for
+learning when the stack it records has a large lambda_min early.  :func:`design_reference`
+searches sums of a few sines
+
+    r(t) = sum_i a_i sin(omega_i t),   omega_min <= omega_i <= omega_max,
+    sum_i a_i omega_i^j <= L_j  for every limited state x_(j+1) = r^(j)   (so |x_ref,j| <= L_j)
+
+for the largest ``int lambda_min dt`` over the learning window, by a cheap proxy: phi is
+evaluated on x_ref(t) along the window (one CasADi Function of t and the sine parameters,
+vectorized with ``Function.map``).  Random candidates (distinct frequencies, at least a
+factor ``min_ratio`` apart) are ranked by lambda_min of the Gram matrix ``sum_k phi_k phi_k^T``
+(one matrix product each); the best ``finalists`` are then recorded by the same stack rule as
+the simulation and the one with the largest ``int lambda_min dt`` wins.
+The winner is rounded to four significant digits, written as a formula in t, and confirmed
+by one simulation of case b over the learning window.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.blas_threads import single_threaded_blas
+from clgp_casadi.concurrent_learning import HistoryStack
+from clgp_casadi.control_law import LawSettings
+from clgp_casadi.design import Design
+from clgp_casadi.diagnostics import predicted_error_pct
+from clgp_casadi.errors import ClgpError, finite_vector, positive_scalar
+from clgp_casadi.plant import Plant
+from clgp_casadi.reference import Reference
+
+
+@dataclass(frozen=True)
+class ExcitationSettings:
+    """Bounds and effort of the reference search (documented defaults).
+
+    sines : number of sines q (default 3).
+    omega_min, omega_max : frequency bounds in rad/s (default 0.3 and 3).
+    state_limit : L_j, bounds on |r^(j)| = |x_ref,(j+1)| for j = 0, 1, ... (default (1.0,):
+        |r| <= 1, derivatives unbounded except through omega_max); fewer entries than the
+        order leave the higher states free.
+    candidates : random candidates ranked by the Gram proxy (default 64).
+    finalists : candidates recorded by the stack rule (default 4).
+    min_ratio : distinct frequencies differ by at least this factor (default 1.15).
+    proxy_dt : grid of the proxy in s (default 0.02).
+    seed : random seed (the search is deterministic).
+    """
+
+    sines: int = 3
+    omega_min: float = 0.3
+    omega_max: float = 3.0
+    state_limit: tuple[float, ...] = (1.0,)
+    candidates: int = 64
+    finalists: int = 4
+    min_ratio: float = 1.15
+    proxy_dt: float = 0.02
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sines, bool) or not isinstance(self.sines, int) or not 1 <= self.sines <= 8:
+            raise ClgpError("sines", f"must be an integer in 1..8, got {self.sines!r}")
+        lo = positive_scalar("omega_min", self.omega_min)
+        if positive_scalar("omega_max", self.omega_max) <= lo:
+            raise ClgpError("omega_max", f"must exceed omega_min = {lo}, got {self.omega_max}")
+        limits = finite_vector("state_limit", self.state_limit)
+        if limits.size == 0 or np.any(limits <= 0):
+            raise ClgpError("state_limit", f"must be positive numbers, got {list(self.state_limit)}")
+        object.__setattr__(self, "state_limit", tuple(float(v) for v in limits))
+        for name in ("candidates", "finalists"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ClgpError(name, f"must be an integer >= 1, got {v!r}")
+        if positive_scalar("min_ratio", self.min_ratio) < 1.0:
+            raise ClgpError("min_ratio", f"must be >= 1, got {self.min_ratio}")
+        if (self.omega_max / self.omega_min) < self.min_ratio ** (self.sines - 1):
+            raise ClgpError("omega_max", f"[omega_min, omega_max] cannot hold {self.sines} frequencies "
+                            f"a factor {self.min_ratio} apart")
+        positive_scalar("proxy_dt", self.proxy_dt)
+
+
+@dataclass(frozen=True)
+class ExcitationDesign:
+    """The chosen reference and what the search measured.
+
+    ``expression``: r(t) as a formula in t (what the simulate JSON reports); ``amplitudes``,
+    ``omegas``: its sines; ``proxy``: lambda_min, int lambda_min dt and the predicted error
+    of the proxy stack for the chosen and for the default reference; ``confirmed``: the
+    per-weight errors of the confirming simulation (None with ``confirm=False``).
+    """
+
+    reference: Reference
+    expression: str
+    amplitudes: tuple[float, ...]
+    omegas: tuple[float, ...]
+    proxy: dict[str, float]
+    confirmed: dict[str, Any] | None = field(default=None)
+
+
+class _Proxy:
+    """phi(x_ref(t; a, omega)) on the learning-window grid, and the stack it records."""
+
+    def __init__(self, plant: Plant, q: int, t_end: float, dt: float, gamma: float, stack_settings: Any) -> None:
+        n = plant.order
+        t, a, om = ca.SX.sym("t"), ca.SX.sym("a", q), ca.SX.sym("om", q)
+        r = ca.dot(a, ca.sin(om * t))
+        ders = [r]
+        for _ in range(n - 1):
+            ders.append(ca.jacobian(ders[-1], t))
+        phi = plant.regressor_function()(ca.vertcat(*ders))
+        self.grid = np.arange(0.0, t_end, dt)
+        self.f = ca.Function("phi_ref", [t, a, om], [phi]).map(self.grid.size, "serial")
+        self.dt, self.t_end, self.gamma, self.m = dt, t_end, gamma, plant.m
+        self.stack_settings = stack_settings
+
+    def regressors(self, a: np.ndarray, om: np.ndarray) -> np.ndarray:
+        """phi(x_ref(t_k)) on the grid, K x m."""
+        return np.asarray(self.f(self.grid.reshape(1, -1), a, om), dtype=float).T
+
+    def gram(self, a: np.ndarray, om: np.ndarray) -> float:
+        """lambda_min(sum_k phi_k phi_k^T) dt: the ranking proxy (-inf if not finite)."""
+        PHI = self.regressors(a, om)
+        if not np.all(np.isfinite(PHI)):
+            return -math.inf
+        return float(np.linalg.eigvalsh(PHI.T @ PHI)[0]) * self.dt
+
+    def score(self, a: np.ndarray, om: np.ndarray) -> dict[str, float]:
+        """int lambda_min dt, the final lambda_min and the predicted error of one candidate."""
+        PHI = self.regressors(a, om)
+        if not np.all(np.isfinite(PHI)):
+            return {"integral": -math.inf, "lambda_min": 0.0, "predicted_pct": 100.0}
+        stack = HistoryStack(self.m, self.stack_settings)
+        integral, lam, t_last = 0.0, 0.0, 0.0
+        for k, phi in enumerate(PHI):
+            if stack.consider(phi, 0.0):
+                tk = k * self.dt
+                integral += lam * (tk - t_last)
+                t_last, lam = tk, stack.eigen_extremes()[0]
+        integral += lam * (self.t_end - t_last)
+        return {"integral": integral, "lambda_min": lam, "predicted_pct": predicted_error_pct(self.gamma, integral)}
+
+
+def _amplitudes(shares: np.ndarray, om: np.ndarray, limits: tuple[float, ...], n: int) -> np.ndarray:
+    """Scale the shares so that sum_i a_i omega_i^j <= L_j for every limited j < n."""
+    c = min(L / float(shares @ om**j) for j, L in enumerate(limits[:n]))
+    return c * shares
+
+
+def _round(v: float) -> float:
+    return float(f"{v:.4g}")
+
+
+def _round_down(v: float) -> float:
+    """v > 0 rounded down to four significant digits (keeps the amplitude bounds exact)."""
+    scale = 10.0 ** (math.floor(math.log10(v)) - 3)
+    return math.floor(v / scale * (1 + 1e-12)) * scale if v > 0 else 0.0
+
+
+def sine_sum_expression(amplitudes: np.ndarray, omegas: np.ndarray) -> str:
+    """``"a1*sin(w1*t) + a2*sin(w2*t) + ..."`` with four significant digits."""
+    return " + ".join(f"{_round(a):g}*sin({_round(w):g}*t)" for a, w in zip(amplitudes, omegas))
+
+
+def design_reference(plant: Plant, *, design: Design | None = None, law: LawSettings = LawSettings(),
+                     settings: Any = None, excitation: ExcitationSettings = ExcitationSettings(),
+                     confirm: bool = True) -> ExcitationDesign:
+    """Choose a sum of sines maximizing the stack's int lambda_min dt over the learning window.
+
+    The search (module docstring) uses the stack settings, learning window and gamma of
+    ``settings`` / ``law``; ``confirm=True`` runs case b once over the learning window with
+    the chosen reference and reports its per-weight errors in ``confirmed``.
+    """
+    with single_threaded_blas():  # small matrices: threads only cost (see blas_threads)
+        return _design_reference(plant, design=design, law=law, settings=settings, excitation=excitation,
+                                 confirm=confirm)
+
+
+def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, settings: Any,
+                      excitation: ExcitationSettings, confirm: bool) -> ExcitationDesign:
+    from clgp_casadi.simulation import SimulationSettings, simulate
+
+    wall0 = time.perf_counter()
+    sim = settings if settings is not None else SimulationSettings()
+    t_end = sim.learning_end
+    if t_end <= 0:
+        raise ClgpError("learning_end", "must be > 0 to design an exciting reference")
+    ex = excitation
+    q, n = ex.sines, plant.order
+    proxy = _Proxy(plant, q, t_end, max(ex.proxy_dt, sim.dt), law.gamma, sim.stack)
+    rng = np.random.default_rng(ex.seed)
+    lo, hi = math.log(ex.omega_min), math.log(ex.omega_max)
+
+    def candidate() -> tuple[np.ndarray, np.ndarray]:
+        while True:  # distinct frequencies, a factor min_ratio apart (rejection sampling)
+            om = np.sort(np.exp(rng.uniform(lo, hi, q)))
+            if q == 1 or np.min(om[1:] / om[:-1]) >= ex.min_ratio:
+                break
+        om = np.clip([_round(v) for v in om], ex.omega_min, ex.omega_max)
+        a = _amplitudes(rng.dirichlet(np.ones(q)), om, ex.state_limit, n)
+        return np.array([_round_down(v) for v in a]), om
+
+    pool = [candidate() for _ in range(ex.candidates)]
+    ranked = sorted(pool, key=lambda c: proxy.gram(*c), reverse=True)[: ex.finalists]
+    scored = [(proxy.score(a, om), a, om) for a, om in ranked]
+    score, a, om = max(scored, key=lambda c: c[0]["integral"])
+    expression = sine_sum_expression(a, om)
+    reference = Reference.parse(expression)
+    default = proxy.score(np.array([0.5] + [0.0] * (q - 1)), np.ones(q))
+    info = {"lambda_min": score["lambda_min"], "lambda_min_integral": score["integral"],
+            "predicted_param_error_pct": score["predicted_pct"],
+            "default_lambda_min": default["lambda_min"], "default_predicted_param_error_pct": default["predicted_pct"],
+            "wall_s": time.perf_counter() - wall0}
+    confirmed = None
+    if confirm:
+        from dataclasses import replace
+
+        run = simulate(plant, "b", design=design, reference=reference, law=law, settings=replace(sim, T=t_end))
+        m = run.metrics
+        confirmed = {"param_error_per_weight_pct": m["param_error_per_weight_pct"],
+                     "param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
+                     "stack": m["stack"], "wall_s": m["wall_s"]}
+    return ExcitationDesign(reference=reference, expression=expression, amplitudes=tuple(a.tolist()),
+                            omegas=tuple(om.tolist()), proxy=info, confirmed=confirmed)
