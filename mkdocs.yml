@@ -33,6 +33,7 @@ nav:
   - Theory: theory.md
   - Tutorials:
       - Define a plant: tutorials/define-a-plant.md
+      - "From the ideal loop to a real one": tutorials/real-loop.md
       - Reproduce the paper: reproduction.md
       - Generate and embed C: codegen.md
       - Verify a design: verification.md
