@@ -62,7 +62,8 @@ def run_plant(plant_name: str) -> tuple[list[dict[str, Any]], dict[str, Any], fl
 def table(plant_name: str, rows: list[dict[str, Any]]) -> str:
     base = next(r["wall"] for r in rows if r["label"] == "ideal")
     lines = [f"{plant_name}, case e:", "",
-             "| run | 0-10 s | 10-20 s | 20-30 s | param. error % | mean abs u_rob 20-30 s | saturated | wall (x ideal) |",
+             "| run | 0-10 s | 10-20 s | 20-30 s | param. error % | mean abs u_rob 20-30 s | saturated "
+             "| wall (x ideal) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "diverged" in r:
