@@ -128,9 +128,6 @@ class Plant:
     disturbance : callable, SX, float or None
         ``d(x, t)``, the unknown environment, active from the disturbance phase on
         (a number is a constant disturbance).
-
-    ``phi`` and ``d`` must be finite at x = 0 and on sample points of [-1, 1]^n
-    (t in [0, 30] s): a NaN there, 1/x, sqrt(x) or log(x) is rejected at construction.
     x, t : SX, optional
         The state and time symbols used by expression-valued ``regressor``/``disturbance``.
     description : str
@@ -139,6 +136,11 @@ class Plant:
         The known input gain ``g(x)`` (default 1): a function of the state symbol or an
         expression of ``x``.  The law divides by it, so it must not vanish where the loop
         runs; :meth:`check_input_gain` tests a set of states (``verify`` its box).
+
+    Notes
+    -----
+    ``phi`` and ``d`` must be finite at x = 0 and on sample points of [-1, 1]^n
+    (t in [0, 30] s): a NaN there, 1/x, sqrt(x) or log(x) is rejected at construction.
     """
 
     name: str
