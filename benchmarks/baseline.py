@@ -267,3 +267,11 @@ def _metrics(case: str, X: np.ndarray, W: np.ndarray, U_GP: np.ndarray, U_ROB: n
 def run_cases(cases: str = "abcde") -> dict[str, dict[str, Any]]:
     """All cases in order; ``{case: metrics}``."""
     return {c: simulate_case(c) for c in cases}
+
+
+if __name__ == "__main__":  # the baseline as a whole process (benchmarks.process_bench)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        for case, metrics in run_cases().items():
+            print(case, f"{metrics['avg_tracking_error_pct']:.3f} %")

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from typing import Any, SupportsInt
 
 import casadi as ca
-import control as ct
 import numpy as np
+import scipy.linalg
 
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant import Plant
@@ -41,10 +41,20 @@ def default_gains(n: int) -> np.ndarray:
 
 
 def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
-    """k such that eig(A - b k) = poles (Ackermann's formula, python-control).
+    """k such that eig(A - b k) = poles.
 
-    k is real, so complex poles must come in conjugate pairs (``-1+2j, -1-2j``); an
-    unpaired complex pole is an error, never silently dropped to its real part.
+    For the integrator chain (companion form, b = e_n) the last row of A - b k is
+    ``-[k_1 .. k_n]``, so ``det(sI - A + b k) = s^n + k_n s^(n-1) + ... + k_1``: k is the
+    reversed tail of the coefficients of ``prod_i (s - p_i)`` (Ackermann's formula for
+    this pair; tests compare with python-control's ``acker``).  k is real, so complex
+    poles must come in conjugate pairs (``-1+2j, -1-2j``); an unpaired complex pole is an
+    error, never silently dropped to its real part.
+
+    Raises
+    ------
+    ClgpError
+        Not a list of numbers, wrong count, non-finite poles, a pole with real part >= 0,
+        or an unpaired complex pole.
     """
     if isinstance(poles, (str, bytes)):
         raise ClgpError("poles", f"must be a list of numbers, got {poles!r}")
@@ -66,8 +76,7 @@ def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
         unpaired = [complex(v) for v in p if v.imag != 0 and not np.any(np.isclose(p, np.conj(v), rtol=1e-12, atol=0))]
         raise ClgpError("poles", f"complex poles must come in conjugate pairs (a+bj with a-bj), "
                         f"unpaired: {unpaired or p.tolist()}")
-    A, b = integrator_chain(n)
-    return np.asarray(ct.acker(A, b, p), dtype=float).ravel()
+    return np.ascontiguousarray(np.poly(p).real[1:][::-1], dtype=float)
 
 
 def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) -> np.ndarray:
@@ -75,6 +84,8 @@ def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) 
     A, b = integrator_chain(n)
     Qm = _positive_definite("Q_lqr", np.eye(n) if Q_lqr is None else Q_lqr, n)
     Rm = _positive_definite("R_lqr", R_lqr, 1)
+    import control as ct  # python-control loads scipy.signal and matplotlib: only when asked
+
     K, _, _ = ct.lqr(A, b, Qm, Rm)
     return np.asarray(K, dtype=float).ravel()
 
@@ -158,7 +169,7 @@ def design(
 
     Exactly one of ``gains`` (explicit k), ``poles`` (pole placement) or ``lqr``
     (``(Q_lqr, R_lqr)`` on the chain) may be given; none gives :func:`default_gains`.
-    P solves ``A_cl^T P + P A_cl + Q + k^T R k = 0`` (python-control ``lyap``).
+    P solves ``A_cl^T P + P A_cl + Q + k^T R k = 0`` (Bartels-Stewart, scipy).
     """
     if isinstance(plant_or_order, Plant):
         n = plant_or_order.order
@@ -194,8 +205,9 @@ def design(
     Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
     Rv = float(_positive_definite("R", R, 1)[0, 0])
     S = Qm + Rv * np.outer(k, k)
-    # python-control's lyap(A, Q) solves A X + X A^T + Q = 0: pass A_cl^T.
-    P = np.asarray(ct.lyap(A_cl.T, S), dtype=float)
+    # Bartels-Stewart (scipy; what python-control's lyap calls without slycot):
+    # solve_continuous_lyapunov(A, Q) solves A X + X A^T = Q, so pass A_cl^T and -S.
+    P = np.asarray(scipy.linalg.solve_continuous_lyapunov(A_cl.T, -S), dtype=float)
     P = 0.5 * (P + P.T)
     return Design(k=k, A=A, b=b, A_cl=A_cl, Q=Qm, R=Rv, S=S, P=P)
 

@@ -1,9 +1,12 @@
 """Figures: one run (``clgp simulate --plot``) and the paper's Figure 3 panels."""
 from __future__ import annotations
 
+import multiprocessing
+import os
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
-from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,16 +17,25 @@ if TYPE_CHECKING:
     from clgp_casadi.result import SimulationResult
 
 
-def pyplot(legend_fontsize: float = 8) -> ModuleType:
-    """``matplotlib.pyplot`` on the Agg backend, with the style of every figure of the package."""
+#: The style of every figure of the package, applied with ``matplotlib.rc_context`` (the
+#: caller's global rcParams and backend are never touched).
+STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200, "legend.fontsize": 8,
+         "axes.titlesize": 10}
+
+
+def styled(legend_fontsize: float = 8) -> AbstractContextManager[Any]:
+    """``matplotlib.rc_context`` with :data:`STYLE` (and the given legend font size)."""
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return matplotlib.rc_context({**STYLE, "legend.fontsize": legend_fontsize})  # type: ignore[dict-item]
 
-    plt.rcParams.update({"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200,
-                         "legend.fontsize": legend_fontsize, "axes.titlesize": 10})
-    return plt
+
+def new_figure(**kwargs: Any) -> Figure:
+    """A ``matplotlib.figure.Figure`` without pyplot: no backend is selected, no global
+    figure registry; ``savefig`` renders PNG with Agg.  Create it inside :func:`styled`."""
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
 
 
 def mark_phases(ax: Axes, res: SimulationResult) -> None:
@@ -35,8 +47,13 @@ def mark_phases(ax: Axes, res: SimulationResult) -> None:
 
 def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
     """Four panels: tracking, error, weights vs w*, control terms; saved as PNG."""
-    plt = pyplot()
-    fig, axs = plt.subplots(4, 1, layout="constrained", figsize=(7, 9), sharex=True)
+    with styled():
+        return _plot_simulation(res, Path(path))
+
+
+def _plot_simulation(res: SimulationResult, out: Path) -> Path:
+    fig = new_figure(layout="constrained", figsize=(7, 9))
+    axs = fig.subplots(4, 1, sharex=True)
     t, tu = res.t, res.t[:-1]
     axs[0].plot(t, res.x_ref[:, 0], "k--", lw=1, label="reference $r$")
     axs[0].plot(t, res.x[:, 0], lw=1.2, label="output $x_1$")
@@ -57,10 +74,8 @@ def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
         ax.legend(loc="upper right", ncol=3)
     fig.suptitle(f"{res.plant.name}, case {res.case.name}: average tracking error "
                  f"{res.metrics['avg_tracking_error_pct']:.3f} %")
-    out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
-    plt.close(fig)
     return out
 
 
@@ -91,26 +106,13 @@ def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
 
 def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
     return path
 
 
-def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> list[Path]:
-    """The six panels of the paper's Figure 3 as separate PNG files in ``out_dir``.
-
-    (a) average tracking error per case, (b)/(c) reference tracking for cases e and d,
-    (d) weight estimates of cases b and e against w*, (e) the GP estimate u_GP against
-    the true residual d - w~^T phi for d and e, (f) the robust term for d and e.
-    """
-    plt = pyplot()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    size = (5.2, 3.3)
-
-    fig, ax = plt.subplots(layout="constrained", figsize=size)
+def _panel_a(results: dict[str, SimulationResult], out: Path) -> Path:
+    """(a) average tracking error per case (log bars)."""
+    fig = new_figure(layout="constrained", figsize=_SIZE)
+    ax = fig.subplots()
     names = [c for c in "abcde" if c in results]
     vals = [results[c].metrics["avg_tracking_error_pct"] for c in names]
     colors = ["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)]
@@ -122,21 +124,31 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     ax.set_ylabel("average tracking error (%)")
     ax.set_title("(a) Average tracking error, 0-30 s")
     ax.grid(axis="x", visible=False)
-    paths.append(_save(fig, out / "fig3a_average_tracking_error.png"))
+    return _save(fig, out / "fig3a_average_tracking_error.png")
 
-    for case, tag in (("e", "b"), ("d", "c")):
-        if case in results:
-            fig, axs2 = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.4), sharex=True,
-                                     height_ratios=(2, 1))
-            _tracking_panel(tuple(axs2), results[case], f"({tag}) Reference tracking, case {case}")
-            paths.append(_save(fig, out / f"fig3{tag}_tracking_case_{case}.png"))
 
-    fig, ax = plt.subplots(layout="constrained", figsize=size)
+def _panel_tracking(case: str, tag: str) -> Callable[[dict[str, SimulationResult], Path], Path | None]:
+    """(b)/(c) reference tracking of one case."""
+    def panel(results: dict[str, SimulationResult], out: Path) -> Path | None:
+        if case not in results:
+            return None
+        fig = new_figure(layout="constrained", figsize=(5.2, 4.4))
+        axs2 = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+        _tracking_panel(tuple(axs2), results[case], f"({tag}) Reference tracking, case {case}")
+        return _save(fig, out / f"fig3{tag}_tracking_case_{case}.png")
+    return panel
+
+
+def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
+    """(d) weight estimates of cases b and e against w*."""
+    fig = new_figure(layout="constrained", figsize=_SIZE)
+    ax = fig.subplots()
     for case, ls in (("b", "-"), ("e", "--")):
         if case in results:
             r = results[case]
             for i in range(r.w.shape[1]):
                 ax.plot(r.t, r.w[:, i], ls=ls, lw=1.2, color=f"C{i}", label=f"$w_{i + 1}$, case {case}")
+    names = [c for c in "abcde" if c in results]
     if names:
         r0 = results[names[0]]
         for i, wi in enumerate(r0.plant.w_star):
@@ -146,9 +158,13 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     ax.set_ylabel("weight estimate (dotted: $w^*$)")
     ax.set_title("(d) Parameter estimation")
     ax.legend(ncol=2, loc="lower right")
-    paths.append(_save(fig, out / "fig3d_weights.png"))
+    return _save(fig, out / "fig3d_weights.png")
 
-    fig, axs = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.6), sharex=True)
+
+def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
+    """(e) the GP estimate u_GP against the true residual d - w~^T phi, cases d and e."""
+    fig = new_figure(layout="constrained", figsize=(5.2, 4.6))
+    axs = fig.subplots(2, 1, sharex=True)
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -161,9 +177,13 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     fig.suptitle("(e) GP estimate of the disturbance and model error", fontsize=10)
     fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=2)
     axs[1].set_xlabel("time $t$ (s)")
-    paths.append(_save(fig, out / "fig3e_gp_estimate.png"))
+    return _save(fig, out / "fig3e_gp_estimate.png")
 
-    fig, axs = plt.subplots(2, 1, layout="constrained", figsize=(5.2, 4.6), sharex=True)
+
+def _panel_f(results: dict[str, SimulationResult], out: Path) -> Path:
+    """(f) the robust term (raw and 50 ms mean) for cases d and e."""
+    fig = new_figure(layout="constrained", figsize=(5.2, 4.6))
+    axs = fig.subplots(2, 1, sharex=True)
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -178,5 +198,55 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path) -> l
     fig.suptitle("(f) Output of the robustness term", fontsize=10)
     fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=7)
     axs[1].set_xlabel("time $t$ (s)")
-    paths.append(_save(fig, out / "fig3f_robust_term.png"))
-    return paths
+    return _save(fig, out / "fig3f_robust_term.png")
+
+
+_SIZE = (5.2, 3.3)
+#: The panels of Figure 3, in file order; each draws into its own Figure.
+_PANELS: tuple[Callable[[dict[str, SimulationResult], Path], Path | None], ...] = (
+    _panel_a, _panel_tracking("e", "b"), _panel_tracking("d", "c"), _panel_d, _panel_e, _panel_f)
+#: The results a forked worker draws from (set just before the pool forks: nothing is pickled).
+_SHARED: dict[str, Any] = {}
+
+
+def _draw_panel(i: int) -> Path | None:
+    with styled():
+        return _PANELS[i](_SHARED["results"], _SHARED["out"])
+
+
+def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path,
+                 workers: int | None = None) -> list[Path]:
+    """The six panels of the paper's Figure 3 as separate PNG files in ``out_dir``.
+
+    (a) average tracking error per case, (b)/(c) reference tracking for cases e and d,
+    (d) weight estimates of cases b and e against w*, (e) the GP estimate u_GP against
+    the true residual d - w~^T phi for d and e, (f) the robust term for d and e.
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+        Cases by name (any subset of a-e).
+    out_dir : str or Path
+        Created if missing.
+    workers : int, optional
+        Panels are drawn in this many forked processes (default: up to 2, the CPU count;
+        1 or a platform without ``fork`` draws them in this process).  The files are the same.
+
+    Returns
+    -------
+    list of Path
+        The files written, in panel order.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+    _SHARED.update(results=results, out=out)
+    try:
+        if n > 1 and "fork" in multiprocessing.get_all_start_methods():
+            with multiprocessing.get_context("fork").Pool(n) as pool:
+                paths = pool.map(_draw_panel, range(len(_PANELS)), chunksize=1)
+        else:
+            paths = [_draw_panel(i) for i in range(len(_PANELS))]
+    finally:
+        _SHARED.clear()
+    return [p for p in paths if p is not None]

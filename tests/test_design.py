@@ -78,3 +78,21 @@ def test_pole_placement_and_lqr() -> None:
 def test_design_errors(kwargs: dict, match: str) -> None:
     with pytest.raises(ClgpError, match=match):
         design(2, **kwargs)
+
+
+def test_pole_placement_matches_python_control_acker() -> None:
+    """k from the characteristic polynomial equals python-control's Ackermann formula."""
+    import control as ct
+
+    from clgp_casadi.design import gains_from_poles, integrator_chain
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 5):
+        re = -rng.uniform(0.5, 5.0, n)
+        poles = list(re.astype(complex))
+        if n >= 2:  # one conjugate pair
+            poles[0], poles[1] = complex(re[0], 1.5), complex(re[0], -1.5)
+        A, b = integrator_chain(n)
+        want = np.asarray(ct.acker(A, b, poles), dtype=float).ravel()
+        # both expand the same polynomial: agreement to rounding of O(10^n) coefficients
+        np.testing.assert_allclose(gains_from_poles(n, poles), want, rtol=1e-10)

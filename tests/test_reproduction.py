@@ -72,3 +72,20 @@ def test_table_lists_every_case(cases) -> None:  # type: ignore[no-untyped-def]
     table = format_table(cases)
     for c in "abcde":
         assert f"\n{c} " in table
+
+
+def test_figure3_panels_serial_equals_parallel(cases, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Six PNGs; drawn in forked workers they are byte-identical to the serial drawing, and
+    the caller's rcParams are left alone."""
+    import matplotlib
+
+    from clgp_casadi.plotting import plot_figure3
+
+    before = dict(matplotlib.rcParams)
+    serial = plot_figure3(cases, tmp_path / "serial", workers=1)
+    parallel = plot_figure3(cases, tmp_path / "parallel", workers=2)
+    assert [p.name for p in serial] == [p.name for p in parallel] and len(serial) == 6
+    for a, b in zip(serial, parallel):
+        assert a.stat().st_size > 20_000  # a panel with data at 200 dpi; an empty axes is ~5 kB
+        assert a.read_bytes() == b.read_bytes(), a.name
+    assert dict(matplotlib.rcParams) == before

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from clgp_casadi.plotting import pyplot
+from clgp_casadi.plotting import new_figure, styled
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -83,8 +83,13 @@ def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
 
 def plot_verification(report: VerificationReport, path: str | Path) -> Path:
     """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``."""
-    plt = pyplot(legend_fontsize=7.5)
-    fig, axs = plt.subplots(1, 2, figsize=(10, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})
+    with styled(legend_fontsize=7.5):
+        return _plot_verification(report, Path(path))
+
+
+def _plot_verification(report: VerificationReport, out: Path) -> Path:
+    fig = new_figure(figsize=(10, 4.6))
+    axs = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.35, 1]})
     plot_lyapunov_trajectories(axs[0], report.trajectories)
     plot_vdot_histogram(axs[1], report)
     status = "passed" if report.passed else "FAILED"
@@ -92,8 +97,6 @@ def plot_verification(report: VerificationReport, path: str | Path) -> Path:
     fig.suptitle(f"Lyapunov verification: {report.plant} (k = [{gains}], "
                  f"$\\rho$ = {report.law.robust.rho:g}) - {status}", fontsize=10)
     fig.tight_layout()
-    out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
-    plt.close(fig)
     return out
