@@ -3,7 +3,7 @@
 Written the way one would without CasADi: the control law as numpy code evaluated once per
 sample, the plant integrated by a Python RK4 loop, the history stack in numpy, and the GP
 with scikit-learn's ``GaussianProcessRegressor``. It runs the same schedule as
-``clgp_casadi.simulate`` (method.md sections 3-8), so its table must match
+``clgp_casadi.simulate`` (docs/theory.md sections 1-7), so its table must match
 ``clgp reproduce`` within the tolerance of the two GP optimizers:
 
 * sample k (period dt = 1 ms, zero-order hold): u_k from x_k, w_k, the robust gain m_k and

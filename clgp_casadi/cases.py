@@ -1,4 +1,4 @@
-"""The paper's simulation cases a-e (method.md section 8) and the ablations.
+"""The paper's simulation cases a-e (docs/theory.md section 7) and the ablations.
 
 | case | weights                      | learning | disturbance | GP  | robust |
 |------|------------------------------|----------|-------------|-----|--------|

@@ -1,4 +1,4 @@
-"""Concurrent learning of the weights from a recorded history stack (method.md section 4).
+"""Concurrent learning of the weights from a recorded history stack (docs/theory.md section 4).
 
     w' = -Gamma phi(x) (b^T P e) - Gamma sum_j phi(x_j) eps_j,
     eps_j = w^T phi(x_j) - y_j,     y_j = x_n'(t_j) - u(t_j)

@@ -1,4 +1,4 @@
-"""The simulation result: time series, metrics, and the JSON of interfaces.md."""
+"""The simulation result: time series, metrics, and the JSON of docs/reference/json.md."""
 from __future__ import annotations
 
 import copy
@@ -28,7 +28,7 @@ class SimulationResult:
 
     ``t`` (K+1), ``x``, ``x_ref``, ``e`` (K+1 x n), ``w`` (K+1 x m); per sample (K):
     ``u`` and its terms ``terms[name]``, ``V``, ``s = b^T P e``, ``phi``.
-    ``metrics`` is the JSON dictionary of interfaces.md.
+    ``metrics`` is the JSON dictionary of docs/reference/json.md.
     """
 
     plant: Plant
@@ -53,7 +53,7 @@ class SimulationResult:
         return self.terms["V"]
 
     def to_json(self) -> dict[str, Any]:
-        """The interfaces.md simulate JSON (plain Python types only)."""
+        """The simulate JSON (docs/reference/json.md) (plain Python types only)."""
         return copy.deepcopy(self.metrics)
 
     @classmethod

@@ -1,4 +1,4 @@
-"""The robustness term that makes the Lyapunov function decrease (method.md section 6).
+"""The robustness term that makes the Lyapunov function decrease (docs/theory.md section 6).
 
     u_rob = -m sgn(b^T P e)            (default)  or  -m sat(b^T P e / delta)
     m     = (1 + rho) |a - w^T phi(x) - u_GP|,     a = x_n'_meas - u

@@ -15,7 +15,7 @@ from clgp_casadi import CallbackCompensator, Reference, design, load_plant
 from clgp_casadi.control_law import ControlLaw
 
 
-def main() -> float:
+def main() -> dict[str, float]:
     plant = load_plant("chowdhary2010")
     rng = np.random.default_rng(0)
     X = rng.uniform(-0.6, 0.6, size=(80, 2))
@@ -33,8 +33,10 @@ def main() -> float:
     x0 = np.array([0.1, 0.3])
     u0 = float(f(0.5, x0))
     u_gp = float(model.predict(x0[None, :])[0])
-    print(f"u = {u0:.6f} with u_GP = {u_gp:.6f} from scikit-learn (true d = {float(d(x0, 0.5)):.6f})")
-    return u0
+    d0 = float(d(x0, 0.5))
+    print(f"u = {u0:.6f} with u_GP = {u_gp:.6f} from scikit-learn (true d = {d0:.6f})")
+    return {"u": u0, "u_gp": u_gp, "d": d0, "u_without_gp": float(law.control_law_function()(0.5, x0, plant.w_star,
+                                                                                           0.0, 0.0)[0])}
 
 
 if __name__ == "__main__":

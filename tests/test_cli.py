@@ -1,4 +1,4 @@
-"""The clgp command line: exit codes, one-line errors, JSON keys of interfaces.md."""
+"""The clgp command line: exit codes, one-line errors, JSON keys of docs/reference/json.md."""
 from __future__ import annotations
 
 import json

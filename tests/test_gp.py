@@ -1,8 +1,6 @@
 """GaussianProcess against scikit-learn's GaussianProcessRegressor as an oracle."""
 from __future__ import annotations
 
-import time
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -169,24 +167,6 @@ def test_bad_usage_errors():
         gp.log_marginal_likelihood([0.0])
     assert err.value.field == "theta"
     assert isinstance(GaussianProcess(GPSettings(n_restarts=1)).settings, GPSettings)
-
-
-def test_fit_time_vs_sklearn_report(capsys):
-    """Measure (not assert) the fit time on 100 2-D points against scikit-learn."""
-    X, y = data(N=100, seed=0)
-    for restarts in (0, 2):
-        ours, theirs = [], []
-        for _ in range(5):
-            t = time.perf_counter()
-            GaussianProcess(n_restarts=restarts, sn2_bounds=(1e-5, 1e5)).fit(X, y)
-            ours.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            sklearn_gp(2, restarts=restarts).fit(X, y)
-            theirs.append(time.perf_counter() - t)
-        with capsys.disabled():
-            print(f"\nGP fit, N=100, n=2, restarts={restarts}: ours {1e3 * np.median(ours):.1f} ms,"
-                  f" sklearn {1e3 * np.median(theirs):.1f} ms, ratio "
-                  f"{np.median(theirs) / np.median(ours):.1f}x")
 
 
 def test_numpy_program_rejects_unknown_operations() -> None:

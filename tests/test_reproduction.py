@@ -61,7 +61,7 @@ def test_gp_only_ablation_cuts_case_c(cases) -> None:  # type: ignore[no-untyped
 
 
 def test_paper_sign_makes_it_worse_than_no_gp(cases) -> None:  # type: ignore[no-untyped-def]
-    """method.md section 5: training on u - u_hat and subtracting doubles the residual."""
+    """docs/theory.md section 5 (correction 2): training on u - u_hat and subtracting doubles the residual."""
     paper = simulate(load_plant("chowdhary2010"), "c", ablation="gp-only",
                      settings=SimulationSettings(gp=GPSchedule(target="paper")))
     no_gp = _last(cases["c"])

@@ -56,7 +56,7 @@ def test_undersized_robust_gain_is_caught(paper_plant: Plant) -> None:
     rep = verify(paper_plant, samples=SAMPLES, law=law, trajectories=False)
     assert not rep.passed and rep.pointwise.violations > 0
     assert any("V' >= 0" in r for r in rep.reasons())
-    # Recompute the worst example by hand from method.md section 6 (independent of CasADi):
+    # Recompute the worst example by hand from docs/theory.md section 6 (independent of CasADi):
     w = rep.pointwise.worst
     des = design(paper_plant)
     e = np.asarray(w["e"])

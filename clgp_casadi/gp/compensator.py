@@ -1,6 +1,6 @@
 """The GP disturbance compensator ``u_GP = mu(x)`` in three interchangeable forms.
 
-``mu(x) = sum_j alpha_j k(x, X_j)`` is the GP posterior mean over a window (method.md
+``mu(x) = sum_j alpha_j k(x, X_j)`` is the GP posterior mean over a window (docs/theory.md
 section 5); the control law subtracts it (``u = ... - u_GP``). Each form is a
 :class:`Compensator`: calling it on a CasADi symbol (or numbers) gives ``u_GP`` and
 ``function()`` gives the CasADi Function ``x[n] -> u_gp``. All three give the same numbers:

@@ -1,4 +1,4 @@
-"""The online GP schedule of the paper (method.md section 5).
+"""The online GP schedule of the paper (docs/theory.md section 5).
 
 Data (x_k, y_k) every ``sample_period`` from ``data_start``, with the corrected target
 ``y = x_n'_meas - u - w^T phi(x)`` (= d - w~^T phi).  At ``compensate_start`` the GP is

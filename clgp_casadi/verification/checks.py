@@ -1,4 +1,4 @@
-"""Numerical verification of the Lyapunov argument of method.md sections 4 and 6.
+"""Numerical verification of the Lyapunov argument of docs/theory.md sections 3 and 6.
 
 Three layers of evidence, none of them a proof:
 
