@@ -13,15 +13,15 @@ paper's plant, w* = [1, -1, 0.5] gives the paper's [0.5, -1.3, 0.75].
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Literal
+from types import MappingProxyType
 
 import numpy as np
 
+from clgp_casadi.choices import Ablation, check_choice
 from clgp_casadi.errors import ClgpError
 
-CaseName = Literal["a", "b", "c", "d", "e"]
-Ablation = Literal["none", "gp-only", "robust-only"]
 WRONG_WEIGHT_FACTORS = (0.5, 1.3, 1.5)
 
 
@@ -45,7 +45,8 @@ class Case:
         return w_star * f
 
 
-CASES: dict[str, Case] = {
+#: The cases by name, read-only (``CASES["a"] = ...`` raises instead of changing every run).
+CASES: Mapping[str, Case] = MappingProxyType({
     "a": Case("a", learning=False, disturbance=False, gp=False, robust=False,
               description="fixed wrong weights, no disturbance"),
     "b": Case("b", learning=True, disturbance=False, gp=False, robust=False,
@@ -56,7 +57,7 @@ CASES: dict[str, Case] = {
               description="fixed wrong weights, disturbance, GP + robust term"),
     "e": Case("e", learning=True, disturbance=True, gp=True, robust=True,
               description="concurrent learning, disturbance, GP + robust term"),
-}
+})
 
 
 def get_case(name: str, ablation: Ablation = "none") -> Case:
@@ -64,10 +65,9 @@ def get_case(name: str, ablation: Ablation = "none") -> Case:
     if name not in CASES:
         raise ClgpError("case", f"must be one of {', '.join(CASES)}, got {name!r}")
     case = CASES[name]
+    check_choice("ablation", ablation, Ablation)
     if ablation == "none":
         return case
     if ablation == "gp-only":
         return replace(case, name=f"{name}+gp-only", gp=True, robust=False)
-    if ablation == "robust-only":
-        return replace(case, name=f"{name}+robust-only", gp=False, robust=True)
-    raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
+    return replace(case, name=f"{name}+robust-only", gp=False, robust=True)

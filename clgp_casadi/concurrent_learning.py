@@ -26,12 +26,13 @@ Discretization over a sample dt (docs/theory.md, "Discretizing the CL update"):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import get_args
 
 import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from clgp_casadi.choices import CLStep
 from clgp_casadi.errors import ClgpError, positive_scalar
 
 
@@ -41,8 +42,7 @@ def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: flo
 
 
 #: Discretization of the CL update over one sample (see the module docstring).
-CLStep = Literal["implicit", "explicit"]
-CL_STEPS: tuple[str, ...] = ("implicit", "explicit")
+CL_STEPS: tuple[str, ...] = get_args(CLStep)
 #: The explicit step is stable while dt Gamma lambda_max(Z^T Z) is below this bound.
 EXPLICIT_STABILITY_BOUND = 2.0
 

@@ -11,13 +11,11 @@ dominate without knowing w* or d.  With V = e^T P e,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import casadi as ca
 
+from clgp_casadi.choices import RobustMode, check_choice
 from clgp_casadi.errors import ClgpError, positive_scalar
-
-RobustMode = Literal["sign", "boundary_layer"]
 
 
 @dataclass(frozen=True)
@@ -42,8 +40,7 @@ class RobustSettings:
             raise ClgpError("rho", f"must be finite, got {rho}")
         if rho <= -1:
             raise ClgpError("rho", f"must be > -1 (gain (1 + rho) must be positive), got {rho}")
-        if self.mode not in ("sign", "boundary_layer"):
-            raise ClgpError("robust mode", f"must be 'sign' or 'boundary_layer', got {self.mode!r}")
+        check_choice("robust mode", self.mode, RobustMode)
         positive_scalar("delta", self.delta)
 
 

@@ -19,15 +19,13 @@ actuators".
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from clgp_casadi.choices import AccelMode, check_choice
 from clgp_casadi.errors import ClgpError, positive_scalar
-
-AccelMode = Literal["measured", "estimated"]
 
 
 @dataclass(frozen=True)
@@ -62,8 +60,7 @@ class SensorSettings:
         object.__setattr__(self, "meas_noise", noise)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ClgpError("seed", f"must be an integer >= 0, got {self.seed!r}")
-        if self.accel not in ("measured", "estimated"):
-            raise ClgpError("accel", f"must be 'measured' or 'estimated', got {self.accel!r}")
+        check_choice("accel", self.accel, AccelMode)
         positive_scalar("observer_bandwidth", self.observer_bandwidth)
         positive_scalar("icl_window", self.icl_window)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal, Union, get_args
+from typing import Any, Union, get_args
 
 import casadi as ca
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from clgp_casadi.actuator import ActuatorSettings, actuator_step
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
+from clgp_casadi.choices import Backend
 from clgp_casadi.codegen.build import compile_function
 from clgp_casadi.concurrent_learning import EXPLICIT_STABILITY_BOUND, HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
@@ -45,7 +46,6 @@ from clgp_casadi.result import LOG_FIELDS, SimulationResult
 from clgp_casadi.sensing import SensorSettings, observer_step
 
 #: ``"casadi"``: the fused step in CasADi's VM; ``"compiled"``: the same step as gcc-built C.
-Backend = Literal["casadi", "compiled"]
 
 
 __all__ = ["Backend", "RankConditionWarning", "SaturationWarning", "SimulationSettings", "build_simulation_step",

@@ -75,3 +75,27 @@ def test_diverging_simulation_exit_3(tmp_path) -> None:  # type: ignore[no-untyp
                            "--amplitude", "3", "--T", "5"], capture_output=True, text=True)
     assert proc.returncode == 3, proc.stderr
     assert "diverged at t =" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_cli_defaults_are_the_settings_defaults() -> None:
+    """Options not given resolve to the dataclass / function defaults (nothing retyped)."""
+    import argparse
+
+    from clgp_casadi.cli.args import resolve_defaults
+    from clgp_casadi.cli.simulate import add_simulate_parser
+    from clgp_casadi.concurrent_learning import StackSettings
+    from clgp_casadi.control_law import LawSettings
+    from clgp_casadi.sensing import SensorSettings
+    from clgp_casadi.simulation import SimulationSettings
+
+    parser = argparse.ArgumentParser()
+    add_simulate_parser(parser.add_subparsers())
+    args = resolve_defaults(parser.parse_args(["simulate", "chowdhary2010", "--case", "e"]))
+    law, sim, stack, sens = LawSettings(), SimulationSettings(), StackSettings(), SensorSettings()
+    assert (args.gamma, args.cl_step, args.rho, args.robust_mode) == (law.gamma, law.cl_step, law.robust.rho,
+                                                                       law.robust.mode)
+    assert (args.T, args.dt, args.disturbance_scale) == (sim.T, sim.dt, sim.disturbance_scale)
+    assert (args.stack_size, args.eps_rec, args.gp_target) == (stack.capacity, stack.eps_rec, sim.gp.target)
+    assert (tuple(args.meas_noise), args.seed, args.accel, args.ablation) == (sens.meas_noise, sens.seed,
+                                                                               sens.accel, "none")
+    assert (args.amplitude, args.omega) == (0.5, 1.0)  # Reference.sinusoid's parameters

@@ -144,3 +144,12 @@ def test_gp_window_too_small_at_first_fit(paper_plant: Plant) -> None:
     settings = SimulationSettings(T=21.0, gp=GPSchedule(data_start=19.95, compensate_start=20.0))
     with pytest.raises(ClgpError, match="gp window: has 1 points"):
         simulate(paper_plant, "e", settings=settings)
+
+
+def test_cases_are_read_only_and_case_objects_take_no_ablation(paper_plant) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(TypeError):
+        CASES["a"] = CASES["e"]  # type: ignore[index]
+    with pytest.raises(ClgpError, match="ablation"):
+        simulate(paper_plant, CASES["c"], ablation="gp-only", settings=SimulationSettings(T=0.01))
+    with pytest.raises(ClgpError, match="ablation"):
+        simulate(paper_plant, "c", ablation="gp_only", settings=SimulationSettings(T=0.01))  # type: ignore[arg-type]

@@ -22,7 +22,7 @@ import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.control_law import LawSettings
@@ -36,7 +36,6 @@ if TYPE_CHECKING:
     from clgp_casadi.design import Design
     from clgp_casadi.plant import Plant
 
-Executor = Literal["dask", "process", "serial"]
 #: Columns that depend on the machine and load, not on the inputs.
 TIMING_COLUMNS = ("sim_wall_s", "verify_wall_s")
 _SWEEP_KEYS = ("gains", "poles", "gamma", "rho", "robust_mode", "disturbance_scale", "amplitude", "omega")

@@ -16,14 +16,13 @@ everything random: the verification samples and, if ``x0_spread > 0``, the initi
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import os
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
@@ -32,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from clgp_casadi.campaign.config import CampaignConfig, Executor, RunSpec
+from clgp_casadi.blas_threads import single_threaded_blas
+from clgp_casadi.campaign.config import CampaignConfig, RunSpec
+from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
 
 
@@ -41,27 +42,14 @@ class LargeCampaignWarning(UserWarning):
 
 
 # -- one run --------------------------------------------------------------------------
-#: BLAS thread settings of every campaign worker.  The GP hyperparameter fit's last digits
-#: depend on the BLAS thread count; dask's nanny starts workers with these same values.
-SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-@contextlib.contextmanager
-def _single_threaded_blas() -> Iterator[None]:
-    """Limit BLAS to one thread in this process if threadpoolctl is importable (it is not a
-    dependency; without it the serial executor may differ from the others in the last digits)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(limits=1):
-        yield
-
-
 def execute_run(spec: RunSpec) -> dict[str, Any]:
-    """Simulate and verify one run; returns its table row (never raises for a failed run)."""
-    with _single_threaded_blas():
+    """Simulate and verify one run; returns its table row (never raises for a failed run).
+
+    BLAS runs on one thread inside (:func:`clgp_casadi.blas_threads.single_threaded_blas`,
+    threadpoolctl at run time), in every executor alike: the GP fit's last digits depend on
+    the BLAS thread count, so serial, process and dask runs give the same table.
+    """
+    with single_threaded_blas():
         return _execute_run(spec)
 
 
@@ -254,8 +242,6 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: li
                  sink: RowSink | None) -> None:
     import multiprocessing
 
-    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-    os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at start-up
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_ignore_sigint)
     try:
@@ -268,11 +254,6 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: li
                         "(or use --executor serial)") from None
     finally:
         pool.shutdown(wait=False, cancel_futures=True)  # on Ctrl-C: drop the queued runs, keep the rows
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 @dataclass(frozen=True)
@@ -343,8 +324,7 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     if scheduler is not None and executor not in (None, "dask"):
         raise ClgpError("scheduler", f"needs the dask executor, got --executor {executor}")
     chosen = executor or ("dask" if dask_available() else "process")
-    if chosen not in ("dask", "process", "serial"):
-        raise ClgpError("executor", f"must be dask, process or serial, got {chosen!r}")
+    check_choice("executor", chosen, Executor)
     if chosen == "dask" and not dask_available():
         raise ClgpError("executor", "dask.distributed is not installed: pip install 'clgp-casadi[distributed]', "
                         "or use --executor process")
@@ -384,9 +364,33 @@ def _columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
     return tuple(first + rest)
 
 
-def write_outputs(result: CampaignResult, out_dir: str | Path) -> list[Path]:
-    """results.csv (all rows, by run id; floats at full precision), summary.md, and
-    results.parquet when pyarrow happens to be importable."""
+def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool = False) -> list[Path]:
+    """Write results.csv (all rows, by run id; floats at full precision) and summary.md.
+
+    Parameters
+    ----------
+    result : CampaignResult
+    out_dir : str or Path
+        Created if missing.
+    parquet : bool
+        Also write results.parquet (needs the ``parquet`` extra, pyarrow).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    ClgpError
+        ``parquet`` requested without pyarrow installed.
+    """
+    if parquet:
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ClgpError("parquet", "needs pyarrow: pip install 'clgp-casadi[parquet]'") from None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
@@ -399,10 +403,7 @@ def write_outputs(result: CampaignResult, out_dir: str | Path) -> list[Path]:
     md = out / "summary.md"
     md.write_text(result.summary_text(top=len(result.rows)) + "\n")
     paths = [csv_path, md]
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
+    if not parquet:
         return paths
     pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in result.columns} for r in result.rows]),
                    out / "results.parquet")

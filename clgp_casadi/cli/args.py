@@ -1,8 +1,61 @@
-"""Argument types and option groups shared by the ``clgp`` subcommands."""
+"""Argument types and option groups shared by the ``clgp`` subcommands.
+
+Defaults are not retyped here: a :class:`Default` names the settings field (or function
+parameter) it mirrors and is read only when needed, by ``--help`` of a subcommand
+(``%(default)s``) or by :func:`resolve_defaults` in the handler, so ``clgp --help``
+imports none of the settings modules.  Choices come from :mod:`clgp_casadi.choices`.
+"""
 from __future__ import annotations
 
 import argparse
-from typing import Any
+import dataclasses
+import importlib
+import inspect
+from collections.abc import Callable
+from typing import Any, get_args
+
+from clgp_casadi.choices import CLStep, RobustMode
+
+
+class Default:
+    """The default of ``module:Name.attr``: a dataclass field or a function parameter.
+
+    ``str()`` gives the value for help texts; :meth:`value` the value itself, passed
+    through ``convert`` (e.g. a tuple to the list an option's type produces).
+    """
+
+    def __init__(self, target: str, attr: str, convert: Callable[[Any], Any] | None = None) -> None:
+        self.target, self.attr, self.convert = target, attr, convert
+
+    def value(self) -> Any:
+        module, _, name = self.target.partition(":")
+        obj: Any = importlib.import_module(module)
+        for part in name.split("."):
+            obj = getattr(obj, part)
+        if dataclasses.is_dataclass(obj):
+            fld = {f.name: f for f in dataclasses.fields(obj)}[self.attr]
+            factory: Any = fld.default_factory
+            v = fld.default if fld.default is not dataclasses.MISSING else factory()
+        else:
+            v = inspect.signature(obj).parameters[self.attr].default
+        return self.convert(v) if self.convert is not None else v
+
+    def __str__(self) -> str:
+        v = self.value()
+        return ",".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
+
+
+def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    """Replace every :class:`Default` left in ``args`` (an option not given) by its value."""
+    for k, v in vars(args).items():
+        if isinstance(v, Default):
+            setattr(args, k, v.value())
+    return args
+
+
+def choices(literal: Any) -> list[str]:
+    """The options of a :mod:`clgp_casadi.choices` Literal."""
+    return list(get_args(literal))
 
 
 def float_list(field: str, count: int | None = None) -> Any:
@@ -34,21 +87,31 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
                    help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3); "
                    "write --gains=-1,2 for a leading minus")
     g.add_argument("--poles", type=complex_list, default=None, help="closed-loop poles, e.g. --poles=-2,-3,-4")
-    p.add_argument("--gamma", type=float, default=3.0, help="CL learning rate Gamma_W (default 3)")
-    p.add_argument("--cl-step", choices=["implicit", "explicit"], default="implicit",
-                   help="CL discretization: implicit (default; backward Euler on the stack term, stable "
-                   "for any dt*gamma*lambda_max) or explicit (the paper's Euler step, needs dt*gamma*lambda_max < 2)")
-    p.add_argument("--rho", type=float, default=0.01, help="robust-gain margin rho (default 0.01)")
-    p.add_argument("--robust-mode", choices=["sign", "boundary_layer"], default="sign",
-                   help="sgn(b^T P e) (default) or the boundary layer sat(b^T P e / delta)")
+    law = "clgp_casadi.control_law:LawSettings"
+    robust = "clgp_casadi.robustness:RobustSettings"
+    p.add_argument("--gamma", type=float, default=Default(law, "gamma"),
+                   help="CL learning rate Gamma_W (default %(default)s)")
+    p.add_argument("--cl-step", choices=choices(CLStep), default=Default(law, "cl_step"),
+                   help="CL discretization (default %(default)s): implicit (backward Euler on the stack term, "
+                   "stable for any dt*gamma*lambda_max) or explicit (the paper's Euler step, needs "
+                   "dt*gamma*lambda_max < 2)")
+    p.add_argument("--rho", type=float, default=Default(robust, "rho"),
+                   help="robust-gain margin rho (default %(default)s)")
+    p.add_argument("--robust-mode", choices=choices(RobustMode), default=Default(robust, "mode"),
+                   help="sign: sgn(b^T P e), or boundary_layer: sat(b^T P e / delta) (default %(default)s)")
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
     """--T, --dt, --amplitude, --omega, --reference, --state-limit (the paper preset by default)."""
-    p.add_argument("--T", type=float, default=30.0, help="duration in s (default 30)")
-    p.add_argument("--dt", type=float, default=1e-3, help="control sample time in s (default 0.001)")
-    p.add_argument("--amplitude", type=float, default=0.5, help="reference amplitude A in r = A sin(omega t)")
-    p.add_argument("--omega", type=float, default=1.0, help="reference frequency omega in rad/s (default 1)")
+    sim = "clgp_casadi.simulation:SimulationSettings"
+    sinusoid = "clgp_casadi.reference:Reference.sinusoid"
+    p.add_argument("--T", type=float, default=Default(sim, "T"), help="duration in s (default %(default)s)")
+    p.add_argument("--dt", type=float, default=Default(sim, "dt"),
+                   help="control sample time in s (default %(default)s)")
+    p.add_argument("--amplitude", type=float, default=Default(sinusoid, "amplitude"),
+                   help="reference amplitude A in r = A sin(omega t) (default %(default)s)")
+    p.add_argument("--omega", type=float, default=Default(sinusoid, "omega"),
+                   help="reference frequency omega in rad/s (default %(default)s)")
     p.add_argument("--reference", metavar="EXPR|auto", default=None,
                    help="r(t) as a formula in t, e.g. \"0.5*sin(t)+0.2*sin(3.1*t)\" (numbers, t, pi, e, "
                    "+ - * / **, sin cos tan exp log sqrt tanh sinh cosh atan; replaces --amplitude/--omega), "

@@ -15,6 +15,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from clgp_casadi.choices import Executor
+from clgp_casadi.cli.args import choices
 from clgp_casadi.cli.common import EXIT_FAILED, EXIT_INTERRUPTED, check_output_dir, json_safe
 
 
@@ -43,7 +45,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
         result = run_campaign(config, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
                               progress=not args.no_progress, sink=sink, scheduler_timeout=args.scheduler_timeout)
-    paths = write_outputs(result, args.out)
+    paths = write_outputs(result, args.out, parquet=args.parquet)
     print(result.summary_text())
     print("wrote " + ", ".join(str(p) for p in [*paths, log]))
     if result.interrupted:
@@ -63,7 +65,7 @@ def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
         "Example: clgp campaign sweep.toml --out runs/ --executor process")
     p.add_argument("config", help="campaign TOML file (see docs/verification.md)")
     p.add_argument("--out", default="campaign_out", help="output directory (default campaign_out)")
-    p.add_argument("--executor", choices=["dask", "process", "serial"], default=None,
+    p.add_argument("--executor", choices=choices(Executor), default=None,
                    help="dask (default if dask.distributed is installed), process or serial")
     p.add_argument("--scheduler", default=None, help="address of a running dask scheduler, tcp://HOST:PORT "
                    "(implies dask; checked before any run)")
@@ -72,5 +74,6 @@ def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="local workers (default: number of cores)")
     p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--parquet", action="store_true", help="also write results.parquet (needs the parquet extra)")
     p.set_defaults(func=cmd_campaign)
     return p

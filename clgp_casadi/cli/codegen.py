@@ -14,7 +14,7 @@ import argparse
 import sys
 from typing import Any
 
-from clgp_casadi.cli.args import add_design_options
+from clgp_casadi.cli.args import Default, add_design_options, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -40,6 +40,7 @@ def check_gp_points(n: int) -> None:
 
 def cmd_codegen(args: argparse.Namespace) -> int:
     """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
+    resolve_defaults(args)
     from clgp_casadi.codegen.build import CompileError
     from clgp_casadi.codegen.controller import generate_controller
     from clgp_casadi.control_law import LawSettings
@@ -86,13 +87,17 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--compile", action="store_true",
                    help="also build a shared library with gcc -O3, load it with ca.external and check it")
-    p.add_argument("--gp-points", type=int, default=100, metavar="N",
-                   help="fixed GP window size N of the generated GP mean (default 100)")
-    p.add_argument("--dt", type=float, default=1e-3, help="sample time of the CL update in s (default 0.001)")
+    gen = "clgp_casadi.codegen.controller:generate_controller"
+    p.add_argument("--gp-points", type=int, default=Default(gen, "gp_points"), metavar="N",
+                   help="fixed GP window size N of the generated GP mean (default %(default)s)")
+    p.add_argument("--dt", type=float, default=Default(gen, "dt"),
+                   help="sample time of the CL update in s (default %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="overwrite files in DIR that codegen did not write (default: refuse)")
     add_design_options(p)
-    p.add_argument("--case", choices=["a", "b", "c", "d", "e"], default="e",
-                   help="the case `make -C DIR sim` simulates in C (default e)")
+    from clgp_casadi.cases import CASES
+
+    p.add_argument("--case", choices=list(CASES), default="e",
+                   help="the case `make -C DIR sim` simulates in C (default %(default)s)")
     p.set_defaults(func=cmd_codegen)
     return p

@@ -6,11 +6,14 @@ import sys
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
+from clgp_casadi.choices import Ablation, AccelMode, GPTarget
+from clgp_casadi.cli.args import Default, add_design_options, add_run_options, choices, float_list, resolve_defaults
 from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
+    """Plant, design, law, settings and reference from the parsed options."""
+    resolve_defaults(args)
     from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
     from clgp_casadi.control_law import LawSettings
@@ -61,6 +64,7 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
 def cmd_simulate(args: argparse.Namespace) -> int:
     from clgp_casadi.simulation import simulate
 
+    resolve_defaults(args)
     check_output_file("--json", args.json)
     check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     inputs = simulation_inputs(args)
@@ -95,27 +99,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def add_simulation_options(p: argparse.ArgumentParser) -> None:
     add_run_options(p)
     add_design_options(p)
-    p.add_argument("--stack-size", type=int, default=100, help="history-stack capacity (default 100)")
-    p.add_argument("--eps-rec", type=float, default=1e-4, help="stack novelty threshold (default 1e-4)")
-    p.add_argument("--disturbance-scale", type=float, default=1.0, help="multiplies d(x, t) (default 1)")
-    p.add_argument("--gp-target", choices=["corrected", "paper"], default="corrected",
-                   help="GP training-target sign: corrected (default) or the paper's literal one")
+    stack = "clgp_casadi.concurrent_learning:StackSettings"
+    p.add_argument("--stack-size", type=int, default=Default(stack, "capacity"),
+                   help="history-stack capacity (default %(default)s)")
+    p.add_argument("--eps-rec", type=float, default=Default(stack, "eps_rec"),
+                   help="stack novelty threshold (default %(default)s)")
+    p.add_argument("--disturbance-scale", type=float, default=Default("clgp_casadi.simulation:SimulationSettings",
+                                                                      "disturbance_scale"),
+                   help="multiplies d(x, t) (default %(default)s)")
+    p.add_argument("--gp-target", choices=choices(GPTarget), default=Default("clgp_casadi.gp.schedule:GPSchedule",
+                                                                             "target"),
+                   help="GP training-target sign: corrected or the paper's literal one (default %(default)s)")
     add_interface_options(p)
 
 
 def add_interface_options(p: argparse.ArgumentParser) -> None:
     """The real plant interface: --x0, sensors (--meas-noise, --seed, --accel), actuator."""
     p.add_argument("--x0", type=float_list("x0"), default=None, help="initial state X1,...,Xn (default 0)")
-    p.add_argument("--meas-noise", type=float_list("meas-noise"), default=[0.0], metavar="S[,S2..]",
-                   help="white measurement-noise standard deviation: one for all, one per state, "
-                   "or one per state and one for x_n' (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0); runs are reproducible")
-    p.add_argument("--accel", choices=["measured", "estimated"], default="measured",
+    sensors = "clgp_casadi.sensing:SensorSettings"
+    p.add_argument("--meas-noise", type=float_list("meas-noise"), default=Default(sensors, "meas_noise", list),
+                   metavar="S[,S2..]", help="white measurement-noise standard deviation: one for all, one per "
+                   "state, or one per state and one for x_n' (default %(default)s)")
+    p.add_argument("--seed", type=int, default=Default(sensors, "seed"),
+                   help="noise seed (default %(default)s); runs are reproducible")
+    p.add_argument("--accel", choices=choices(AccelMode), default=Default(sensors, "accel"),
                    help="measured: x_n' is measured (the paper); estimated: integral concurrent learning "
-                   "and an observer's estimate of x_n'")
+                   "and an observer's estimate of x_n' (default %(default)s)")
     p.add_argument("--u-max", type=float, default=None, help="actuator saturation |u| <= U (default none)")
     p.add_argument("--rate-max", type=float, default=None, help="actuator rate limit |u'| <= R (default none)")
-    p.add_argument("--delay", type=int, default=0, help="input delay in samples (default 0)")
+    p.add_argument("--delay", type=int, default=Default("clgp_casadi.actuator:ActuatorSettings", "delay"),
+                   help="input delay in samples (default %(default)s)")
 
 
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -124,9 +137,11 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
                        description="Simulate case a-e of the paper on PLANT (bundled name or plant file). "
                        "Example: clgp simulate chowdhary2010 --case b --json b.json --plot b.png")
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
-    p.add_argument("--case", required=True, choices=["a", "b", "c", "d", "e"])
-    p.add_argument("--ablation", choices=["none", "gp-only", "robust-only"], default="none",
-                   help="gp-only: GP without robust term; robust-only: robust term without GP")
+    from clgp_casadi.cases import CASES
+
+    p.add_argument("--case", required=True, choices=list(CASES))
+    p.add_argument("--ablation", choices=choices(Ablation), default=Default("clgp_casadi.cases:get_case", "ablation"),
+                   help="gp-only: GP without robust term; robust-only: robust term without GP (default %(default)s)")
     p.add_argument("--json", help="write the metrics JSON here")
     p.add_argument("--plot", help="write a figure of the run here (.png, .pdf, .svg, ...)")
     add_simulation_options(p)

@@ -13,12 +13,13 @@ import sys
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import add_design_options, add_run_options, float_list
+from clgp_casadi.cli.args import Default, add_design_options, add_run_options, float_list, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, write_json
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
     """``clgp verify``: print the summary, write JSON / PNG; 0 if verified, else 1."""
+    resolve_defaults(args)
     from clgp_casadi.cli.simulate import chosen_reference
     from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
@@ -88,22 +89,28 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
         "and V(t) along cases b, d, e. Exit 1 if a check fails. "
         "Example: clgp verify chowdhary2010 --samples 100000 --json v.json --plot v.png")
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
-    p.add_argument("--samples", type=int, default=100_000, help="pointwise samples (default 100000)")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    ver = "clgp_casadi.verification.checks:verify"
+    box = "clgp_casadi.verification.checks:VerificationBox"
+    p.add_argument("--samples", type=int, default=Default(ver, "samples"),
+                   help="pointwise samples (default %(default)s)")
+    p.add_argument("--seed", type=int, default=Default(ver, "seed"), help="sampling seed (default %(default)s)")
     p.add_argument("--json", help="write the report JSON here")
     p.add_argument("--plot", help="write a PNG (V(t), V'/||e||^2 histogram) here")
     add_design_options(p)
-    p.add_argument("--box-e", type=float, default=1.0, help="|e_i| <= this (default 1)")
-    p.add_argument("--box-x", type=float, default=2.0, help="|x_i| <= this (default 2)")
-    p.add_argument("--box-w", type=float, default=1.0, help="|w~_j| <= this (default 1)")
-    p.add_argument("--box-d", type=float_list("box-d", 2), default=[-2.0, 2.0], help="d range lo,hi (default -2,2)")
-    p.add_argument("--box-u-gp", type=float_list("box-u-gp", 2), default=[-2.0, 2.0],
-                   help="u_GP range lo,hi (default -2,2)")
+    p.add_argument("--box-e", type=float, default=Default(box, "e"), help="|e_i| <= this (default %(default)s)")
+    p.add_argument("--box-x", type=float, default=Default(box, "x"), help="|x_i| <= this (default %(default)s)")
+    p.add_argument("--box-w", type=float, default=Default(box, "w_tilde"),
+                   help="|w~_j| <= this (default %(default)s)")
+    p.add_argument("--box-d", type=float_list("box-d", 2), default=Default(box, "d", list),
+                   help="d range lo,hi (default %(default)s)")
+    p.add_argument("--box-u-gp", type=float_list("box-u-gp", 2), default=Default(box, "u_gp", list),
+                   help="u_GP range lo,hi (default %(default)s)")
     p.add_argument("--no-trajectories", action="store_true", help="skip the simulated trajectories")
-    p.add_argument("--cases", default="b,d,e", help="cases simulated for V(t) (default b,d,e)")
+    p.add_argument("--cases", default=Default(ver, "cases", ",".join),
+                   help="cases simulated for V(t) (default %(default)s)")
     add_run_options(p)
-    p.add_argument("--floor-factor", type=float, default=1.0,
-                   help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default 1)")
+    p.add_argument("--floor-factor", type=float, default=Default(ver, "floor_factor"),
+                   help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default %(default)s)")
     p.set_defaults(func=cmd_verify)
     return p
 

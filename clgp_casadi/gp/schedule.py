@@ -10,15 +10,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
+from clgp_casadi.choices import GPTarget, check_choice
 from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.window import GPWindow
-
-GPTarget = Literal["corrected", "paper"]
 
 
 @dataclass(frozen=True)
@@ -44,8 +43,7 @@ class GPSchedule:
         positive_scalar("gp refit_period", self.refit_period)
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 2:
             raise ClgpError("gp window", f"must be an integer >= 2 points, got {self.window!r}")
-        if self.target not in ("corrected", "paper"):
-            raise ClgpError("gp target", f"must be 'corrected' or 'paper', got {self.target!r}")
+        check_choice("gp target", self.target, GPTarget)
 
 
 class OnlineGP:
