@@ -128,3 +128,14 @@ def test_noise_free_duplicates_in_window_stay_finite():
     assert np.all(np.isfinite(w.L)) and np.all(np.isfinite(w.alpha))
     # relative to |L| ~ sqrt(sf2): an O(N^2) update of an ill-conditioned matrix
     assert np.max(np.abs(w.L - L)) < 1e-8 * np.max(np.abs(L))
+
+
+def test_schedule_passes_its_gp_settings_to_the_in_loop_window() -> None:
+    from clgp_casadi.gp.regression import GPSettings
+    from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
+
+    fit = GPSettings(n_restarts=2, jitter=1e-8, sn2_bounds=(1e-6, 1.0), random_state=7)
+    online = OnlineGP(GPSchedule(fit=fit), n=2, dt=1e-3)
+    assert online.window.settings == fit
+    with pytest.raises(ClgpError, match="gp fit"):
+        GPSchedule(fit={"n_restarts": 2})  # type: ignore[arg-type]

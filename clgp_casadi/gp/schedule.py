@@ -9,7 +9,7 @@ enters the window with fixed hyperparameters by a rank-one Cholesky update.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,6 +26,8 @@ class GPSchedule:
 
     target : ``"corrected"`` (y = a - w^T phi, cancels the residual) or ``"paper"``
     (the paper's literal sign, y = -(a - w^T phi), which doubles it; for the ablation).
+    fit : the :class:`~clgp_casadi.gp.regression.GPSettings` of every in-loop fit (bounds,
+    jitter, restarts, seed); default ``GPSettings()``.
     """
 
     data_start: float = 10.0
@@ -33,8 +35,8 @@ class GPSchedule:
     compensate_start: float = 20.0
     window: int = 100
     refit_period: float = 1.0
-    n_restarts: int = 0
     target: GPTarget = "corrected"
+    fit: GPSettings = field(default_factory=GPSettings)
 
     def __post_init__(self) -> None:
         positive_scalar("gp data_start", self.data_start, allow_zero=True)
@@ -44,6 +46,8 @@ class GPSchedule:
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 2:
             raise ClgpError("gp window", f"must be an integer >= 2 points, got {self.window!r}")
         check_choice("gp target", self.target, GPTarget)
+        if not isinstance(self.fit, GPSettings):
+            raise ClgpError("gp fit", f"must be a GPSettings, got {type(self.fit).__name__}")
 
 
 class OnlineGP:
@@ -55,7 +59,7 @@ class OnlineGP:
         self._every = max(int(round(schedule.sample_period / dt)), 1)
         self._k_comp = int(round(schedule.compensate_start / dt))
         self._refit_every = max(int(round(schedule.refit_period / dt)), 1)
-        self.window = GPWindow(schedule.window, GPSettings(n_restarts=schedule.n_restarts, random_state=0))
+        self.window = GPWindow(schedule.window, schedule.fit)
         self.fits = 0
         self.updates = 0
         self.fit_time_s = 0.0
