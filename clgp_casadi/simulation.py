@@ -137,15 +137,15 @@ class SimulationSettings:
         return int(round(t / self.dt))
 
 
-def _rk4(f: ca.Function, x: ca.SX, u: ca.SX, t: ca.SX, dt: float, substeps: int, d_scale: ca.SX) -> ca.SX:
-    """Classical RK4 with u held constant over the step."""
+def _rk4(f: ca.Function, t: ca.SX, x: ca.SX, u: ca.SX, dt: float, substeps: int, d_scale: ca.SX) -> ca.SX:
+    """Classical RK4 of ``x' = f(t, x, u, d_scale)`` over [t, t + dt], u held constant."""
     h = dt / substeps
     for i in range(substeps):
         ti = t + i * h
-        k1 = f(x, u, ti, d_scale)
-        k2 = f(x + h / 2 * k1, u, ti + h / 2, d_scale)
-        k3 = f(x + h / 2 * k2, u, ti + h / 2, d_scale)
-        k4 = f(x + h * k3, u, ti + h, d_scale)
+        k1 = f(ti, x, u, d_scale)
+        k2 = f(ti + h / 2, x + h / 2 * k1, u, d_scale)
+        k3 = f(ti + h / 2, x + h / 2 * k2, u, d_scale)
+        k4 = f(ti + h, x + h * k3, u, d_scale)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
 
@@ -177,7 +177,7 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     ctrl = ControllerSymbols(law, dt, N, window=compensator is None)
     plant = law.plant
     ts, xs, us, ds = ca.SX.sym("ts"), ca.SX.sym("xs", n), ca.SX.sym("us"), ca.SX.sym("ds")
-    f = ca.Function("plant", [xs, us, ts, ds], [plant.rhs(ts, xs, us, ds)])
+    f = ca.Function("plant", [ts, xs, us, ds], [plant.rhs(ts, xs, us, ds)])
     d_scale, robust_on, gp_sign = ca.SX.sym("d_scale"), ca.SX.sym("robust_on"), ca.SX.sym("gp_sign")
     phi_last = ca.SX.sym("phi_last", m)
     noise = ca.SX.sym("noise", n + 1)
@@ -211,7 +211,7 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     u_app, act_next, saturated = actuator_step(u, act, actuator, dt)
     if not actuator.ideal:  # no learning from saturated samples (the update is gated as a whole)
         w_next = law.w + (1 - saturated) * (w_next - law.w)
-    x_next = _rk4(f, x_true, u_app, law.t, dt, substeps, d_scale)
+    x_next = _rk4(f, law.t, x_true, u_app, dt, substeps, d_scale)
     dphi = stack_phi - phi_last
     norm_phi = ca.norm_2(stack_phi)
     novelty = ca.if_else(norm_phi > 0, ca.dot(dphi, dphi) / norm_phi, 0)

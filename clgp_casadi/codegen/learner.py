@@ -74,12 +74,12 @@ def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> list[ca.Fu
     with u held), ``{p}_free_acceleration(x, t, d_scale) -> a`` and ``{p}_reference(t) -> x_ref``."""
     p = law.plant.name
     x, u, t, ds = ca.SX.sym("x", law.n), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX.sym("d_scale")
-    f = ca.Function("plant", [x, u, t, ds], [law.plant.rhs(t, x, u, ds)])
+    f = ca.Function("plant", [t, x, u, ds], [law.plant.rhs(t, x, u, ds)])
     if not isinstance(law.reference, Reference):
         raise ClgpError("reference", "the C simulation needs a reference r(t) (a Reference), not a free one")
     ref = law.reference.function(law.n)
     return [
-        ca.Function(f"{p}_plant_step", [x, u, t, ds], [_rk4(f, x, u, t, dt, substeps, ds)],
+        ca.Function(f"{p}_plant_step", [x, u, t, ds], [_rk4(f, t, x, u, dt, substeps, ds)],
                     ["x", "u", "t", "d_scale"], ["x_next"]),
         ca.Function(f"{p}_free_acceleration", [x, t, ds], [law.plant.free_acceleration(t, x, ds)],
                     ["x", "t", "d_scale"], ["a"]),
