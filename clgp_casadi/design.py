@@ -23,6 +23,9 @@ from clgp_casadi.plant import Plant
 DEFAULT_POLE = -3.0
 #: The paper's gains for order 2.
 PAPER_GAINS = (20.0, 20.0)
+#: ``design`` refuses a P whose condition number exceeds this: forming s = b^T P e and
+#: V = e^T P e would lose more than 10 of the 16 significant digits of a double.
+MAX_P_CONDITION = 1e10
 
 
 def integrator_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,13 +166,26 @@ def design(
     poles: Sequence[complex] | None = None,
     lqr: tuple[np.ndarray | None, float] | None = None,
     Q: np.ndarray | None = None,
-    R: float = 1.0,
+    R: float | None = None,
 ) -> Design:
     """Design gains and P for a plant (or an order n).
 
     Exactly one of ``gains`` (explicit k), ``poles`` (pole placement) or ``lqr``
     (``(Q_lqr, R_lqr)`` on the chain) may be given; none gives :func:`default_gains`.
     P solves ``A_cl^T P + P A_cl + Q + k^T R k = 0`` (Bartels-Stewart, scipy).
+
+    Default Q and R (docs/theory.md section 3, "Defaults that scale with the order"): the
+    paper's Q = I, R = 1 for order 2; for other orders Q = I / c, R = 1 / c with c the
+    largest eigenvalue of the P that Q = I, R = 1 give, so that ||P||_2 = 1 (P's scale is
+    the adaptation gain of the CL tracking term -Gamma phi b^T P e; with Q = I, R = 1 and all
+    poles at -3 it grows like 13^n and reaches 3.5e7 at n = 8).  Explicit Q or R are used
+    as given (the other one defaults to I or 1).
+
+    Raises
+    ------
+    ClgpError
+        For gains that are not Hurwitz, Q or R not positive definite, or a P that is not
+        positive definite or whose condition number exceeds :data:`MAX_P_CONDITION`.
     """
     if isinstance(plant_or_order, Plant):
         n = plant_or_order.order
@@ -203,13 +219,41 @@ def design(
             "gains", f"k = {k.tolist()} is not Hurwitz: closed-loop eigenvalues {np.round(eig, 4).tolist()}"
         )
     Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
-    Rv = float(_positive_definite("R", R, 1)[0, 0])
+    Rv = float(_positive_definite("R", 1.0 if R is None else R, 1)[0, 0])
+    P = _lyapunov(A_cl, Qm + Rv * np.outer(k, k))
+    if Q is None and R is None and n != 2:  # normalize: ||P||_2 = 1 (see the docstring)
+        c = float(np.linalg.eigvalsh(P)[-1])
+        if np.isfinite(c) and c > 0:
+            Qm, Rv, P = Qm / c, Rv / c, P / c
     S = Qm + Rv * np.outer(k, k)
-    # Bartels-Stewart (scipy; what python-control's lyap calls without slycot):
-    # solve_continuous_lyapunov(A, Q) solves A X + X A^T = Q, so pass A_cl^T and -S.
-    P = np.asarray(scipy.linalg.solve_continuous_lyapunov(A_cl.T, -S), dtype=float)
-    P = 0.5 * (P + P.T)
+    _check_P(P, A_cl, S, k)
     return Design(k=k, A=A, b=b, A_cl=A_cl, Q=Qm, R=Rv, S=S, P=P)
+
+
+def _lyapunov(A_cl: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """P of A_cl^T P + P A_cl + S = 0, symmetrized.  Bartels-Stewart (scipy; what
+    python-control's lyap calls without slycot): solve_continuous_lyapunov(A, Q) solves
+    A X + X A^T = Q, so pass A_cl^T and -S."""
+    P = np.asarray(scipy.linalg.solve_continuous_lyapunov(A_cl.T, -S), dtype=float)
+    return 0.5 * (P + P.T)
+
+
+def _check_P(P: np.ndarray, A_cl: np.ndarray, S: np.ndarray, k: np.ndarray) -> None:
+    """Refuse a P that is not a usable Lyapunov matrix (one ClgpError line)."""
+    gains = "[" + ", ".join(f"{v:.4g}" for v in k[:4]) + (", ...]" if k.size > 4 else "]")
+    if not np.all(np.isfinite(P)):
+        raise ClgpError("P", f"the Lyapunov equation gave non-finite entries for k = {gains}")
+    lam = np.linalg.eigvalsh(P)
+    scale = np.linalg.norm(S) * (1.0 + 2.0 * np.linalg.norm(A_cl) * lam[-1])  # of the residual's terms
+    resid = np.linalg.norm(A_cl.T @ P + P @ A_cl + S) / scale
+    if lam[0] <= 0 or resid > 1e-6:
+        raise ClgpError("P", f"is not positive definite (eigenvalues {lam[0]:.3g} .. {lam[-1]:.3g}, relative "
+                        f"residual {resid:.1e}) for k = {gains}: the Lyapunov equation is too ill-conditioned "
+                        "in double precision; choose slower or fewer-decade poles (e.g. --poles=-1,-1,...)")
+    cond = lam[-1] / lam[0]
+    if cond > MAX_P_CONDITION:
+        raise ClgpError("P", f"is ill-conditioned: cond(P) = {cond:.2g} > {MAX_P_CONDITION:.0e} for k = {gains} "
+                        "(s = b^T P e would lose more than 10 digits); choose slower poles (e.g. --poles=-1,-1,...)")
 
 
 def lyapunov_function_of_gains(n: int, Q: np.ndarray | None = None, R: float = 1.0) -> ca.Function:

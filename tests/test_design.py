@@ -31,7 +31,7 @@ def test_paper_design() -> None:
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 8])
 def test_symbolic_P_matches_numeric(n: int) -> None:
     d = design(n)
-    P_sym = np.asarray(lyapunov_function_of_gains(n)(d.k))
+    P_sym = np.asarray(lyapunov_function_of_gains(n, d.Q, d.R)(d.k))
     # same linear system, different elimination: agree to rounding amplified by cond(P)
     np.testing.assert_allclose(P_sym, d.P, rtol=1e-7, atol=1e-9 * np.abs(d.P).max())
 
@@ -96,3 +96,30 @@ def test_pole_placement_matches_python_control_acker() -> None:
         want = np.asarray(ct.acker(A, b, poles), dtype=float).ravel()
         # both expand the same polynomial: agreement to rounding of O(10^n) coefficients
         np.testing.assert_allclose(gains_from_poles(n, poles), want, rtol=1e-10)
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 5, 6, 7, 8])
+def test_default_P_is_normalized_and_well_conditioned(n: int) -> None:
+    """The documented rule: Q = I/c, R = 1/c makes ||P||_2 = 1 (the Q = I, R = 1 solution / c)."""
+    d = design(n)
+    raw = sla.solve_continuous_lyapunov(d.A_cl.T, -(np.eye(n) + np.outer(d.k, d.k)))
+    c = np.linalg.eigvalsh(raw)[-1]
+    np.testing.assert_allclose(d.P, raw / c, rtol=1e-7, atol=1e-9)  # cond(P) <= 7e7: ~1e-9 relative
+    lam = np.linalg.eigvalsh(d.P)
+    assert lam[-1] == pytest.approx(1.0, rel=1e-9) and lam[-1] / lam[0] < 1e8
+    np.testing.assert_allclose(d.S, d.Q + d.R * np.outer(d.k, d.k), rtol=1e-15)
+
+
+def test_paper_design_keeps_Q_identity_R_one() -> None:
+    d = design(2)
+    np.testing.assert_array_equal(d.Q, np.eye(2))
+    assert d.R == 1.0
+
+
+@pytest.mark.parametrize(("n", "match"), [(10, "P: is ill-conditioned"), (16, "P: is not positive definite"),
+                                          (50, "P: is not positive definite")])
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the solver may warn on the n = 50 equation
+def test_unusable_P_is_refused_in_one_line(n: int, match: str) -> None:
+    with pytest.raises(ClgpError, match=match) as err:
+        design(n)
+    assert "\n" not in str(err.value) and len(str(err.value)) < 400
