@@ -25,7 +25,8 @@ from benchmarks.common import format_target, load, machine
 
 SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step": "benchmarks.step_bench",
             "scaling": "benchmarks.scaling", "memory": "benchmarks.memory", "learning": "benchmarks.learning_bench",
-            "process": "benchmarks.process_bench"}
+            "process": "benchmarks.process_bench",
+            "codegen": "benchmarks.codegen_bench"}
 RESULTS = Path(__file__).with_name("results.json")
 
 

@@ -53,6 +53,13 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
+def _cse(f: ca.Function) -> ca.Function:
+    """``f`` after CasADi's common-subexpression elimination (``ca.cse``): the same values,
+    each repeated node once (e.g. sin(t) of r and of r'' = -A sin(t))."""
+    args = f.sx_in()
+    return ca.Function(f.name(), args, ca.cse(f.call(args)), f.name_in(), f.name_out())
+
+
 def lyapunov_dot_function(law: ControlLaw, name: str = "lyapunov_dot") -> ca.Function:
     """``lyapunov_dot(t, x, w, a_meas, u_gp, m_rob) -> (V, V_dot, r)``, from the closed loop.
 
@@ -115,7 +122,7 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
         out.update(learner_functions(law, dt, gp_points))
-        step, gain = ctrl.step_function(f"{p}_step"), ctrl.robust_gain_function(f"{p}_robust_gain")
+        step, gain = _cse(ctrl.step_function(f"{p}_step")), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)
         step = plug_compensator(ctrl.step_function(f"{p}_step"), compensator)

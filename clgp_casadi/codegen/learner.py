@@ -34,11 +34,12 @@ QUEUE = 64
 
 def step_record_function(ctrl: ControllerSymbols, name: str) -> ca.Function:
     """``step_record(<step inputs>) -> (<step outputs>, phi, w_phi)``: the fused step that also
-    returns the regressor phi(x_k) (history stack) and w_k^T phi(x_k) (the GP target)."""
+    returns the regressor phi(x_k) (history stack) and w_k^T phi(x_k) (the GP target), after
+    common-subexpression elimination (``ca.cse``)."""
     law = ctrl.law
-    return ca.Function(name, [*ctrl.inputs, ctrl.a_meas],
-                       [ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next,
-                        law.phi, ctrl.w_phi], [*ctrl.input_names, "a_meas"], [*STEP_OUTPUTS, "phi", "w_phi"])
+    outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next, law.phi, ctrl.w_phi])
+    return ca.Function(name, [*ctrl.inputs, ctrl.a_meas], outs,
+                       [*ctrl.input_names, "a_meas"], [*STEP_OUTPUTS, "phi", "w_phi"])
 
 
 def kernel_gradient_function(n: int, name: str) -> ca.Function:

@@ -178,10 +178,11 @@ static int chol(double *A, int n, int ld) {
     if (!(s > 0.0)) return j + 1;
     s = sqrt(s);
     A[j * ld + j] = s;
+    s = 1.0 / s;
     for (i = j + 1; i < n; ++i) {
       double v = A[i * ld + j];
       for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
-      A[i * ld + j] = v / s;
+      A[i * ld + j] = v * s;
     }
     for (i = 0; i < j; ++i) A[i * ld + j] = 0.0;
   }
@@ -214,10 +215,10 @@ static void chol_update(double *L, int n, int ld, double *v) {
   for (k = 0; k < n; ++k) {
     double lkk = L[k * ld + k];
     double r = sqrt(lkk * lkk + v[k] * v[k]);
-    double c = r / lkk, s = v[k] / lkk;
+    double c = r / lkk, s = v[k] / lkk, ci = lkk / r;
     L[k * ld + k] = r;
     for (i = k + 1; i < n; ++i) {
-      L[i * ld + k] = (L[i * ld + k] + s * v[i]) / c;
+      L[i * ld + k] = (L[i * ld + k] + s * v[i]) * ci;
       v[i] = c * v[i] - s * L[i * ld + k];
     }
   }
@@ -499,8 +500,8 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   lml = -0.5 * (double)N * log(2.0 * 3.14159265358979323846);
   for (a = 0; a < N; ++a) lml += -0.5 * g->y[a] * wk->alpha[a] - log(wk->A[a * NGP + a]);
   if (!grad) return lml;
-  /* Ky^-1 = L^-T L^-1: invert L in place into the upper... use K as the inverse's store */
-  for (j = 0; j < N; ++j) { /* column j of L^-1 into K[:, j] (rows >= j) */
+  /* Ky^-1 = L^-T L^-1; the inverse of L is stored transposed in K (K is free now) */
+  for (j = 0; j < N; ++j) { /* column j of L^-1 */
     for (i = 0; i < N; ++i) wk->tmp[i] = (i == j) ? 1.0 : 0.0;
     for (i = j; i < N; ++i) {
       double v = wk->tmp[i];
@@ -508,9 +509,9 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
       for (q = j; q < i; ++q) v -= wk->A[i * NGP + q] * wk->tmp[q];
       wk->tmp[i] = v / wk->A[i * NGP + i];
     }
-    for (i = 0; i < N; ++i) wk->K[i * NGP + j] = i >= j ? wk->tmp[i] : 0.0;
+    for (i = 0; i < N; ++i) wk->K[j * NGP + i] = i >= j ? wk->tmp[i] : 0.0; /* row j of L^-T */
   }
-  /* Kinv_ab = sum_q Linv_qa Linv_qb, stored in A's strict upper triangle and a diagonal copy */
+  /* Kinv_ab = sum_q Linv_qa Linv_qb over q >= max(a, b): rows a and b of L^-T, contiguous */
   for (i = 0; i < NTHETA; ++i) grad[i] = 0.0;
   {
     double tr = 0.0, aa = 0.0;
@@ -518,7 +519,7 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
       for (b = a; b < N; ++b) {
         double kinv = 0.0, v;
         int q;
-        for (q = b; q < N; ++q) kinv += wk->K[q * NGP + a] * wk->K[q * NGP + b];
+        for (q = b; q < N; ++q) kinv += wk->K[a * NGP + q] * wk->K[b * NGP + q];
         if (a == b) tr += kinv;
         v = (wk->alpha[a] * wk->alpha[b] - kinv) * (a == b ? 1.0 : 2.0);
         for (i = 0; i < NX; ++i) d[i] = g->X[a * NX + i] - g->X[b * NX + i];

@@ -49,6 +49,13 @@ DESCRIPTIONS: dict[str, str] = {
     "w_dot": "w' = -Gamma (phi s + Z^T Z w - Z^T y)",
     "mu": "GP posterior mean mu(x) = sum_j alpha_j k(x, X_j)",
     "m": "next robust gain m = (1 + rho) |a - w^T phi - u_GP|",
+    "w_phi": "w^T phi(x) (the GP target is a - w^T phi)",
+    "d": "difference x_a - x_b of two window points",
+    "log_ell": "log length scales log ell_i",
+    "log_sf2": "log signal variance log sf^2",
+    "k": "kernel value k = sf2 exp(sum_i c_i d_i^2), c_i = -1/(2 ell_i^2)",
+    "dk_dtheta": "dk / d[log ell, log sf2] (the marginal-likelihood gradient's dK/dtheta)",
+    "x2": "second kernel argument x'",
 }
 
 
@@ -325,6 +332,9 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
         f"- `{p}_controller_sizes.h`: dimensions (`{P}_NX`, `{P}_NW`, `{P}_GP_POINTS`), nonzeros per "
         f"input/output and work sizes (`{step.name().upper()}_SZ_W`, ..., `{P}_CONTROLLER_SZ_*` = the largest).",
         f"- `main.c`, `Makefile`, `example_input.txt`: one fused step `{step.name()}` from numbers on stdin.",
+        "- `clgp_learner.h/.c`, `clgp_learner_config.h`: the online learner in C (history stack, GP "
+        "window, hyperparameter refit, double-buffered parameters); `" + p + "_plant.c/.h` (the true "
+        "plant, RK4) and `" + p + "_sim.c`: `make sim`." if "X_gp" in step.name_in() else "",
         "",
         "## Build and run",
         "",
@@ -351,6 +361,22 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
            if "X_gp" in step.name_in() else
            "u_GP comes from the compensator compiled into (or linked with) the step."),
         "",
+    ]
+    if "X_gp" in step.name_in():
+        parts += [
+            "## The online learner (`clgp_learner.h`)",
+            "",
+            "`clgp_learner.c` does steps 1-4 with fixed memory (one `clgp_controller`, statically "
+            "allocated): `clgp_init(&c, w0)` once; each sample in the interrupt "
+            "`clgp_step(&c, t_k, x_k, a_k, &u_k)`; in the background `clgp_learn(&c)`, which records "
+            "the history stack, updates the GP window (O(N^2)), refits the hyperparameters when due "
+            "and publishes the new parameters with one store, never blocking `clgp_step`. "
+            "`make sim` builds `" + p + "_sim`: the closed loop of the chosen case in C (plant from "
+            "the same symbolic model, RK4), printing the simulate JSON keys; `./" + p + "_sim --T 12` "
+            "runs 12 s.",
+            "",
+        ]
+    parts += [
         "## Functions",
         "",
     ]

@@ -1,0 +1,318 @@
+"""The deployable C controller (``clgp codegen``): speed against hand-written C and Python.
+
+In one run, all on the paper's plant (chowdhary2010, default design, N = 100 unless stated):
+
+1. ns per control step (minimum over interleaved rounds): the generated ``{plant}_step``
+   against an independent hand-written C step (:file:`benchmarks/handwritten_step.c`,
+   checked first to give the same outputs), both in the same C timing loop, statically
+   linked, -O2 and -O3; the generated step from a shared library with and without
+   ``-fno-semantic-interposition`` (PLT calls); and the vectorized floor: the
+   hand-written GP loop as an OpenMP-SIMD reduction with ``-ffast-math`` (glibc's vector
+   exp), also with ``-march=native``.
+2. the whole 30 s case e: ``make sim`` (plant, controller and learner in C) against
+   ``simulate`` in Python (wall time of each, one process each).
+3. one hyperparameter refit on the window of case e at 20 s: the C learner's projected BFGS
+   against Python's L-BFGS-B (``GaussianProcess.fit``), and the cost per call of
+   ``clgp_step``, a window update (``clgp_window_add`` + alpha) and a refit at
+   N = 25, 50, 100, 200.
+
+Ratios are within one run; nothing asserts a time. ``python -m benchmarks --only codegen``.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import format_table, header, target
+
+HERE = Path(__file__).resolve().parent
+PLANT = "chowdhary2010"
+DT = 1e-3
+
+TIMING_MAIN = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "{p}_controller.h"
+#include "handwritten_step.h"
+#define NIN 12
+#define NOUT 7
+static const long nnz_in[NIN] = {{1, 2, 3, 9, 3, 1, 1, 2 * NGP, NGP, 2, 1, 1}};
+static const long nnz_out[NOUT] = {{1, 3, 1, 1, 1, 1, 1}};
+static double in_data[64 + 3 * NGP], out_data[16];
+static const casadi_real *arg[{F}_SZ_ARG];
+static casadi_real *res[{F}_SZ_RES];
+static casadi_int iw[{F}_SZ_IW + 1];
+static casadi_real w[{F}_SZ_W + 1];
+int main(int argc, char **argv) {{
+  long iters = argc > 2 ? atol(argv[2]) : 100000, i, j, k, r;
+  int repeats = argc > 3 ? atoi(argv[3]) : 5, hand = argc > 1 && strcmp(argv[1], "hand") == 0;
+  int check = argc > 1 && strcmp(argv[1], "check") == 0;
+  double v, sink = 0.0, *t = in_data, *wk = in_data + 3, *w_next = out_data + 1;
+  struct timespec t0, t1;
+  for (i = 0, k = 0; i < NIN; ++i) {{
+    arg[i] = in_data + k;
+    for (j = 0; j < nnz_in[i]; ++j, ++k) {{ if (scanf("%lf", &v) != 1) return 1; in_data[k] = v; }}
+  }}
+  for (i = 0, k = 0; i < NOUT; ++i) {{ res[i] = out_data + k; k += nnz_out[i]; }}
+  if (check) {{
+    {p}_step(arg, res, iw, w, 0);
+    for (k = 0; k < 9; ++k) printf("%.17g ", out_data[k]);
+    printf("\n");
+    hand_step((const double *const *)arg, (double *const *)res);
+    for (k = 0; k < 9; ++k) printf("%.17g ", out_data[k]);
+    printf("\n");
+    return 0;
+  }}
+  for (r = 0; r < repeats; ++r) {{
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    if (hand) {{
+      for (i = 0; i < iters; ++i) {{
+        *t += {dt};
+        hand_step((const double *const *)arg, (double *const *)res);
+        for (j = 0; j < 3; ++j) wk[j] = w_next[j];
+        sink += out_data[0];
+      }}
+    }} else {{
+      for (i = 0; i < iters; ++i) {{
+        *t += {dt};
+        {p}_step(arg, res, iw, w, 0);
+        for (j = 0; j < 3; ++j) wk[j] = w_next[j];
+        sink += out_data[0];
+      }}
+    }}
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%.6f\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double)iters);
+  }}
+  fprintf(stderr, "%g\n", sink);
+  return 0;
+}}
+"""
+
+LEARNER_MAIN = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "clgp_learner.h"
+static clgp_controller c;
+static clgp_window g;
+static double X[CLGP_NGP * CLGP_NX + CLGP_NX], y[CLGP_NGP + 1];
+static double now(void) {{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}}
+int main(int argc, char **argv) {{
+  /* stdin: N + 1 points (x_1..x_n, y), the window and one more; argv[1]: refits to time */
+  int reps = argc > 1 ? atoi(argv[1]) : 3, i, j, r;
+  long ev = 0, it = 0, k;
+  double t0, t_refit, t_add, t_step, x[CLGP_NX], u, w0[CLGP_NW] = {{0}};
+  for (i = 0; i <= CLGP_NGP; ++i) {{
+    for (j = 0; j < CLGP_NX; ++j) if (scanf("%lf", &X[i * CLGP_NX + j]) != 1) return 1;
+    if (scanf("%lf", &y[i]) != 1) return 1;
+  }}
+  clgp_window_init(&g);
+  for (i = 0; i < CLGP_NGP; ++i) clgp_window_add(&g, X + i * CLGP_NX, y[i]);
+  t0 = now();
+  for (r = 0; r < reps; ++r) clgp_window_refit(&g, &c.work, &ev, &it);
+  t_refit = (now() - t0) / reps;
+  clgp_window_alpha(&g);
+  c.work.K[0] = 0.0;
+  t0 = now();
+  for (r = 0; r < 200; ++r) {{
+    clgp_window_add(&g, X + (r % CLGP_NGP) * CLGP_NX, y[r % CLGP_NGP]);
+    clgp_window_alpha(&g);
+  }}
+  t_add = (now() - t0) / 200;
+  clgp_init(&c, w0);
+  for (j = 0; j < CLGP_NX; ++j) x[j] = 0.1;
+  t0 = now();
+  for (k = 0; k < 200000; ++k) {{ c.k = 20000; clgp_step(&c, 1e-3 * k, x, 0.1, &u); c.tail = c.head; }}
+  t_step = (now() - t0) / 200000;
+  printf("{{\"refit_ms\": %.6g, \"evaluations\": %g, \"iterations\": %g, \"add_us\": %.6g, \"step_ns\": %.6g, "
+         "\"controller_bytes\": %lu, \"sn2\": %.17g, \"sf2\": %.17g}}\n", 1e3 * t_refit, (double)ev / reps,
+         (double)it / reps, 1e6 * t_add, 1e9 * t_step, (unsigned long)sizeof(c), g.sn2, g.sf2);
+  return 0;
+}}
+"""
+
+
+def _run(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess:
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, **kw)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def _defines(N: int) -> list[str]:
+    from clgp_casadi import Design, LawSettings, load_plant
+
+    des = Design.for_plant(load_plant(PLANT))
+    law = LawSettings()
+    P = np.asarray(des.P)
+    vals = {"K0": des.k[0], "K1": des.k[1], "PB0": des.Pb[0], "PB1": des.Pb[1], "P00": P[0, 0], "P01": P[0, 1],
+            "P11": P[1, 1], "GAMMA": law.gamma, "RHO": law.robust.rho, "DT": DT}
+    return [f"-D{k}={float(v)!r}" for k, v in vals.items()] + [f"-DNGP={N}"]
+
+
+def _inputs(N: int) -> str:
+    rng = np.random.default_rng(0)
+    vals = [[0.1], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 3), np.eye(3).ravel() * 0.99, rng.uniform(-1, 1, 3),
+            [1.0], [0.05], rng.uniform(-1, 1, 2 * N), 0.1 * rng.uniform(-1, 1, N), [1.0, 1.5], [1.0], [0.3]]
+    return " ".join(f"{v:.17g}" for a in vals for v in np.ravel(a))
+
+
+def step_section(work: Path, repeats: int, iters: int) -> tuple[list[dict[str, Any]], float]:
+    """Rows of ns/step per variant and the largest relative output difference hand vs generated."""
+    from clgp_casadi.codegen.controller import generate_controller
+
+    N = 100
+    res = generate_controller(PLANT, work / "gen", gp_points=N)
+    d = res.directory
+    main = d / "timing_main.c"
+    main.write_text(TIMING_MAIN.format(p=PLANT, F=f"{PLANT}_step", dt=repr(DT)))
+    common = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wno-unused-parameter", "-Wno-unknown-pragmas",
+              f"-I{d}", f"-I{HERE}", *_defines(N)]
+    hand_c, gen_c = str(HERE / "handwritten_step.c"), str(res.c_file)
+    builds: dict[str, list[list[str]]] = {
+        "static -O2": [["-O2", str(main), gen_c, hand_c]],
+        "static -O3": [["-O3", str(main), gen_c, hand_c]],
+    }
+    exes: dict[str, Path] = {}
+    for name, (flags,) in builds.items():
+        exe = d / f"bench_{len(exes)}"
+        _run(["gcc", *common, *flags, "-o", str(exe), "-lm"])
+        exes[name] = exe
+    # the generated step from a shared library: -fPIC alone (helpers through the PLT) and
+    # with -fno-semantic-interposition (what clgp's own builds and `make lib` use)
+    for tag, extra in (("so -fPIC", []), ("so -fPIC -fno-semantic-interposition", ["-fno-semantic-interposition"])):
+        so = d / f"libgen{len(exes)}.so"
+        _run(["gcc", *common, "-O2", "-fPIC", "-shared", *extra, gen_c, "-o", str(so), "-lm"])
+        exe = d / f"bench_{len(exes)}"
+        _run(["gcc", *common, "-O2", str(main), hand_c, str(so), f"-Wl,-rpath,{d}", "-o", str(exe), "-lm"])
+        exes[tag] = exe
+    stdin = _inputs(N)
+    chk = _run([str(exes["static -O2"]), "check"], input=stdin).stdout.split("\n")
+    g, h = (np.array(line.split(), dtype=float) for line in chk[:2])
+    diff = float(np.max(np.abs(g - h) / np.maximum(np.abs(g), 1e-300)))
+    simd: dict[str, Path] = {}
+    for tag, flags in (("SIMD -O3 -ffast-math", []), ("SIMD -O3 -ffast-math -march=native", ["-march=native"])):
+        exe = d / f"bench_simd{len(simd)}"
+        _run(["gcc", *common, "-O3", "-ffast-math", "-fopenmp-simd", "-DHAND_SIMD", *flags, str(main), gen_c,
+              hand_c, "-o", str(exe), "-lm"])
+        simd[tag] = exe
+    runs = [(f"generated {name}", exe, "gen") for name, exe in exes.items()]
+    runs[2:2] = [(f"hand-written {name}", exes[name], "hand") for name in ("static -O2", "static -O3")]
+    runs += [(f"hand-written {tag}", exe, "hand") for tag, exe in simd.items()]
+    # interleaved (every variant once per round) and the minimum over rounds: on a shared
+    # machine the load changes during the run, and the fastest round is the least disturbed
+    times: dict[str, list[float]] = {label: [] for label, _, _ in runs}
+    for _ in range(repeats):
+        for label, exe, which in runs:
+            times[label].append(float(_run([str(exe), which, str(iters), "1"], input=stdin).stdout.split()[0]))
+    rows = [{"variant": label, "ns_per_step": min(v), "ns_median": statistics.median(v)} for label, v in times.items()]
+    return rows, diff
+
+
+def whole_case(work: Path) -> dict[str, Any]:
+    """30 s case e: ``make sim`` binary vs ``simulate`` (each timed once, wall)."""
+    from clgp_casadi import load_plant, simulate
+    from clgp_casadi.codegen.controller import generate_controller
+
+    res = generate_controller(PLANT, work / "sim")
+    _run(["make", "-s", "-C", str(res.directory), "sim"])
+    t0 = time.perf_counter()
+    c = json.loads(_run([str(res.sim)]).stdout)
+    c_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    py = simulate(load_plant(PLANT), "e").metrics
+    py_wall = time.perf_counter() - t0
+    return {"c_wall_s": c_wall, "python_wall_s": py_wall, "python_ratio": py_wall / c_wall,
+            "c_avg_tracking_error_pct": c["avg_tracking_error_pct"],
+            "python_avg_tracking_error_pct": py["avg_tracking_error_pct"],
+            "w_final_max_diff": float(np.max(np.abs(np.subtract(c["w_final"], py["w_final"])))),
+            "c_refits": c["gp"]["fits"], "c_likelihood_evaluations": c["gp"]["likelihood_evaluations"]}
+
+
+def _window_data(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """N + 1 points (x, y) of case e's GP data from 10 s on (sampled every 0.1 s, as the schedule)."""
+    from clgp_casadi import load_plant, simulate
+    from clgp_casadi.simulation import SimulationSettings
+
+    T = 10.0 + 0.1 * (N + 2)
+    r = simulate(load_plant(PLANT), "e", settings=SimulationSettings(T=T))
+    ks = 10_000 + 100 * np.arange(N + 1)
+    return r.x[ks], r.terms["gp_target"][ks]
+
+
+def learner_costs(work: Path, sizes: tuple[int, ...], refit_reps: int) -> list[dict[str, Any]]:
+    """Per-call cost of clgp_step, a window update and a refit in C, and Python's refit, per N."""
+    from clgp_casadi.codegen.controller import generate_controller
+    from clgp_casadi.gp.regression import GaussianProcess
+
+    rows = []
+    for N in sizes:
+        res = generate_controller(PLANT, work / f"learn{N}", gp_points=N)
+        d = res.directory
+        (d / "learner_main.c").write_text(LEARNER_MAIN.format())
+        exe = d / "learner_bench"
+        _run(["make", "-s", "-C", str(d), "clgp_learner.o", f"{PLANT}_controller.o"])
+        _run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}", str(d / "learner_main.c"),
+              str(d / "clgp_learner.o"), str(d / f"{PLANT}_controller.o"), "-o", str(exe), "-lm"])
+        X, y = _window_data(N)
+        stdin = "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(N + 1))
+        c = json.loads(_run([str(exe), str(refit_reps)], input=stdin).stdout)
+        t0 = time.perf_counter()
+        for _ in range(refit_reps):
+            gp = GaussianProcess().fit(X[:N], y[:N])
+        py_ms = 1e3 * (time.perf_counter() - t0) / refit_reps
+        rows.append({"N": N, "step_ns": c["step_ns"], "add_us": c["add_us"], "refit_ms_c": c["refit_ms"],
+                     "refit_evals": c["evaluations"], "refit_ms_python": py_ms,
+                     "python_ratio": py_ms / c["refit_ms"], "controller_kB": c["controller_bytes"] / 1024,
+                     "sn2_c": c["sn2"], "sn2_python": gp.sn2_})
+    return rows
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    print(header("codegen: generated vs hand-written C step; C simulation and refit vs Python"))
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="clgp_cg_bench_") as tmp:
+        work = Path(tmp)
+        rows, diff = step_section(work, repeats=3 if quick else 7, iters=50_000 if quick else 200_000)
+        by = {r["variant"]: r["ns_per_step"] for r in rows}
+        ratio = by["generated static -O2"] / by["hand-written static -O2"]
+        print(f"hand-written vs generated outputs: max relative difference {diff:.2e}")
+        print(format_table(rows, [("variant", "variant", ""), ("ns_per_step", "ns/step (min)", ".0f"),
+                                  ("ns_median", "median", ".0f")]))
+        print(f"generated / hand-written (-O2): {ratio:.3f}x; -O3: "
+              f"{by['generated static -O3'] / by['hand-written static -O3']:.3f}x")
+        whole = whole_case(work)
+        print(f"30 s case e: C {whole['c_wall_s']:.2f} s, Python simulate {whole['python_wall_s']:.2f} s "
+              f"(ratio {whole['python_ratio']:.1f}x); avg tracking error C {whole['c_avg_tracking_error_pct']:.5f} "
+              f"vs {whole['python_avg_tracking_error_pct']:.5f} %, |w_final diff| {whole['w_final_max_diff']:.1e}")
+        costs = learner_costs(work, (25, 100) if quick else (25, 50, 100, 200), 2 if quick else 5)
+        print(format_table(costs, [("N", "N", "d"), ("step_ns", "clgp_step ns", ".0f"),
+                                   ("add_us", "window add+alpha us", ".1f"), ("refit_ms_c", "refit C ms", ".2f"),
+                                   ("refit_evals", "evals", ".0f"), ("refit_ms_python", "refit Python ms", ".2f"),
+                                   ("python_ratio", "Python/C", ".1f"), ("controller_kB", "controller kB", ".0f")]))
+    out.update({"step": rows, "hand_vs_generated_max_rel_diff": diff, "generated_over_hand_O2": ratio,
+                "whole_case_e": whole, "learner": costs})
+    out["targets"] = [
+        target("generated step / hand-written C step (-O2)", ratio, 1.05, higher_is_better=False),
+        target("30 s case e: Python simulate / C sim", whole["python_ratio"], 1.0),
+    ]
+    return out
+
+
+if __name__ == "__main__":
+    run()
