@@ -3,8 +3,11 @@
     w' = -Gamma phi(x) (b^T P e) - Gamma sum_j phi(x_j) eps_j,
     eps_j = w^T phi(x_j) - y_j,     y_j = x_n'(t_j) - u(t_j)
 
-The paper writes phi(x) inside the sum; the recorded phi(x_j) is right (with phi(x) the
-sum does not vanish at w = w* and the estimate is biased).  With the stack matrix
+The paper writes phi(x) inside the sum; the recorded phi(x_j) is right.  The literal
+``phi(x) sum_j eps_j = phi(x) sum_j phi_j^T w~`` does vanish at w = w* (it is not biased
+there), but it pushes w only along phi(x) and only until the single scalar
+``sum_j phi_j^T w~`` is zero: every w~ orthogonal to ``sum_j phi_j`` is a rest point, so
+for m > 1 the weights stall on that hyperplane instead of converging to w*.  With the stack matrix
 Z = [phi_1 .. phi_p]^T and targets y, the sum equals ``Z^T Z w - Z^T y``, so the update
 takes the fixed-size sufficient statistics (Z^T Z, Z^T y) whatever the stack size.
 

@@ -1,12 +1,17 @@
-"""The robustness term that makes the Lyapunov function decrease (docs/theory.md section 6).
+"""The robustness term of the tracking law (docs/theory.md section 6; the paper's robust term).
 
     u_rob = -m sgn(b^T P e)            (default)  or  -m sat(b^T P e / delta)
     m     = (1 + rho) |a - w^T phi(x) - u_GP|,     a = x_n'_meas - u
 
 a, the measured free acceleration, does not depend on u, and
 ``a - w^T phi - u_GP = -(w~^T phi - d + u_GP)``, so m bounds the residual the term must
-dominate without knowing w* or d.  With V = e^T P e,
-``V' <= -e^T S e + 2 |b^T P e| (|w~^T phi - d + u_GP| - m) < 0`` for rho > 0.
+dominate without knowing w* or d.  What is proven (docs/theory.md): in continuous time,
+with u acting continuously and m computed from the *current* a, the sign mode gives, for
+V = e^T P e, ``V' <= -e^T S e + 2 |b^T P e| (|w~^T phi - d + u_GP| - m) <= -e^T S e < 0``
+for e != 0 and rho > 0 (the boundary layer only outside |b^T P e| < delta).  The deployed
+controller holds u over a sample and takes m from the previous sample's measurement, so
+near e = 0 the bound can fail; how far it holds is measured, not proven, by
+:mod:`clgp_casadi.verification.sampled_loop`.
 """
 from __future__ import annotations
 

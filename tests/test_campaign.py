@@ -71,7 +71,10 @@ def test_process_campaign_runs_and_ranks_worst_first(process_result) -> None:  #
         undersized = r["rho"] < 0
         assert r["hurwitz"] and r["p_min_eig"] > 0
         assert (r["violations"] > 0) == undersized  # the undersized gain is caught in every run
-        assert r["passed"] == (not undersized)
+        # the verdict also requires the sampled loop (its bound measured on the run's own,
+        # here compressed, final phase): seed 1's x0 leaves a transient there
+        assert math.isfinite(r["ultimate_bound_e"]) and isinstance(r["sampled_loop_passed"], bool)
+        assert r["passed"] == (not undersized and r["sampled_loop_passed"])
     worst = process_result.worst_first()
     assert all(r["rho"] < 0 for r in worst[:4])
     assert not process_result.all_passed

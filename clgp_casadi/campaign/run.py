@@ -59,6 +59,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.reference import Reference
     from clgp_casadi.simulation import RankConditionWarning, simulate
     from clgp_casadi.verification.checks import trajectory_check, verify
+    from clgp_casadi.verification.sampled_loop import sampled_loop_check
 
     row: dict[str, Any] = {
         "run_id": spec.run_id, "plant": spec.plant, "case": spec.case,
@@ -82,8 +83,11 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
                      trajectories=False)
         if spec.verify_trajectories:
             tc = trajectory_check(res, spec.law.gamma, settings.learning_end, spec.floor_factor)
-            rep = replace(rep, trajectories=(tc,))
+            sampled = sampled_loop_check((res,))
+            rep = replace(rep, trajectories=(tc,), sampled_loop=sampled)
             row["composite_fraction"] = tc.composite_fraction
+            row["ultimate_bound_e"] = sampled.ultimate_bound_e
+            row["sampled_loop_passed"] = sampled.passed
         j = rep.to_json()
         row.update({k: j[k] for k in ("passed", "hurwitz", "p_min_eig", "lyap_residual", "samples", "violations",
                                       "max_vdot_over_e2", "trajectory_decrease_fraction")})

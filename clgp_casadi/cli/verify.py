@@ -42,7 +42,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         report = verify(plant, des, samples=args.samples, box=box, law=law, seed=args.seed,
                         trajectories=not args.no_trajectories, cases=tuple(args.cases.split(",")),
-                        settings=sim_settings, reference=reference, floor_factor=args.floor_factor)
+                        settings=sim_settings, reference=reference, floor_factor=args.floor_factor,
+                        sampled_tolerance=args.sampled_tolerance)
     for w in caught:
         print(f"clgp: warning: {w.message}", file=sys.stderr)
     print(format_report(report.to_json()))
@@ -73,8 +74,26 @@ def format_report(j: dict[str, Any]) -> str:
         lines.append(f"  case {case}: V decreases at {_pct(tc['decrease_fraction'])} of {tc['steps_above_floor']} "
                      f"steps above the noise floor; certified function {_pct(cf)}"
                      + (f"; composite during learning {_pct(comp)}" if comp is not None else ""))
+    sl = j.get("sampled_loop")
+    if sl is None:
+        lines.append("  sampled loop: not checked (no simulated runs); the verdict covers the continuous-time "
+                     "checks only")
+    else:
+        for case, c in sl["cases"].items():
+            fr = ", ".join(f"{k} s {_pct(v)}" for k, v in c["phase_decrease_fraction"].items())
+            lines.append(f"  sampled loop, case {case}{'' if c['certified'] else ' (no robust term: reported only)'}: "
+                         f"V falls at every step with ||e|| > {_num(c['ultimate_bound_e'])} in {c['final_phase']} s "
+                         f"(whole run {_num(c['run_ultimate_bound_e'])}); V falls at {fr} of steps")
+        verdict = {True: "within", False: "OUTSIDE", None: "not checked:"}[sl["passed"]]
+        lines.append(f"  sampled loop: ultimate_bound_e = {_num(sl['ultimate_bound_e'])}, {verdict} the limit "
+                     f"{_num(sl['limit'])} ({sl['tolerance']:g} x max ||x_ref||)"
+                     + (" no simulated case has the robust term" if sl["passed"] is None else ""))
     lines += [f"  reason: {r}" for r in j["reasons"]]
     return "\n".join(lines)
+
+
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3g}"
 
 
 def _pct(v: float | None) -> str:
@@ -86,7 +105,8 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "verify", help="check the Lyapunov decrease: static, sampled pointwise, along trajectories",
         description="Verify V = e^T P e for PLANT: eigenvalue checks, V' < 0 on N random samples of a box, "
-        "and V(t) along cases b, d, e. Exit 1 if a check fails. "
+        "V(t) along cases b, d, e, and the loop as deployed (sampled, zero-order hold, robust gain of the "
+        "previous sample): the ultimate bound on ||e|| outside which V falls. Exit 1 if a check fails. "
         "Example: clgp verify chowdhary2010 --samples 100000 --json v.json --plot v.png")
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     ver = "clgp_casadi.verification.checks:verify"
@@ -111,6 +131,9 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--floor-factor", type=float, default=Default(ver, "floor_factor"),
                    help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default %(default)s)")
+    p.add_argument("--sampled-tolerance", type=float, default=Default(ver, "sampled_tolerance"), metavar="F",
+                   help="the sampled loop passes when its ultimate bound on ||e|| is <= F max ||x_ref|| "
+                   "(default %(default)s)")
     p.set_defaults(func=cmd_verify)
     return p
 

@@ -21,6 +21,11 @@ Three layers of evidence, none of them a proof:
 3. **Trajectories** (:func:`trajectory_check`): V(t) along simulated runs of cases b, d,
    e, the fraction of samples where V decreases while ||e|| is above a noise floor, and
    the composite ``V + w~^T Gamma^-1 w~`` during learning.
+4. **The loop as deployed** (:mod:`clgp_casadi.verification.sampled_loop`): on the same
+   runs, ``ultimate_bound_e``, the smallest radius outside which V fell at every sample
+   of the final phase, against a tolerance; the verdict requires it.  Layers 1-2 check
+   the continuous-time argument (current measurement, continuous u); layer 4 measures
+   the sampled loop it does not cover.
 
 Sampled-data caveat: the controller is a zero-order hold with period dt and the robust
 gain uses a one-sample-old measurement, so near e = 0 the sign term switches every
@@ -47,6 +52,7 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import FreeReference, ReferenceSpec
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.simulation import SimulationSettings, simulate
+from clgp_casadi.verification.sampled_loop import DEFAULT_BOUND_TOLERANCE, SampledLoopCheck, sampled_loop_check
 
 #: Noise floor of the trajectory check, in units of dt (1 + |u_rob,k|): a step counts when
 #: ||e_k|| exceeds one sample's worth of the switched term (m dt) plus dt (the ZOH error of
@@ -444,11 +450,15 @@ def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("
                       reference: ReferenceSpec = None,
                       floor_factor: float = DEFAULT_FLOOR_FACTOR) -> tuple[TrajectoryCheck, ...]:
     """Simulate each of ``cases`` and return its :func:`trajectory_check`."""
-    out = []
-    for c in cases:
-        res = simulate(plant, c, design=design, reference=reference, law=law, settings=settings)
-        out.append(trajectory_check(res, law.gamma, settings.learning_end, floor_factor))
-    return tuple(out)
+    results = simulate_cases(plant, design, cases=cases, law=law, settings=settings, reference=reference)
+    return tuple(trajectory_check(res, law.gamma, settings.learning_end, floor_factor) for res in results)
+
+
+def simulate_cases(plant: Plant, design: Design, *, cases: Sequence[str] = ("b", "d", "e"),
+                   law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
+                   reference: ReferenceSpec = None) -> tuple[SimulationResult, ...]:
+    """The simulated runs the trajectory and sampled-loop checks read, one per case."""
+    return tuple(simulate(plant, c, design=design, reference=reference, law=law, settings=settings) for c in cases)
 
 
 # -- the report -----------------------------------------------------------------------
@@ -465,13 +475,17 @@ class VerificationReport:
     pointwise: PointwiseCheck
     trajectories: tuple[TrajectoryCheck, ...]
     wall_s: float
+    #: The loop as deployed, on the simulated runs (None when no run was simulated).
+    sampled_loop: SampledLoopCheck | None = None
 
     @property
     def passed(self) -> bool:
-        """Static checks pass, no sampled point has V' >= 0, and every reported figure is
+        """Static checks pass, no sampled point has V' >= 0, the sampled loop's ultimate bound
+        is within its tolerance (when runs were simulated), and every reported figure is
         finite (NaN is never a pass)."""
         finite = np.isfinite([self.static.p_min_eig, self.static.lyap_residual_rel, self.pointwise.max_vdot_over_e2])
-        return self.static.passed and self.pointwise.violations == 0 and bool(finite.all())
+        sampled_ok = self.sampled_loop is None or self.sampled_loop.passed is not False
+        return self.static.passed and self.pointwise.violations == 0 and bool(finite.all()) and sampled_ok
 
     def reasons(self) -> list[str]:
         """Why the verification failed (empty when it passed)."""
@@ -489,6 +503,9 @@ class VerificationReport:
         if self.pointwise.violations:
             out.append(f"V' >= 0 at {self.pointwise.violations} of {self.pointwise.samples} samples "
                        f"(max V'/||e||^2 = {self.pointwise.max_vdot_over_e2:.4g})")
+        reason = self.sampled_loop.reason() if self.sampled_loop is not None else None
+        if reason is not None:
+            out.append(reason)
         return out
 
     @property
@@ -510,6 +527,7 @@ class VerificationReport:
             "trajectory_decrease_fraction": self.trajectory_decrease_fraction,
             "static": self.static.to_json(), "pointwise": self.pointwise.to_json(), "box": self.box.to_json(),
             "trajectories": {tc.case: tc.to_json() for tc in self.trajectories},
+            "sampled_loop": self.sampled_loop.to_json() if self.sampled_loop is not None else None,
             "wall_s": self.wall_s,
         }
 
@@ -527,13 +545,16 @@ def verify(
     settings: SimulationSettings = SimulationSettings(),
     reference: ReferenceSpec = None,
     floor_factor: float = DEFAULT_FLOOR_FACTOR,
+    sampled_tolerance: float = DEFAULT_BOUND_TOLERANCE,
 ) -> VerificationReport:
     """Verify the Lyapunov decrease for ``plant`` with ``design`` (default: :func:`design`).
 
     Runs :func:`static_checks`, :func:`pointwise_check` (``samples`` points of ``box``,
     robust term of ``law.robust``) and, if ``trajectories``, simulates ``cases`` with
     ``settings`` and applies :func:`trajectory_check`
-    (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``).
+    (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``) and the check of the
+    loop as deployed, :func:`~clgp_casadi.verification.sampled_loop.sampled_loop_check`
+    (``ultimate_bound_e <= sampled_tolerance * max ||x_ref||``), which the verdict requires.
     """
     check_types(plant=(plant, Plant), design=(design, (Design, type(None))), box=(box, VerificationBox),
                 law=(law, LawSettings), settings=(settings, SimulationSettings))
@@ -550,9 +571,11 @@ def verify(
     static = static_checks(des)
     point = pointwise_check(verification_loop(plant, des, law), samples=samples, box=box, seed=seed)
     trajs: tuple[TrajectoryCheck, ...] = ()
+    sampled = None
     if trajectories:
-        trajs = trajectory_checks(plant, des, cases=cases, law=law, settings=settings, reference=reference,
-                                  floor_factor=floor_factor)
+        results = simulate_cases(plant, des, cases=cases, law=law, settings=settings, reference=reference)
+        trajs = tuple(trajectory_check(r, law.gamma, settings.learning_end, floor_factor) for r in results)
+        sampled = sampled_loop_check(results, sampled_tolerance)
     return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
-                              wall_s=time.perf_counter() - t0)
+                              wall_s=time.perf_counter() - t0, sampled_loop=sampled)

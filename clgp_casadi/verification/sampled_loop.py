@@ -1,0 +1,192 @@
+"""The Lyapunov decrease of the loop as deployed: sampled, zero-order hold, robust gain from
+the previous sample, measured along simulated runs.
+
+The continuous-time argument (docs/theory.md) proves ``V' < 0`` for ``e != 0`` when the
+robust gain ``m`` is computed from the *current* residual and ``u`` acts continuously.  The
+deployed controller instead holds ``u_k`` over ``[t_k, t_k + dt]`` and takes ``m_k`` from
+the measurement of sample ``k - 1``, so near ``e = 0`` V can rise.  This module measures by
+how much, on the runs :func:`clgp_casadi.verification.verify` already simulates:
+
+    ultimate_bound_e = max { ||e_k|| : V_(k+1) >= V_k,  t_k in the final phase }   (0 if none)
+
+the smallest radius r such that every simulated sample of the final phase with
+``||e_k|| > r`` has ``V_(k+1) < V_k``.  The final phase (t >= 20 s on the paper preset:
+learning over, disturbance on, GP compensating) is the steady state the loop is deployed
+in; the earlier phases hold the transients of learning from w = 0 and of the disturbance
+switching on, where V also rises at larger ||e|| (e.g. 0.027 at t = 0.31 s in case d of
+the paper plant).  Those are reported per phase (``phase_ultimate_bound_e``) and over the
+whole run (``run_ultimate_bound_e``).  It is a measured figure of these runs, not a proof:
+other initial states, references or disturbances can give a larger one.
+
+How dt and the disturbance's rate set it: over one sample the residual
+``r = w~^T phi - d + u_GP`` changes by about ``dt |r'|``, so the one-sample-old gain falls
+short of ``|r_k|`` by up to ``dt |r'|`` and the held ``u`` adds an error of order
+``dt |u'|``.  Inside the band where ``2 |s| dt |r'|`` beats ``e^T S e`` (``s = b^T P e``)
+V can grow; the band, and so the bound, grows linearly with ``dt`` and with the rate of
+the disturbance (e.g. ``3 sin(500 t)`` has ``|d'| = 1500``).
+
+The verdict :attr:`SampledLoopCheck.passed` requires a finite bound (NaN is never a pass)
+no larger than ``tolerance`` times the largest reference state ``max_k ||x_ref,k||``
+(default :data:`DEFAULT_BOUND_TOLERANCE`).  Only cases with the robust term (d, e) enter
+the verdict: without it the theory claims no decrease of V alone (during learning the
+composite function decreases instead); their figures are reported all the same.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from clgp_casadi.errors import positive_scalar
+
+if TYPE_CHECKING:  # the CLI imports this module for its default tolerance: keep it light
+    from clgp_casadi.result import SimulationResult
+
+#: Default tolerance of the verdict: ``ultimate_bound_e <= 0.005 max_k ||x_ref,k||``.
+#: Measured on the bundled plants (paper preset, dt = 1 ms, cases d and e): final-phase
+#: bounds of 0.015-0.11 % of the reference (docs/verification.md), so 0.5 % leaves a
+#: margin of >= 4.5x; a disturbance of 3 sin(500 t) added to the paper plant gives 1.2 %.
+DEFAULT_BOUND_TOLERANCE = 0.005
+
+
+def _phase_label(a: float, b: float) -> str:
+    return f"{a:g}-{b:g}"
+
+
+@dataclass(frozen=True)
+class SampledCase:
+    """Sampled-loop figures of one simulated run.
+
+    ``ultimate_bound_e``: max ||e_k|| over the steps of ``final_phase`` (the last phase the
+    run reached) where V did not decrease (0 if none); ``run_ultimate_bound_e``: the same
+    over the whole run; ``decrease_fraction``: share of all steps with ``V_(k+1) < V_k``;
+    both per phase (``None`` for a phase the run did not reach); ``certified``: the case has
+    the robust term, so it enters the verdict.
+    """
+
+    case: str
+    certified: bool
+    steps: int
+    final_phase: str
+    ultimate_bound_e: float
+    run_ultimate_bound_e: float
+    decrease_fraction: float
+    phase_ultimate_bound_e: dict[str, float | None]
+    phase_decrease_fraction: dict[str, float | None]
+    reference_norm: float
+    finite: bool
+
+    def to_json(self) -> dict[str, Any]:
+        return {"case": self.case, "certified": self.certified, "steps": self.steps,
+                "final_phase": self.final_phase, "ultimate_bound_e": self.ultimate_bound_e,
+                "run_ultimate_bound_e": self.run_ultimate_bound_e, "decrease_fraction": self.decrease_fraction,
+                "phase_ultimate_bound_e": self.phase_ultimate_bound_e,
+                "phase_decrease_fraction": self.phase_decrease_fraction,
+                "reference_norm": self.reference_norm, "finite": self.finite}
+
+
+def sampled_case(result: SimulationResult) -> SampledCase:
+    """:class:`SampledCase` of one run: V_k is the logged ``e_k^T P e_k`` at sample k."""
+    V = np.asarray(result.V, float)
+    K = V.size
+    e_norm = np.linalg.norm(result.e[:K], axis=1)
+    finite = bool(np.all(np.isfinite(V)) and np.all(np.isfinite(e_norm)))
+    t = result.t[: K - 1]
+    up = ~(np.diff(V) < 0)  # NaN compares False: a NaN step counts as "not decreasing"
+    en = e_norm[:-1]
+
+    def bound(sel: np.ndarray) -> float:
+        bad = up & sel
+        return float(np.nanmax(np.where(bad, en, 0.0), initial=0.0)) if finite else math.nan
+
+    every = np.ones(K - 1, dtype=bool)
+    ph_bound: dict[str, float | None] = {}
+    ph_frac: dict[str, float | None] = {}
+    final, final_bound = "", math.nan
+    for a, b in result.phases:
+        sel = (t >= a - 1e-12) & (t < b - 1e-12)
+        label = _phase_label(a, b)
+        ph_bound[label] = bound(sel) if sel.any() else None
+        ph_frac[label] = float(np.mean(~up[sel])) if sel.any() else None
+        if sel.any():
+            final, final_bound = label, bound(sel)
+    return SampledCase(
+        case=result.case.name, certified=bool(result.case.robust), steps=K - 1, final_phase=final,
+        ultimate_bound_e=final_bound, run_ultimate_bound_e=bound(every),
+        decrease_fraction=float(np.mean(~up)) if K > 1 else math.nan,
+        phase_ultimate_bound_e=ph_bound, phase_decrease_fraction=ph_frac,
+        reference_norm=float(np.max(np.linalg.norm(result.x_ref, axis=1))), finite=finite,
+    )
+
+
+@dataclass(frozen=True)
+class SampledLoopCheck:
+    """The sampled-loop check over the simulated cases (the ``sampled_loop`` of the verify JSON).
+
+    ``ultimate_bound_e``: the largest bound over the certified cases (robust term on);
+    ``limit``: ``tolerance * max ||x_ref||``; ``passed``: every certified case finite and
+    ``ultimate_bound_e <= limit``; ``None`` when no simulated case has the robust term.
+    """
+
+    cases: tuple[SampledCase, ...]
+    tolerance: float
+
+    @property
+    def certified(self) -> tuple[SampledCase, ...]:
+        return tuple(c for c in self.cases if c.certified)
+
+    @property
+    def ultimate_bound_e(self) -> float | None:
+        vals = [c.ultimate_bound_e for c in self.certified]
+        if not vals:
+            return None
+        return math.nan if any(not math.isfinite(v) for v in vals) else max(vals)
+
+    @property
+    def limit(self) -> float | None:
+        refs = [c.reference_norm for c in self.certified]
+        return self.tolerance * max(refs) if refs else None
+
+    @property
+    def passed(self) -> bool | None:
+        ub, lim = self.ultimate_bound_e, self.limit
+        if ub is None or lim is None:
+            return None
+        return all(c.finite for c in self.certified) and math.isfinite(ub) and ub <= lim
+
+    def reason(self) -> str | None:
+        """Why it failed (None if it passed or was not checked)."""
+        if self.passed is not False:
+            return None
+        ub, lim = self.ultimate_bound_e, self.limit
+        if ub is None or not math.isfinite(ub):
+            return "sampled loop: V or e is not finite along a simulated run"
+        worst = max(self.certified, key=lambda c: c.ultimate_bound_e)
+        return (f"sampled loop: V does not decrease at ||e|| up to {ub:.3g} (case {worst.case}), more than "
+                f"{self.tolerance:g} x max ||x_ref|| = {lim:.3g}")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"ultimate_bound_e": self.ultimate_bound_e, "passed": self.passed, "tolerance": self.tolerance,
+                "limit": self.limit, "cases": {c.case: c.to_json() for c in self.cases}}
+
+
+def sampled_loop_check(results: Sequence[SimulationResult],
+                       tolerance: float = DEFAULT_BOUND_TOLERANCE) -> SampledLoopCheck:
+    """The sampled-loop check of ``results`` (simulated runs; see the module docstring).
+
+    Parameters
+    ----------
+    results : sequence of SimulationResult
+        Runs of the deployed loop (:func:`clgp_casadi.simulation.simulate`).
+    tolerance : float
+        ``passed`` needs ``ultimate_bound_e <= tolerance * max_k ||x_ref,k||``.
+
+    Returns
+    -------
+    SampledLoopCheck
+    """
+    tol = positive_scalar("sampled_loop tolerance", tolerance)
+    return SampledLoopCheck(cases=tuple(sampled_case(r) for r in results), tolerance=tol)
