@@ -272,6 +272,10 @@ CORPUS: dict[str, Cli | Api] = {
     "design(poles str)": Api(lambda _: __import__("clgp_casadi").design(2, poles="ab"), "poles"),
     "verify(str)": Api(lambda _: __import__("clgp_casadi").verify("chowdhary2010"), "plant"),
     "verify(box=dict)": Api(lambda _: __import__("clgp_casadi").verify(_paper(), box={"e": 1}), "box"),
+    "parse_config(list)": Api(lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config([]),
+                              "config"),
+    "run_campaign(path)": Api(lambda t: __import__("clgp_casadi.campaign.run").campaign.run.run_campaign(
+        campaign_file(t)), "config"),
     "load_plant(5)": Api(lambda _: __import__("clgp_casadi").load_plant(5), "plant"),
     "Plant name trailing newline": Api(lambda _: _plant(name="foo\n"), "name"),
     "Plant name my__plant": Api(lambda _: _plant(name="my__plant"), "name"),
@@ -339,3 +343,42 @@ def test_bad_input(key: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
 def test_corpus_size() -> None:
     """The corpus stays a corpus (the closing note of the issue reports its size)."""
     assert len(CORPUS) >= 80
+
+
+# --- nothing is lost: large campaigns, Ctrl-C ------------------------------------------------
+def test_large_campaign_warns_with_an_estimate(tmp_path: Path) -> None:
+    from clgp_casadi.campaign.config import load_config
+    from clgp_casadi.campaign.run import LARGE_CAMPAIGN_RUNS, large_campaign_message
+    small = load_config(campaign_file(tmp_path))
+    assert large_campaign_message(small, 2) is None
+    big = load_config(campaign_file(tmp_path, campaign=f"seeds = {list(range(LARGE_CAMPAIGN_RUNS + 1))}"))
+    msg = large_campaign_message(big, 2)
+    assert msg is not None and f"{LARGE_CAMPAIGN_RUNS + 1} runs" in msg and "estimated" in msg
+
+
+def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """The third run is interrupted: the two finished rows are in results.jsonl (written as
+    they finished) and in results.csv; exit status 130."""
+    import json
+
+    import clgp_casadi.campaign.run as run_module
+    real = run_module.execute_run
+    calls = []
+
+    def interrupted_third(spec: Any) -> dict[str, Any]:
+        calls.append(spec.run_id)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(spec)
+
+    monkeypatch.setattr(run_module, "execute_run", interrupted_third)
+    cfg = campaign_file(tmp_path, campaign="seeds = [0, 1, 2, 3]")
+    out = tmp_path / "o"
+    status = run_cli(["campaign", cfg, "--out", str(out), "--executor", "serial", "--no-progress"])
+    assert status == 130
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert [r["run_id"] for r in rows] == [0, 1]
+    assert len((out / "results.csv").read_text().strip().splitlines()) == 3  # header + 2 rows
+    assert "interrupted: 2 of 4 runs" in (out / "summary.md").read_text()
+    assert "interrupted after 2 of 4 runs" in capsys.readouterr().err

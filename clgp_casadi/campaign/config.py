@@ -132,6 +132,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     from clgp_casadi.loading import load_plant
     from clgp_casadi.reference import Reference
 
+    if not isinstance(data, dict):
+        raise ClgpError("config", f"must be a dictionary (a parsed TOML file), got {type(data).__name__}")
     _check_keys("config", data, ("campaign", "sweep", "simulation", "box"))
     for table in ("sweep", "simulation", "box"):
         if not isinstance(data.get(table, {}), dict):

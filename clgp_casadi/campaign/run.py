@@ -325,6 +325,8 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     is checked first (:func:`check_scheduler`, ``scheduler_timeout`` seconds).  Above
     :data:`LARGE_CAMPAIGN_RUNS` runs a warning with :func:`estimate_seconds` comes first.
     """
+    if not isinstance(config, CampaignConfig):
+        raise ClgpError("config", f"must be a CampaignConfig (load_config(path)), got {type(config).__name__}")
     if scheduler is not None and executor not in (None, "dask"):
         raise ClgpError("scheduler", f"needs the dask executor, got --executor {executor}")
     chosen = executor or ("dask" if dask_available() else "process")

@@ -84,9 +84,9 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
     """--gains | --poles, --gamma, --cl-step, --rho, --robust-mode."""
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gains", type=float_list("gains"), default=None,
-                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3); "
-                   "write --gains=-1,2 for a leading minus")
-    g.add_argument("--poles", type=complex_list, default=None, help="closed-loop poles, e.g. --poles=-2,-3,-4")
+                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
+    g.add_argument("--poles", type=complex_list, default=None,
+                   help="closed-loop poles, e.g. --poles -2,-3,-4 or -1+2j,-1-2j (complex ones in conjugate pairs)")
     law = "clgp_casadi.control_law:LawSettings"
     robust = "clgp_casadi.robustness:RobustSettings"
     p.add_argument("--gamma", type=float, default=Default(law, "gamma"),
