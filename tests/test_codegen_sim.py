@@ -16,6 +16,7 @@ import pytest
 from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.codegen.build import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.simulation import SimulationSettings
 
@@ -113,11 +114,18 @@ def test_sim_is_valgrind_clean(sims) -> None:
     assert "ERROR SUMMARY: 0 errors" in proc.stderr
 
 
-def test_fixed_hyperparameters_option(tmp_path: Path) -> None:
-    """The budgeted GP: no optimizer in C, each refit only refactors with the given values."""
-    s = replace(SHORT, T=6.0)
-    res = generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s,
-                              fixed_hyperparameters=((1.0, 2.0), 0.5, 1e-4))
+def test_fixed_hyperparameters_match_python(tmp_path: Path) -> None:
+    """The budgeted GP, GPSettings(optimize=False): no optimizer in C, each refit only
+    refactors the window with the given values -- as Python's window does."""
+    fit = GPSettings(optimize=False, ell=(1.0, 2.0), sf2=0.5, sn2=1e-4)
+    s = replace(SHORT, T=6.0, gp=replace(SHORT.gp, fit=fit))
+    res = generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s)
     subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
-    assert c["gp"]["fits"] > 0 and c["gp"]["likelihood_evaluations"] == 0
+    py = simulate(load_plant("chowdhary2010"), "e", settings=s).metrics
+    assert c["gp"]["fits"] == py["gp"]["fits"] > 0 and c["gp"]["likelihood_evaluations"] == 0
+    # no optimizer on either side: the same window arithmetic, round-off only (the loop is
+    # well conditioned on this plant, see test_c_simulation_matches_python)
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-6)
+    for k, v in py["phase_tracking_error_pct"].items():
+        assert c["phase_tracking_error_pct"][k] == pytest.approx(v, rel=1e-6, abs=1e-12), k

@@ -284,6 +284,13 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
             raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
         fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
+    fit = sim_settings.gp.fit
+    if fit.isotropic or fit.n_restarts > 0:
+        raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
+                        "start (isotropic=False, n_restarts=0)")
+    if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
+        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
+                 float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
     learner = LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed)
     functions = controller_functions(cl, dt, int(gp_points), comp_fn)
     emitted: list[ca.Function] = []

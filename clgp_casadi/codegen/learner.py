@@ -117,7 +117,7 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
     stack: StackSettings = s.stack
     sched: GPSchedule = s.gp
     dt = s.dt
-    gps = GPSettings()
+    gps: GPSettings = sched.fit
     case = ls.case
     k_learn_end = s.index(s.learning_end) if case.learning else 0
     k_data = int(round(sched.data_start / dt))
