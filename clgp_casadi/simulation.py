@@ -220,7 +220,8 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
               "u_rob": u_rob, "s": s, "V": V, "a": a, "gp_target": gp_target,
               "novelty": novelty, "m_next": m_next, "u_applied": u_app, "saturated": saturated,
               "stack_y": stack_y}
-    log = ca.vertcat(*[values[k] for k in LOG_FIELDS])
+    # dense: a term that is structurally zero (u_ref of a constant reference) keeps its slot
+    log = ca.densify(ca.vertcat(*[values[k] for k in LOG_FIELDS]))
     step = ca.Function(
         "sim_step", inputs + [d_scale, robust_on, gp_sign, phi_last, noise, act, sense],
         [x_next, w_next, log, phi, act_next, sense_next, stack_phi],

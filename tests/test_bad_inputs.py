@@ -144,6 +144,7 @@ CORPUS: dict[str, Cli | Api] = {
     "verify samples 1e9": Cli(("verify", "chowdhary2010", "--samples", "1000000000", "--no-trajectories"),
                               2, "samples"),
     "verify cases z": Cli(("verify", "chowdhary2010", "--cases", "z", "--samples", "10"), 2, "case"),
+    "verify seed -1": Cli(("verify", "chowdhary2010", "--seed", "-1", "--samples", "10"), 2, "seed"),
     "verify floor-factor -1": Cli(("verify", "chowdhary2010", "--floor-factor", "-1", "--samples", "10"),
                                   2, "floor"),
     # --- design options ---------------------------------------------------------------------
@@ -160,6 +161,9 @@ CORPUS: dict[str, Cli | Api] = {
     "gamma negative": Cli(("simulate", "chowdhary2010", "--case", "a", "--gamma", "-1"), 2, "gamma"),
     "codegen gains leading minus": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--gains", "-1,2"),
                                        2, "gains"),
+    "constant reference": Cli(("simulate", "chowdhary2010", "--case", "e", "--T", "0.3", "--reference", "0"), 0),
+    "reference not an expression": Cli(("simulate", "chowdhary2010", "--case", "a", "--reference", "sin("), 2,
+                                       "reference"),
     # --- run sizes ----------------------------------------------------------------------------
     "T 1e9": Cli(("simulate", "chowdhary2010", "--case", "a", "--T", "1e9"), 2, "T"),
     "dt 1e-12": Cli(("simulate", "chowdhary2010", "--case", "a", "--dt", "1e-12"), 2, "dt"),
@@ -212,6 +216,11 @@ CORPUS: dict[str, Cli | Api] = {
                               2, "sweep", toml="sweep = 5"),
     "campaign simulation = 5": Cli(("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial"),
                                    2, "simulation", toml="box = 5"),
+    "campaign simulation.gp = 5": Api(lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config(
+        {"campaign": {"plants": ["chowdhary2010"]}, "simulation": {"gp": 5}}), "simulation.gp"),
+    "campaign box small_e_fraction = 'x'": Api(
+        lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config(
+            {"campaign": {"plants": ["chowdhary2010"]}, "box": {"small_e_fraction": "x"}}), "box"),
     "campaign gains = 5": Cli(("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial"),
                               2, "sweep.gains", toml="[sweep]\ngains = 5"),
     "campaign poles complex": Cli(("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial"),

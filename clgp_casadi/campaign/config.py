@@ -102,6 +102,8 @@ def _numbers(key: str, values: list[Any]) -> list[float]:
 
 
 def _dataclass_from(table: str, cls: type, data: dict[str, Any], **extra: Any) -> Any:
+    if not isinstance(data, dict):
+        raise ClgpError(table, f"must be a table ([{table}]), got {data!r}")
     names = [f.name for f in fields(cls) if f.name not in extra]
     _check_keys(table, data, names)
     try:

@@ -116,6 +116,8 @@ class VerificationBox:
         _interval("d", self.d)
         _interval("u_gp", self.u_gp)
         _interval("u_ref", self.u_ref)
+        for name in ("small_e_fraction", "small_e_decades"):
+            finite_vector(f"box {name}", getattr(self, name), length=1)
         if not 0.0 <= float(self.small_e_fraction) <= 1.0:
             raise ClgpError("box small_e_fraction", f"must be in [0, 1], got {self.small_e_fraction}")
         if not float(self.small_e_decades) >= 0.0:
@@ -564,6 +566,8 @@ def verify(
         if c not in CASES:
             raise ClgpError("cases", f"entries must be one of {', '.join(CASES)}, got {c!r}")
     floor_factor = positive_scalar("floor_factor", floor_factor, allow_zero=True)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
