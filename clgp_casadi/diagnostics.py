@@ -35,6 +35,10 @@ class SaturationWarning(ClgpWarning):
     """The actuator limited the applied u (saturation or rate limit) on some samples."""
 
 
+class InputGainWarning(ClgpWarning):
+    """The known input gain g(x) changed sign along the run: the law u = v / g(x) lost control."""
+
+
 class ExplicitStepWarning(ClgpWarning):
     """The explicit CL step left its stability bound dt Gamma lambda_max(Z^T Z) < 2."""
 

@@ -30,6 +30,7 @@ from clgp_casadi.diagnostics import (
     PREDICTED_ERROR_LIMIT_PCT,
     ConvergenceWarning,
     ExplicitStepWarning,
+    InputGainWarning,
     RankConditionWarning,
     SaturationWarning,
     WarningLog,
@@ -471,6 +472,9 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     msg = _saturation_note(LOG)
     if msg:
         log.warn(SaturationWarning, msg, stacklevel=3)
+    msg = _gain_sign_note(plant, X, dt)
+    if msg:
+        log.warn(InputGainWarning, msg, stacklevel=3)
     return SimulationResult.build(
         plant=plant, case=case, design=des, reference=ref, settings=settings, law=law,
         X=X, W=W, LOG=LOG, PHI=PHI, stack=stack_info, gp=slot.summary(), wall_s=wall,
@@ -562,6 +566,23 @@ def _run(loop: _Loop, slot: _Slot, stack: HistoryStack, monitor: _LearningMonito
                     notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
                 raise SimulationDiverged(exc.t, exc.x, exc.bound, "; ".join(n for n in notes if n)) from None
     return stack_at_learning_end if stack_at_learning_end is not None else stack.summary(monitor.law.gamma)
+
+
+def _gain_sign_note(plant: Plant, X: np.ndarray, dt: float) -> str:
+    """A warning if the known input gain g(x) changed sign along the run ("" otherwise).
+
+    Where g changes sign it passes through zero: there u = v / g(x) is unbounded and the
+    input acts the wrong way round, so the loop has left the region where the law is defined.
+    """
+    if not plant.has_input_gain:
+        return ""
+    g = np.asarray(plant.input_gain_function().map(X.shape[0])(X.T)).ravel()
+    flipped = np.sign(g) != np.sign(g[0])
+    if not flipped.any():
+        return ""
+    k = int(np.argmax(flipped))
+    return (f"input gain g(x) changed sign at t = {k * dt:.3f} s (x = {np.round(X[k], 4).tolist()}): "
+            "the loop left the region where the law u = v / g(x) is defined")
 
 
 def _saturation_note(LOG: np.ndarray) -> str:

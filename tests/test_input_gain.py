@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from clgp_casadi import ClgpError, Plant, SimulationSettings, load_plant, simulate
+from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import design
+from clgp_casadi.diagnostics import InputGainWarning
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.verification.checks import VerificationBox, pointwise_check, verification_loop
 
@@ -69,3 +71,12 @@ def test_learning_with_a_gain_converges(accel: str) -> None:
     r = simulate(p, "b", settings=SimulationSettings(T=20.0, learning_end=20.0,
                                                      sensors=SensorSettings(accel=accel)))
     assert r.metrics["param_error_pct_end_of_learning"] < 1.0
+
+
+def test_a_run_that_leaves_the_gain_region_says_so() -> None:
+    """Cart-pole with |F| <= 3 N and w(0) = 0: the pole falls past horizontal, where g = 0."""
+    p = load_plant("cart_pole")
+    with pytest.warns(InputGainWarning, match=r"input gain g\(x\) changed sign at t = "):
+        r = simulate(p, "b", settings=SimulationSettings(T=3.0, actuator=ActuatorSettings(u_max=3.0)))
+    assert any("changed sign" in w for w in r.metrics["warnings"])
+    assert np.max(np.abs(r.x[:, 0])) > np.pi / 2  # it really left |x1| < pi/2
