@@ -469,7 +469,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     log = WarningLog()
     if case.learning:
         stack_info = _learning_diagnostics(stack_info, monitor, law, settings, K, m, log)
-    msg = _saturation_note(LOG)
+    msg = _saturation_note(LOG, dt)
     if msg:
         log.warn(SaturationWarning, msg, stacklevel=3)
     msg = _gain_sign_note(plant, X, dt)
@@ -561,7 +561,7 @@ def _run(loop: _Loop, slot: _Slot, stack: HistoryStack, monitor: _LearningMonito
             try:
                 _check_divergence(X, k + 1, check_every, dt, settings.divergence_bound)
             except SimulationDiverged as exc:  # name the causes and the remedies in the one error line
-                notes = [_saturation_note(LOG[: k + 1])]
+                notes = [_saturation_note(LOG[: k + 1], dt)]
                 if monitor.explicit_unstable():
                     notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
                 raise SimulationDiverged(exc.t, exc.x, exc.bound, "; ".join(n for n in notes if n)) from None
@@ -585,13 +585,27 @@ def _gain_sign_note(plant: Plant, X: np.ndarray, dt: float) -> str:
             "the loop left the region where the law u = v / g(x) is defined")
 
 
-def _saturation_note(LOG: np.ndarray) -> str:
-    """The saturation warning for the samples logged so far ("" if the actuator never limited u)."""
+#: Saturated fraction of the last second above which a run is reported as not held by its actuator.
+HELD_LIMIT = 0.5
+
+
+def _saturation_note(LOG: np.ndarray, dt: float) -> str:
+    """The saturation warning for the samples logged so far ("" if the actuator never limited u).
+
+    It also says so when the actuator is saturated in more than half of the last second: then
+    the loop is not holding the reference (the state may be drifting off without yet
+    reaching the divergence bound).
+    """
     saturated = LOG[:, LOG_FIELDS.index("saturated")]
     if not saturated.any():
         return ""
-    return (f"actuator limited u in {100 * float(saturated.mean()):.1f} % of the samples "
-            "(learning paused there; see saturated_fraction)")
+    msg = (f"actuator limited u in {100 * float(saturated.mean()):.1f} % of the samples "
+           "(learning paused there; see saturated_fraction)")
+    last = saturated[-max(int(round(1.0 / dt)), 1):]
+    if last.mean() > HELD_LIMIT:
+        msg += (f", and in {100 * float(last.mean()):.0f} % of the last second: the actuator is not holding "
+                "the loop (raise --u-max / --rate-max or ask less of the reference)")
+    return msg
 
 
 def _initial_sensor_state(plant: Plant, sens: SensorSettings, x_meas0: np.ndarray, dt: float) -> np.ndarray:

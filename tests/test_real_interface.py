@@ -149,3 +149,12 @@ def test_far_too_small_u_max_stops_with_the_divergence_message() -> None:
     p = load_plant("chowdhary2010")
     with pytest.raises(SimulationDiverged, match="diverged at t = .*actuator limited u in"):
         simulate(p, "c", settings=SimulationSettings(T=20.0, actuator=ActuatorSettings(u_max=1.0)))
+
+
+def test_an_actuator_that_cannot_hold_the_loop_says_so() -> None:
+    """3rd-order plant, |u| <= 0.66 (half its steady-state peak): the state drifts off without
+    reaching the divergence bound in 12 s; the warning says the actuator is not holding the loop."""
+    p = load_plant(THIRD_ORDER)
+    with pytest.warns(SaturationWarning, match="not holding the loop"):
+        r = simulate(p, "c", settings=SimulationSettings(T=12.0, actuator=ActuatorSettings(u_max=0.66)))
+    assert r.metrics["saturated_fraction"] > 0.5

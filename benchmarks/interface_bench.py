@@ -1,0 +1,76 @@
+"""Section ``interface``: the wall-time cost of each real-interface option, against the ideal
+loop measured in the same run.
+
+(a) per sample: the VM instruction count (deterministic) and the time of the simulator's fused step (controller + GP mean over N = 100 points +
+    actuator + sensing + RK4 plant) built with each option, called through
+    ``Function.buffer()`` as ``simulate`` does; ratio to the ideal step;
+(b) per run: ``simulate(plant, "e")`` with each option (medians of interleaved repeats),
+    ratio to the ideal run (includes the GP refits, which dominate a case-e run).
+
+    python -m benchmarks --only interface
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import format_table, header, median_times, per_call_ns
+from clgp_casadi import SimulationSettings, load_plant, simulate
+from clgp_casadi.actuator import ActuatorSettings
+from clgp_casadi.control_law import ControlLaw, LawSettings
+from clgp_casadi.design import design
+from clgp_casadi.reference import Reference
+from clgp_casadi.sensing import SensorSettings
+from clgp_casadi.simulation import build_simulation_step
+
+THIRD_ORDER = str(Path(__file__).resolve().parent.parent / "tests" / "plants" / "third_order.py")
+
+OPTIONS: dict[str, SimulationSettings] = {
+    "ideal": SimulationSettings(),
+    "--meas-noise 1e-3": SimulationSettings(sensors=SensorSettings(meas_noise=(1e-3,))),
+    "--accel estimated": SimulationSettings(sensors=SensorSettings(accel="estimated")),
+    "--accel estimated --meas-noise 1e-3": SimulationSettings(
+        sensors=SensorSettings(accel="estimated", meas_noise=(1e-3,))),
+    "--u-max 5": SimulationSettings(actuator=ActuatorSettings(u_max=5.0)),
+    "--rate-max 100": SimulationSettings(actuator=ActuatorSettings(rate_max=100.0)),
+    "--delay 5": SimulationSettings(actuator=ActuatorSettings(delay=5)),
+}
+
+
+def _step_ns(plant_name: str, settings: SimulationSettings) -> tuple[float, int]:
+    plant = load_plant(plant_name)
+    law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings())
+    f = build_simulation_step(law, settings.dt, 1, 100, settings.sensors, settings.actuator)
+    buf, trigger = f.buffer()
+    rng = np.random.default_rng(0)
+    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
+    outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg]
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o))  # type: ignore[call-arg]
+    return per_call_ns(trigger, target_s=0.05, repeats=5), int(f.n_instructions())
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    print(header("interface: cost of noise, --accel estimated and the actuator options vs the ideal loop"))
+    repeats = 1 if quick else 3
+    rows: list[dict[str, Any]] = []
+    for name in ("chowdhary2010", THIRD_ORDER):
+        plant = load_plant(name)
+        timed = {k: _step_ns(name, s) for k, s in OPTIONS.items()}
+        ns = {k: v[0] for k, v in timed.items()}
+        ins = {k: v[1] for k, v in timed.items()}
+        med, _, _ = median_times({k: (lambda s=s, p=plant: simulate(p, "e", settings=s)) for k, s in OPTIONS.items()},
+                                 repeats, warmup=0)
+        for k in OPTIONS:
+            rows.append({"plant": plant.name, "option": k, "step_ns": ns[k], "step_ratio": ns[k] / ns["ideal"],
+                         "instructions": ins[k], "instruction_ratio": ins[k] / ins["ideal"],
+                         "run_s": med[k], "run_ratio": med[k] / med["ideal"]})
+    cols = [("plant", "plant", ""), ("option", "option", ""), ("instructions", "VM instr.", "d"),
+            ("instruction_ratio", "instr. ratio", ".3f"), ("step_ns", "ns/step", ".0f"),
+            ("step_ratio", "step ratio", ".2f"), ("run_s", "case-e run s", ".2f"), ("run_ratio", "run ratio", ".2f")]
+    print(format_table(rows, cols))
+    return {"rows": rows, "targets": []}
