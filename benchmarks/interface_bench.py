@@ -2,7 +2,8 @@
 loop measured in the same run.
 
 (a) per sample: the VM instruction count (deterministic) and the time of the simulator's
-    fused step (controller + GP mean over N = 100 points + actuator + sensing + RK4 plant) built with each option, called through
+    fused step (controller + GP mean over N = 100 points + actuator + sensing + RK4 plant)
+    built with each option, called through
     ``Function.buffer()`` as ``simulate`` does; ratio to the ideal step;
 (b) per run: ``simulate(plant, "e")`` with each option (medians of interleaved repeats),
     ratio to the ideal run (includes the GP refits, which dominate a case-e run).
