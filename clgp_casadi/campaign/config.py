@@ -129,10 +129,28 @@ def _wrap(key: str, fn: Callable[_P, _T], *args: _P.args, **kwargs: _P.kwargs) -
 
 
 def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConfig:
-    """Validate a parsed TOML dictionary and expand it into the run list."""
+    """Validate a parsed TOML dictionary and expand it into the run list.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML: tables ``[campaign]`` (required: ``plants``), ``[sweep]``,
+        ``[simulation]`` (with ``[simulation.stack]``, ``[simulation.gp]``) and ``[box]``.
+    base : Path, optional
+        Directory that relative plant-file paths are resolved against.
+
+    Returns
+    -------
+    CampaignConfig
+        One :class:`RunSpec` per element of plants x cases x gains x laws x settings x
+        amplitudes x omegas x seeds.
+
+    Raises
+    ------
+    ClgpError
+        The first invalid entry, named by its table and key.
+    """
     from clgp_casadi.design import design
-    from clgp_casadi.loading import load_plant
-    from clgp_casadi.reference import Reference
 
     if not isinstance(data, dict):
         raise ClgpError("config", f"must be a dictionary (a parsed TOML file), got {type(data).__name__}")
@@ -146,6 +164,34 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     _check_keys("campaign", camp, _CAMPAIGN_KEYS)
     sweep = data.get("sweep", {})
     _check_keys("sweep", sweep, _SWEEP_KEYS)
+    plants = _plants(camp, base)
+    c = _campaign_options(camp, plants)
+    plant_size = c["plant_size"]
+    base_settings, box = _simulation_and_box(data)
+    gains_entries, poles, laws, settings, amps, omegas = _sweep_values(sweep, base_settings)
+    orders = {plant.order for _, plant in plants}
+    for entry in gains_entries:
+        if isinstance(entry, list) and len(entry) not in orders:
+            raise ClgpError("sweep.gains", f"{entry} has {len(entry)} entries but the plants have order "
+                            f"{' or '.join(map(str, sorted(orders)))}: a gains list applies to plants of its length")
+    runs: list[RunSpec] = []
+    for name, plant in plants:
+        ks = _gain_list(plant, gains_entries, poles, design)
+        for case, k, law, st, a, o, seed in itertools.product(c["cases"], ks, laws, settings, amps, omegas,
+                                                              c["seeds"]):
+            runs.append(RunSpec(run_id=len(runs), plant=name, case=case, gains=k, law=law, amplitude=a, omega=o,
+                                seed=int(seed), x0_spread=c["x0_spread"], settings=st,
+                                verify_samples=c["verify_samples"], verify_trajectories=c["verify_trajectories"],
+                                box=box, floor_factor=c["floor_factor"]))
+    for st in settings:
+        _wrap("simulation", st.check_size, *plant_size)
+    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs), plant_size=plant_size)
+
+
+def _plants(camp: dict[str, Any], base: Path | None) -> list[tuple[str, Plant]]:
+    """``campaign.plants``: (name as given, loaded Plant); relative .py paths from ``base``."""
+    from clgp_casadi.loading import load_plant
+
     if "plants" not in camp:
         raise ClgpError("campaign.plants", "is required (a list of model names or plant files)")
     plants = []
@@ -156,10 +202,17 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
         if base is not None and path.suffix == ".py" and not path.is_absolute():
             p = str(base / path)
         plants.append((p, _wrap("campaign.plants", load_plant, p)))
+    return plants
+
+
+def _campaign_options(camp: dict[str, Any], plants: list[tuple[str, Plant]]) -> dict[str, Any]:
+    """The run options of ``[campaign]``: cases, seeds, x0 spread, verification settings."""
+    from clgp_casadi.cases import CASES
+
     cases = _as_list("campaign.cases", camp.get("cases", ["e"]))
     for c in cases:
-        if c not in ("a", "b", "c", "d", "e"):
-            raise ClgpError("campaign.cases", f"entries must be one of a, b, c, d, e, got {c!r}")
+        if c not in CASES:
+            raise ClgpError("campaign.cases", f"entries must be one of {', '.join(CASES)}, got {c!r}")
     seeds = _as_list("campaign.seeds", camp.get("seeds", [0]))
     if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise ClgpError("campaign.seeds", f"must be integers >= 0, got {seeds!r}")
@@ -175,7 +228,12 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     if not isinstance(traj, bool):
         raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
     floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", DEFAULT_FLOOR_FACTOR)])[0]
+    return {"cases": cases, "seeds": seeds, "x0_spread": x0_spread, "verify_samples": n_verify,
+            "plant_size": plant_size, "verify_trajectories": traj, "floor_factor": floor_factor}
 
+
+def _simulation_and_box(data: dict[str, Any]) -> tuple[SimulationSettings, VerificationBox]:
+    """``[simulation]`` (with its stack and gp sub-tables) and ``[box]`` as settings values."""
     sim = dict(data.get("simulation", {}))
     sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
     nested = {k: _dataclass_from(f"simulation.{k}", cls, d) for k, (cls, d) in sub.items()}
@@ -185,17 +243,30 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     base_settings = _dataclass_from("simulation", SimulationSettings, sim, x0=None, **nested)
     box = _dataclass_from("box", VerificationBox, {k: tuple(v) if isinstance(v, list) else v
                                                    for k, v in data.get("box", {}).items()})
+    return base_settings, box
 
+
+def _sweep_values(sweep: dict[str, Any], base_settings: SimulationSettings) -> tuple[Any, ...]:
+    """``[sweep]``: gain entries, poles, laws, settings, amplitudes, omegas (defaults: the
+    settings dataclasses' and ``Reference.sinusoid``'s)."""
+    import inspect
+
+    from clgp_casadi.reference import Reference
+
+    law0, robust0 = LawSettings(), RobustSettings()
+    sinusoid = inspect.signature(Reference.sinusoid).parameters
     gains_entries = _as_list("sweep.gains", sweep["gains"]) if "gains" in sweep else (
         [] if "poles" in sweep else ["default"])
     poles = _numbers("sweep.poles", _as_list("sweep.poles", sweep.get("poles", []))) if "poles" in sweep else []
-    gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", 3.0)))
-    rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", 0.01)))
-    modes = _as_list("sweep.robust_mode", sweep.get("robust_mode", "sign"))
-    scales = _numbers("sweep.disturbance_scale",
-                      _as_list("sweep.disturbance_scale", sweep.get("disturbance_scale", 1.0)))
-    amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude", sweep.get("amplitude", 0.5)))
-    omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", 1.0)))
+    gammas = _numbers("sweep.gamma", _as_list("sweep.gamma", sweep.get("gamma", law0.gamma)))
+    rhos = _numbers("sweep.rho", _as_list("sweep.rho", sweep.get("rho", robust0.rho)))
+    modes = _as_list("sweep.robust_mode", sweep.get("robust_mode", robust0.mode))
+    scales = _numbers("sweep.disturbance_scale", _as_list("sweep.disturbance_scale",
+                                                          sweep.get("disturbance_scale",
+                                                                    base_settings.disturbance_scale)))
+    amps = _numbers("sweep.amplitude", _as_list("sweep.amplitude",
+                                                sweep.get("amplitude", sinusoid["amplitude"].default)))
+    omegas = _numbers("sweep.omega", _as_list("sweep.omega", sweep.get("omega", sinusoid["omega"].default)))
     for g in gammas:
         _wrap("sweep.gamma", LawSettings, gamma=g)
     for r in rhos:
@@ -207,24 +278,8 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
         _wrap("sweep.amplitude", Reference.sinusoid, a, 1.0)
     for o in omegas:
         _wrap("sweep.omega", Reference.sinusoid, 1.0, o)
-    settings = [_wrap("sweep.disturbance_scale", replace, base_settings, disturbance_scale=s)
-                for s in scales]
-
-    orders = {plant.order for _, plant in plants}
-    for entry in gains_entries:
-        if isinstance(entry, list) and len(entry) not in orders:
-            raise ClgpError("sweep.gains", f"{entry} has {len(entry)} entries but the plants have order "
-                            f"{' or '.join(map(str, sorted(orders)))}: a gains list applies to plants of its length")
-    runs: list[RunSpec] = []
-    for name, plant in plants:
-        ks = _gain_list(plant, gains_entries, poles, design)
-        for case, k, law, st, a, o, seed in itertools.product(cases, ks, laws, settings, amps, omegas, seeds):
-            runs.append(RunSpec(run_id=len(runs), plant=name, case=case, gains=k, law=law, amplitude=a, omega=o,
-                                seed=int(seed), x0_spread=x0_spread, settings=st, verify_samples=n_verify,
-                                verify_trajectories=traj, box=box, floor_factor=floor_factor))
-    for st in settings:
-        _wrap("simulation", st.check_size, *plant_size)
-    return CampaignConfig(name=str(camp.get("name", "campaign")), runs=tuple(runs), plant_size=plant_size)
+    settings = [_wrap("sweep.disturbance_scale", replace, base_settings, disturbance_scale=s) for s in scales]
+    return gains_entries, poles, laws, settings, amps, omegas
 
 
 def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
