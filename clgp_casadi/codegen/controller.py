@@ -12,6 +12,7 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -267,39 +268,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
     comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
-    case_obj = case if isinstance(case, Case) else get_case(case)
-    sim_settings = settings if settings is not None else SimulationSettings()
-    # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
-    # GP case stops at its first refit with that error, as Python's would)
-    sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
-    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy or sim_settings.sensors.accel != "measured":
-        raise ClgpError("settings", "the C learner and simulation support measured x_n', no measurement "
-                        "noise and the ideal actuator only (sensors/actuator options are not generated yet)")
-    if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
-        raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
-    fixed = None
-    if fixed_hyperparameters is not None:
-        f_ell, f_sf2, f_sn2 = fixed_hyperparameters
-        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
-        if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
-            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
-        fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
-    fit = sim_settings.gp.fit
-    if fit.isotropic or fit.n_restarts > 0:
-        raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
-                        "start (isotropic=False, n_restarts=0)")
-    if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
-        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
-                 float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
-    learner = LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed)
+    learner = _learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters)
+    case_obj, sim_settings = learner.case, learner.settings
     functions = controller_functions(cl, dt, int(gp_points), comp_fn)
-    emitted: list[ca.Function] = []
-    for comp in COMPONENTS:
-        if comp not in functions:
-            continue
-        emitted.append(functions[comp])
-        if comp in JACOBIAN_COMPONENTS:
-            emitted.append(functions[comp].jacobian())
+    emitted = _emitted(functions)
     name = f"{plant.name}_controller"
     step = functions["step"]
     inputs = example_inputs(step)
@@ -345,6 +317,48 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if compile:
         _check_loaded(result.load("step"), step, inputs)
     return result
+
+
+def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
+    """The Functions of the C file in :data:`COMPONENTS` order, each followed by its Jacobian
+    if it is one of :data:`JACOBIAN_COMPONENTS`."""
+    emitted: list[ca.Function] = []
+    for comp in COMPONENTS:
+        if comp in functions:
+            emitted.append(functions[comp])
+            if comp in JACOBIAN_COMPONENTS:
+                emitted.append(functions[comp].jacobian())
+    return emitted
+
+
+def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | None, dt: float, gp_points: int,
+                      refit_maxiter: Any, fixed_hyperparameters: Any) -> LearnerSettings:
+    """Validate the case, settings and GP options of the generated learner and simulation."""
+    case_obj = case if isinstance(case, Case) else get_case(case)
+    sim_settings = settings if settings is not None else SimulationSettings()
+    # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
+    # GP case stops at its first refit with that error, as Python's would)
+    sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
+    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy or sim_settings.sensors.accel != "measured":
+        raise ClgpError("settings", "the C learner and simulation support measured x_n', no measurement "
+                        "noise and the ideal actuator only (sensors/actuator options are not generated yet)")
+    if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
+        raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
+    fixed = None
+    if fixed_hyperparameters is not None:
+        f_ell, f_sf2, f_sn2 = fixed_hyperparameters
+        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
+        if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
+            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
+        fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
+    fit = sim_settings.gp.fit
+    if fit.isotropic or fit.n_restarts > 0:
+        raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
+                        "start (isotropic=False, n_restarts=0)")
+    if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
+        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
+                 float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
+    return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed)
 
 
 def _codegen_compensator(compensator: ca.Function, n: int) -> ca.Function:
