@@ -129,3 +129,19 @@ def test_fixed_hyperparameters_match_python(tmp_path: Path) -> None:
     assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-6)
     for k, v in py["phase_tracking_error_pct"].items():
         assert c["phase_tracking_error_pct"][k] == pytest.approx(v, rel=1e-6, abs=1e-12), k
+
+
+def test_runtime_reference_option(tmp_path: Path) -> None:
+    """runtime_reference=True: clgp_step takes r_ref = [r, r', r''] (fed by the sim from the
+    generated reference) instead of t; the closed loop is the one with r(t) compiled in."""
+    s = replace(SHORT, T=6.0)
+    res = generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s, runtime_reference=True)
+    assert res.functions["step_record"].name_in()[0] == "r_ref"
+    assert res.functions["step_record"].size_in(0) == (3, 1)
+    assert "#define CLGP_RUNTIME_REFERENCE 1" in (tmp_path / "clgp_learner_config.h").read_text()
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
+    py = simulate(load_plant("chowdhary2010"), "e", settings=s).metrics
+    # well-conditioned plant (see test_c_simulation_matches_python): the targets hold
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)

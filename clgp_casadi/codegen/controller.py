@@ -91,7 +91,8 @@ def lyapunov_dot_function(law: ControlLaw, name: str = "lyapunov_dot") -> ca.Fun
 
 
 def controller_functions(law: ControlLaw, dt: float, gp_points: int,
-                         compensator: ca.Function | None = None) -> dict[str, ca.Function]:
+                         compensator: ca.Function | None = None,
+                         runtime_reference: bool = False) -> dict[str, ca.Function]:
     """The exported Functions ``{plant}_{component}`` for :data:`COMPONENTS`, by component.
 
     All are built from ``law`` (and :class:`~clgp_casadi.controller.ControllerSymbols`
@@ -122,7 +123,7 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
     if compensator is None:
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
-        out.update(learner_functions(law, dt, gp_points))
+        out.update(learner_functions(law, dt, gp_points, runtime_reference))
         step, gain = _cse(ctrl.step_function(f"{p}_step")), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)
@@ -209,7 +210,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                         force: bool = False, case: str | Case = "e",
                         settings: SimulationSettings | None = None, refit_maxiter: int = 200,
                         fixed_hyperparameters: tuple[Sequence[float], float, float] | None = None,
-                        ) -> CodegenResult:
+                        runtime_reference: bool = False) -> CodegenResult:
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
@@ -244,6 +245,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     refit_maxiter : iteration limit of the C learner's projected-BFGS hyperparameter refit.
     fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
         refactors the window with these values (a budgeted online GP).
+    runtime_reference : the learner's step (``{plant}_step_record``, so ``clgp_step``) takes
+        ``r_ref = [r, r', ..., r^(n)]`` at the sample as an input instead of ``t`` with r(t)
+        compiled in (the other exported functions keep r(t); ``make sim`` feeds r_ref from
+        ``reference``).
 
     Returns
     -------
@@ -268,9 +273,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
     comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
-    learner = _learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters)
+    learner = _learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
+                                bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
-    functions = controller_functions(cl, dt, int(gp_points), comp_fn)
+    functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
     emitted = _emitted(functions)
     name = f"{plant.name}_controller"
     step = functions["step"]
@@ -332,7 +338,8 @@ def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
 
 
 def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | None, dt: float, gp_points: int,
-                      refit_maxiter: Any, fixed_hyperparameters: Any) -> LearnerSettings:
+                      refit_maxiter: Any, fixed_hyperparameters: Any,
+                      runtime_reference: bool = False) -> LearnerSettings:
     """Validate the case, settings and GP options of the generated learner and simulation."""
     case_obj = case if isinstance(case, Case) else get_case(case)
     sim_settings = settings if settings is not None else SimulationSettings()
@@ -358,7 +365,7 @@ def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | No
     if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
         fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
                  float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
-    return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed)
+    return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed, runtime_reference)
 
 
 def _codegen_compensator(compensator: ca.Function, n: int) -> ca.Function:

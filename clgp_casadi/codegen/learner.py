@@ -25,21 +25,27 @@ from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.kernel import se_kernel, se_kernel_function
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.reference import Reference
+from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.simulation import SimulationSettings, _rk4
 
 #: Samples the step can queue for the learner before it drops one.
 QUEUE = 64
 
 
-def step_record_function(ctrl: ControllerSymbols, name: str) -> ca.Function:
+def step_record_function(ctrl: ControllerSymbols, name: str, r_ref: ca.SX | None = None) -> ca.Function:
     """``step_record(<step inputs>) -> (<step outputs>, phi, w_phi)``: the fused step that also
     returns the regressor phi(x_k) (history stack) and w_k^T phi(x_k) (the GP target), after
-    common-subexpression elimination (``ca.cse``)."""
+    common-subexpression elimination (``ca.cse``).
+
+    With ``r_ref`` (the ``xi`` of a law built on a :class:`~clgp_casadi.reference.FreeReference`),
+    the first input is ``r_ref = [r, r', ..., r^(n)]`` at the sample instead of ``t``: the
+    reference is a run-time input.
+    """
     law = ctrl.law
     outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next, law.phi, ctrl.w_phi])
-    return ca.Function(name, [*ctrl.inputs, ctrl.a_meas], outs,
-                       [*ctrl.input_names, "a_meas"], [*STEP_OUTPUTS, "phi", "w_phi"])
+    first, first_name = (ctrl.inputs[0], "t") if r_ref is None else (r_ref, "r_ref")
+    return ca.Function(name, [first, *ctrl.inputs[1:], ctrl.a_meas], outs,
+                       [first_name, *ctrl.input_names[1:], "a_meas"], [*STEP_OUTPUTS, "phi", "w_phi"])
 
 
 def kernel_gradient_function(n: int, name: str) -> ca.Function:
@@ -54,16 +60,24 @@ def kernel_gradient_function(n: int, name: str) -> ca.Function:
                        ["d", "log_ell", "log_sf2"], ["k", "dk_dtheta"])
 
 
-def learner_functions(law: ControlLaw, dt: float, gp_points: int) -> dict[str, ca.Function]:
+def learner_functions(law: ControlLaw, dt: float, gp_points: int,
+                      runtime_reference: bool = False) -> dict[str, ca.Function]:
     """``{plant}_step_record``, ``{plant}_gp_kernel``, ``{plant}_gp_kernel_grad`` by component.
 
-    (The learner also calls ``{plant}_cl_matrix`` when the stack changes.)
+    (The learner also calls ``{plant}_cl_matrix`` when the stack changes.) With
+    ``runtime_reference`` the step_record is built from the same law on a
+    :class:`~clgp_casadi.reference.FreeReference` and takes ``r_ref`` instead of ``t``.
     """
     p, n = law.plant.name, law.n
-    ctrl = ControllerSymbols(law, dt, gp_points)
+    if runtime_reference:
+        free = FreeReference(n)
+        free_law = ControlLaw(law.plant, law.design, free, law.settings)
+        record = step_record_function(ControllerSymbols(free_law, dt, gp_points), f"{p}_step_record", free.xi)
+    else:
+        record = step_record_function(ControllerSymbols(law, dt, gp_points), f"{p}_step_record")
     kern = se_kernel_function(n)
     return {
-        "step_record": step_record_function(ctrl, f"{p}_step_record"),
+        "step_record": record,
         "gp_kernel": ca.Function(f"{p}_gp_kernel", kern.sx_in(), kern.call(kern.sx_in()),
                                  kern.name_in(), kern.name_out()),
         "gp_kernel_grad": kernel_gradient_function(n, f"{p}_gp_kernel_grad"),
@@ -72,7 +86,8 @@ def learner_functions(law: ControlLaw, dt: float, gp_points: int) -> dict[str, c
 
 def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> list[ca.Function]:
     """The true plant of the C simulation: ``{p}_plant_step(x, u, t, d_scale) -> x_next`` (RK4
-    with u held), ``{p}_free_acceleration(x, t, d_scale) -> a`` and ``{p}_reference(t) -> x_ref``."""
+    with u held), ``{p}_free_acceleration(x, t, d_scale) -> a`` and ``{p}_reference(t) -> r_ref`` (=
+    [r, r', ..., r^(n)]: x_ref is its first n entries)."""
     p = law.plant.name
     x, u, t, ds = ca.SX.sym("x", law.n), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX.sym("d_scale")
     f = ca.Function("plant", [t, x, u, ds], [law.plant.rhs(t, x, u, ds)])
@@ -84,7 +99,7 @@ def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> list[ca.Fu
                     ["x", "u", "t", "d_scale"], ["x_next"]),
         ca.Function(f"{p}_free_acceleration", [x, t, ds], [law.plant.free_acceleration(t, x, ds)],
                     ["x", "t", "d_scale"], ["a"]),
-        ca.Function(f"{p}_reference", [t], [ref(t)[0]], ["t"], ["x_ref"]),
+        ca.Function(f"{p}_reference", [t], [ca.vertcat(*ref(t))], ["t"], ["r_ref"]),
     ]
 
 
@@ -100,6 +115,7 @@ class LearnerSettings:
     settings: SimulationSettings
     refit_maxiter: int = 200
     fixed_hyperparameters: tuple[tuple[float, ...], float, float] | None = None
+    runtime_reference: bool = False
 
 
 def _c(v: float) -> str:
@@ -158,6 +174,7 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
         "#define CLGP_REFIT_GTOL 1e-5  /* projected-gradient max-norm (scipy L-BFGS-B's pgtol) */",
         "#define CLGP_REFIT_FTOL 2.220446049250313e-09  /* relative decrease (L-BFGS-B's factr 1e7) */",
         f"#define CLGP_FIXED_HYPER {int(fixed is not None)}",
+        f"#define CLGP_RUNTIME_REFERENCE {int(ls.runtime_reference)}  /* 1: clgp_step takes r_ref[n + 1], not t */",
     ]
     if fixed is not None:
         ell = np.broadcast_to(np.asarray(fixed[0], dtype=float), (n,))
@@ -228,7 +245,7 @@ static double call1(int (*f)(const casadi_real **, casadi_real **, casadi_int *,
 
 int main(int argc, char **argv) {{
   double T = {_c(s.T)}, dt = CLGP_DT, d_scale = {_c(s.disturbance_scale)}, bound = {_c(s.divergence_bound)};
-  double x[CLGP_NX], xn[CLGP_NX], xref[CLGP_NX], t, u, a, ds, amp = 0.0, t_end;
+  double x[CLGP_NX], xn[CLGP_NX], xref[CLGP_NX + 1], t, u, a, ds, amp = 0.0, t_end;
   double e_all = 0.0, e_ph[3] = {{0.0, 0.0, 0.0}};
   long K, k, k_dist = {k_dist}L, n_ph[3] = {{0, 0, 0}};
   int i, ph, rc;
@@ -260,7 +277,7 @@ int main(int argc, char **argv) {{
     if (k == K) break;
     ds = (k_dist >= 0 && k >= k_dist) ? d_scale : 0.0;
     call1({p}_free_acceleration, x, &t, &ds, 0, &a);
-    rc = clgp_step(&ctl, t, x, a, &u);
+    rc = clgp_step(&ctl, {"xref" if ls.runtime_reference else "t"}, x, a, &u);
     if (rc) {{
       fprintf(stderr, "{p}_sim: error: the step returned %d at t = %g\\n", rc, t);
       return 1;

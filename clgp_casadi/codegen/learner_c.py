@@ -21,6 +21,7 @@ LEARNER_H = r"""/* clgp_learner.h: the online learner of clgp_casadi in ISO C99,
  *   clgp_init(&c, w0);                          once, before the loop
  *   every sample, in the control interrupt:
  *     clgp_step(&c, t_k, x_k, a_k, &u_k);       a_k = measured x_n' - u_(k-1); apply u_k
+ *                                               (r_ref_k instead of t_k: see CLGP_REFERENCE_ARG)
  *   in the background (main loop or a low-priority task), as often as possible:
  *     clgp_learn(&c);                           history stack, GP window, refits; returns
  *                                               at once when nothing is queued
@@ -130,8 +131,16 @@ typedef struct {
   int error; /* nonzero: a refit failed (see clgp_learn) */
 } clgp_controller;
 
+/* The reference: compiled in (t, the time in s) or, generated with runtime_reference,
+ * r_ref = [r, r', ..., r^(n)] at the sample (CLGP_NX + 1 numbers). */
+#if CLGP_RUNTIME_REFERENCE
+#define CLGP_REFERENCE_ARG const double *r_ref
+#else
+#define CLGP_REFERENCE_ARG double t
+#endif
+
 void clgp_init(clgp_controller *c, const double *w0);
-int clgp_step(clgp_controller *c, double t, const double *x, double a_meas, double *u);
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u);
 int clgp_learn(clgp_controller *c);
 
 /* The pieces, also usable alone. */
@@ -695,7 +704,7 @@ void clgp_init(clgp_controller *c, const double *w0) {
 }
 
 /* One sample: u_k from the generated step with the published parameters. */
-int clgp_step(clgp_controller *c, double t, const double *x, double a_meas, double *u) {
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
   const clgp_params *p;
@@ -705,7 +714,11 @@ int clgp_step(clgp_controller *c, double t, const double *x, double a_meas, doub
   long k = c->k;
   p = &c->par[c->active];
   CLGP_ACQUIRE_FENCE();
+#if CLGP_RUNTIME_REFERENCE
+  arg[0] = r_ref;
+#else
   arg[0] = &t;
+#endif
   arg[1] = x;
   arg[2] = c->w;
   arg[3] = p->cl_M;

@@ -50,6 +50,7 @@ DESCRIPTIONS: dict[str, str] = {
     "mu": "GP posterior mean mu(x) = sum_j alpha_j k(x, X_j)",
     "m": "next robust gain m = (1 + rho) |a - w^T phi - u_GP|",
     "w_phi": "w^T phi(x) (the GP target is a - w^T phi)",
+    "r_ref": "the reference at the sample, [r, r', ..., r^(n)] (a run-time input)",
     "d": "difference x_a - x_b of two window points",
     "log_ell": "log length scales log ell_i",
     "log_sf2": "log signal variance log sf^2",
