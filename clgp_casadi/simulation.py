@@ -116,6 +116,12 @@ class SimulationSettings:
         positive_scalar("disturbance_start", self.disturbance_start, allow_zero=True)
         finite_vector("disturbance_scale", self.disturbance_scale, length=1)
         positive_scalar("divergence_bound", self.divergence_bound)
+        if self.actuator.delay >= self.steps():
+            raise ClgpError("delay", f"must be shorter than the run ({self.steps()} samples), "
+                            f"got {self.actuator.delay}")
+        if self.sensors.accel == "estimated" and self.sensors.icl_window < self.dt:
+            raise ClgpError("icl_window", f"must be at least one sample (dt = {self.dt:g} s), "
+                            f"got {self.sensors.icl_window:g} s")
 
     def steps(self) -> int:
         return int(round(self.T / self.dt))

@@ -45,6 +45,7 @@ def test_gain_vanishing_in_the_verification_box_is_a_clear_error() -> None:
     assert rep.violations == 0
 
 
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning")  # learning is not tested here
 def test_law_divides_by_the_gain_in_simulation() -> None:
     """g(x_meas) u = u_FBL + u_SFB + u_ref - u_GP - u_rob sample by sample (noisy case e)."""
     p = load_plant("cart_pole")

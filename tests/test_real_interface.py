@@ -35,6 +35,13 @@ def test_bad_interface_settings_name_the_field(make, field) -> None:  # type: ig
     assert info.value.field == field
 
 
+def test_interface_settings_that_do_not_fit_the_run_are_clear_errors() -> None:
+    with pytest.raises(ClgpError, match="delay: must be shorter than the run"):
+        SimulationSettings(T=0.01, actuator=ActuatorSettings(delay=10))
+    with pytest.raises(ClgpError, match="icl_window: must be at least one sample"):
+        SimulationSettings(sensors=SensorSettings(accel="estimated", icl_window=1e-4))
+
+
 def test_noise_of_the_wrong_length_is_a_clear_error() -> None:
     p = load_plant("chowdhary2010")
     with pytest.raises(ClgpError, match="meas-noise: needs 1, 2 .* or 3"):
@@ -83,6 +90,7 @@ def test_pure_delay_shifts_the_command_exactly() -> None:
     assert out == [0.0, 0.0, 0.0, 1.0, 2.0]
 
 
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning")  # learning is not tested here
 def test_noise_is_what_the_controller_sees_and_reproducible() -> None:
     """u_SFB = k (x_ref - (x + n)) and a = w*^T phi(x) + n_a with the seeded noise n (case b, d = 0)."""
     p = load_plant("chowdhary2010")
@@ -112,6 +120,7 @@ def test_noise_samples_have_the_requested_std() -> None:
     assert abs(np.corrcoef(z[:, 0], z[:, 1])[0, 1]) < 0.03  # independent channels (|r| < 5 sigma)
 
 
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning")  # learning is not tested here
 def test_saturation_pauses_learning_and_is_reported() -> None:
     p = load_plant("chowdhary2010")
     st_ = SimulationSettings(T=2.0, actuator=ActuatorSettings(u_max=3.0))
