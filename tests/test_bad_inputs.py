@@ -221,6 +221,8 @@ CORPUS: dict[str, Cli | Api] = {
     "campaign box small_e_fraction = 'x'": Api(
         lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config(
             {"campaign": {"plants": ["chowdhary2010"]}, "box": {"small_e_fraction": "x"}}), "box"),
+    "campaign cases = [[1, 2]]": Api(lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config(
+        {"campaign": {"plants": ["chowdhary2010"], "cases": [[1, 2]]}}), "campaign.cases"),
     "campaign gains = 5": Cli(("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial"),
                               2, "sweep.gains", toml="[sweep]\ngains = 5"),
     "campaign poles complex": Cli(("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial"),

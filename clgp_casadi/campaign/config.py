@@ -211,7 +211,7 @@ def _campaign_options(camp: dict[str, Any], plants: list[tuple[str, Plant]]) -> 
 
     cases = _as_list("campaign.cases", camp.get("cases", ["e"]))
     for c in cases:
-        if c not in CASES:
+        if not isinstance(c, str) or c not in CASES:
             raise ClgpError("campaign.cases", f"entries must be one of {', '.join(CASES)}, got {c!r}")
     seeds = _as_list("campaign.seeds", camp.get("seeds", [0]))
     if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
