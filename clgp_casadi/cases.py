@@ -61,7 +61,24 @@ CASES: Mapping[str, Case] = MappingProxyType({
 
 
 def get_case(name: str, ablation: Ablation = "none") -> Case:
-    """Case by name, optionally with the GP-only or robust-only ablation applied."""
+    """Case by name, optionally with the GP-only or robust-only ablation applied.
+
+    Parameters
+    ----------
+    name : str
+        ``"a"``..``"e"`` (docs/theory.md section 7).
+    ablation : {"none", "gp-only", "robust-only"}
+        gp-only: GP on, robust term off; robust-only: the reverse.
+
+    Returns
+    -------
+    Case
+
+    Raises
+    ------
+    ClgpError
+        An unknown case or ablation.
+    """
     if name not in CASES:
         raise ClgpError("case", f"must be one of {', '.join(CASES)}, got {name!r}")
     case = CASES[name]

@@ -110,6 +110,11 @@ class ClosedLoop:
     def function(self, name: str = "closed_loop") -> ca.Function:
         """``closed_loop(t, x, w, u_gp, m_rob, a) -> (x_dot, e_dot, residual, V, V_dot)``.
 
+        Parameters
+        ----------
+        name : str
+            The Function's name.
+
         Returns
         -------
         casadi.Function

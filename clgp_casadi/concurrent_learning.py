@@ -40,7 +40,27 @@ from clgp_casadi.errors import ClgpError, positive_scalar
 
 
 def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: float) -> ca.SX:
-    """w' = -Gamma (phi s + Z^T Z w - Z^T y),  s = b^T P e,  Gamma = gamma I."""
+    """w' = -Gamma (phi s + Z^T Z w - Z^T y),  s = b^T P e,  Gamma = gamma I.
+
+    Parameters
+    ----------
+    phi : SX
+        phi(x), m x 1.
+    s : SX
+        b^T P e.
+    w : SX
+        The estimate, m x 1.
+    ZtZ, Zty : SX
+        The history stack's Z^T Z (m x m) and Z^T y (m), y_j = a_j the recorded free
+        accelerations: ``Z^T Z w - Z^T y = sum_j phi_j (w^T phi_j - y_j)``.
+    gamma : float
+        Gamma = gamma I.
+
+    Returns
+    -------
+    SX
+        w', m x 1.
+    """
     return -gamma * (phi * s + ZtZ @ w - Zty)
 
 

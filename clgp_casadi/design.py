@@ -29,7 +29,18 @@ MAX_P_CONDITION = 1e10
 
 
 def integrator_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """A (shift matrix, n x n) and b = e_n (n x 1) of the n-th order integrator chain."""
+    """A (shift matrix, n x n) and b = e_n (n x 1) of the n-th order integrator chain.
+
+    Parameters
+    ----------
+    n : int
+        The order.
+
+    Returns
+    -------
+    A, b : ndarray
+        ``x' = A x + b v``: A_ij = 1 for j = i + 1, b = e_n.
+    """
     A = np.eye(n, k=1)
     b = np.zeros((n, 1))
     b[-1, 0] = 1.0
@@ -37,7 +48,18 @@ def integrator_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def default_gains(n: int) -> np.ndarray:
-    """The paper's k = [20, 20] for n = 2; otherwise all n poles at ``DEFAULT_POLE``."""
+    """The paper's k = [20, 20] for n = 2; otherwise all n poles at ``DEFAULT_POLE``.
+
+    Parameters
+    ----------
+    n : int
+        The order.
+
+    Returns
+    -------
+    ndarray
+        k with ``s^n + k_n s^(n-1) + ... + k_1 = (s + 3)^n`` for n != 2.
+    """
     if n == 2:
         return np.array(PAPER_GAINS)
     return gains_from_poles(n, [DEFAULT_POLE] * n)
@@ -83,7 +105,25 @@ def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
 
 
 def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) -> np.ndarray:
-    """k = R^-1 b^T X from the continuous LQR of the chain (python-control ``lqr``)."""
+    """k = R^-1 b^T X from the continuous LQR of the chain (python-control ``lqr``).
+
+    Parameters
+    ----------
+    n : int
+        The order.
+    Q_lqr, R_lqr : array, float
+        Weights of ``int x^T Q_lqr x + R_lqr v^2 dt`` (default I, 1).
+
+    Returns
+    -------
+    ndarray
+        k = R^-1 b^T X, X the stabilizing solution of the Riccati equation.
+
+    Raises
+    ------
+    ClgpError
+        Q_lqr or R_lqr not symmetric positive definite.
+    """
     A, b = integrator_chain(n)
     Qm = _positive_definite("Q_lqr", np.eye(n) if Q_lqr is None else Q_lqr, n)
     Rm = _positive_definite("R_lqr", R_lqr, 1)
@@ -181,6 +221,24 @@ def design(
     poles at -3 it grows like 13^n and reaches 3.5e7 at n = 8).  Explicit Q or R are used
     as given (the other one defaults to I or 1).
 
+    Parameters
+    ----------
+    plant_or_order : Plant or int
+        The plant (its order n is used) or n itself.
+    gains : sequence of float, optional
+        k = [k_1..k_n] of ``u_SFB = k e``; ``s^n + k_n s^(n-1) + ... + k_1`` must be Hurwitz.
+    poles : sequence of complex, optional
+        Closed-loop poles, eig(A - b k) (:func:`gains_from_poles`).
+    lqr : (Q_lqr, R_lqr), optional
+        k from the continuous LQR of the chain (:func:`gains_from_lqr`).
+    Q, R : array, float, optional
+        Of S = Q + k^T R k in the Lyapunov equation (defaults above).
+
+    Returns
+    -------
+    Design
+        k, A, b, A_cl = A - b k, Q, R, S and P (read-only arrays).
+
     Raises
     ------
     ClgpError
@@ -262,6 +320,18 @@ def lyapunov_function_of_gains(n: int, Q: np.ndarray | None = None, R: float = 1
     The vectorized equation ``(I kron A_cl^T + A_cl^T kron I) vec(P) = -vec(S)`` is
     reduced to the n(n+1)/2 unknowns of the symmetric P and solved with a symbolic
     linear solve, so P, dP/dk, and generated C all come from one expression.
+
+    Parameters
+    ----------
+    n : int
+        The order.
+    Q, R : array, float
+        Of S = Q + k^T R k.
+
+    Returns
+    -------
+    casadi.Function
+        ``lyapunov_P(k) -> P``, P solving ``A_cl^T P + P A_cl + S = 0`` for A_cl = A - b k.
     """
     Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
     Rv = float(_positive_definite("R", R, 1)[0, 0])

@@ -64,7 +64,22 @@ def _plant_from_module(module: object, where: str) -> Plant:
 
 
 def load_plant(name_or_path: str | Path) -> Plant:
-    """Load a bundled model by name (e.g. ``"chowdhary2010"``) or a plant file by path."""
+    """Load a bundled model by name (e.g. ``"chowdhary2010"``) or a plant file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A name of :func:`bundled_models` or a ``.py`` file defining ``make_plant() -> Plant``.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    ClgpError
+        Unknown model, a missing or failing file, or ``make_plant`` not returning a Plant.
+    """
     if not isinstance(name_or_path, (str, Path)):
         raise ClgpError("plant", f"must be a model name or a path, got {type(name_or_path).__name__}")
     text = str(name_or_path)

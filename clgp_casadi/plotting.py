@@ -46,7 +46,18 @@ def mark_phases(ax: Axes, res: SimulationResult) -> None:
 
 
 def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
-    """Four panels: tracking, error, weights vs w*, control terms; saved as PNG."""
+    """Four panels: tracking, error, weights vs w*, control terms; saved as PNG.
+
+    Parameters
+    ----------
+    res : SimulationResult
+    path : str or Path
+        The PNG (parent directories are created).
+
+    Returns
+    -------
+    Path
+    """
     with styled():
         return _plot_simulation(res, Path(path))
 

@@ -58,7 +58,22 @@ class Reference:
 
     @classmethod
     def sinusoid(cls, amplitude: float = 0.5, omega: float = 1.0) -> Reference:
-        """r(t) = amplitude * sin(omega t)."""
+        """r(t) = amplitude * sin(omega t).
+
+        Parameters
+        ----------
+        amplitude, omega : float
+            A > 0 and omega > 0 (rad/s); the paper's 0.5 and 1.
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ClgpError
+            A non-positive or non-finite amplitude or omega.
+        """
         a = positive_scalar("amplitude", amplitude)
         w = positive_scalar("omega", omega)
         t = ca.SX.sym("t")
@@ -78,7 +93,23 @@ class Reference:
         return ref
 
     def derivatives(self, n: int) -> list[ca.SX]:
-        """[r, r', ..., r^(n)]; raises if some r^(j), j < n, is not differentiable."""
+        """[r, r', ..., r^(n)]; raises if some r^(j), j < n, is not differentiable.
+
+        Parameters
+        ----------
+        n : int
+            The plant order.
+
+        Returns
+        -------
+        list of SX
+            n + 1 expressions in ``t``, by symbolic differentiation.
+
+        Raises
+        ------
+        ClgpError
+            A derivative below order n uses a non-smooth operation (fabs, sign, ...).
+        """
         out = [self.expr]
         for j in range(n):
             bad = _nonsmooth_ops(out[-1], self.t)
@@ -106,7 +137,17 @@ class Reference:
         return ca.jacobian(expr, self.t)
 
     def function(self, n: int) -> ca.Function:
-        """``reference(t) -> (x_ref[n], u_ref)``, x_ref = [r..r^(n-1)], u_ref = r^(n)."""
+        """``reference(t) -> (x_ref[n], u_ref)``, x_ref = [r..r^(n-1)], u_ref = r^(n).
+
+        Parameters
+        ----------
+        n : int
+            The plant order.
+
+        Returns
+        -------
+        casadi.Function
+        """
         ders = self.derivatives(n)
         return ca.Function("reference", [self.t], [ca.vertcat(*ders[:n]), ders[n]], ["t"], ["x_ref", "u_ref"])
 
@@ -153,7 +194,22 @@ ReferenceSpec = Union[Reference, str, Callable[[ca.SX], ca.SX], None]
 
 def as_reference(spec: ReferenceSpec) -> Reference:
     """Default reference (0.5 sin t), a :class:`Reference`, a formula in t (:meth:`Reference.parse`)
-    or a callable t -> expression."""
+    or a callable t -> expression.
+
+    Parameters
+    ----------
+    spec : Reference, str, callable or None
+        As above.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ClgpError
+        A formula or expression that is not a scalar expression in t.
+    """
     if spec is None:
         return Reference.sinusoid()
     if isinstance(spec, Reference):

@@ -21,7 +21,21 @@ PAPER_LAW = LawSettings(cl_step="explicit")
 def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], None] | None = None,
               plant_name: str = PAPER_PLANT) -> dict[str, SimulationResult]:
     """Simulate the given cases on the paper preset (defaults of every setting, the paper's
-    explicit CL step :data:`PAPER_LAW`)."""
+    explicit CL step :data:`PAPER_LAW`).
+
+    Parameters
+    ----------
+    cases : str
+        Any of ``"abcde"``.
+    progress : callable, optional
+        Called with (case, result) after each run.
+    plant_name : str
+        The bundled model (default the paper's).
+
+    Returns
+    -------
+    dict of str to SimulationResult
+    """
     plant = load_plant(plant_name)
     out: dict[str, SimulationResult] = {}
     for c in cases:
@@ -32,7 +46,17 @@ def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], 
 
 
 def format_table(results: dict[str, SimulationResult]) -> str:
-    """The reproduction table: average and per-phase tracking error, weights, parameter error."""
+    """The reproduction table: average and per-phase tracking error, weights, parameter error.
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+
+    Returns
+    -------
+    str
+        The table, one line per case.
+    """
     head = (f"{'case':<5} {'avg %':>8} {'0-10 %':>8} {'10-20 %':>8} {'20-30 %':>8}  "
             f"{'w_final':<28} {'param err %':>11} {'|u_GP|':>7} {'|u_rob|':>8}")
     lines = [head, "-" * len(head)]
@@ -51,7 +75,19 @@ def format_table(results: dict[str, SimulationResult]) -> str:
 
 def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = None) -> dict[str, SimulationResult]:
     """Run a-e with a per-case progress line on ``stream`` (default: stderr at call time);
-    write Figure 3 into ``out_dir``."""
+    write Figure 3 into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str, Path or None
+        Where the six PNG panels go (None: no figures).
+    stream : text stream, optional
+        For the progress lines.
+
+    Returns
+    -------
+    dict of str to SimulationResult
+    """
     t0 = time.perf_counter()
     stream = sys.stderr if stream is None else stream
 

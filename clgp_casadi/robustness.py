@@ -50,12 +50,44 @@ class RobustSettings:
 
 
 def robust_gain(a: ca.SX, w_phi: ca.SX, u_gp: ca.SX, rho: float) -> ca.SX:
-    """m = (1 + rho) |a - w^T phi - u_GP| (``w_phi`` = w^T phi(x))."""
+    """m = (1 + rho) |a - w^T phi - u_GP| (``w_phi`` = w^T phi(x)).
+
+    Parameters
+    ----------
+    a : SX
+        The measured free acceleration a = x_n' - g u.
+    w_phi : SX
+        w^T phi(x).
+    u_gp : SX
+        The GP compensation.
+    rho : float
+        The margin (> -1).
+
+    Returns
+    -------
+    SX
+        m; ``a - w^T phi - u_GP = -(w~^T phi - d + u_GP)``, the residual the term dominates.
+    """
     return (1.0 + rho) * ca.fabs(a - w_phi - u_gp)
 
 
 def robust_term(s: ca.SX, m: ca.SX, settings: RobustSettings) -> ca.SX:
-    """u_rob = -m sgn(s) or -m sat(s / delta), with s = b^T P e."""
+    """u_rob = -m sgn(s) or -m sat(s / delta), with s = b^T P e.
+
+    Parameters
+    ----------
+    s : SX
+        b^T P e.
+    m : SX
+        The robust gain.
+    settings : RobustSettings
+        Mode (sign or boundary layer) and delta.
+
+    Returns
+    -------
+    SX
+        u_rob (the law subtracts it: ``u = ... - u_rob``).
+    """
     if settings.mode == "sign":
         return -m * ca.sign(s)
     return -m * ca.fmin(1.0, ca.fmax(-1.0, s / settings.delta))

@@ -26,7 +26,22 @@ def kernel_coefficients(ell: ca.SX) -> ca.SX:
 
 
 def se_kernel(x: ca.SX, x2: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
-    """k(x, x') = sf2 exp(sum_i c_i (x_i - x'_i)^2), c_i = -1/(2 ell_i^2), for column vectors."""
+    """k(x, x') = sf2 exp(sum_i c_i (x_i - x'_i)^2), c_i = -1/(2 ell_i^2), for column vectors.
+
+    Parameters
+    ----------
+    x, x2 : SX
+        Column vectors of n entries.
+    ell : SX
+        Length scales ell_i.
+    sf2 : SX
+        Signal variance.
+
+    Returns
+    -------
+    SX
+        The scalar k(x, x').
+    """
     d = x - x2
     return sf2 * ca.exp(ca.dot(kernel_coefficients(ell), d * d))
 
@@ -46,6 +61,22 @@ def gp_mean_expression(x: ca.SX, X: ca.SX, alpha: ca.SX, ell: ca.SX, sf2: ca.SX)
 
     Equal to ``sum_j alpha_j se_kernel(x, X_j, ell, sf2)``, with ``c`` formed once and
     ``sf2`` factored out of the sum.
+
+    Parameters
+    ----------
+    x : SX
+        The state, n x 1.
+    X : SX
+        The window inputs, N x n.
+    alpha : SX
+        (K + sn2 I)^-1 y, N x 1.
+    ell, sf2 : SX
+        Hyperparameters.
+
+    Returns
+    -------
+    SX
+        mu(x), the u_GP of the law.
     """
     N = X.shape[0]
     c = kernel_coefficients(ell)
@@ -61,6 +92,17 @@ def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:
 
     Window inputs and weights are Function inputs (not constants), so one generated
     function serves every refit and window update.
+
+    Parameters
+    ----------
+    n, N : int
+        State dimension and window size.
+    name : str
+        Function name.
+
+    Returns
+    -------
+    casadi.Function
     """
     if N < 1:
         raise ValueError("N must be >= 1")

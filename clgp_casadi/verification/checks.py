@@ -209,7 +209,17 @@ class StaticChecks:
 
 
 def static_checks(design: Design) -> StaticChecks:
-    """Hurwitz A_cl, P = P^T > 0, S > 0 and the Lyapunov residual of ``design``."""
+    """Hurwitz A_cl, P = P^T > 0, S > 0 and the Lyapunov residual of ``design``.
+
+    Parameters
+    ----------
+    design : Design
+
+    Returns
+    -------
+    StaticChecks
+        ``passed``: Hurwitz, P > 0, S > 0 and ``||A_cl^T P + P A_cl + S||_F / ||S||_F <= LYAP_RTOL``.
+    """
     poles = np.linalg.eigvals(design.A_cl)
     P = np.asarray(design.P, float)
     res = design.lyapunov_residual()
@@ -415,6 +425,20 @@ def trajectory_check(result: SimulationResult, gamma: float, learning_end: float
 
     ``gamma``: Gamma = gamma I of the run; ``learning_end``: end of the CL phase
     (``SimulationSettings.learning_end``; ignored for cases without learning).
+
+    Parameters
+    ----------
+    result : SimulationResult
+    gamma : float
+        Gamma = gamma I of the run (for C = V + w~^T Gamma^-1 w~).
+    learning_end : float
+        End of the CL phase in s.
+    floor_factor : float
+        The noise floor factor F.
+
+    Returns
+    -------
+    TrajectoryCheck
     """
     V = np.asarray(result.V, float)
     K = V.size
@@ -557,6 +581,31 @@ def verify(
     (noise floor ``||e_k|| > floor_factor * dt * (1 + |u_rob,k|)``) and the check of the
     loop as deployed, :func:`~clgp_casadi.verification.sampled_loop.sampled_loop_check`
     (``ultimate_bound_e <= sampled_tolerance * max ||x_ref||``), which the verdict requires.
+
+    Parameters
+    ----------
+    plant : Plant
+    design : Design, optional
+        Default ``Design.for_plant(plant)``.
+    samples, box, seed : int, VerificationBox, int
+        Of the pointwise test of V' = dV/dt along the derived closed loop.
+    law : LawSettings
+        Gamma and the robust term.
+    trajectories : bool
+        Also simulate ``cases`` (with ``settings`` and ``reference``).
+    cases, settings, reference, floor_factor, sampled_tolerance
+        Of the trajectory and sampled-loop checks.
+
+    Returns
+    -------
+    VerificationReport
+        ``passed`` requires the static checks, no pointwise violation and, with
+        trajectories, the sampled-loop bound.
+
+    Raises
+    ------
+    ClgpError
+        A design of another order, bad samples or box, or a reference/plant that fails.
     """
     check_types(plant=(plant, Plant), design=(design, (Design, type(None))), box=(box, VerificationBox),
                 law=(law, LawSettings), settings=(settings, SimulationSettings))

@@ -82,7 +82,18 @@ def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
 
 
 def plot_verification(report: VerificationReport, path: str | Path) -> Path:
-    """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``."""
+    """Two panels (V(t) along trajectories, V'/||e||^2 histogram) saved as PNG at ``path``.
+
+    Parameters
+    ----------
+    report : VerificationReport
+    path : str or Path
+        The PNG (parent directories are created).
+
+    Returns
+    -------
+    Path
+    """
     with styled(legend_fontsize=7.5):
         return _plot_verification(report, Path(path))
 
