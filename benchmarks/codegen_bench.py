@@ -134,7 +134,7 @@ int main(int argc, char **argv) {{
     clgp_window_alpha(&g);
   }}
   t_add = (now() - t0) / 200;
-  clgp_init(&c, w0);
+  clgp_init(&c, w0, x);
   for (j = 0; j < CLGP_NX; ++j) x[j] = 0.1;
   t0 = now();
   for (k = 0; k < 200000; ++k) {{ c.k = 20000; clgp_step(&c, 1e-3 * k, x, 0.1, &u); c.tail = c.head; }}

@@ -18,6 +18,7 @@ from clgp_casadi.codegen.build import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
+from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,
@@ -143,5 +144,20 @@ def test_runtime_reference_option(tmp_path: Path) -> None:
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
     py = simulate(load_plant("chowdhary2010"), "e", settings=s).metrics
     # well-conditioned plant (see test_c_simulation_matches_python): the targets hold
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["chowdhary2010", "speed_drag"])
+def test_estimated_acceleration_path(tmp_path: Path, name: str) -> None:
+    """No x_n' sensor (accel="estimated"): the generated observer and integral CL in C
+    against simulate with the same sensors; well-conditioned plants, so the targets hold."""
+    s = replace(SHORT, T=6.0, sensors=SensorSettings(accel="estimated"))
+    res = generate_controller(name, tmp_path, gp_points=20, settings=s)
+    assert {"sense", "sense_init"} <= set(res.functions)
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
+    py = simulate(load_plant(name), "e", settings=s).metrics
+    assert c["stack"]["size"] == py["stack"]["size"]
     assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
     np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)

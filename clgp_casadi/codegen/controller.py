@@ -26,7 +26,13 @@ from clgp_casadi.codegen.build import (
     generate_source,
     load_external,
 )
-from clgp_casadi.codegen.learner import LearnerSettings, learner_functions, learner_texts, plant_functions
+from clgp_casadi.codegen.learner import (
+    LearnerSettings,
+    learner_functions,
+    learner_texts,
+    plant_functions,
+    sense_functions,
+)
 from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -43,6 +49,8 @@ from clgp_casadi.simulation import SimulationSettings
 COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
                                "lyapunov_dot", "robust_gain", "step", "step_record", "gp_kernel",
                                "gp_kernel_grad")
+#: Emitted after them without an x_n' sensor (``accel="estimated"``): observer + integral CL.
+SENSE_COMPONENTS: tuple[str, ...] = ("sense", "sense_init")
 #: Components whose Jacobian ``jac_{plant}_{component}`` is emitted too, so the function
 #: loaded with ``ca.external`` can be differentiated (sign/fabs-switched ones are not).
 JACOBIAN_COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "gp_mean")
@@ -277,6 +285,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                                 bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
     functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
+    if comp_fn is None and sim_settings.sensors.accel == "estimated":  # no x_n' sensor
+        functions.update(sense_functions(cl, sim_settings.sensors, dt))
     emitted = _emitted(functions)
     name = f"{plant.name}_controller"
     step = functions["step"]
@@ -303,6 +313,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     extra: tuple[str, ...] = ()
     if with_learner:
         called = [functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix")]
+        called += [functions[k] for k in SENSE_COMPONENTS if k in functions]
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
         extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", "clgp_learner.h",
@@ -329,7 +340,7 @@ def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
     """The Functions of the C file in :data:`COMPONENTS` order, each followed by its Jacobian
     if it is one of :data:`JACOBIAN_COMPONENTS`."""
     emitted: list[ca.Function] = []
-    for comp in COMPONENTS:
+    for comp in (*COMPONENTS, *SENSE_COMPONENTS):
         if comp in functions:
             emitted.append(functions[comp])
             if comp in JACOBIAN_COMPONENTS:
@@ -346,9 +357,9 @@ def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | No
     # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
     # GP case stops at its first refit with that error, as Python's would)
     sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
-    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy or sim_settings.sensors.accel != "measured":
-        raise ClgpError("settings", "the C learner and simulation support measured x_n', no measurement "
-                        "noise and the ideal actuator only (sensors/actuator options are not generated yet)")
+    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy:
+        raise ClgpError("settings", "the C learner and simulation support no measurement noise and the "
+                        "ideal actuator only (noise/saturation/rate/delay are not generated yet)")
     if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
         raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
     fixed = None

@@ -18,7 +18,8 @@ LEARNER_H = r"""/* clgp_learner.h: the online learner of clgp_casadi in ISO C99,
  *
  * Calling sequence (one clgp_controller, statically allocated by the caller):
  *
- *   clgp_init(&c, w0);                          once, before the loop
+ *   clgp_init(&c, w0, x0);                      once, before the loop (x0: the first measured
+ *                                               state, used without an x_n' sensor)
  *   every sample, in the control interrupt:
  *     clgp_step(&c, t_k, x_k, a_k, &u_k);       a_k = measured x_n' - u_(k-1); apply u_k
  *                                               (r_ref_k instead of t_k: see CLGP_REFERENCE_ARG)
@@ -60,8 +61,8 @@ typedef struct {
   long k;
   int flags;
   double x[CLGP_NX];
-  double phi[CLGP_NW];
-  double a;      /* measured free acceleration a_k */
+  double phi[CLGP_NW]; /* the stack regressor: phi(x_k), or the integral-CL average */
+  double a;      /* the stack target: measured a_k, or the integral-CL y_k */
   double target; /* GP target y_k = gp_sign (a_k - w_k^T phi(x_k)) */
 } clgp_sample;
 
@@ -119,6 +120,8 @@ typedef struct {
   double m_rob;
   long k;
   double u_gp, u_rob, V; /* the last step's terms, for logging */
+  double sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
+  double u_prev;             /* the u applied over the last sample */
   /* the queue: clgp_step writes q[head], clgp_learn reads q[tail] */
   clgp_sample q[CLGP_QUEUE];
   volatile sig_atomic_t head, tail;
@@ -139,7 +142,7 @@ typedef struct {
 #define CLGP_REFERENCE_ARG double t
 #endif
 
-void clgp_init(clgp_controller *c, const double *w0);
+void clgp_init(clgp_controller *c, const double *w0, const double *x0);
 int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u);
 int clgp_learn(clgp_controller *c);
 
@@ -691,9 +694,20 @@ static void stack_matrix(const double *ZtZ, double *cl_M) {
   CLGP_CL_MATRIX(arg, res, iw_learn, w_learn, 0);
 }
 
-void clgp_init(clgp_controller *c, const double *w0) {
+void clgp_init(clgp_controller *c, const double *w0, const double *x0) {
   int i;
   memset(c, 0, sizeof(*c));
+#if CLGP_ACCEL_ESTIMATED
+  {
+    const casadi_real *arg[CLGP_SZ_ARG];
+    casadi_real *res[CLGP_SZ_RES];
+    arg[0] = x0;
+    res[0] = c->sense;
+    CLGP_SENSE_INIT(arg, res, iw_learn, w_learn, 0);
+  }
+#else
+  (void)x0;
+#endif
   for (i = 0; i < NW; ++i) c->w[i] = w0[i];
   for (i = 0; i < NX; ++i) c->par[0].ell_gp[i] = c->par[1].ell_gp[i] = 1.0;
   c->par[0].sf2_gp = c->par[1].sf2_gp = 1.0;
@@ -712,6 +726,25 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   double w_next[NW], phi[NW], s, V, m_next, w_phi, u_gp, u_rob;
   int flags = 0, flag, i;
   long k = c->k;
+  const double *zphi = phi;
+  double zy = a_meas;
+#if CLGP_ACCEL_ESTIMATED
+  double sense_next[CLGP_NSENSE], stack_phi[NW];
+  { /* no x_n' sensor: a from the observer, the stack pair from integral CL (a_meas unused) */
+    const casadi_real *sarg[CLGP_SZ_ARG];
+    casadi_real *sres[CLGP_SZ_RES];
+    sarg[0] = c->sense;
+    sarg[1] = x;
+    sarg[2] = c->w;
+    sarg[3] = &c->u_prev;
+    sres[0] = sense_next;
+    sres[1] = &a_meas;
+    sres[2] = stack_phi;
+    sres[3] = &zy;
+    CLGP_SENSE(sarg, sres, iw_step, w_step, 0);
+    zphi = stack_phi;
+  }
+#endif
   p = &c->par[c->active];
   CLGP_ACQUIRE_FENCE();
 #if CLGP_RUNTIME_REFERENCE
@@ -741,11 +774,11 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   res[8] = &w_phi;
   flag = CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0);
   if (flag) return flag;
-  if (learn != 0.0) { /* novelty against the published phi_last (0 before the first point) */
+  if (learn != 0.0 && k >= CLGP_K_STACK_FROM) { /* novelty against the published phi_last */
     double nrm = 0.0, d2 = 0.0;
     for (i = 0; i < NW; ++i) {
-      nrm += phi[i] * phi[i];
-      d2 += (phi[i] - p->phi_last[i]) * (phi[i] - p->phi_last[i]);
+      nrm += zphi[i] * zphi[i];
+      d2 += (zphi[i] - p->phi_last[i]) * (zphi[i] - p->phi_last[i]);
     }
     nrm = sqrt(nrm);
     if ((nrm > 0.0 ? d2 / nrm : 0.0) >= CLGP_EPS_REC) flags |= CLGP_SAMPLE_STACK;
@@ -763,14 +796,18 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
       q->k = k;
       q->flags = flags;
       memcpy(q->x, x, sizeof(q->x));
-      memcpy(q->phi, phi, sizeof(q->phi));
-      q->a = a_meas;
+      memcpy(q->phi, zphi, sizeof(q->phi));
+      q->a = zy;
       q->target = CLGP_GP_SIGN * (a_meas - w_phi);
       CLGP_PUBLISH_FENCE();
       c->head = nh;
     }
   }
   c->m_rob = CLGP_ROBUST_ON ? m_next : 0.0;
+#if CLGP_ACCEL_ESTIMATED
+  memcpy(c->sense, sense_next, sizeof(sense_next));
+#endif
+  c->u_prev = *u;
   memcpy(c->w, w_next, sizeof(w_next));
   c->u_gp = u_gp;
   c->u_rob = u_rob;
