@@ -368,7 +368,7 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
             "## The online learner (`clgp_learner.h`)",
             "",
             "`clgp_learner.c` does steps 1-4 with fixed memory (one `clgp_controller`, statically "
-            "allocated): `clgp_init(&c, w0)` once; each sample in the interrupt "
+            "allocated): `clgp_init(&c, w0, x0)` once; each sample in the interrupt "
             "`clgp_step(&c, t_k, x_k, a_k, &u_k)`; in the background `clgp_learn(&c)`, which records "
             "the history stack, updates the GP window (O(N^2)), refits the hyperparameters when due "
             "and publishes the new parameters with one store, never blocking `clgp_step`. "
