@@ -116,6 +116,8 @@ class SimulationSettings:
         positive_scalar("disturbance_start", self.disturbance_start, allow_zero=True)
         finite_vector("disturbance_scale", self.disturbance_scale, length=1)
         positive_scalar("divergence_bound", self.divergence_bound)
+        if not self.T / self.dt <= MAX_STEPS:  # before steps(): T / dt may overflow to inf
+            self.check_size(1, 1)
         if self.actuator.delay >= self.steps():
             raise ClgpError("delay", f"must be shorter than the run ({self.steps()} samples), "
                             f"got {self.actuator.delay}")

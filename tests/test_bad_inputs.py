@@ -144,6 +144,7 @@ CORPUS: dict[str, Cli | Api] = {
     "verify samples 1e9": Cli(("verify", "chowdhary2010", "--samples", "1000000000", "--no-trajectories"),
                               2, "samples"),
     "verify cases z": Cli(("verify", "chowdhary2010", "--cases", "z", "--samples", "10"), 2, "case"),
+    "verify T 1e308": Cli(("verify", "chowdhary2010", "--T", "1e308", "--samples", "10"), 2, "T"),
     "verify seed -1": Cli(("verify", "chowdhary2010", "--seed", "-1", "--samples", "10"), 2, "seed"),
     "verify floor-factor -1": Cli(("verify", "chowdhary2010", "--floor-factor", "-1", "--samples", "10"),
                                   2, "floor"),

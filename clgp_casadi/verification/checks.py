@@ -617,6 +617,8 @@ def verify(
     floor_factor = positive_scalar("floor_factor", floor_factor, allow_zero=True)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
+    if trajectories:
+        settings.check_size(plant.order, plant.m)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
