@@ -116,3 +116,23 @@ def observer_function(omega: float, dt: float) -> ca.Function:
     z_next = observer_step(z, xn, known, omega, dt)
     return ca.Function("accel_observer", [z, xn, known], [z_next, z_next[1]],
                        ["z", "xn_meas", "known"], ["z_next", "r_hat"])
+
+
+def noise_boundary_layer(Pb: np.ndarray, sensors: SensorSettings, factor: float = 3.0) -> float:
+    """Boundary-layer width ``delta = factor * sigma_s`` sized from the state noise.
+
+    ``s = b^T P e`` sees the state noise n through ``(P b)^T n``, whose standard deviation is
+    ``sigma_s = sqrt(sum_i (P b)_i^2 sigma_i^2)``; a layer a few sigma_s wide keeps
+    ``sat(s / delta)`` from switching on noise (docs/theory.md, "Measurement noise").
+
+    Raises
+    ------
+    ClgpError
+        ``delta`` when the sensors are noise-free (there is no noise level to size it from).
+    """
+    pb = np.asarray(Pb, dtype=float).ravel()
+    sigma = sensors.noise_std(pb.size)[: pb.size]
+    sigma_s = float(np.sqrt(np.sum((pb * sigma) ** 2)))
+    if sigma_s <= 0:
+        raise ClgpError("delta", "auto sizes the boundary layer from the state noise: give --meas-noise > 0")
+    return positive_scalar("boundary-layer factor", factor) * sigma_s

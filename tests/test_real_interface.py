@@ -167,3 +167,22 @@ def test_an_actuator_that_cannot_hold_the_loop_says_so() -> None:
     with pytest.warns(SaturationWarning, match="not holding the loop"):
         r = simulate(p, "c", settings=SimulationSettings(T=12.0, actuator=ActuatorSettings(u_max=0.66)))
     assert r.metrics["saturated_fraction"] > 0.5
+
+
+def test_boundary_layer_from_the_noise_level(capsys: pytest.CaptureFixture[str]) -> None:
+    """delta = 3 sigma_s, sigma_s = sqrt(sum (P b)_i^2 sigma_i^2): the std of (P b)^T n (checked by sampling)."""
+    from clgp_casadi.design import design as make_design
+    from clgp_casadi.sensing import noise_boundary_layer
+
+    p = load_plant("chowdhary2010")
+    des = make_design(p)
+    sens = SensorSettings(meas_noise=(1e-3, 4e-3), seed=1)
+    delta = noise_boundary_layer(des.Pb, sens)
+    s_noise = sens.noise_samples(200_000, 2)[:, :2] @ np.asarray(des.Pb).ravel()
+    # sample std of 2e5 normals: relative standard error 0.16 %; 1 % is > 6 sigma
+    assert delta == pytest.approx(3 * s_noise.std(), rel=0.01)
+    with pytest.raises(ClgpError, match="delta: auto sizes the boundary layer"):
+        noise_boundary_layer(des.Pb, SensorSettings())
+    assert main(["simulate", "chowdhary2010", "--case", "b", "--T", "0.01", "--robust-mode", "boundary_layer",
+                 "--delta", "auto"]) == 2
+    assert "give --meas-noise" in capsys.readouterr().err

@@ -26,17 +26,32 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
 
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
-    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
+    sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
+    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
+                                                              delta=_delta(args.delta, des, sensors)),
                       cl_step=args.cl_step)
     settings = SimulationSettings(
         T=args.T, dt=args.dt, disturbance_scale=args.disturbance_scale,
         stack=StackSettings(capacity=args.stack_size, eps_rec=args.eps_rec),
         gp=GPSchedule(target=args.gp_target), x0=None if args.x0 is None else tuple(args.x0),
-        sensors=SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel),
+        sensors=sensors,
         actuator=ActuatorSettings(u_max=args.u_max, rate_max=args.rate_max, delay=args.delay),
     )
     return {"plant": plant, "design": des, "law": law, "settings": settings,
             "reference": chosen_reference(args, plant, des, law, settings)}
+
+
+def _delta(text: str, des: Any, sensors: Any) -> float:
+    """``--delta``: a width, or ``auto`` = 3 sigma_s from the state noise (sensing.noise_boundary_layer)."""
+    from clgp_casadi.errors import ClgpError
+    from clgp_casadi.sensing import noise_boundary_layer
+
+    if str(text).strip() == "auto":
+        return noise_boundary_layer(des.Pb, sensors)
+    try:
+        return float(text)
+    except ValueError:
+        raise ClgpError("delta", f"must be a number or auto, got {text!r}") from None
 
 
 def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, settings: Any) -> Any:
@@ -125,6 +140,9 @@ def add_interface_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--accel", choices=choices(AccelMode), default=Default(sensors, "accel"),
                    help="measured: x_n' is measured (the paper); estimated: integral concurrent learning "
                    "and an observer's estimate of x_n' (default %(default)s)")
+    p.add_argument("--delta", default=Default("clgp_casadi.robustness:RobustSettings", "delta"), metavar="D|auto",
+                   help="boundary-layer width of --robust-mode boundary_layer; auto: 3 sigma_s, sigma_s the "
+                   "noise of b^T P e from --meas-noise (default %(default)s)")
     p.add_argument("--u-max", type=float, default=None, help="actuator saturation |u| <= U (default none)")
     p.add_argument("--rate-max", type=float, default=None, help="actuator rate limit |u'| <= R (default none)")
     p.add_argument("--delay", type=int, default=Default("clgp_casadi.actuator:ActuatorSettings", "delay"),
