@@ -14,6 +14,9 @@
 * **Predict one point**: the CasADi-compiled mean (``gp.casadi_function()`` through
   ``codegen.build_library`` + ``load_external``, called through ``Function.buffer()``)
   against scikit-learn ``predict``; also the package's numpy ``predict`` and the CasADi VM.
+* **In-loop windows**: the first fit's window of cases d and e of every bundled model, the
+  package's default fit against scikit-learn's default model with 5 restarts (and with an
+  ARD RBF): LML and fit time.
 * **Window update**: ``GPWindow.add`` on a full window (drop the oldest, append one, fixed
   hyperparameters, O(N^2)) against a fixed-hyperparameter fit of the same window (a fresh
   O(N^3) factorization) and against a full hyperparameter refit.
@@ -256,9 +259,55 @@ def window_section(quick: bool) -> dict[str, Any]:
     return {"rows": rows, "targets": targets}
 
 
+def in_loop_windows_section(quick: bool) -> dict[str, Any]:
+    """The first in-loop fit's window (data every 0.1 s, 10-20 s) of cases d and e of every
+    bundled model: the package's default fit against scikit-learn's default model
+    (``GaussianProcessRegressor(n_restarts_optimizer=5)``: C * RBF, alpha = 1e-10) and against
+    the same with an ARD RBF; LML and fit time, one BLAS thread for both."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
+
+    from clgp_casadi import GaussianProcess, bundled_models, load_plant, simulate
+    from clgp_casadi.simulation import SimulationSettings
+
+    rows: list[dict[str, Any]] = []
+    ks = np.arange(10_000, 20_000, 100)
+    for name in bundled_models()[: 2 if quick else None]:
+        for case in "de":
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = simulate(load_plant(name), case, settings=SimulationSettings(T=20.0))
+                X, y = res.x[ks], res.terms["gp_target"][ks]
+                n = X.shape[1]
+                with single_threaded_blas():
+                    med, _, vals = median_times({
+                        "clgp": lambda X=X, y=y: GaussianProcess().fit(X, y),
+                        "sk_default": lambda X=X, y=y: GaussianProcessRegressor(
+                            n_restarts_optimizer=5, random_state=0).fit(X, y),
+                        "sk_ard": lambda X=X, y=y, n=n: GaussianProcessRegressor(
+                            ConstantKernel() * RBF(np.ones(n)), n_restarts_optimizer=5, random_state=0).fit(X, y),
+                    }, 1 if quick else 3)
+            rows.append({"window": f"{name} {case}", "lml_clgp": vals["clgp"].log_marginal_likelihood_value_,
+                         "lml_sk_default": vals["sk_default"].log_marginal_likelihood_value_,
+                         "lml_sk_ard": vals["sk_ard"].log_marginal_likelihood_value_,
+                         "clgp_ms": 1e3 * med["clgp"], "sk_default_ms": 1e3 * med["sk_default"],
+                         "sk_ard_ms": 1e3 * med["sk_ard"], "speedup_vs_sk_default": med["sk_default"] / med["clgp"]})
+    print(format_table(rows, [("window", "window", ""), ("lml_clgp", "LML clgp", ".1f"),
+                              ("lml_sk_default", "LML sklearn default r5", ".1f"),
+                              ("lml_sk_ard", "LML sklearn ARD r5", ".1f"), ("clgp_ms", "clgp ms", ".0f"),
+                              ("sk_default_ms", "sklearn ms", ".0f"), ("speedup_vs_sk_default", "speed-up", ".1f")]))
+    worst = min(r["lml_clgp"] - r["lml_sk_default"] for r in rows)
+    targets = [target("in-loop windows: min LML clgp - sklearn default with 5 restarts", worst, -0.01,
+                      unit="")]
+    for t in targets:
+        print(format_target(t))
+    return {"rows": rows, "targets": targets}
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     print(header("2. GP: fit, one-point prediction, window update (clgp vs scikit-learn)"))
     out = {"fit": fit_section(quick), "fit_profile": fit_profile(), "predict": predict_section(),
-           "window": window_section(quick)}
-    out["targets"] = out["fit"]["targets"] + out["predict"]["targets"] + out["window"]["targets"]
+           "window": window_section(quick), "in_loop_windows": in_loop_windows_section(quick)}
+    out["targets"] = (out["fit"]["targets"] + out["predict"]["targets"] + out["window"]["targets"]
+                      + out["in_loop_windows"]["targets"])
     return out

@@ -126,8 +126,11 @@ def test_noise_free_duplicates_in_window_stay_finite():
         w.add([x], np.sin(x))
     L, alpha = from_scratch(w)
     assert np.all(np.isfinite(w.L)) and np.all(np.isfinite(w.alpha))
-    # relative to |L| ~ sqrt(sf2): an O(N^2) update of an ill-conditioned matrix
-    assert np.max(np.abs(w.L - L)) < 1e-8 * np.max(np.abs(L))
+    # relative to |L| ~ sqrt(sf2): the up/downdated factor of an ill-conditioned Ky has a forward
+    # error of order N eps cond(Ky) (Stewart 1979); with sn2 -> its 1e-14 floor, cond(Ky) ~ 1e10
+    cond = np.linalg.cond(L) ** 2
+    assert np.max(np.abs(w.L - L)) < w.size * np.finfo(float).eps * cond * np.max(np.abs(L))
+    assert np.max(np.abs(w.L - L)) < 1e-5 * np.max(np.abs(L))  # and small in absolute terms
 
 
 def test_schedule_passes_its_gp_settings_to_the_in_loop_window() -> None:

@@ -185,14 +185,19 @@ class GPSettings:
     optimize : maximize the log marginal likelihood (default True). With False, ``ell``,
         ``sf2`` and ``sn2`` are used as given and must all be set.
     ell, sf2, sn2 : initial (optimize=True) or fixed (optimize=False) hyperparameters.
-        None (optimize=True) means data-derived: ell_i = std of column i, sf2 = mean(y^2),
-        sn2 = 1e-2 sf2, each clipped into its bounds.
+        None (optimize=True) means data-derived starts: ell_i = std of column i,
+        sf2 = mean(y^2), and two noise levels, sn2 = 1e-2 sf2 (noisy data) and sn2 at its
+        lower bound (noise-free data: simulated windows interpolate), each clipped into its
+        bounds; the better optimum wins.
     ell_bounds, sf2_bounds : (1e-5, 1e5), scikit-learn's defaults for RBF / ConstantKernel.
-    sn2_bounds : (1e-8, 1e5); the lower end is below scikit-learn's 1e-5 so noise-free
-        (simulated) data can be interpolated closely; ``jitter`` keeps it factorizable.
+    sn2_bounds : (1e-14, 1e5); the lower end lets sn2 + jitter reach scikit-learn's fixed
+        ``alpha = 1e-10`` (its default model, no WhiteKernel), so noise-free data gets the same
+        likelihood; ``jitter`` keeps it factorizable.
     jitter : 1e-10, added to the diagonal of every factorized matrix (as scikit-learn's
         ``alpha``) and multiplied by 10 until the Cholesky factorization succeeds.
-    n_restarts : extra optimizer starts drawn log-uniformly within the bounds (default 0).
+    n_restarts : extra optimizer starts around the data-derived one (default 2): log ell and
+        log sf2 perturbed uniformly by +-2, log sn2 uniform between its lower bound and the
+        noisy start.
     random_state : seed of the numpy Generator drawing the restarts (default 0).
     maxiter : L-BFGS-B iteration limit per start (default 1000).
     """
@@ -204,9 +209,9 @@ class GPSettings:
     sn2: float | None = None
     ell_bounds: tuple[float, float] = (1e-5, 1e5)
     sf2_bounds: tuple[float, float] = (1e-5, 1e5)
-    sn2_bounds: tuple[float, float] = (1e-8, 1e5)
+    sn2_bounds: tuple[float, float] = (1e-14, 1e5)
     jitter: float = 1e-10
-    n_restarts: int = 0
+    n_restarts: int = 2
     random_state: int | None = 0
     maxiter: int = 1000
 
@@ -294,7 +299,8 @@ class GaussianProcess:
     search is scipy's L-BFGS-B: the problem is small (n + 2 variables) and dense, the
     gradient is analytic and cheap next to the Cholesky factor, and the log-hyperparameters
     have box bounds, which L-BFGS-B handles natively. Restarts are drawn log-uniformly in
-    the bounds from ``numpy.random.default_rng(random_state)``; the best start wins.
+    the data-derived starts from ``numpy.random.default_rng(random_state)`` (see
+    :class:`GPSettings`); the best start wins.
 
     Cost per likelihood evaluation: the kernel over the N(N+1)/2 pairs, one Cholesky
     factorization (with jitter retries, never a NaN), and ``Ky^-1`` by LAPACK ``dpotri``
@@ -327,7 +333,13 @@ class GaussianProcess:
         with single_threaded_blas():
             return self._fit(X, y)
 
-    def _fit(self, X: object, y: object) -> GaussianProcess:
+    def refit_from(self, X: object, y: object, theta: np.ndarray) -> GaussianProcess:
+        """Fit warm-started: from ``theta`` (a previous optimum) and the noise-free data-derived
+        start only (two starts; a sliding window's optimum moves little between refits)."""
+        with single_threaded_blas():
+            return self._fit(X, y, warm=np.asarray(theta, dtype=float))
+
+    def _fit(self, X: object, y: object, warm: np.ndarray | None = None) -> GaussianProcess:
         X, y = _as_training_data(X, y)
         N, n = X.shape
         s = self.settings
@@ -344,8 +356,7 @@ class GaussianProcess:
         lo, hi = self._log_bounds(n_ell)
         theta0 = self._initial_theta(X, y, n_ell, lo, hi)
         if s.optimize:
-            rng = np.random.default_rng(s.random_state)
-            starts = [theta0] + [rng.uniform(lo, hi) for _ in range(s.n_restarts)]
+            starts = self._starts(theta0, lo, hi, warm)
             best = None
             for start in starts:
                 res = minimize(self._negative_lml, start, jac=True, method="L-BFGS-B",
@@ -358,6 +369,24 @@ class GaussianProcess:
             theta0 = np.clip(best.x, lo, hi)
         self._set_theta(theta0, n)
         return self
+
+    def _starts(self, theta0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                warm: np.ndarray | None) -> list[np.ndarray]:
+        """The data-derived start, its noise-free twin (sn2 at the lower bound, unless sn2 was
+        given) and ``n_restarts`` perturbations; or, warm, ``[warm, noise-free twin]``."""
+        s = self.settings
+        quiet = theta0.copy()
+        if s.sn2 is None:
+            quiet[-1] = lo[-1]
+        if warm is not None and warm.shape == theta0.shape and np.all(np.isfinite(warm)):
+            return [np.clip(warm, lo, hi), quiet]
+        starts = [theta0] + ([quiet] if s.sn2 is None else [])
+        rng = np.random.default_rng(s.random_state)
+        for _ in range(s.n_restarts):
+            th = theta0 + np.concatenate([rng.uniform(-2.0, 2.0, theta0.size - 1), [0.0]])
+            th[-1] = rng.uniform(lo[-1], max(theta0[-1], lo[-1]))
+            starts.append(np.clip(th, lo, hi))
+        return starts
 
     def _log_bounds(self, n_ell: int) -> tuple[np.ndarray, np.ndarray]:
         s = self.settings
