@@ -560,7 +560,7 @@ static double projected_norm(const double *x, const double *g, const double *lo,
 #endif
 
 /* Refit the hyperparameters on the window and refactor (gp.regression.GaussianProcess.fit
- * with optimizer "projected-bfgs"): start from the data-derived guess, at most
+ * with optimizer "projected-bfgs"): from each of the two data-derived starts, at most
  * CLGP_REFIT_MAXITER projected BFGS iterations with Armijo backtracking on the box of the
  * log-hyperparameters; stop when the projected gradient is below CLGP_REFIT_GTOL or the
  * relative decrease of -lml below CLGP_REFIT_FTOL. */
@@ -568,13 +568,14 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, long *evaluations, lo
   static const double lo_ell = CLGP_LOG_ELL_LO, hi_ell = CLGP_LOG_ELL_HI;
   double lo[NTHETA], hi[NTHETA], x[NTHETA], gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA];
   double H[NTHETA * NTHETA], s[NTHETA], yv[NTHETA], Hy[NTHETA];
-  double f, fn = 0.0, mean, var, sf2g;
-  int N = g->size, i, j, it, ls, free_[NTHETA];
+  double f, fn = 0.0, mean, var, sf2g, x0[NTHETA], best_x[NTHETA], best_f = HUGE_VAL;
+  int N = g->size, i, j, it, ls, free_[NTHETA], start;
   if (N < 2) return -2;
 #if CLGP_FIXED_HYPER
   (void)lo_ell; (void)hi_ell; (void)lo; (void)hi; (void)x; (void)gr; (void)xn; (void)gn; (void)p;
   (void)H; (void)s; (void)yv; (void)Hy; (void)f; (void)fn; (void)mean; (void)var; (void)sf2g;
   (void)it; (void)ls; (void)free_; (void)j; (void)evaluations; (void)iterations;
+  (void)x0; (void)best_x; (void)best_f; (void)start;
   {
     static const double ell_fixed[NX] = CLGP_FIXED_ELL;
     for (i = 0; i < NX; ++i) g->ell[i] = ell_fixed[i];
@@ -605,11 +606,16 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, long *evaluations, lo
   sf2g /= N;
   if (sf2g == 0.0) sf2g = 1.0;
   x[NX] = log(sf2g);
-  x[NX + 1] = log(1e-2 * sf2g);
+  memcpy(x0, x, sizeof(x0));
+  /* two data-derived starts, as GaussianProcess.fit: sn2 = sf2/100 (noisy data) and sn2 at its
+   * lower bound (noise-free data); the better optimum wins (the first on a tie) */
+  for (start = 0; start < 2; ++start) {
+  memcpy(x, x0, sizeof(x));
+  x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
   for (i = 0; i < NTHETA; ++i) x[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
   f = -clgp_gp_lml(g, x, gr, wk);
   *evaluations += 1;
-  if (!(f < HUGE_VAL)) return -1;
+  if (!(f < HUGE_VAL)) continue;
   for (i = 0; i < NTHETA; ++i) gr[i] = -gr[i];
   for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
   for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
@@ -673,6 +679,13 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, long *evaluations, lo
       if (done) break;
     }
   }
+  if (f < best_f) {
+    best_f = f;
+    memcpy(best_x, x, sizeof(best_x));
+  }
+  }
+  if (!(best_f < HUGE_VAL)) return -1;
+  memcpy(x, best_x, sizeof(x));
   for (i = 0; i < NX; ++i) g->ell[i] = exp(x[i]);
   g->sf2 = exp(x[NX]);
   g->sn2 = exp(x[NX + 1]);

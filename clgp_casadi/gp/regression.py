@@ -195,7 +195,9 @@ class GPSettings:
         likelihood; ``jitter`` keeps it factorizable.
     jitter : 1e-10, added to the diagonal of every factorized matrix (as scikit-learn's
         ``alpha``) and multiplied by 10 until the Cholesky factorization succeeds.
-    n_restarts : extra optimizer starts around the data-derived one (default 2): log ell and
+    n_restarts : extra optimizer starts around the data-derived one (default 0; the two
+        data-derived starts reach scikit-learn's default-with-restarts likelihood on the
+        in-loop windows of every bundled model, and the C learner runs exactly those): log ell and
         log sf2 perturbed uniformly by +-2, log sn2 uniform between its lower bound and the
         noisy start.
     random_state : seed of the numpy Generator drawing the restarts (default 0).
@@ -211,7 +213,7 @@ class GPSettings:
     sf2_bounds: tuple[float, float] = (1e-5, 1e5)
     sn2_bounds: tuple[float, float] = (1e-14, 1e5)
     jitter: float = 1e-10
-    n_restarts: int = 2
+    n_restarts: int = 0
     random_state: int | None = 0
     maxiter: int = 1000
 
@@ -333,13 +335,7 @@ class GaussianProcess:
         with single_threaded_blas():
             return self._fit(X, y)
 
-    def refit_from(self, X: object, y: object, theta: np.ndarray) -> GaussianProcess:
-        """Fit warm-started: from ``theta`` (a previous optimum) and the noise-free data-derived
-        start only (two starts; a sliding window's optimum moves little between refits)."""
-        with single_threaded_blas():
-            return self._fit(X, y, warm=np.asarray(theta, dtype=float))
-
-    def _fit(self, X: object, y: object, warm: np.ndarray | None = None) -> GaussianProcess:
+    def _fit(self, X: object, y: object) -> GaussianProcess:
         X, y = _as_training_data(X, y)
         N, n = X.shape
         s = self.settings
@@ -356,7 +352,7 @@ class GaussianProcess:
         lo, hi = self._log_bounds(n_ell)
         theta0 = self._initial_theta(X, y, n_ell, lo, hi)
         if s.optimize:
-            starts = self._starts(theta0, lo, hi, warm)
+            starts = self._starts(theta0, lo, hi)
             best = None
             for start in starts:
                 res = minimize(self._negative_lml, start, jac=True, method="L-BFGS-B",
@@ -370,16 +366,13 @@ class GaussianProcess:
         self._set_theta(theta0, n)
         return self
 
-    def _starts(self, theta0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                warm: np.ndarray | None) -> list[np.ndarray]:
+    def _starts(self, theta0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
         """The data-derived start, its noise-free twin (sn2 at the lower bound, unless sn2 was
-        given) and ``n_restarts`` perturbations; or, warm, ``[warm, noise-free twin]``."""
+        given) and ``n_restarts`` perturbations."""
         s = self.settings
         quiet = theta0.copy()
         if s.sn2 is None:
             quiet[-1] = lo[-1]
-        if warm is not None and warm.shape == theta0.shape and np.all(np.isfinite(warm)):
-            return [np.clip(warm, lo, hi), quiet]
         starts = [theta0] + ([quiet] if s.sn2 is None else [])
         rng = np.random.default_rng(s.random_state)
         for _ in range(s.n_restarts):

@@ -83,7 +83,6 @@ class GPWindow:
         self._L: np.ndarray | None = None
         self._alpha: np.ndarray | None = None
         self._hyper: tuple[np.ndarray, float, float] | None = None
-        self._theta: np.ndarray | None = None  # last fitted log-hyperparameters (warm start)
         self._jitter = self.settings.jitter
 
     # ----------------------------------------------------------- properties
@@ -193,12 +192,7 @@ class GPWindow:
         """Re-optimize the hyperparameters on the current window and refactor; returns the GP."""
         if self.size < 2:
             raise ClgpError("GPWindow", f"needs at least 2 points to fit, has {self.size}")
-        gp = GaussianProcess(self.settings)
-        if self._theta is not None and self.settings.optimize:  # warm start from the last optimum
-            gp.refit_from(self._X, self._y, self._theta)
-        else:
-            gp.fit(self._X, self._y)
-        self._theta = gp.theta_.copy()
+        gp = GaussianProcess(self.settings).fit(self._X, self._y)
         self._hyper = (gp.ell_.copy(), gp.sf2_, gp.sn2_)
         self._L, self._jitter, self._alpha = gp.L_.copy(), gp.jitter_, None
         return gp
