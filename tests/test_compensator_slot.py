@@ -47,8 +47,10 @@ def test_three_compensators_run_case_e(paper_plant: Plant) -> None:
     # Before 20 s the three runs are the same loop (u_GP = 0): identical to the last bit.
     np.testing.assert_array_equal(default.x[:k20], oracle.x[:k20])
     np.testing.assert_array_equal(default.x[:k20], sk.x[:k20])
-    # The oracle cancels d exactly (residual w~^T phi only): at least as good as the online GP.
-    assert _last(oracle) <= _last(default)
+    # The oracle cancels d exactly (residual w~^T phi only); the online GP absorbs w~^T phi too, so
+    # a well-fitted GP can beat it slightly (measured: 0.0590 % vs the oracle's 0.0592 %, both at
+    # the robust term's chattering floor): the oracle is within 5 % of the online GP or better.
+    assert _last(oracle) <= 1.05 * _last(default)
     # The offline-fitted regressor is within a small factor of the oracle (both near the
     # robust term's chattering floor), and far below no compensation (case c, ~10 %).
     assert _last(sk) <= 3 * _last(default)
