@@ -122,7 +122,7 @@ int main(int argc, char **argv) {{
     if (scanf("%lf", &y[i]) != 1) return 1;
   }}
   clgp_window_init(&g);
-  for (i = 0; i < CLGP_NGP; ++i) clgp_window_add(&g, X + i * CLGP_NX, y[i]);
+  for (i = 0; i < CLGP_NGP; ++i) clgp_window_add(&g, &c.work, X + i * CLGP_NX, y[i]);
   t0 = now();
   for (r = 0; r < reps; ++r) clgp_window_refit(&g, &c.work, &ev, &it);
   t_refit = (now() - t0) / reps;
@@ -130,7 +130,7 @@ int main(int argc, char **argv) {{
   c.work.K[0] = 0.0;
   t0 = now();
   for (r = 0; r < 200; ++r) {{
-    clgp_window_add(&g, X + (r % CLGP_NGP) * CLGP_NX, y[r % CLGP_NGP]);
+    clgp_window_add(&g, &c.work, X + (r % CLGP_NGP) * CLGP_NX, y[r % CLGP_NGP]);
     clgp_window_alpha(&g);
   }}
   t_add = (now() - t0) / 200;

@@ -37,6 +37,8 @@ LEARNER_H = r"""/* clgp_learner.h: the online learner of clgp_casadi in ISO C99,
  * CLGP_PUBLISH_FENCE() as a release fence (e.g. __atomic_thread_fence(__ATOMIC_RELEASE))
  * and CLGP_ACQUIRE_FENCE() as an acquire fence, and call clgp_learn at most once per
  * sample period plus the time of one step (so the set it writes is not the one read).
+ * The generated functions' work arrays are static, one set for clgp_step and one for
+ * clgp_learn: one controller per program (two would need their own copies of this file).
  */
 #ifndef CLGP_LEARNER_H
 #define CLGP_LEARNER_H
@@ -152,7 +154,7 @@ double clgp_stack_novelty(const clgp_stack *s, const double *phi);
 int clgp_stack_consider(clgp_stack *s, const double *phi, double y);
 double clgp_stack_lambda_min(clgp_stack *s);
 void clgp_window_init(clgp_window *g);
-int clgp_window_add(clgp_window *g, const double *x, double y);
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y);
 int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, long *evaluations, long *iterations);
 void clgp_window_alpha(clgp_window *g);
 double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk);
@@ -426,8 +428,6 @@ static int refactor(clgp_window *g, const double *xnew, double *K) {
   return cholesky_with_jitter(K, n, g->sn2, g->L, &g->jitter);
 }
 
-static clgp_refit_work *window_work; /* scratch of the rare refactorization in add */
-
 static void drop_oldest(clgp_window *g) {
   double v[NGP];
   int i, j, n = g->size - 1;
@@ -444,8 +444,9 @@ static void drop_oldest(clgp_window *g) {
   g->size = n;
 }
 
-/* Append (x, y), dropping the oldest point when full; O(N^2) once factored. */
-int clgp_window_add(clgp_window *g, const double *x, double y) {
+/* Append (x, y), dropping the oldest point when full; O(N^2) once factored (wk: scratch
+ * of the rare full refactorization when a pivot loses accuracy). */
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y) {
   int i, n;
   if (g->size == NGP) drop_oldest(g);
   n = g->size;
@@ -460,7 +461,7 @@ int clgp_window_add(clgp_window *g, const double *x, double y) {
       d2 = kss + noise;
       for (i = 0; i < n; ++i) d2 -= l[i] * l[i];
       if (!(d2 >= 0.5 * noise)) { /* accuracy lost: refactor */
-        if (refactor(g, x, window_work->K) != 0) return -1;
+        if (refactor(g, x, wk->K) != 0) return -1;
       } else {
         for (i = 0; i < n; ++i) g->L[n * NGP + i] = l[i];
         g->L[n * NGP + n] = sqrt(d2);
@@ -857,14 +858,13 @@ static void publish(clgp_controller *c) {
 /* Consume the queued samples (gp.schedule.OnlineGP.on_sample and the stack). Returns 0,
  * or -1 if a refit failed (c->error set) and -2 if a refit found < 2 points. */
 int clgp_learn(clgp_controller *c) {
-  window_work = &c->work;
   while (c->tail != c->head) {
     clgp_sample *q = &c->q[c->tail];
     int changed = 0, rc;
     CLGP_ACQUIRE_FENCE();
     if ((q->flags & CLGP_SAMPLE_STACK) && clgp_stack_consider(&c->stack, q->phi, q->a)) changed = 1;
     if (q->flags & CLGP_SAMPLE_GP_DATA) {
-      if (clgp_window_add(&c->win, q->x, q->target) != 0) return c->error = -1;
+      if (clgp_window_add(&c->win, &c->work, q->x, q->target) != 0) return c->error = -1;
       c->updates += 1;
       if (c->fits > 0) {
         clgp_window_alpha(&c->win);
