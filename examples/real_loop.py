@@ -76,13 +76,17 @@ def table(plant_name: str, rows: list[dict[str, Any]]) -> str:
 
 
 def figure(results: dict[str, Any], path: Path, u_peak: float) -> None:
-    from clgp_casadi.plotting import pyplot
+    from clgp_casadi.plotting import new_figure, styled
 
-    plt = pyplot()
+    with styled():
+        _draw(new_figure(figsize=(8, 6.5), layout="constrained"), results, path, u_peak)
+
+
+def _draw(fig: Any, results: dict[str, Any], path: Path, u_peak: float) -> None:
     shown = [(f"noise {NOISE:g}", "C1", "-"), ("no x_n' sensor", "C2", "-"),
              (f"no x_n' sensor + noise {NOISE:g}", "C4", "-"), ("u_max = 0.5 peak", "C3", "-"),
              ("ideal", "k", "--")]
-    fig, axs = plt.subplots(2, 1, figsize=(8, 6.5), layout="constrained", height_ratios=[3, 2])
+    axs = fig.subplots(2, 1, height_ratios=[3, 2])
     for label, color, ls in shown:
         r = results.get(label)
         if r is None:
@@ -108,7 +112,6 @@ def figure(results: dict[str, Any], path: Path, u_peak: float) -> None:
     axs[1].set_title("first second: the saturated actuator (limit 0.5 x the ideal peak, dotted)")
     axs[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def main(out_dir: str = ".", plants: tuple[str, ...] = ("chowdhary2010",)) -> dict[str, list[dict[str, Any]]]:

@@ -186,3 +186,25 @@ def test_boundary_layer_from_the_noise_level(capsys: pytest.CaptureFixture[str])
     assert main(["simulate", "chowdhary2010", "--case", "b", "--T", "0.01", "--robust-mode", "boundary_layer",
                  "--delta", "auto"]) == 2
     assert "give --meas-noise" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # 1 s runs: convergence and saturation are not tested here
+def test_real_loop_example_draws_and_tabulates(tmp_path: Path) -> None:
+    """examples/real_loop.py (the tutorial's figure and table) on two short runs."""
+    import importlib.util
+
+    path = Path(__file__).parent.parent / "examples" / "real_loop.py"
+    spec = importlib.util.spec_from_file_location("real_loop", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    p = load_plant("chowdhary2010")
+    saturating = SimulationSettings(T=1.0, actuator=ActuatorSettings(u_max=5.0))
+    runs = {"ideal": simulate(p, "b", settings=SimulationSettings(T=1.0)),
+            "u_max = 0.5 peak": simulate(p, "b", settings=saturating)}
+    mod.figure(runs, tmp_path / "f.png", 10.0)
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+    rows = [{"label": k, "phases": r.metrics["phase_tracking_error_pct"] | {"10-20": 0.0, "20-30": 0.0},
+             "param": 1.0, "u_rob": 0.0, "sat": r.metrics["saturated_fraction"], "wall": 1.0} for k, r in runs.items()]
+    text = mod.table("chowdhary2010", rows)
+    assert "| ideal |" in text and "| u_max = 0.5 peak |" in text
