@@ -67,3 +67,20 @@ def test_damaged_cache_library_is_rebuilt(tmp_path: Path) -> None:
     g = ca.Function("cache_probe", [x], [3.0 * x], ["x"], ["y"])
     assert float(compile_function(g, tmp_path)(2.0)) == 6.0
     assert lib.read_bytes()[:4] == b"\x7fELF"
+
+
+def test_cli_reference_formula_is_compiled_in(tmp_path: Path) -> None:
+    import argparse
+
+    from clgp_casadi.cli.codegen import add_codegen_parser
+
+    parser = argparse.ArgumentParser(prog="clgp")
+    add_codegen_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["codegen", "speed_drag", "--out", str(tmp_path), "--gp-points", "2",
+                              "--reference", "0.3*sin(2*t)", "--case", "b"])
+    assert args.func(args) == 0
+    assert "0.3*sin(2*t)" in (tmp_path / "README.md").read_text().replace(" ", "")
+    assert "case b" in (tmp_path / "speed_drag_sim.c").read_text()
+    bad = parser.parse_args(["codegen", "speed_drag", "--out", str(tmp_path / "x"), "--reference", "sin(x)"])
+    with pytest.raises(ClgpError):
+        bad.func(bad)

@@ -2,6 +2,7 @@
 
     clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--dt 0.001]
                  [--gains k1,... | --poles p1,...] [--gamma G] [--rho R] [--robust-mode M] [--case e]
+                 [--reference EXPR|auto]
 
 The handler returns the exit status: 0 written (and, with ``--compile``, built, loaded
 with ``ca.external`` and checked against CasADi); 1 the C compiler failed (its message on
@@ -54,8 +55,15 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     des = design(plant, gains=args.gains, poles=args.poles)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
+    reference = None
+    if args.reference is not None:  # the formula (or `auto`) as `clgp simulate` reads it
+        from clgp_casadi.cli.simulate import chosen_reference
+        from clgp_casadi.simulation import SimulationSettings
+
+        opts = argparse.Namespace(reference=args.reference, state_limit=None, amplitude=None, omega=None)
+        reference = chosen_reference(opts, plant, des, law, SimulationSettings(dt=args.dt))
     try:
-        res = generate_controller(plant, args.out, design=des, law=law, dt=args.dt,
+        res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=args.dt,
                                   gp_points=args.gp_points, compile=args.compile, force=args.force,
                                   case=args.case)
     except CompileError as exc:
@@ -97,6 +105,9 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_design_options(p)
     from clgp_casadi.cases import CASES
 
+    p.add_argument("--reference", metavar="EXPR|auto", default=None,
+                   help="r(t) compiled into the C, a formula in t as for `clgp simulate --reference` "
+                   "(default 0.5*sin(t)), or auto: the designed exciting reference")
     p.add_argument("--case", choices=list(CASES), default="e",
                    help="the case `make -C DIR sim` simulates in C (default %(default)s)")
     p.set_defaults(func=cmd_codegen)
