@@ -63,6 +63,20 @@ def per_call_ns(fn: Callable[[], Any], target_s: float = 0.05, repeats: int = 7)
     return statistics.median(batches) * 1e9
 
 
+def buffered_call_ns(f: Any, seed: int = 0) -> float:
+    """ns per call of CasADi Function ``f`` through ``Function.buffer()`` (as ``simulate`` calls
+    its fused step), inputs uniform in [-0.5, 0.5]; :func:`per_call_ns` of the trigger."""
+    buf, trigger = f.buffer()
+    rng = np.random.default_rng(seed)
+    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
+    outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o))
+    return per_call_ns(trigger, target_s=0.05, repeats=5)
+
+
 def loglog_exponent(xs: Sequence[float], ys: Sequence[float]) -> float:
     """Least-squares slope p of log y = p log x + c."""
     p, _ = np.polyfit(np.log(np.asarray(xs, float)), np.log(np.asarray(ys, float)), 1)

@@ -15,9 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from benchmarks.common import format_table, header, median_times, per_call_ns
+from benchmarks.common import buffered_call_ns, format_table, header, median_times
 from clgp_casadi import SimulationSettings, load_plant, simulate
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
@@ -44,15 +42,7 @@ def _step_ns(plant_name: str, settings: SimulationSettings) -> tuple[float, int]
     plant = load_plant(plant_name)
     law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings())
     f = build_simulation_step(law, settings.dt, 1, 100, settings.sensors, settings.actuator)
-    buf, trigger = f.buffer()
-    rng = np.random.default_rng(0)
-    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
-    outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg]
-    for i, o in enumerate(outs):
-        buf.set_res(i, memoryview(o))  # type: ignore[call-arg]
-    return per_call_ns(trigger, target_s=0.05, repeats=5), int(f.n_instructions())
+    return buffered_call_ns(f), int(f.n_instructions())
 
 
 def run(quick: bool = False) -> dict[str, Any]:

@@ -4,9 +4,12 @@ one, and of ``--reference auto`` against one simulation, in the same run.
 (a) per sample: the simulator's fused step (controller + RK4 plant, case b, no GP window)
     built with ``cl_step="implicit"`` and ``"explicit"``, called through ``Function.buffer()``
     as ``simulate`` does; ratio implicit / explicit (target <= 1.3);
+    also the ratio of the two Functions' SX operation counts (deterministic: the implicit
+    step's ``cl_M (w + dt c)`` costs the same matrix-vector product as ``Z^T Z w``);
 (b) per run: ``simulate(plant, "b")`` with each step, whole wall time (the implicit one also
     evaluates ``cl_matrix`` on every stack change);
-(c) ``design_reference(plant)`` wall time as a multiple of one ``simulate(plant, "b")``
+(c) ``design_reference(plant, confirm=False)`` wall time (the search ``--reference auto``
+    runs before the simulation) as a multiple of one ``simulate(plant, "b")`` of 30 s
     (reported, no target).
 
     python -m benchmarks --only learning
@@ -16,9 +19,8 @@ from __future__ import annotations
 import statistics
 from typing import Any
 
-import numpy as np
-
-from benchmarks.common import format_table, header, median_times, per_call_ns, target
+from benchmarks.common import buffered_call_ns, format_table, header, median_times, target
+from benchmarks.control_step import operations
 from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
@@ -28,19 +30,21 @@ from clgp_casadi.simulation import build_simulation_step
 STEP_TARGET = 1.3
 
 
-def _step_ns(plant_name: str, method: str) -> float:
+def _step_function(plant_name: str, method: str) -> Any:
     plant = load_plant(plant_name)
     law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings(cl_step=method))  # type: ignore[arg-type]
-    f = build_simulation_step(law, 1e-3, 1, 1)
-    buf, trigger = f.buffer()
-    rng = np.random.default_rng(0)
-    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
-    outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg]
-    for i, o in enumerate(outs):
-        buf.set_res(i, memoryview(o))  # type: ignore[call-arg]
-    return per_call_ns(trigger, target_s=0.05, repeats=5)
+    return build_simulation_step(law, 1e-3, 1, 1)
+
+
+def _step_ns(plant_name: str, rounds: int) -> dict[str, float]:
+    """ns per step of each method: the minimum over ``rounds`` interleaved medians (the least
+    disturbed figure on a shared machine)."""
+    fs = {m: _step_function(plant_name, m) for m in ("explicit", "implicit")}
+    times: dict[str, list[float]] = {m: [] for m in fs}
+    for _ in range(rounds):
+        for m, f in fs.items():
+            times[m].append(buffered_call_ns(f))
+    return {m: min(v) for m, v in times.items()}
 
 
 def _reference_cost(plant_name: str, repeats: int) -> dict[str, Any]:
@@ -50,7 +54,7 @@ def _reference_cost(plant_name: str, repeats: int) -> dict[str, Any]:
         return {}
     plant = load_plant(plant_name)
     med, _, _ = median_times({"simulate_b": lambda: simulate(plant, "b"),
-                              "design_reference": lambda: design_reference(plant)}, repeats)
+                              "design_reference": lambda: design_reference(plant, confirm=False)}, repeats)
     return {"design_reference_s": med["design_reference"], "simulate_b_s": med["simulate_b"],
             "reference_cost_x_simulation": med["design_reference"] / med["simulate_b"]}
 
@@ -60,23 +64,28 @@ def run(quick: bool = False) -> dict[str, Any]:
     repeats = 3 if quick else 5
     rows: list[dict[str, Any]] = []
     for name in bundled_models():
-        ns = {m: _step_ns(name, m) for m in ("explicit", "implicit")}
+        ns = _step_ns(name, 3 if quick else 5)
+        ops = {m: operations(_step_function(name, m)) for m in ("explicit", "implicit")}
         plant = load_plant(name)
         med, _, _ = median_times({m: (lambda m=m, p=plant: simulate(p, "b", law=LawSettings(cl_step=m)))
                                   for m in ("explicit", "implicit")}, repeats, warmup=1)
         row = {"plant": name, "m": plant.m, "explicit_ns": ns["explicit"], "implicit_ns": ns["implicit"],
-               "step_ratio": ns["implicit"] / ns["explicit"], "run_explicit_s": med["explicit"],
+               "step_ratio": ns["implicit"] / ns["explicit"], "ops_ratio": ops["implicit"] / ops["explicit"],
+               "run_explicit_s": med["explicit"],
                "run_implicit_s": med["implicit"], "run_ratio": med["implicit"] / med["explicit"]}
         row.update(_reference_cost(name, 1 if quick else 3))
         rows.append(row)
     cols = [("plant", "plant", ""), ("m", "m", "d"), ("explicit_ns", "explicit ns/step", ".0f"),
             ("implicit_ns", "implicit ns/step", ".0f"), ("step_ratio", "ratio", ".3f"),
+            ("ops_ratio", "operations ratio", ".3f"),
             ("run_ratio", "case-b run ratio", ".3f"),
             ("reference_cost_x_simulation", "auto ref / 1 sim", ".1f")]
     print(format_table(rows, cols))
     worst = max(r["step_ratio"] for r in rows)
     targets = [target("implicit / explicit CL step per sample (worst bundled plant)", worst, STEP_TARGET,
-                      higher_is_better=False)]
+                      higher_is_better=False),
+               target("implicit / explicit fused step, SX operations (worst bundled plant)",
+                      max(r["ops_ratio"] for r in rows), STEP_TARGET, higher_is_better=False)]
     costs = [r["reference_cost_x_simulation"] for r in rows if "reference_cost_x_simulation" in r]
     return {"rows": rows, "targets": targets, "step_ratio_worst": worst,
             "reference_cost_median_x_simulation": statistics.median(costs) if costs else None}
