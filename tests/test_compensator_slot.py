@@ -20,10 +20,19 @@ def _last(res) -> float:  # type: ignore[no-untyped-def]
     return res.metrics["phase_tracking_error_pct"]["20-30"]
 
 
-def _oracle(plant: Plant) -> ca.Function:
-    """u_GP = d(x): the residual the GP learns once w = w* (d of this plant has no t)."""
+def _oracle(plant: Plant, w: np.ndarray) -> ca.Function:
+    """The true residual y = a - w^T phi = d(x) - (w - w*)^T phi(x) for the frozen weights w.
+
+    This is what the GP learns (docs/theory.md, the corrected GP target): with it in the slot
+    the residual r = y - u_GP vanishes at every sample (d of this plant has no t).
+    """
     assert not ca.depends_on(plant.d, plant.t)
-    return ca.Function("oracle", [plant.x], [plant.d])
+    return ca.Function("oracle", [plant.x], [plant.d - ca.dot(ca.DM(w - plant.w_star), plant.phi)])
+
+
+def _residual(res, k0: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """r_k = (a_k - w_k^T phi(x_k)) - u_GP,k from k0 on: what the compensator leaves uncancelled."""
+    return res.terms["gp_target"][k0:] - res.terms["u_gp"][k0:]
 
 
 def _sklearn_regressor(plant: Plant) -> GaussianProcessRegressor:
@@ -36,24 +45,33 @@ def _sklearn_regressor(plant: Plant) -> GaussianProcessRegressor:
 
 def test_three_compensators_run_case_e(paper_plant: Plant) -> None:
     default = simulate(paper_plant, "e", settings=SETTINGS)
+    # w is frozen after learning (10 s) and the three loops are identical before 20 s, so the
+    # default run's final weights are the weights every run holds while compensating.
+    w = np.asarray(default.metrics["w_final"])
     sk = simulate(paper_plant, "e", settings=SETTINGS,
                   compensator=CallbackCompensator(_sklearn_regressor(paper_plant), paper_plant.order))
-    oracle = simulate(paper_plant, "e", settings=SETTINGS, compensator=_oracle(paper_plant))
+    oracle = simulate(paper_plant, "e", settings=SETTINGS, compensator=_oracle(paper_plant, w))
+    k20 = int(round(20.0 / SETTINGS.dt))
     for res in (default, sk, oracle):
         assert np.all(np.isfinite(res.x))
-        k20 = int(round(20.0 / SETTINGS.dt))
         # the slot is off before compensate_start and on after it
         assert np.all(res.terms["u_gp"][:k20] == 0.0) and np.any(res.terms["u_gp"][k20:] != 0.0)
+        np.testing.assert_array_equal(res.w[-1], w)
     # Before 20 s the three runs are the same loop (u_GP = 0): identical to the last bit.
     np.testing.assert_array_equal(default.x[:k20], oracle.x[:k20])
     np.testing.assert_array_equal(default.x[:k20], sk.x[:k20])
-    # The oracle cancels d exactly (residual w~^T phi only); the online GP absorbs w~^T phi too, so
-    # a well-fitted GP can beat it slightly (measured: 0.0590 % vs the oracle's 0.0592 %, both at
-    # the robust term's chattering floor): the oracle is within 5 % of the online GP or better.
-    assert _last(oracle) <= 1.05 * _last(default)
-    # The offline-fitted regressor is within a small factor of the oracle (both near the
-    # robust term's chattering floor), and far below no compensation (case c, ~10 %).
-    assert _last(sk) <= 3 * _last(default)
+    # The oracle cancels the residual exactly (to round-off of |a| ~ 1: 1e-12); the online GP
+    # leaves its fit error (measured ~1e-5), the offline scikit-learn fit of d alone leaves
+    # w~^T phi as well.
+    r_oracle, r_gp, r_sk = (np.abs(_residual(r, k20)) for r in (oracle, default, sk))
+    assert r_oracle.max() < 1e-12
+    assert r_oracle.mean() < r_gp.mean() and r_oracle.mean() < r_sk.mean()
+    # So the oracle tracks at least as well as the online GP in the last phase (both sit at the
+    # robust term's sampled chattering floor; measured 0.058985 % vs 0.059012 %).
+    assert _last(oracle) <= _last(default)
+    # The offline-fitted regressor is within a small factor of the oracle, and far below no
+    # compensation (case c, ~10 %).
+    assert _last(sk) <= 3 * _last(oracle)
     assert _last(sk) < 1.0 and _last(oracle) < 1.0
 
 
@@ -64,4 +82,5 @@ def test_compensator_input_errors(paper_plant: Plant) -> None:
     with pytest.raises(ClgpError, match="compensator"):
         simulate(paper_plant, "e", settings=SimulationSettings(T=0.01), compensator="gp")  # type: ignore[arg-type]
     with pytest.raises(ClgpError, match="no u_GP slot"):
-        simulate(paper_plant, "c", settings=SimulationSettings(T=0.01), compensator=_oracle(paper_plant))
+        simulate(paper_plant, "c", settings=SimulationSettings(T=0.01),
+                 compensator=_oracle(paper_plant, paper_plant.w_star))
