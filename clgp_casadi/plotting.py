@@ -4,6 +4,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +37,31 @@ def new_figure(**kwargs: Any) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(**kwargs)
+
+
+#: Buckets per time series: two per pixel column of the widest panel (5.2 in at 200 dpi).
+_COLUMNS = 2 * int(5.2 * STYLE["savefig.dpi"])
+
+
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = _COLUMNS) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``y(t)`` a raster image can show: in each of ``buckets`` equal runs
+    of samples, the minimum and the maximum (in time order); a series of at most
+    ``2 buckets`` samples, or a remainder shorter than one run, is kept as it is.
+
+    With at least one bucket per pixel column, the polyline through these points covers
+    the same pixels as the full series (each column spans min..max of its samples), so
+    the figure looks the same and Agg strokes ~4k points instead of 30k per line.
+    """
+    k = len(y)
+    if k <= 2 * buckets:
+        return t, y
+    run = k // buckets
+    m = run * buckets
+    rows = y[:m].reshape(buckets, run)
+    start = (np.arange(buckets) * run)[:, None]
+    pair = np.sort(np.column_stack((rows.argmin(axis=1), rows.argmax(axis=1))) + start, axis=1)
+    idx = np.concatenate((pair.ravel(), np.arange(m, k)))
+    return t[idx], y[idx]
 
 
 def mark_phases(ax: Axes, res: SimulationResult) -> None:
@@ -93,8 +119,8 @@ def _plot_simulation(res: SimulationResult, out: Path) -> Path:
 def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -> None:
     """Top: reference and output with the phases; bottom: the tracking error in percent."""
     ax, ax_e = axs
-    ax.plot(res.t, res.x_ref[:, 0], "k--", lw=1, label="reference $x_{ref}$")
-    ax.plot(res.t, res.x[:, 0], lw=1.2, alpha=0.85, label="output $x_1$")
+    ax.plot(*envelope(res.t, res.x_ref[:, 0]), "k--", lw=1, label="reference $x_{ref}$")
+    ax.plot(*envelope(res.t, res.x[:, 0]), lw=1.2, alpha=0.85, label="output $x_1$")
     ymax = float(np.max(np.abs(res.x_ref[:, 0])))
     for (a, b), txt in zip(res.phases, ("d = 0 (CL learns)", "d on, GP learns", "GP compensates")):
         ax.text((a + min(b, res.t[-1])) / 2, 1.22 * ymax, txt, ha="center", fontsize=7, color="0.3")
@@ -102,7 +128,7 @@ def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -
     ax.set_ylabel(r"$\theta$ (rad)")
     ax.set_title(title)
     ax.legend(loc="lower left", ncol=2)
-    ax_e.semilogy(res.t, np.maximum(100 * np.abs(res.e[:, 0]) / ymax, 1e-6), "C3-", lw=0.7)
+    ax_e.semilogy(*envelope(res.t, np.maximum(100 * np.abs(res.e[:, 0]) / ymax, 1e-6)), "C3-", lw=0.7)
     ax_e.set_ylim(1e-4, 50)
     ax_e.set_ylabel(r"$|e_1|$ / A (%)")
     ax_e.set_xlabel("time $t$ (s)")
@@ -158,7 +184,7 @@ def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
         if case in results:
             r = results[case]
             for i in range(r.w.shape[1]):
-                ax.plot(r.t, r.w[:, i], ls=ls, lw=1.2, color=f"C{i}", label=f"$w_{i + 1}$, case {case}")
+                ax.plot(*envelope(r.t, r.w[:, i]), ls=ls, lw=1.2, color=f"C{i}", label=f"$w_{i + 1}$, case {case}")
     names = [c for c in "abcde" if c in results]
     if names:
         r0 = results[names[0]]
@@ -181,8 +207,8 @@ def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
             r = results[case]
             tu = r.t[:-1]
             sel = tu >= r.phases[1][0]
-            ax.plot(tu[sel], r.terms["gp_target"][sel], "k-", lw=1.6, label=r"true $d - \tilde w^T\phi$")
-            ax.plot(tu[sel], r.terms["u_gp"][sel], "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
+            ax.plot(*envelope(tu[sel], r.terms["gp_target"][sel]), "k-", lw=1.6, label=r"true $d - \tilde w^T\phi$")
+            ax.plot(*envelope(tu[sel], r.terms["u_gp"][sel]), "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
     fig.suptitle("(e) GP estimate of the disturbance and model error", fontsize=10)
@@ -199,11 +225,12 @@ def _panel_f(results: dict[str, SimulationResult], out: Path) -> Path:
         if case in results:
             r = results[case]
             dt = float(r.t[1] - r.t[0])
-            ax.plot(r.t[:-1], r.terms["u_rob"], "-", color="#f4a6a6", lw=0.4,
+            tu = r.t[:-1]
+            ax.plot(*envelope(tu, r.terms["u_rob"]), "-", color="#f4a6a6", lw=0.4,
                     label=r"$u_{rob}$ (switching each sample)")
-            ax.plot(r.t[:-1], _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1)), "C3-", lw=1.0,
+            ax.plot(*envelope(tu, _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1))), "C3-", lw=1.0,
                     label=r"$u_{rob}$, 50 ms mean")
-            ax.plot(r.t[:-1], r.terms["u_gp"], "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
+            ax.plot(*envelope(tu, r.terms["u_gp"]), "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
     fig.suptitle("(f) Output of the robustness term", fontsize=10)
@@ -225,13 +252,40 @@ def _draw_panel(i: int) -> Path | None:
         return _PANELS[i](_SHARED["results"], _SHARED["out"])
 
 
+def _default_workers() -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))  # the CPUs this process may run on
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return min(2, cores)
+
+
+def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:
+    """Draw the panels in ``n`` forked processes into ``paths``; return the indices not
+    drawn (a worker that raised or died, or no process could be forked)."""
+    left = list(range(len(_PANELS)))
+    try:
+        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+            futures = [(i, pool.submit(_draw_panel, i)) for i in left]
+            for i, future in futures:
+                try:
+                    paths[i] = future.result()
+                    left.remove(i)
+                except Exception:  # noqa: BLE001 - drawn again in this process, which raises it properly
+                    pass
+    except OSError:  # fork failed (process limit, memory): draw what is left here
+        pass
+    return left
+
+
 def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path,
                  workers: int | None = None) -> list[Path]:
     """The six panels of the paper's Figure 3 as separate PNG files in ``out_dir``.
 
     (a) average tracking error per case, (b)/(c) reference tracking for cases e and d,
     (d) weight estimates of cases b and e against w*, (e) the GP estimate u_GP against
-    the true residual d - w~^T phi for d and e, (f) the robust term for d and e.
+    the true residual d - w~^T phi for d and e, (f) the robust term for d and e.  Time
+    series are drawn through their per-pixel-column :func:`envelope`.
 
     Parameters
     ----------
@@ -240,8 +294,10 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path,
     out_dir : str or Path
         Created if missing.
     workers : int, optional
-        Panels are drawn in this many forked processes (default: up to 2, the CPU count;
-        1 or a platform without ``fork`` draws them in this process).  The files are the same.
+        Panels are drawn in this many forked processes (default: 2 if this process may
+        use two CPUs, else 1).  1, or a platform without ``fork``, draws them in this
+        process; so does a panel whose worker failed (or when no process can be forked).
+        The files are the same either way.
 
     Returns
     -------
@@ -250,14 +306,18 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+    n = _default_workers() if workers is None else int(workers)
+    # Imported here, before any fork: the workers share this import instead of each repeating it.
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    paths: list[Path | None] = [None] * len(_PANELS)
     _SHARED.update(results=results, out=out)
     try:
-        if n > 1 and "fork" in multiprocessing.get_all_start_methods():
-            with multiprocessing.get_context("fork").Pool(n) as pool:
-                paths = pool.map(_draw_panel, range(len(_PANELS)), chunksize=1)
-        else:
-            paths = [_draw_panel(i) for i in range(len(_PANELS))]
+        left = _draw_forked(n, paths) if n > 1 and "fork" in multiprocessing.get_all_start_methods() \
+            else list(range(len(_PANELS)))
+        for i in left:
+            paths[i] = _draw_panel(i)
     finally:
         _SHARED.clear()
     return [p for p in paths if p is not None]
