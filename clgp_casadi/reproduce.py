@@ -1,14 +1,19 @@
 """``clgp reproduce``: the paper's cases a-e on the paper preset, table and Figure 3."""
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.loading import load_plant
+from clgp_casadi.plant import Plant
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.simulation import simulate
 
@@ -19,7 +24,7 @@ PAPER_LAW = LawSettings(cl_step="explicit")
 
 
 def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], None] | None = None,
-              plant_name: str = PAPER_PLANT) -> dict[str, SimulationResult]:
+              plant_name: str = PAPER_PLANT, parallel: bool | None = None) -> dict[str, SimulationResult]:
     """Simulate the given cases on the paper preset (defaults of every setting, the paper's
     explicit CL step :data:`PAPER_LAW`).
 
@@ -28,21 +33,89 @@ def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], 
     cases : str
         Any of ``"abcde"``.
     progress : callable, optional
-        Called with (case, result) after each run.
+        Called with (case, result) after each run, in the order of ``cases``.
     plant_name : str
         The bundled model (default the paper's).
+    parallel : bool, optional
+        Simulate the last case in a process forked after the first case (its compiled
+        functions warm) while this one runs the others (default: if this process may use
+        two CPUs and can fork).  The runs are independent and deterministic, so the
+        results are the same; if the worker fails or cannot be forked, the case is
+        simulated here.
 
     Returns
     -------
     dict of str to SimulationResult
     """
     plant = load_plant(plant_name)
+    if parallel is None:
+        parallel = _usable_cpus() >= 2
+    offload = cases[-1] if parallel and len(cases) > 2 and "fork" in multiprocessing.get_all_start_methods() \
+        else None
     out: dict[str, SimulationResult] = {}
-    for c in cases:
-        out[c] = simulate(plant, c, law=PAPER_LAW)
-        if progress is not None:
-            progress(c, out[c])
+    with _Offloaded(plant, offload) as worker:
+        for i, c in enumerate(cases):
+            out[c] = worker.result() if c == offload else simulate(plant, c, law=PAPER_LAW)
+            if i == 0:
+                worker.start()
+            if progress is not None:
+                progress(c, out[c])
     return out
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+#: The plant a forked case worker simulates (set before the fork: nothing is pickled in).
+_FORKED: dict[str, Plant] = {}
+
+
+def _simulate_fields(case: str) -> dict[str, Any]:
+    """In the worker: the result's fields but the plant (a Plant holds closures; the
+    parent attaches its own, the one the worker was forked with)."""
+    res = simulate(_FORKED["plant"], case, law=PAPER_LAW)
+    return {f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.name != "plant"}
+
+
+class _Offloaded:
+    """One case simulated in a forked process (``case`` None: nothing offloaded)."""
+
+    def __init__(self, plant: Plant, case: str | None) -> None:
+        self.plant, self.case = plant, case
+        self.pool: ProcessPoolExecutor | None = None
+        self.future: Future[dict[str, Any]] | None = None
+
+    def __enter__(self) -> _Offloaded:
+        return self
+
+    def start(self) -> None:
+        """Fork the worker and hand it the case."""
+        if self.case is not None and self.pool is None:
+            _FORKED["plant"] = self.plant
+            try:
+                self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+                self.future = self.pool.submit(_simulate_fields, self.case)
+            except OSError:  # fork failed: simulated in this process by result()
+                self.future = None
+            finally:
+                _FORKED.clear()  # the child has its copy
+
+    def result(self) -> SimulationResult:
+        assert self.case is not None
+        if self.future is not None:
+            try:
+                return SimulationResult(plant=self.plant, **self.future.result())
+            except Exception:  # noqa: BLE001 - run again here: a real error is raised with its own traceback
+                pass
+        return simulate(self.plant, self.case, law=PAPER_LAW)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def format_table(results: dict[str, SimulationResult]) -> str:
