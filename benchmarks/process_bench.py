@@ -32,10 +32,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _run(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
-    """(wall s, CPU s of the child) of one run of ``cmd``; raises if it fails."""
+    """(wall s, CPU s of the child and its waited-for children, e.g. forked workers) of
+    one run of ``cmd``; raises if it fails.  It runs in the directory first on its
+    PYTHONPATH: ``python -m`` puts the working directory first on ``sys.path``, so from
+    ROOT a ``--tree`` run would import this checkout's package, not the tree's."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    cwd = env.get("PYTHONPATH", str(ROOT)).split(os.pathsep)[0] or str(ROOT)
+    proc = subprocess.run(cmd, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -56,7 +60,7 @@ def _medians(cmds: dict[str, tuple[list[str], dict[str, str]]], repeats: int) ->
 
 def _envs(tree: Path | None) -> tuple[dict[str, str], dict[str, str]]:
     base = {**os.environ, "PYTHONPATH": str(ROOT)}
-    clgp = {**os.environ, "PYTHONPATH": str(tree)} if tree is not None else dict(os.environ)
+    clgp = {**os.environ, "PYTHONPATH": str(tree.resolve())} if tree is not None else base
     return base, clgp
 
 

@@ -1,6 +1,7 @@
 """Figures: one run (``clgp simulate --plot``) and the paper's Figure 3 panels."""
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 from collections.abc import Callable
@@ -45,8 +46,8 @@ _COLUMNS = 2 * int(5.2 * STYLE["savefig.dpi"])
 
 def envelope(t: np.ndarray, y: np.ndarray, buckets: int = _COLUMNS) -> tuple[np.ndarray, np.ndarray]:
     """The samples of ``y(t)`` a raster image can show: in each of ``buckets`` equal runs
-    of samples, the minimum and the maximum (in time order); a series of at most
-    ``2 buckets`` samples, or a remainder shorter than one run, is kept as it is.
+    of ``len(y) // buckets`` samples, the minimum and the maximum (in time order); the
+    last ``len(y) % buckets`` samples, or a series of at most ``2 buckets``, are kept as they are.
 
     With at least one bucket per pixel column, the polyline through these points covers
     the same pixels as the full series (each column spans min..max of its samples), so
@@ -264,6 +265,7 @@ def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:
     """Draw the panels in ``n`` forked processes into ``paths``; return the indices not
     drawn (a worker that raised or died, or no process could be forked)."""
     left = list(range(len(_PANELS)))
+    gc.freeze()  # the objects inherited stay untouched by the workers' collections: fewer copied pages
     try:
         with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
             futures = [(i, pool.submit(_draw_panel, i)) for i in left]
@@ -275,6 +277,8 @@ def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:
                     pass
     except OSError:  # fork failed (process limit, memory): draw what is left here
         pass
+    finally:
+        gc.unfreeze()
     return left
 
 

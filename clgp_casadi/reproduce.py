@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import multiprocessing
 import os
 import sys
@@ -96,12 +97,14 @@ class _Offloaded:
         """Fork the worker and hand it the case."""
         if self.case is not None and self.pool is None:
             _FORKED["plant"] = self.plant
+            gc.freeze()  # the child's collections leave the inherited objects (and their pages) alone
             try:
                 self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
                 self.future = self.pool.submit(_simulate_fields, self.case)
             except OSError:  # fork failed: simulated in this process by result()
                 self.future = None
             finally:
+                gc.unfreeze()
                 _FORKED.clear()  # the child has its copy
 
     def result(self) -> SimulationResult:
