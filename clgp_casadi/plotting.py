@@ -253,6 +253,13 @@ def _draw_panel(i: int) -> Path | None:
         return _PANELS[i](_SHARED["results"], _SHARED["out"])
 
 
+def preload() -> None:
+    """Import what drawing needs (matplotlib's Figure and Agg canvas), e.g. while waiting
+    for something else; :func:`plot_figure3` does it before forking its workers."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+
 def _default_workers() -> int:
     try:
         cores = len(os.sched_getaffinity(0))  # the CPUs this process may run on
@@ -311,9 +318,7 @@ def plot_figure3(results: dict[str, SimulationResult], out_dir: str | Path,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n = _default_workers() if workers is None else int(workers)
-    # Imported here, before any fork: the workers share this import instead of each repeating it.
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.figure  # noqa: F401
+    preload()  # before any fork: the workers share this import instead of each repeating it
 
     paths: list[Path | None] = [None] * len(_PANELS)
     _SHARED.update(results=results, out=out)

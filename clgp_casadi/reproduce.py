@@ -170,6 +170,10 @@ def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = No
     def progress(c: str, r: SimulationResult) -> None:
         print(f"[{'abcde'.index(c) + 1}/5] case {c}: {r.metrics['avg_tracking_error_pct']:.3f} % "
               f"({r.metrics['wall_s']:.2f} s)", file=stream, flush=True)
+        if out_dir is not None and c == "d":
+            from clgp_casadi.plotting import preload
+
+            preload()  # while case e finishes in its worker (run_cases), not after it
 
     results = run_cases(progress=progress)
     if out_dir is not None:
