@@ -79,3 +79,31 @@ def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: 
     queue = [state[i] for i in range(2, K + 1)] + ([command] if K > 0 else [])
     saturated = ca.if_else(u != v, 1, 0)
     return u, ca.vertcat(u, *queue), saturated
+
+
+def gated_update(w: ca.SX, w_next: ca.SX, saturated: ca.SX) -> ca.SX:
+    """The weight update paused on a saturated sample: ``w + (1 - saturated) (w_next - w)``."""
+    return w + (1 - saturated) * (w_next - w)
+
+
+def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: str) -> dict[str, ca.Function]:
+    """The actuator of a generated controller that sends its command to a device with ``settings``.
+
+    ``{prefix}_actuator(command, u_prev) -> (u, saturated)`` is :func:`actuator_step`
+    without the delay (the rate limit and saturation applied to the command, u_prev = the
+    last u sent); ``{prefix}_gate(w, w_next, saturated) -> w`` is :func:`gated_update`
+    (m weights).  The delay K is the device's transport delay: the u sent at sample j acts
+    at j + K, exactly as :func:`actuator_step` with delay K applies the command c_j (the
+    limits are time-invariant maps, so limiting before the delay equals limiting after it,
+    saturation flag included).
+    """
+    limits = ActuatorSettings(settings.u_max, settings.rate_max, 0)
+    command, u_prev = ca.SX.sym("command"), ca.SX.sym("u_prev")
+    u, _, saturated = actuator_step(command, u_prev, limits, dt)
+    w, w_next, sat = ca.SX.sym("w", m), ca.SX.sym("w_next", m), ca.SX.sym("saturated")
+    return {
+        "actuator": ca.Function(f"{prefix}_actuator", [command, u_prev], [u, saturated],
+                                ["command", "u_prev"], ["u", "saturated"]),
+        "gate": ca.Function(f"{prefix}_gate", [w, w_next, sat], [gated_update(w, w_next, sat)],
+                            ["w", "w_next", "saturated"], ["w_gated"]),
+    }

@@ -17,7 +17,7 @@ from typing import Any, Union, get_args
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.actuator import ActuatorSettings, actuator_step
+from clgp_casadi.actuator import ActuatorSettings, actuator_step, gated_update
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.choices import Backend
@@ -219,7 +219,7 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     m_next = robust_on * ca.substitute(m_next, a_sym, a)
     u_app, act_next, saturated = actuator_step(u, act, actuator, dt)
     if not actuator.ideal:  # no learning from saturated samples (the update is gated as a whole)
-        w_next = law.w + (1 - saturated) * (w_next - law.w)
+        w_next = gated_update(law.w, w_next, saturated)
     x_next = _rk4(f, law.t, x_true, u_app, dt, substeps, d_scale)
     dphi = stack_phi - phi_last
     norm_phi = ca.norm_2(stack_phi)

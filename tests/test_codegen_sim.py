@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 from clgp_casadi import bundled_models, load_plant, simulate
+from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.codegen.build import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.sensing import SensorSettings
@@ -161,3 +163,35 @@ def test_estimated_acceleration_path(tmp_path: Path, name: str) -> None:
     assert c["stack"]["size"] == py["stack"]["size"]
     assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
     np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("delay", [0, 2])
+def test_actuator_limits_match_python(tmp_path: Path, delay: int) -> None:
+    """--u-max at 0.5x the peak |u| of an unsaturated run and a rate limit (and a plant-side
+    delay): clgp_step limits u with the generated actuator, pauses CL on the samples where the
+    acting u is limited, and ``make sim`` reproduces simulate with the same actuator."""
+    plant = load_plant("chowdhary2010")
+    base = replace(SHORT, T=6.0)
+    u = simulate(plant, "e", settings=base).u
+    peak, rate = float(np.max(np.abs(u))), float(np.max(np.abs(np.diff(u)))) / base.dt
+    s = replace(base, actuator=ActuatorSettings(u_max=0.5 * peak, rate_max=0.1 * rate, delay=delay))
+    res = generate_controller(plant, tmp_path, gp_points=20, settings=s)
+    assert {"actuator", "gate"} <= set(res.functions)
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
+    py = simulate(plant, "e", settings=s).metrics
+    # the limits bite, on the same samples: the flag is a comparison of the same expression's
+    # value, so it matches exactly while the two loops agree to round-off
+    assert py["saturated_fraction"] > 0.01
+    assert c["saturated_fraction"] == py["saturated_fraction"]
+    # well-conditioned plant (see test_c_simulation_matches_python): the targets hold
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    assert c["stack"]["size"] == py["stack"]["size"]
+
+
+def test_measurement_noise_is_refused(tmp_path: Path) -> None:
+    """The device's sensors supply the real noise: simulated noise is not generated."""
+    s = replace(SHORT, sensors=SensorSettings(meas_noise=1e-3))
+    with pytest.raises(ClgpError, match="meas-noise.*sensors supply the real noise"):
+        generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s)

@@ -17,6 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.actuator import actuator_functions
 from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
@@ -51,6 +52,8 @@ COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matr
                                "gp_kernel_grad")
 #: Emitted after them without an x_n' sensor (``accel="estimated"``): observer + integral CL.
 SENSE_COMPONENTS: tuple[str, ...] = ("sense", "sense_init")
+#: Emitted after them with actuator limits (``--u-max``, ``--rate-max``, ``--delay``).
+ACTUATOR_COMPONENTS: tuple[str, ...] = ("actuator", "gate")
 #: Components whose Jacobian ``jac_{plant}_{component}`` is emitted too, so the function
 #: loaded with ``ca.external`` can be differentiated (sign/fabs-switched ones are not).
 JACOBIAN_COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "gp_mean")
@@ -287,6 +290,11 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
     if comp_fn is None and sim_settings.sensors.accel == "estimated":  # no x_n' sensor
         functions.update(sense_functions(cl, sim_settings.sensors, dt))
+    if not sim_settings.actuator.ideal:
+        if comp_fn is not None:
+            raise ClgpError("compensator", "actuator limits are generated into the C learner's clgp_step, "
+                            "which a compensator replaces; use the online GP window")
+        functions.update(actuator_functions(sim_settings.actuator, dt, plant.m, plant.name))
     emitted = _emitted(functions)
     name = f"{plant.name}_controller"
     step = functions["step"]
@@ -313,7 +321,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     extra: tuple[str, ...] = ()
     if with_learner:
         called = [functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix")]
-        called += [functions[k] for k in SENSE_COMPONENTS if k in functions]
+        called += [functions[k] for k in (*SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions]
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
         extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", "clgp_learner.h",
@@ -340,7 +348,7 @@ def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
     """The Functions of the C file in :data:`COMPONENTS` order, each followed by its Jacobian
     if it is one of :data:`JACOBIAN_COMPONENTS`."""
     emitted: list[ca.Function] = []
-    for comp in (*COMPONENTS, *SENSE_COMPONENTS):
+    for comp in (*COMPONENTS, *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS):
         if comp in functions:
             emitted.append(functions[comp])
             if comp in JACOBIAN_COMPONENTS:
@@ -357,9 +365,9 @@ def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | No
     # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
     # GP case stops at its first refit with that error, as Python's would)
     sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
-    if not sim_settings.actuator.ideal or sim_settings.sensors.noisy:
-        raise ClgpError("settings", "the C learner and simulation support no measurement noise and the "
-                        "ideal actuator only (noise/saturation/rate/delay are not generated yet)")
+    if sim_settings.sensors.noisy:
+        raise ClgpError("meas-noise", "measurement noise is not generated into C: on the device the sensors "
+                        "supply the real noise (simulate its effect with simulate --meas-noise)")
     if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
         raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
     fixed = None

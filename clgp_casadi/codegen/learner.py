@@ -172,7 +172,7 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
     refit_every = max(int(round(sched.refit_period / dt)), 1)
     sz = {k: max(getattr(f, f"sz_{k.lower()}")() for f in called) for k in ("ARG", "RES", "IW", "W")}
     fixed = ls.fixed_hyperparameters
-    sens = s.sensors
+    sens, act = s.sensors, s.actuator
     estimated = sens.accel == "estimated"
     n_icl = max(int(round(sens.icl_window / dt)), 1)
     n_sense = 2 + IntegralCLState(m, n_icl).size if estimated else 0
@@ -213,6 +213,8 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
         f"#define CLGP_ACCEL_ESTIMATED {int(estimated)}  /* 1: no x_n' sensor: observer + integral CL */",
         f"#define CLGP_NSENSE {max(n_sense, 1)}  /* observer and integral-CL state */",
         f"#define CLGP_K_STACK_FROM {k_stack_from}L  /* integral CL: first valid stack pair */",
+        f"#define CLGP_ACTUATED {int(not act.ideal)}  /* 1: actuator limits: the step limits u, pauses CL when saturated */",
+        f"#define CLGP_DELAY {int(act.delay)}  /* the actuator's transport delay, in samples */",
     ]
     if fixed is not None:
         ell = np.broadcast_to(np.asarray(fixed[0], dtype=float), (n,))
@@ -226,6 +228,9 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
         f"#define CLGP_KERNEL_GRAD {p}_gp_kernel_grad",
         f"#define CLGP_SENSE {p}_sense" if estimated else "",
         f"#define CLGP_SENSE_INIT {p}_sense_init" if estimated else "",
+        f"#define CLGP_ACTUATOR {p}_actuator  /* (command, u_prev) -> (u, saturated) */" if not act.ideal else "",
+        f"#define CLGP_GATE {p}_gate  /* (w, w_next, saturated) -> w_next: CL paused when saturated */"
+        if not act.ideal else "",
         "/* work sizes: the largest over the functions above (at least 1) */",
     ]
     lines += [f"#define CLGP_SZ_{k} {max(v, 1)}" for k, v in sz.items()]
@@ -266,6 +271,9 @@ static const double x0[CLGP_NX] = {_array(x0)};
 static const double phase_lo[3] = {_array(np.array(bounds[:3]))};
 static const double phase_hi[3] = {_array(np.array(bounds[1:]))};
 static const char *phase_label[3] = {{"{labels[0]}", "{labels[1]}", "{labels[2]}"}};
+#if CLGP_DELAY > 0
+static double u_sent[CLGP_DELAY]; /* the actuator's transport delay: u sent, not yet acting (0 before t = 0) */
+#endif
 
 static double call1(int (*f)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int),
                     const double *a0, const double *a1, const double *a2, const double *a3, double *out) {{
@@ -322,6 +330,13 @@ int main(int argc, char **argv) {{
       fprintf(stderr, "{p}_sim: error: the step returned %d at t = %g\\n", rc, t);
       return 1;
     }}
+#if CLGP_DELAY > 0
+    {{ /* the plant side's delay: the u sent at sample k acts from k + CLGP_DELAY */
+      double u_now = u_sent[k % CLGP_DELAY];
+      u_sent[k % CLGP_DELAY] = u;
+      u = u_now;
+    }}
+#endif
     call1({p}_plant_step, x, &u, &t, &ds, xn);
     memcpy(x, xn, sizeof(x));
     rc = clgp_learn(&ctl);
@@ -351,6 +366,7 @@ int main(int argc, char **argv) {{
   printf(" \\"gp\\": {{\\"fits\\": %ld, \\"window_updates\\": %ld, \\"likelihood_evaluations\\": %ld, "
          "\\"iterations\\": %ld, \\"window_size\\": %d}},\\n", ctl.fits, ctl.updates, ctl.evaluations,
          ctl.iterations, ctl.win.size);
+  printf(" \\"saturated_fraction\\": %.17g,\\n", (double)ctl.saturated / (double)K);
   printf(" \\"dropped_samples\\": %ld, \\"controller_bytes\\": %lu}}\\n", ctl.dropped,
          (unsigned long)sizeof(ctl));
   return 0;

@@ -23,6 +23,13 @@ LEARNER_H = r"""/* clgp_learner.h: the online learner of clgp_casadi in ISO C99,
  *   every sample, in the control interrupt:
  *     clgp_step(&c, t_k, x_k, a_k, &u_k);       a_k = measured x_n' - u_(k-1); apply u_k
  *                                               (r_ref_k instead of t_k: see CLGP_REFERENCE_ARG)
+ *                                               (u_(k-1): the u acting over the last sample)
+ *
+ * With actuator limits (CLGP_ACTUATED), u_k is the command after the generated rate limit and
+ * saturation (what the device can apply); the u acting at sample k is the one sent
+ * CLGP_DELAY samples earlier (the device's transport delay). On a sample where the acting u
+ * was limited the CL weight update is paused (c.saturated counts them), and c.u_prev is the
+ * acting u.
  *   in the background (main loop or a low-priority task), as often as possible:
  *     clgp_learn(&c);                           history stack, GP window, refits; returns
  *                                               at once when nothing is queued
@@ -124,6 +131,13 @@ typedef struct {
   double u_gp, u_rob, V; /* the last step's terms, for logging */
   double sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
   double u_prev;             /* the u applied over the last sample */
+  long saturated;            /* samples on which the acting u was limited (CLGP_ACTUATED) */
+#if CLGP_ACTUATED
+  double u_sent;             /* the last u sent (the rate limit's reference) */
+#if CLGP_DELAY > 0
+  double delay_u[CLGP_DELAY], delay_sat[CLGP_DELAY]; /* sent, not yet acting: u and its flag */
+#endif
+#endif
   /* the queue: clgp_step writes q[head], clgp_learn reads q[tail] */
   clgp_sample q[CLGP_QUEUE];
   volatile sig_atomic_t head, tail;
@@ -788,6 +802,40 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   res[8] = &w_phi;
   flag = CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0);
   if (flag) return flag;
+#if CLGP_ACTUATED
+  { /* the generated actuator: limit the command; pause CL where the acting u is limited */
+    double cmd = *u, u_act, sat, w_gated[NW];
+    arg[0] = &cmd;
+    arg[1] = &c->u_sent;
+    res[0] = u;
+    res[1] = &sat;
+    flag = CLGP_ACTUATOR(arg, res, iw_step, w_step, 0);
+    if (flag) return flag;
+    c->u_sent = *u;
+    u_act = *u;
+#if CLGP_DELAY > 0
+    { /* what acts now was sent CLGP_DELAY samples ago (zeros before) */
+      int j = (int)(k % CLGP_DELAY);
+      double s_now = sat;
+      u_act = c->delay_u[j];
+      sat = c->delay_sat[j];
+      c->delay_u[j] = *u;
+      c->delay_sat[j] = s_now;
+    }
+#endif
+    arg[0] = c->w;
+    arg[1] = w_next;
+    arg[2] = &sat;
+    res[0] = w_gated;
+    flag = CLGP_GATE(arg, res, iw_step, w_step, 0);
+    if (flag) return flag;
+    memcpy(w_next, w_gated, sizeof(w_gated));
+    if (sat != 0.0) c->saturated += 1;
+    c->u_prev = u_act;
+  }
+#else
+  c->u_prev = *u;
+#endif
   if (learn != 0.0 && k >= CLGP_K_STACK_FROM) { /* novelty against the published phi_last */
     double nrm = 0.0, d2 = 0.0;
     for (i = 0; i < NW; ++i) {
@@ -821,7 +869,6 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
 #if CLGP_ACCEL_ESTIMATED
   memcpy(c->sense, sense_next, sizeof(sense_next));
 #endif
-  c->u_prev = *u;
   memcpy(c->w, w_next, sizeof(w_next));
   c->u_gp = u_gp;
   c->u_rob = u_rob;
