@@ -162,6 +162,8 @@ CORPUS: dict[str, Cli | Api] = {
     "gamma negative": Cli(("simulate", "chowdhary2010", "--case", "a", "--gamma", "-1"), 2, "gamma"),
     "codegen gains leading minus": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--gains", "-1,2"),
                                        2, "gains"),
+    "codegen u-max 0": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--u-max", "0"), 2, "u-max"),
+    "codegen delay negative": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--delay", "-1"), 2, "delay"),
     "constant reference": Cli(("simulate", "chowdhary2010", "--case", "e", "--T", "0.3", "--reference", "0"), 0),
     "reference not an expression": Cli(("simulate", "chowdhary2010", "--case", "a", "--reference", "sin("), 2,
                                        "reference"),

@@ -222,6 +222,15 @@ def test_cli_handler_user_errors_propagate(tmp_path) -> None:
         _cli(["codegen", "chowdhary2010"])
 
 
+def test_cli_actuator_options(tmp_path) -> None:
+    """--u-max/--rate-max/--delay reach the generated learner (the actuator and gate Functions)."""
+    assert _cli(["codegen", "chowdhary2010", "--out", str(tmp_path), "--gp-points", "3", "--u-max", "2",
+                 "--rate-max", "50", "--delay", "1"]) == 0
+    config = (tmp_path / "clgp_learner_config.h").read_text()
+    assert "#define CLGP_ACTUATED 1" in config and "#define CLGP_DELAY 1" in config
+    assert "chowdhary2010_actuator" in (tmp_path / "chowdhary2010_controller.h").read_text()
+
+
 @needs_gcc
 def test_cli_compile_end_to_end(tmp_path, capsys, monkeypatch) -> None:
     out = tmp_path / "cli"

@@ -55,17 +55,21 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     des = design(plant, gains=args.gains, poles=args.poles)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
+    from clgp_casadi.actuator import ActuatorSettings
+    from clgp_casadi.simulation import SimulationSettings
+
+    settings = SimulationSettings(dt=args.dt, actuator=ActuatorSettings(u_max=args.u_max, rate_max=args.rate_max,
+                                                                       delay=args.delay))
     reference = None
     if args.reference is not None:  # the formula (or `auto`) as `clgp simulate` reads it
         from clgp_casadi.cli.simulate import chosen_reference
-        from clgp_casadi.simulation import SimulationSettings
 
         opts = argparse.Namespace(reference=args.reference, state_limit=None, amplitude=None, omega=None)
-        reference = chosen_reference(opts, plant, des, law, SimulationSettings(dt=args.dt))
+        reference = chosen_reference(opts, plant, des, law, settings)
     try:
         res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=args.dt,
                                   gp_points=args.gp_points, compile=args.compile, force=args.force,
-                                  case=args.case)
+                                  case=args.case, settings=settings)
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_COMPILE_FAILED
@@ -110,5 +114,8 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
                    "(default 0.5*sin(t)), or auto: the designed exciting reference")
     p.add_argument("--case", choices=list(CASES), default="e",
                    help="the case `make -C DIR sim` simulates in C (default %(default)s)")
+    from clgp_casadi.cli.simulate import add_actuator_options
+
+    add_actuator_options(p)  # clgp_step limits u and pauses CL on limited samples; the delay is the device's
     p.set_defaults(func=cmd_codegen)
     return p

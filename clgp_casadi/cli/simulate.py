@@ -143,6 +143,11 @@ def add_interface_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--delta", default=Default("clgp_casadi.robustness:RobustSettings", "delta"), metavar="D|auto",
                    help="boundary-layer width of --robust-mode boundary_layer; auto: 3 sigma_s, sigma_s the "
                    "noise of b^T P e from --meas-noise (default %(default)s)")
+    add_actuator_options(p)
+
+
+def add_actuator_options(p: argparse.ArgumentParser) -> None:
+    """The actuator: --u-max, --rate-max, --delay (``ActuatorSettings``)."""
     p.add_argument("--u-max", type=float, default=None, help="actuator saturation |u| <= U (default none)")
     p.add_argument("--rate-max", type=float, default=None, help="actuator rate limit |u'| <= R (default none)")
     p.add_argument("--delay", type=int, default=Default("clgp_casadi.actuator:ActuatorSettings", "delay"),

@@ -213,7 +213,7 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
         f"#define CLGP_ACCEL_ESTIMATED {int(estimated)}  /* 1: no x_n' sensor: observer + integral CL */",
         f"#define CLGP_NSENSE {max(n_sense, 1)}  /* observer and integral-CL state */",
         f"#define CLGP_K_STACK_FROM {k_stack_from}L  /* integral CL: first valid stack pair */",
-        f"#define CLGP_ACTUATED {int(not act.ideal)}  /* 1: actuator limits: the step limits u, pauses CL when saturated */",
+        f"#define CLGP_ACTUATED {int(not act.ideal)}  /* 1: clgp_step limits u, pauses CL if saturated */",
         f"#define CLGP_DELAY {int(act.delay)}  /* the actuator's transport delay, in samples */",
     ]
     if fixed is not None:
