@@ -165,13 +165,14 @@ def test_estimated_acceleration_path(tmp_path: Path, name: str) -> None:
     np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("delay", [0, 2])
-def test_actuator_limits_match_python(tmp_path: Path, delay: int) -> None:
+@pytest.mark.parametrize(("delay", "accel"), [(0, "measured"), (2, "measured"), (2, "estimated")])
+def test_actuator_limits_match_python(tmp_path: Path, delay: int, accel: str) -> None:
     """--u-max at 0.5x the peak |u| of an unsaturated run and a rate limit (and a plant-side
     delay): clgp_step limits u with the generated actuator, pauses CL on the samples where the
-    acting u is limited, and ``make sim`` reproduces simulate with the same actuator."""
+    acting u is limited, and ``make sim`` reproduces simulate with the same actuator. Without
+    an x_n' sensor the observer's input u_prev must be the acting (delayed, limited) u."""
     plant = load_plant("chowdhary2010")
-    base = replace(SHORT, T=6.0)
+    base = replace(SHORT, T=6.0, sensors=SensorSettings(accel=accel))
     u = simulate(plant, "e", settings=base).u
     peak, rate = float(np.max(np.abs(u))), float(np.max(np.abs(np.diff(u)))) / base.dt
     s = replace(base, actuator=ActuatorSettings(u_max=0.5 * peak, rate_max=0.1 * rate, delay=delay))
