@@ -1,18 +1,11 @@
 """Running a campaign: each run simulates and verifies, on dask.distributed or local processes.
 
-A TOML file (``clgp campaign CONFIG``) names the plants and the swept values; the run
-list is the Cartesian product, in this order (the run id is the position)::
-
-    plants x cases x gains x gamma x rho x robust_mode x disturbance_scale
-           x amplitude x omega x seeds
-
-Each run simulates its case (metrics of ``clgp simulate --json``), runs the static and
-pointwise checks of :func:`clgp_casadi.verification.verify` (``verify_samples`` points,
-default 1e4) and the trajectory check on its own simulated run.  The seed drives
-everything random: the verification samples and, if ``x0_spread > 0``, the initial state
-``x0 ~ U[-x0_spread, x0_spread]^n``.  Rows are sorted by run id, so every executor
-(``dask``, ``process``, ``serial``) gives the same table except the timing columns
-(:data:`TIMING_COLUMNS`).  See docs/verification.md for the file format.
+The run list comes from :mod:`clgp_casadi.campaign.config`. Each worker simulates its run's
+case (the metrics of ``clgp simulate --json``), runs the static and pointwise checks of
+:func:`clgp_casadi.verification.checks.verify` and the trajectory and sampled-loop checks on
+its own simulated run. Rows are sorted by run id, so every executor (``dask``, ``process``,
+``serial``) gives the same table except the timing columns (``TIMING_COLUMNS``); a ``sink``
+receives each row as it finishes (``clgp campaign`` appends it to ``results.jsonl``).
 """
 from __future__ import annotations
 
