@@ -23,8 +23,12 @@ from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 
-pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,
-                                reason="gcc and make needed")
+pytestmark = [
+    pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None, reason="gcc and make needed"),
+    # The compressed schedules learn for a few seconds: the predicted-error warning is expected
+    # (it is tested in the diagnostics tests); these tests compare C with Python, not learning.
+    pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning"),
+]
 USER_PLANT = textwrap.dedent("""\
     import casadi as ca
     from clgp_casadi import Plant

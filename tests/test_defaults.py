@@ -23,6 +23,7 @@ def random_plant(n: int, seed: int) -> Plant:
                  w_true=w.tolist())
 
 
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning")  # poorly excited models warn
 @pytest.mark.parametrize("name", bundled_models())
 def test_bundled_model_case_b_at_defaults(name: str) -> None:
     m = simulate(load_plant(name), "b", settings=SimulationSettings(T=10.0)).metrics
