@@ -79,7 +79,30 @@ def cl_step_matrix(w_dot: ca.SX, w: ca.SX, dt: float, method: CLStep) -> ca.SX:
     """The step's stack matrix ``cl_M``, an expression of Z^T Z only.
 
     implicit: ``cl_M = (I - dt J)^-1 = (I + dt Gamma Z^T Z)^-1``; explicit: ``cl_M = J =
-    -Gamma Z^T Z``.  J is the symbolic Jacobian of the law, so both follow from ``w_dot``.
+    -Gamma Z^T Z``.  J is the symbolic Jacobian of the law, so both follow from ``w_dot``
+    (docs/theory.md, "Discretizing the CL update").
+
+    Parameters
+    ----------
+    w_dot : SX
+        The continuous CL law w' (m x 1), e.g. from :func:`cl_update`.
+    w : SX
+        The symbolic weight estimate w (m x 1) that ``w_dot`` depends on.
+    dt : float
+        Sample time [s].
+    method : {"implicit", "explicit"}
+        The discretization (see :data:`CL_STEPS`); anything other than ``"implicit"`` gives
+        the explicit matrix J.
+
+    Returns
+    -------
+    SX
+        ``cl_M`` (m x m): ``(I - dt J)^-1`` for implicit, ``J`` for explicit.
+
+    Raises
+    ------
+    ValueError
+        If J = dw'/dw still depends on w (the law is not affine in w).
     """
     J = _stack_jacobian(w_dot, w)
     if ca.depends_on(J, w):
@@ -95,6 +118,29 @@ def cl_step(w_dot: ca.SX, w: ca.SX, cl_M: ca.SX, dt: float, method: CLStep) -> c
     implicit: ``w+ = cl_M (w + dt c)``, c = w'(w = 0) (backward Euler on J w);
     explicit: ``w+ = w + dt (cl_M w + c)`` (= w + dt w', the paper's Euler step).
     Both cost one m x m matrix-vector product per sample.
+
+    Parameters
+    ----------
+    w_dot : SX
+        The continuous CL law w' (m x 1), affine in ``w``.
+    w : SX
+        The symbolic weight estimate w_k (m x 1).
+    cl_M : SX
+        The stack matrix (m x m) from :func:`cl_step_matrix` for the same ``method``.
+    dt : float
+        Sample time [s].
+    method : {"implicit", "explicit"}
+        The discretization (see :data:`CL_STEPS`).
+
+    Returns
+    -------
+    SX
+        w_k+1 (m x 1).
+
+    Raises
+    ------
+    ClgpError
+        If ``method`` is neither ``"implicit"`` nor ``"explicit"``.
     """
     c = ca.substitute(w_dot, w, ca.SX.zeros(w.numel()))
     if method == "implicit":
@@ -105,7 +151,23 @@ def cl_step(w_dot: ca.SX, w: ca.SX, cl_M: ca.SX, dt: float, method: CLStep) -> c
 
 
 def explicit_step_number(dt: float, gamma: float, lambda_max: float) -> float:
-    """dt Gamma lambda_max(Z^T Z): the explicit step is stable below 2."""
+    """dt Gamma lambda_max(Z^T Z): the explicit step is stable below 2.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time [s].
+    gamma : float
+        The CL gain, Gamma = gamma I.
+    lambda_max : float
+        lambda_max(Z^T Z) of the history stack.
+
+    Returns
+    -------
+    float
+        ``dt * gamma * lambda_max``; the explicit Euler step is stable while it is below
+        :data:`EXPLICIT_STABILITY_BOUND` (= 2).
+    """
     return float(dt * gamma * lambda_max)
 
 
@@ -149,7 +211,19 @@ class HistoryStack:
         self._eig_cache: tuple[float, float] | None = None
 
     def novelty(self, phi: np.ndarray) -> float:
-        """||phi - phi_last||^2 / ||phi|| (inf for the first point)."""
+        """||phi - phi_last||^2 / ||phi|| (inf for the first point).
+
+        Parameters
+        ----------
+        phi : ndarray
+            The candidate regressor phi(x), shape (m,).
+
+        Returns
+        -------
+        float
+            ``||phi - phi_last||^2 / ||phi||``; ``inf`` when nothing has been recorded yet and
+            ``0.0`` when ``||phi|| = 0``.
+        """
         if self.phi_last is None:
             return float("inf")
         norm = float(np.linalg.norm(phi))
@@ -159,7 +233,25 @@ class HistoryStack:
         return float(d @ d) / norm
 
     def consider(self, phi: np.ndarray, y: float) -> bool:
-        """Record (phi, y) if novel and useful; return whether the stack changed."""
+        """Record (phi, y) if novel and useful; return whether the stack changed.
+
+        The point is a candidate when :meth:`novelty` >= ``eps_rec``; it is appended while the
+        stack has room, otherwise it replaces the stored point whose replacement most increases
+        lambda_min(Z^T Z) (none if no replacement does).  ``ZtZ``, ``Zty`` and the counters are
+        updated when it is recorded.
+
+        Parameters
+        ----------
+        phi : ndarray
+            The regressor phi(x_j), shape (m,).
+        y : float
+            Its target y_j = x_n'(t_j) - u(t_j), the recorded free acceleration.
+
+        Returns
+        -------
+        bool
+            True if (phi, y) was appended or replaced a stored point.
+        """
         if self.novelty(phi) < self.settings.eps_rec:
             return False
         p = self.settings.capacity
@@ -228,12 +320,35 @@ class HistoryStack:
         return int(np.linalg.matrix_rank(self.Z[: self.size]))
 
     def time_constant(self, gamma: float) -> float:
-        """Expected parameter time constant 1 / (Gamma_W lambda_min) in seconds (inf if rank-deficient)."""
+        """Expected parameter time constant 1 / (Gamma_W lambda_min) in seconds (inf if rank-deficient).
+
+        Parameters
+        ----------
+        gamma : float
+            The CL gain Gamma_W (Gamma = gamma I).
+
+        Returns
+        -------
+        float
+            ``1 / (gamma * lambda_min(Z^T Z))`` [s], or ``inf`` while lambda_min <= 0.
+        """
         lam = self.lambda_min()
         return float("inf") if lam <= 0 else 1.0 / (gamma * lam)
 
     def summary(self, gamma: float) -> dict[str, float | int]:
-        """Size, rank, lambda_min(Z^T Z), expected time constant, recordings and replacements."""
+        """Size, rank, lambda_min(Z^T Z), expected time constant, recordings and replacements.
+
+        Parameters
+        ----------
+        gamma : float
+            The CL gain used for the time constant (see :meth:`time_constant`).
+
+        Returns
+        -------
+        dict of str to float or int
+            Keys ``size``, ``rank``, ``lambda_min``, ``time_constant_s``, ``recorded`` and
+            ``replaced``.
+        """
         return {"size": self.size, "rank": self.rank(), "lambda_min": self.lambda_min(),
                 "time_constant_s": self.time_constant(gamma), "recorded": self.recorded,
                 "replaced": self.replaced}
