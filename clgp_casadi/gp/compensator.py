@@ -115,18 +115,78 @@ class PredictorCallback(ca.Callback):
         return 1
 
     def get_name_in(self, i: int) -> str:
+        """Name of input ``i`` (CasADi ``Callback`` interface).
+
+        Parameters
+        ----------
+        i : int
+            Input index (the callback has one input).
+
+        Returns
+        -------
+        str
+            ``"x"``.
+        """
         return "x"
 
     def get_name_out(self, i: int) -> str:
+        """Name of output ``i`` (CasADi ``Callback`` interface).
+
+        Parameters
+        ----------
+        i : int
+            Output index (the callback has one output).
+
+        Returns
+        -------
+        str
+            ``"u_gp"``.
+        """
         return "u_gp"
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        """Sparsity of input ``i`` (CasADi ``Callback`` interface).
+
+        Parameters
+        ----------
+        i : int
+            Input index.
+
+        Returns
+        -------
+        casadi.Sparsity
+            Dense n x 1.
+        """
         return ca.Sparsity.dense(self.n, 1)
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        """Sparsity of output ``i`` (CasADi ``Callback`` interface).
+
+        Parameters
+        ----------
+        i : int
+            Output index.
+
+        Returns
+        -------
+        casadi.Sparsity
+            Dense 1 x 1.
+        """
         return ca.Sparsity.dense(1, 1)
 
     def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:
+        """Evaluate ``u_GP = predictor.predict(x.reshape(1, n))[0]`` (CasADi ``Callback`` interface).
+
+        Parameters
+        ----------
+        arg : sequence of casadi.DM
+            One input, x (n x 1).
+
+        Returns
+        -------
+        list of casadi.DM
+            One output, the scalar u_GP.
+        """
         x = np.asarray(arg[0], dtype=float).reshape(1, self.n)
         return [ca.DM(float(np.asarray(self.predictor.predict(x)).reshape(-1)[0]))]
 

@@ -21,7 +21,18 @@ import casadi as ca
 
 
 def kernel_coefficients(ell: ca.SX) -> ca.SX:
-    """c_i = -1 / (2 ell_i^2), the exponent's coefficients of the SE kernel."""
+    """c_i = -1 / (2 ell_i^2), the exponent's coefficients of the SE kernel.
+
+    Parameters
+    ----------
+    ell : SX
+        Length scales ell_i, n x 1.
+
+    Returns
+    -------
+    SX
+        c, n x 1.
+    """
     return -0.5 / (ell * ell)
 
 
@@ -47,7 +58,21 @@ def se_kernel(x: ca.SX, x2: ca.SX, ell: ca.SX, sf2: ca.SX) -> ca.SX:
 
 
 def se_kernel_function(n: int) -> ca.Function:
-    """``se_kernel(x[n], x2[n], ell[n], sf2) -> k`` as a CasADi Function."""
+    """``se_kernel(x[n], x2[n], ell[n], sf2) -> k`` as a CasADi Function.
+
+    ``k(x, x') = sf2 exp(sum_i c_i (x_i - x'_i)^2)``, ``c_i = -1/(2 ell_i^2)``.
+
+    Parameters
+    ----------
+    n : int
+        Input dimension.
+
+    Returns
+    -------
+    casadi.Function
+        SX Function ``se_kernel`` with inputs ``x``, ``x2``, ``ell`` (n each) and ``sf2``
+        and output ``k``.
+    """
     x, x2, ell = ca.SX.sym("x", n), ca.SX.sym("x2", n), ca.SX.sym("ell", n)
     sf2 = ca.SX.sym("sf2")
     return ca.Function(

@@ -48,6 +48,24 @@ def numpy_program(f: ca.Function) -> Callable[[list[Any]], list[list[Any]]]:
     ``run(inputs)`` takes, per input of ``f``, a sequence indexed by nonzero whose items are
     floats or equally shaped arrays, and returns per output the list of its nonzeros. Each
     CasADi instruction (``@2 = exp(@1)``, ...) becomes one numpy call on whole arrays.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX Function whose instructions are constants, inputs, outputs and the binary
+        (add, sub, mul, div) and unary (assign, neg, twice, sq, exp, sqrt, log, inv)
+        operations of the replay table.
+
+    Returns
+    -------
+    callable
+        ``run(inputs: list) -> list[list]``: per output of ``f``, the list of its nonzeros
+        evaluated on ``inputs``.
+
+    Raises
+    ------
+    ValueError
+        If ``f`` uses a CasADi operation that has no numpy counterpart in the replay table.
     """
     # (kind, constant or numpy function, instruction inputs, instruction outputs)
     program: list[tuple[int, Any, Sequence[int], Sequence[int]]] = []
@@ -127,6 +145,22 @@ def se_kernel_matrix(X1: np.ndarray, X2: np.ndarray, ell: np.ndarray, sf2: float
     """Cross-covariance ``K[a, b] = k(X1[a], X2[b])`` (M x N) from the CasADi kernel.
 
     ``k(x, x') = sf2 exp(-1/2 sum_i (x_i - x'_i)^2 / ell_i^2)``; ``X1`` is M x n, ``X2`` N x n.
+
+    Parameters
+    ----------
+    X1 : ndarray
+        First points, M x n (a 1-D array is one point).
+    X2 : ndarray
+        Second points, N x n (a 1-D array is one point).
+    ell : ndarray
+        Length scales ell_i, shape (n,) (or one value broadcast to all inputs).
+    sf2 : float
+        Signal variance sf2 > 0.
+
+    Returns
+    -------
+    ndarray
+        K, shape (M, N).
     """
     X1, X2 = np.atleast_2d(X1), np.atleast_2d(X2)
     ell = np.asarray(ell, dtype=float).reshape(-1, 1)
@@ -136,7 +170,20 @@ def se_kernel_matrix(X1: np.ndarray, X2: np.ndarray, ell: np.ndarray, sf2: float
 
 
 def se_kernel_diag(X: np.ndarray, sf2: float) -> np.ndarray:
-    """Prior variances ``k(x, x)`` (= sf2) for the rows of ``X``, from the CasADi kernel."""
+    """Prior variances ``k(x, x)`` (= sf2) for the rows of ``X``, from the CasADi kernel.
+
+    Parameters
+    ----------
+    X : ndarray
+        Points, M x n (a 1-D array is one point).
+    sf2 : float
+        Signal variance sf2 > 0.
+
+    Returns
+    -------
+    ndarray
+        ``k(x_a, x_a)`` for every row, shape (M,).
+    """
     X = np.atleast_2d(X)
     return _pair_kernel(X.shape[1]).value(np.zeros((X.shape[1], X.shape[0])),
                                           float(np.log(sf2)))
@@ -148,7 +195,28 @@ def cholesky_with_jitter(K: np.ndarray, noise: float, jitter: float) -> tuple[np
     Starts at ``j = jitter`` and multiplies ``j`` by 10 while LAPACK's ``dpotrf`` fails
     (never returning a NaN factor); once ``j`` is comparable to ``max(diag K)`` the matrix is
     well conditioned, so the loop ends for any finite symmetric positive semidefinite ``K``.
-    Raises :class:`ClgpError` for a non-finite ``K``.
+
+    Parameters
+    ----------
+    K : ndarray
+        Symmetric kernel matrix, N x N.
+    noise : float
+        Noise variance sn2 added to the diagonal.
+    jitter : float
+        First jitter tried (negative values are treated as 0).
+
+    Returns
+    -------
+    L : ndarray
+        Lower-triangular factor with ``L L^T = K + (noise + j) I``, N x N.
+    j : float
+        The jitter that was added.
+
+    Raises
+    ------
+    ClgpError
+        If ``K`` is not finite, or (for a matrix that is not positive semidefinite) if no
+        jitter up to 10 max(diag K) makes it factorizable.
     """
     if not np.all(np.isfinite(K)):
         raise ClgpError("kernel matrix", "is not finite (check the hyperparameters)")
@@ -278,7 +346,25 @@ def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray 
 
     ``L`` is the lower Cholesky factor of ``K + sn2 I``; ``Ks`` (M x N) the cross-covariance;
     with ``kss=None`` only the mean is computed. Round-off negatives of the variance
-    (a few ulp of sf2) are set to 0, as scikit-learn does.
+    (a few ulp of sf2) are set to 0, as scikit-learn does (Rasmussen & Williams eq. 2.25-2.26).
+
+    Parameters
+    ----------
+    L : ndarray
+        Lower Cholesky factor of ``Ky = K + sn2 I`` on the training points, N x N.
+    alpha : ndarray
+        ``Ky^-1 y``, shape (N,).
+    Ks : ndarray
+        Cross-covariance ``k(x_test, X_train)``, M x N.
+    kss : ndarray or None
+        Prior variances ``k(x, x)`` of the test points, shape (M,); None skips the variance.
+
+    Returns
+    -------
+    mean : ndarray
+        ``Ks alpha``, shape (M,).
+    var : ndarray or None
+        Latent variance, clipped at 0, shape (M,); None when ``kss`` is None.
     """
     mean = Ks @ alpha
     if kss is None:
@@ -330,7 +416,30 @@ class GaussianProcess:
     def fit(self, X: object, y: object) -> GaussianProcess:
         """Fit the hyperparameters (unless ``optimize=False``) and factor ``Ky``; returns self.
 
-        BLAS runs single-threaded during the fit (see :mod:`clgp_casadi.blas_threads`).
+        Maximizes ``log p(y | X, theta)`` (see the class docstring) with L-BFGS-B from the
+        data-derived starts and ``n_restarts`` perturbations, keeps the best finite optimum, and
+        stores ``Ky = K + (sn2 + jitter) I = L L^T`` and ``alpha = Ky^-1 y``.  BLAS runs
+        single-threaded during the fit (see :mod:`clgp_casadi.blas_threads`).
+
+        Parameters
+        ----------
+        X : array_like
+            Training inputs, N x n (a 1-D array is N points of dimension 1), finite, N >= 2.
+        y : array_like
+            Training targets, shape (N,) or (N, 1), finite.
+
+        Returns
+        -------
+        GaussianProcess
+            ``self``, fitted.
+
+        Raises
+        ------
+        ClgpError
+            If ``X``/``y`` are not numeric arrays of matching shapes, are not finite or have
+            fewer than 2 points; if ``ell`` has neither 1 nor n (1 if isotropic) entries; if the
+            given ``ell``/``sf2``/``sn2`` lie outside their bounds; if no start gives a finite
+            log marginal likelihood; or if the kernel matrix is not finite.
         """
         with single_threaded_blas():
             return self._fit(X, y)
@@ -469,7 +578,29 @@ class GaussianProcess:
         """``log p(y | X, theta)`` on the training data (and its gradient in ``theta``).
 
         ``theta = [log ell (n, or 1 if isotropic), log sf2, log sn2]``; None means the
-        fitted ``theta_``. The matrix factorized is ``K + (sn2 + jitter) I``.
+        fitted ``theta_``. The matrix factorized is ``K + (sn2 + jitter) I``::
+
+            log p(y | X, theta) = -1/2 y^T alpha - sum_i log L_ii - N/2 log(2 pi)
+            d/dtheta_j = 1/2 tr((alpha alpha^T - Ky^-1) dKy/dtheta_j)
+
+        Parameters
+        ----------
+        theta : array_like, optional
+            Log-hyperparameters, as many as ``theta_``; None (default) uses ``theta_``.
+        eval_gradient : bool, optional
+            Also return the gradient (default False).
+
+        Returns
+        -------
+        float or tuple of (float, ndarray)
+            The log marginal likelihood, and with ``eval_gradient=True`` also its gradient
+            with respect to ``theta`` (same shape as ``theta``).
+
+        Raises
+        ------
+        ClgpError
+            If the GP is not fitted, if ``theta`` does not have ``theta_.size`` finite entries,
+            or if the kernel matrix is not finite.
         """
         self._check_fitted()
         if theta is None:
@@ -506,6 +637,26 @@ class GaussianProcess:
         The std is that of the latent ``f(x)``: ``sqrt(sf2 - v^T v)``, ``v = L^-1 k(X, x)``.
         With ``include_noise=True`` it is that of a new observation, ``sqrt(var_f + sn2)``,
         which is what scikit-learn returns when its kernel contains a ``WhiteKernel``.
+
+        Parameters
+        ----------
+        X : array_like
+            Test inputs, M x n; a scalar or, for n = 1, a 1-D array of M points, or for n > 1
+            a 1-D array of length n (one point).
+        return_std : bool, optional
+            Also return the standard deviation (default False).
+        include_noise : bool, optional
+            Add ``sn2`` to the latent variance (default False).
+
+        Returns
+        -------
+        ndarray or tuple of (ndarray, ndarray)
+            The mean, shape (M,), and with ``return_std=True`` also the std, shape (M,).
+
+        Raises
+        ------
+        ClgpError
+            If the GP is not fitted, or ``X`` is not numeric, has not n columns or is not finite.
         """
         Xa = self._check_x(X)
         Ks = se_kernel_matrix(Xa, self.X_train_, self.ell_, self.sf2_)
@@ -524,6 +675,21 @@ class GaussianProcess:
         """CasADi Function ``x[n] -> mu`` with the window, alpha and hyperparameters embedded.
 
         ``mu(x) = sum_j alpha_j k(x, X_j)``, via :func:`gp_kernel.gp_mean_function`.
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the Function (default ``"gp_mean"``).
+
+        Returns
+        -------
+        casadi.Function
+            MX Function with input ``x`` (n) and output ``mu`` (scalar).
+
+        Raises
+        ------
+        ClgpError
+            If the GP is not fitted.
         """
         X, alpha, ell, sf2 = self.mean_parameters()
         x = ca.MX.sym("x", X.shape[1])

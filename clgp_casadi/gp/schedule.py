@@ -66,7 +66,33 @@ class OnlineGP:
         self.update_time_s = 0.0
 
     def on_sample(self, k: int, x: np.ndarray, y: float) -> bool:
-        """Handle the end of step k (state x_k, target y_k); True if the mean parameters changed."""
+        """Handle the end of step k (state x_k, target y_k); True if the mean parameters changed.
+
+        From ``data_start`` on, every ``sample_period`` the point is added to the window (an
+        O(N^2) factor update once fitted); at the steps k + 1 that fall on the refit grid from
+        ``compensate_start`` on (every ``refit_period``), the hyperparameters are re-optimized.
+
+        Parameters
+        ----------
+        k : int
+            Step index (t_k = k dt).
+        x : ndarray
+            GP input x_k, shape (n,).
+        y : float
+            Target y_k.
+
+        Returns
+        -------
+        bool
+            True if the window's mean parameters (alpha, X, hyperparameters) changed: a point
+            was added after the first fit, or a refit ran.
+
+        Raises
+        ------
+        ClgpError
+            If a refit is due while the window holds fewer than 2 points, or if ``x``/``y``
+            are not finite or ``x`` has the wrong size.
+        """
         changed = False
         if k >= self._k_data and (k - self._k_data) % self._every == 0:
             t0 = time.perf_counter()

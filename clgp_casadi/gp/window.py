@@ -46,6 +46,18 @@ def cholesky_update(L: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``(I, L^T)`` is one sweep of N Givens rotations (LAPACK, via ``scipy.linalg.qr_insert``);
     the rows of R are then flipped to give a positive diagonal. This is an *update*, which
     is numerically stable (unlike a downdate).
+
+    Parameters
+    ----------
+    L : ndarray
+        Lower Cholesky factor, N x N.
+    v : ndarray
+        Update vector, shape (N,).
+
+    Returns
+    -------
+    ndarray
+        Lower-triangular L+ with positive diagonal and ``L+ L+^T = L L^T + v v^T``, N x N.
     """
     U = np.asarray(L, dtype=float).T
     N = U.shape[0]
@@ -126,7 +138,25 @@ class GPWindow:
 
     # ------------------------------------------------------------ updating
     def add(self, x: object, y: object) -> None:
-        """Append ``(x, y)``; when the window is full, first drop the oldest point."""
+        """Append ``(x, y)``; when the window is full, first drop the oldest point.
+
+        Once hyperparameters are set, the factor follows in O(N^2): the oldest point is dropped
+        by a rank-one update of ``L22`` and the new one appended as ``L+ = [[L, 0], [l^T, d]]``,
+        ``l = L^-1 k(X, x)``, ``d = sqrt(k(x, x) + sn2 + jitter - l^T l)`` (refactoring in full
+        when ``d^2 < (sn2 + jitter) / 2``).  Before that the point is only stored.
+
+        Parameters
+        ----------
+        x : array_like
+            GP input, n values (n is fixed by the first point).
+        y : float
+            Target.
+
+        Raises
+        ------
+        ClgpError
+            If ``x`` or ``y`` is not finite or ``x`` has not the window's n entries.
+        """
         n = None if self._X is None else self._X.shape[1]
         xv = finite_vector("x", x, n)
         yv = finite_vector("y", y, 1)[0]
@@ -173,7 +203,23 @@ class GPWindow:
             se_kernel_matrix(X, X, ell, sf2), sn2, self._jitter)
 
     def set_hyperparameters(self, ell: object, sf2: float, sn2: float) -> None:
-        """Fix ``(ell, sf2, sn2)`` and refactor the current window (O(N^3))."""
+        """Fix ``(ell, sf2, sn2)`` and refactor the current window (O(N^3)).
+
+        Parameters
+        ----------
+        ell : array_like
+            Length scales: 1 (shared) or n positive values.
+        sf2 : float
+            Signal variance, finite and > 0.
+        sn2 : float
+            Noise variance, finite and > 0.
+
+        Raises
+        ------
+        ClgpError
+            If the window has no points yet, if ``ell`` has neither 1 nor n positive finite
+            entries, or if ``sf2``/``sn2`` is not finite and > 0.
+        """
         if self._X is None:
             raise ClgpError("GPWindow", "has no points yet: add points first")
         n = self._X.shape[1]
@@ -218,7 +264,28 @@ class GPWindow:
 
     def predict(self, X: object, return_std: bool = False
                 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-        """Posterior mean ``k(x, X) alpha`` (and latent std, noise excluded) at rows of ``X``."""
+        """Posterior mean ``k(x, X) alpha`` (and latent std, noise excluded) at rows of ``X``.
+
+        ``std = sqrt(sf2 - v^T v)``, ``v = L^-1 k(X_window, x)`` (see :func:`posterior`).
+
+        Parameters
+        ----------
+        X : array_like
+            Test points, M x n (a 1-D array is one point).
+        return_std : bool, optional
+            Also return the latent standard deviation (default False).
+
+        Returns
+        -------
+        ndarray or tuple of (ndarray, ndarray)
+            The mean, shape (M,), and with ``return_std=True`` also the std, shape (M,).
+
+        Raises
+        ------
+        ClgpError
+            If the window has no fitted posterior (no hyperparameters or no points), or ``X``
+            is not finite with n columns.
+        """
         L = self._require_factor()
         ell, sf2, _ = self._hyperparameters()
         Xw = self._points()
@@ -237,6 +304,21 @@ class GPWindow:
 
         Padding rows have ``X = 0`` and ``alpha = 0``, so they add nothing to
         ``mu(x) = sum_j alpha_j k(x, X_j)``.
+
+        Parameters
+        ----------
+        N : int, optional
+            Number of rows, an integer >= the window size; None (default) means ``capacity``.
+
+        Returns
+        -------
+        GPMeanParameters
+            ``X`` (N x n), ``alpha`` (N,), ``ell`` (n,) and ``sf2``.
+
+        Raises
+        ------
+        ClgpError
+            If the window has no fitted posterior, or ``N`` is not an integer >= the window size.
         """
         N = self.capacity if N is None else N
         alpha = self.alpha
