@@ -34,6 +34,28 @@ def lazy_exports(package: str, exports: Mapping[str, str]) -> tuple[Callable[[st
     """``(__getattr__, __dir__)`` for ``package``; ``exports`` maps a name to its module.
 
     The module path is absolute or relative to ``package`` (``".regression"``).
+
+    Parameters
+    ----------
+    package : str
+        ``__name__`` of the package; it must already be in ``sys.modules`` (call this from
+        its ``__init__``). Its class is switched to one whose exported names are never
+        shadowed by a same-named submodule.
+    exports : Mapping[str, str]
+        Exported name -> module path that defines it.
+
+    Returns
+    -------
+    tuple[Callable[[str], Any], Callable[[], list[str]]]
+        The module-level ``__getattr__`` (imports the name's module on first use and caches
+        the value in the package globals) and ``__dir__`` (exports plus the package globals).
+
+    Raises
+    ------
+    KeyError
+        If ``package`` is not in ``sys.modules``.
+    AttributeError
+        From the returned ``__getattr__``, for a name not in ``exports``.
     """
     module_of_package = sys.modules[package]
     module_of_package.__class__ = _Package

@@ -66,6 +66,28 @@ def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: 
 
     ``u_k = sat_U(u_(k-1) + sat_(R dt)(c_(k-K) - u_(k-1)))``; ``state_next`` is
     ``[u_k, c_(k-K+1), ..., c_k]``; ``saturated`` is 1 where u_k != c_(k-K), else 0.
+
+    Parameters
+    ----------
+    command : casadi.SX
+        The law's command c_k (scalar).
+    state : casadi.SX
+        Actuator state ``[u_(k-1), c_(k-K), ..., c_(k-1)]``, length K + 1
+        (``settings.state_size``).
+    settings : ActuatorSettings
+        Limits U (``u_max``), R (``rate_max``) and delay K (``delay``); a ``None`` limit is
+        not applied.
+    dt : float
+        Sample time in s (the rate limit allows |u_k - u_(k-1)| <= R dt).
+
+    Returns
+    -------
+    u : casadi.SX
+        The applied input u_k.
+    state_next : casadi.SX
+        ``[u_k, c_(k-K+1), ..., c_k]`` (length K + 1).
+    saturated : casadi.SX
+        1 where u_k != c_(k-K) (magnitude or rate limit active), else 0.
     """
     K = int(settings.delay)
     u_prev = state[0]
@@ -82,7 +104,22 @@ def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: 
 
 
 def gated_update(w: ca.SX, w_next: ca.SX, saturated: ca.SX) -> ca.SX:
-    """The weight update paused on a saturated sample: ``w + (1 - saturated) (w_next - w)``."""
+    """The weight update paused on a saturated sample: ``w + (1 - saturated) (w_next - w)``.
+
+    Parameters
+    ----------
+    w : casadi.SX
+        Weights before the step (m).
+    w_next : casadi.SX
+        Weights after the ungated CL step (m).
+    saturated : casadi.SX
+        Saturation flag of the sample (0 or 1), from :func:`actuator_step`.
+
+    Returns
+    -------
+    casadi.SX
+        ``w_next`` on an unsaturated sample, ``w`` on a saturated one.
+    """
     return w + (1 - saturated) * (w_next - w)
 
 
@@ -96,6 +133,22 @@ def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: st
     at j + K, exactly as :func:`actuator_step` with delay K applies the command c_j (the
     limits are time-invariant maps, so limiting before the delay equals limiting after it,
     saturation flag included).
+
+    Parameters
+    ----------
+    settings : ActuatorSettings
+        The device's limits; only ``u_max`` and ``rate_max`` enter the functions.
+    dt : float
+        Sample time in s.
+    m : int
+        Number of weights of the gate function.
+    prefix : str
+        Prefix of the CasADi function names.
+
+    Returns
+    -------
+    dict[str, casadi.Function]
+        ``{"actuator": {prefix}_actuator, "gate": {prefix}_gate}``.
     """
     limits = ActuatorSettings(settings.u_max, settings.rate_max, 0)
     command, u_prev = ca.SX.sym("command"), ca.SX.sym("u_prev")

@@ -38,7 +38,19 @@ class Case:
     description: str = ""
 
     def initial_weights(self, w_star: np.ndarray) -> np.ndarray:
-        """w(0) = 0 when learning; otherwise the fixed wrong weights."""
+        """w(0) = 0 when learning; otherwise the fixed wrong weights.
+
+        Parameters
+        ----------
+        w_star : numpy.ndarray
+            The true weights w* (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Zeros like ``w_star`` when ``learning``; else ``w*_i f_i`` with the factors
+            ``WRONG_WEIGHT_FACTORS`` repeated to length m.
+        """
         if self.learning:
             return np.zeros_like(w_star)
         f = np.resize(np.array(WRONG_WEIGHT_FACTORS), w_star.size)

@@ -29,6 +29,20 @@ Executor = Literal["dask", "process", "serial"]
 def check_choice(field: str, value: Any, literal: Any) -> Any:
     """Return ``value`` if it is one of ``get_args(literal)``.
 
+    Parameters
+    ----------
+    field : str
+        Name of the input, for the error message.
+    value : Any
+        The value to check.
+    literal : Any
+        A ``typing.Literal`` of this module (e.g. :data:`RobustMode`).
+
+    Returns
+    -------
+    Any
+        ``value`` unchanged.
+
     Raises
     ------
     ClgpError

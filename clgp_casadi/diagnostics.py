@@ -54,14 +54,36 @@ class WarningLog:
         self.messages: list[str] = []
 
     def warn(self, category: type[ClgpWarning], message: str, stacklevel: int = 1) -> None:
-        """Issue ``message`` (``warnings.warn``, attributed ``stacklevel`` frames above the
-        caller) and keep it for the JSON."""
+        """Issue ``message`` (``warnings.warn``) and keep it for the JSON.
+
+        Parameters
+        ----------
+        category : type[ClgpWarning]
+            The warning class.
+        message : str
+            The text, appended to ``messages``.
+        stacklevel : int, optional
+            Frames above the caller to attribute the warning to (default 1: the caller's caller).
+        """
         self.messages.append(message)
         warnings.warn(message, category, stacklevel=stacklevel + 2)
 
 
 def per_weight_error_pct(w: np.ndarray, w_star: np.ndarray) -> list[float]:
-    """``100 |w_i - w*_i| / |w*_i|``, or ``100 |w_i - w*_i|`` where ``w*_i = 0``."""
+    """``100 |w_i - w*_i| / |w*_i|``, or ``100 |w_i - w*_i|`` where ``w*_i = 0``.
+
+    Parameters
+    ----------
+    w : numpy.ndarray
+        Estimated weights (m).
+    w_star : numpy.ndarray
+        True weights w* (m).
+
+    Returns
+    -------
+    list[float]
+        The per-weight error in % (absolute error x 100 where w*_i = 0).
+    """
     w, w_star = np.asarray(w, dtype=float), np.asarray(w_star, dtype=float)
     err = np.abs(w - w_star)
     scale = np.where(w_star != 0.0, np.abs(w_star), 1.0)
@@ -69,13 +91,50 @@ def per_weight_error_pct(w: np.ndarray, w_star: np.ndarray) -> list[float]:
 
 
 def predicted_error_pct(gamma: float, lambda_min_integral: float) -> float:
-    """``100 exp(-Gamma int lambda_min dt)``: predicted ||w~(T)|| / ||w~(0)|| in %."""
+    """``100 exp(-Gamma int lambda_min dt)``: predicted ||w~(T)|| / ||w~(0)|| in %.
+
+    The bound of docs/theory.md, "Parameter convergence" (a negative integral counts as 0).
+
+    Parameters
+    ----------
+    gamma : float
+        Adaptation gain Gamma.
+    lambda_min_integral : float
+        ``int_0^T lambda_min(Z^T Z(t)) dt`` over the learning window.
+
+    Returns
+    -------
+    float
+        Predicted remaining parameter error in %.
+    """
     return 100.0 * math.exp(-gamma * max(lambda_min_integral, 0.0))
 
 
 def convergence_remedy(predicted_pct: float, gamma: float, lambda_min: float, window_s: float,
                        gamma_max: float | None) -> str:
-    """The warning text for a predicted end-of-learning error above the limit, with remedies."""
+    """The warning text for a predicted end-of-learning error above the limit, with remedies.
+
+    The time constant is ``tau = 1 / (Gamma lambda_min)`` (infinite when lambda_min <= 0); the
+    extra learning time suggested is ``tau ln(predicted_pct / PREDICTED_ERROR_LIMIT_PCT)``.
+
+    Parameters
+    ----------
+    predicted_pct : float
+        Predicted end-of-learning error in % (:func:`predicted_error_pct`).
+    gamma : float
+        Adaptation gain Gamma.
+    lambda_min : float
+        lambda_min(Z^T Z) of the stack at the end of learning.
+    window_s : float
+        Length of the learning window in s.
+    gamma_max : float or None
+        Stability bound ``2 / (dt lambda_max)`` of the explicit step, quoted when not ``None``.
+
+    Returns
+    -------
+    str
+        The warning message.
+    """
     tau = math.inf if lambda_min <= 0 else 1.0 / (gamma * lambda_min)
     need = math.log(predicted_pct / PREDICTED_ERROR_LIMIT_PCT)  # extra e-foldings needed
     more_s = need * tau

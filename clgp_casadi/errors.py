@@ -34,7 +34,27 @@ class SimulationDiverged(RuntimeError):
 
 
 def finite_vector(field: str, values: object, length: int | None = None) -> np.ndarray:
-    """Return ``values`` as a finite 1-D float array, or raise a :class:`ClgpError`."""
+    """Return ``values`` as a finite 1-D float array, or raise a :class:`ClgpError`.
+
+    Parameters
+    ----------
+    field : str
+        Name of the input, for the error message.
+    values : object
+        A number or a sequence of numbers (a scalar becomes length 1).
+    length : int or None, optional
+        Required length; ``None`` accepts any.
+
+    Returns
+    -------
+    numpy.ndarray
+        1-D float array.
+
+    Raises
+    ------
+    ClgpError
+        If ``values`` is not numeric, not 1-D, of the wrong length or not finite.
+    """
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -51,7 +71,27 @@ def finite_vector(field: str, values: object, length: int | None = None) -> np.n
 
 
 def positive_scalar(field: str, value: object, allow_zero: bool = False) -> float:
-    """Return ``value`` as a finite float > 0 (or >= 0), or raise a :class:`ClgpError`."""
+    """Return ``value`` as a finite float > 0 (or >= 0), or raise a :class:`ClgpError`.
+
+    Parameters
+    ----------
+    field : str
+        Name of the input, for the error message.
+    value : object
+        Anything ``float()`` accepts.
+    allow_zero : bool, optional
+        Accept 0 (default False).
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    ClgpError
+        If ``value`` is not a number, not finite, negative, or 0 without ``allow_zero``.
+    """
     try:
         v = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -67,6 +107,17 @@ def check_types(**arguments: tuple[object, type | tuple[type, ...]]) -> None:
     """Raise a :class:`ClgpError` naming the first argument whose value is not of its type.
 
     ``check_types(plant=(plant, Plant), law=(law, LawSettings))``.
+
+    Parameters
+    ----------
+    **arguments : tuple[object, type or tuple of type]
+        Argument name -> ``(value, allowed type(s))``.
+
+    Raises
+    ------
+    ClgpError
+        Naming the first argument whose value fails ``isinstance`` (with a ``load_plant``
+        hint when ``plant`` is a string).
     """
     for name, (value, types) in arguments.items():
         if not isinstance(value, types):
