@@ -35,7 +35,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``clgp``; returns the exit status."""
+    """Entry point of ``clgp``; returns the exit status.
+
+    Parameters
+    ----------
+    argv : Sequence[str] or None, optional
+        The arguments without the program name; ``None`` reads ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The subcommand's status; 2 (``EXIT_USAGE``) after a :class:`ClgpError`, 3
+        (``EXIT_DIVERGED``) after a :class:`SimulationDiverged`, 130 on Ctrl-C; each with one
+        line on stderr.
+
+    Raises
+    ------
+    SystemExit
+        From argparse, for ``--help`` (status 0) or a usage error (status 2).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -46,7 +46,18 @@ class Default:
 
 
 def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
-    """Replace every :class:`Default` left in ``args`` (an option not given) by its value."""
+    """Replace every :class:`Default` left in ``args`` (an option not given) by its value.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options; changed in place.
+
+    Returns
+    -------
+    argparse.Namespace
+        ``args`` itself.
+    """
     for k, v in vars(args).items():
         if isinstance(v, Default):
             setattr(args, k, v.value())
@@ -54,12 +65,36 @@ def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
 
 
 def choices(literal: Any) -> list[str]:
-    """The options of a :mod:`clgp_casadi.choices` Literal."""
+    """The options of a :mod:`clgp_casadi.choices` Literal.
+
+    Parameters
+    ----------
+    literal : Any
+        A ``typing.Literal``.
+
+    Returns
+    -------
+    list[str]
+        ``list(typing.get_args(literal))``.
+    """
     return list(get_args(literal))
 
 
 def float_list(field: str, count: int | None = None) -> Any:
-    """argparse type: ``"1,2.5"`` -> ``[1.0, 2.5]`` (exactly ``count`` numbers if given)."""
+    """argparse type: ``"1,2.5"`` -> ``[1.0, 2.5]`` (exactly ``count`` numbers if given).
+
+    Parameters
+    ----------
+    field : str
+        Option name used in the error message.
+    count : int or None, optional
+        Required number of values; ``None`` accepts any.
+
+    Returns
+    -------
+    Callable[[str], list[float]]
+        The parser; it raises ``argparse.ArgumentTypeError`` for a non-number or a wrong count.
+    """
     def parse(text: str) -> list[float]:
         try:
             vals = [float(v) for v in text.split(",") if v.strip()]
@@ -72,7 +107,23 @@ def float_list(field: str, count: int | None = None) -> Any:
 
 
 def complex_list(text: str) -> list[complex]:
-    """argparse type for poles: ``"-2,-3"`` or ``"-1+2j,-1-2j"``."""
+    """argparse type for poles: ``"-2,-3"`` or ``"-1+2j,-1-2j"``.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated real or complex numbers (spaces ignored).
+
+    Returns
+    -------
+    list[complex]
+        The values.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If an entry is not a number.
+    """
     try:
         return [complex(v.replace(" ", "")) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -81,7 +132,13 @@ def complex_list(text: str) -> list[complex]:
 
 
 def add_design_options(p: argparse.ArgumentParser) -> None:
-    """--gains | --poles, --gamma, --cl-step, --rho, --robust-mode."""
+    """--gains | --poles, --gamma, --cl-step, --rho, --robust-mode.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand parser the options are added to.
+    """
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gains", type=float_list("gains"), default=None,
                    help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
@@ -102,7 +159,13 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
-    """--T, --dt, --amplitude, --omega, --reference, --state-limit (the paper preset by default)."""
+    """--T, --dt, --amplitude, --omega, --reference, --state-limit (the paper preset by default).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand parser the options are added to.
+    """
     sim = "clgp_casadi.simulation:SimulationSettings"
     sinusoid = "clgp_casadi.reference:Reference.sinusoid"
     p.add_argument("--T", type=float, default=Default(sim, "T"), help="duration in s (default %(default)s)")

@@ -21,7 +21,24 @@ from clgp_casadi.cli.common import EXIT_FAILED, EXIT_INTERRUPTED, check_output_d
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    """``clgp campaign``: run the sweep, write the table and summary; 0 if every run verified."""
+    """``clgp campaign``: run the sweep, write the table and summary; 0 if every run verified.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``campaign`` options.
+
+    Returns
+    -------
+    int
+        0 every run verified, 1 some run failed, 130 interrupted (the finished runs are kept in
+        ``--out``).
+
+    Raises
+    ------
+    ClgpError
+        For an unwritable ``--out`` or an invalid configuration file.
+    """
     from clgp_casadi.campaign.config import load_config
     from clgp_casadi.campaign.run import LargeCampaignWarning, large_campaign_message, run_campaign, write_outputs
 
@@ -56,7 +73,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``campaign`` to ``subparsers``; sets ``func=cmd_campaign``."""
+    """Add ``campaign`` to ``subparsers``; sets ``func=cmd_campaign``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``campaign`` parser.
+    """
     p = subparsers.add_parser(
         "campaign", help="sweep plants, gains, Gamma_W, rho, disturbances, references and seeds",
         description="Run a TOML-configured sweep of simulate + verify runs (dask.distributed if installed, "

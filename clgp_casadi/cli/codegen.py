@@ -29,7 +29,20 @@ C_BYTES_PER_GP_POINT = 1900
 
 
 def check_gp_points(n: int) -> None:
-    """Raise above MAX_GP_POINTS; warn (stderr) above WARN_GP_POINTS with the estimated size."""
+    """Raise above MAX_GP_POINTS; warn (stderr) above WARN_GP_POINTS with the estimated size.
+
+    The size estimate is ``n C_BYTES_PER_GP_POINT`` bytes of C.
+
+    Parameters
+    ----------
+    n : int
+        The GP window size N of ``--gp-points``.
+
+    Raises
+    ------
+    ClgpError
+        If ``n > MAX_GP_POINTS``.
+    """
     size = n * C_BYTES_PER_GP_POINT / 2 ** 20
     if n > MAX_GP_POINTS:
         raise ClgpError("--gp-points", f"{n} points would generate ~{size:.0f} MB of C (~{C_BYTES_PER_GP_POINT} "
@@ -40,7 +53,25 @@ def check_gp_points(n: int) -> None:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
-    """``clgp codegen``: write the C controller into ``args.out``; 0 on success."""
+    """``clgp codegen``: write the C controller into ``args.out``; 0 on success.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``codegen`` options.
+
+    Returns
+    -------
+    int
+        0 written (and, with ``--compile``, built and checked); 1 the C compiler failed (its
+        message on stderr).
+
+    Raises
+    ------
+    ClgpError
+        For an unwritable ``--out``, too many ``--gp-points``, an invalid plant or bad design
+        options.
+    """
     resolve_defaults(args)
     from clgp_casadi.codegen.build import CompileError
     from clgp_casadi.codegen.controller import generate_controller
@@ -88,7 +119,18 @@ def cmd_codegen(args: argparse.Namespace) -> int:
 
 
 def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``codegen`` to ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    """Add ``codegen`` to ``subparsers`` (from ``ArgumentParser.add_subparsers``); sets ``func=cmd_codegen``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``codegen`` parser.
+    """
     p = subparsers.add_parser(
         "codegen", help="generate the controller as standalone C (optionally compile it)",
         description="Generate PLANT's controller (regressor, control law, CL update, GP mean, "

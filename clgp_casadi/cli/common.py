@@ -33,16 +33,58 @@ class Parser(argparse.ArgumentParser):
     ``--poles -2,-3,-4`` (a value with a leading minus) as ``--poles=-2,-3,-4``."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Print ``prog: error: message`` on stderr and exit with status 2.
+
+        Parameters
+        ----------
+        message : str
+            The usage error.
+
+        Raises
+        ------
+        SystemExit
+            Always, with status ``EXIT_USAGE`` (2).
+        """
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
     def parse_known_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
                          namespace: argparse.Namespace | None = None) -> tuple[argparse.Namespace, list[str]]:
+        """``argparse.ArgumentParser.parse_known_args`` after :func:`join_negative_values`.
+
+        Parameters
+        ----------
+        args : Sequence[str] or None, optional
+            The arguments; ``None`` reads ``sys.argv[1:]``.
+        namespace : argparse.Namespace or None, optional
+            Namespace to fill.
+
+        Returns
+        -------
+        tuple[argparse.Namespace, list[str]]
+            The parsed options and the unrecognised arguments.
+        """
         argv = list(sys.argv[1:] if args is None else args)
         return super().parse_known_args(join_negative_values(self._actions, argv), namespace)
 
 
 def join_negative_values(actions: Iterable[argparse.Action], argv: list[str]) -> list[str]:
-    """``["--gains", "-1,2"]`` -> ``["--gains=-1,2"]`` for options that take one value."""
+    """``["--gains", "-1,2"]`` -> ``["--gains=-1,2"]`` for options that take one value.
+
+    Only a value that looks like a negative number (``-2``, ``-.5``, ``-inf``, ``-nan``,
+    ``-1+2j``) is joined; nothing after ``--`` is touched.
+
+    Parameters
+    ----------
+    actions : Iterable[argparse.Action]
+        The parser's actions; options with ``nargs=None`` take one value.
+    argv : list[str]
+        The arguments.
+
+    Returns
+    -------
+    list[str]
+        The arguments with such option/value pairs joined by ``=``.
+    """
     takes_value = {s for a in actions if a.option_strings and a.nargs is None for s in a.option_strings}
     out: list[str] = []
     i = 0
@@ -61,7 +103,18 @@ def join_negative_values(actions: Iterable[argparse.Action], argv: list[str]) ->
 
 
 def json_safe(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
+    """``value`` with every non-finite float replaced by None (JSON has no NaN).
+
+    Parameters
+    ----------
+    value : Any
+        A float, or a dict / list / tuple of them (nested); other values pass unchanged.
+
+    Returns
+    -------
+    Any
+        The same structure (tuples become lists) with NaN and +-inf as ``None``.
+    """
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
@@ -72,7 +125,15 @@ def json_safe(value: Any) -> Any:
 
 
 def write_json(path: str | None, data: dict[str, Any]) -> None:
-    """Write ``data`` as JSON (non-finite numbers as null) to ``path`` if given."""
+    """Write ``data`` as JSON (non-finite numbers as null) to ``path`` if given.
+
+    Parameters
+    ----------
+    path : str or None
+        Output file; its parent directories are created. ``None`` or ``""`` writes nothing.
+    data : dict[str, Any]
+        The JSON object (indented by 2, newline-terminated).
+    """
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
@@ -101,7 +162,24 @@ def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | N
     """Raise a :class:`ClgpError` naming ``option`` unless ``path`` can be written as a file.
 
     Checked before anything is computed, so a bad path never loses a result: not an existing
-    directory, a known suffix (``--plot``), and a writable location."""
+    directory, a known suffix (``--plot``), and a writable location.
+
+    Parameters
+    ----------
+    option : str
+        The option name, for the error message (``"--json"``).
+    path : str or None
+        The output file; ``None`` or ``""`` is not checked.
+    suffixes : Sequence[str] or None, optional
+        Allowed lower-case suffixes (e.g. ``PLOT_SUFFIXES``); ``None`` allows any.
+
+    Raises
+    ------
+    ClgpError
+        If ``path`` is a directory (or ends in a separator), has a suffix not in ``suffixes``,
+        exists without write permission, or cannot be created under its nearest existing
+        ancestor.
+    """
     if not path:
         return
     p = Path(path)
@@ -117,7 +195,21 @@ def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | N
 
 
 def check_output_dir(option: str, path: str | None) -> None:
-    """Raise a :class:`ClgpError` naming ``option`` unless ``path`` is (or can be made) a writable directory."""
+    """Raise a :class:`ClgpError` naming ``option`` unless ``path`` is (or can be made) a writable directory.
+
+    Parameters
+    ----------
+    option : str
+        The option name, for the error message (``"--out"``).
+    path : str or None
+        The output directory; ``None`` or ``""`` is not checked.
+
+    Raises
+    ------
+    ClgpError
+        If ``path`` is an existing file, an existing directory that cannot be written, or cannot
+        be created under its nearest existing ancestor.
+    """
     if not path:
         return
     p = Path(path)

@@ -6,6 +6,18 @@ from typing import Any
 
 
 def cmd_models(args: argparse.Namespace) -> int:
+    """``clgp models``: print name, order, m and description of every bundled plant.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``models`` options (none are read).
+
+    Returns
+    -------
+    int
+        0.
+    """
     from clgp_casadi.loading import bundled_models, load_plant
 
     print(f"{'name':<20} {'order':>5} {'m':>3}  description")
@@ -16,7 +28,18 @@ def cmd_models(args: argparse.Namespace) -> int:
 
 
 def add_models_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``models`` to ``subparsers``; sets ``func=cmd_models``."""
+    """Add ``models`` to ``subparsers``; sets ``func=cmd_models``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``models`` parser.
+    """
     p = subparsers.add_parser("models", help="list the bundled plants (name, order, m)",
                               description="List the bundled plants. Example: clgp models")
     p.set_defaults(func=cmd_models)

@@ -8,6 +8,23 @@ from clgp_casadi.cli.common import check_output_dir, check_output_file, write_js
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``clgp reproduce``: run cases a-e, print the table, write the figures and the JSON.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``reproduce`` options (``out``, ``json``).
+
+    Returns
+    -------
+    int
+        0.
+
+    Raises
+    ------
+    ClgpError
+        For an unwritable ``--out`` or ``--json``.
+    """
     from clgp_casadi.reproduce import format_table, reproduce
 
     check_output_dir("--out", args.out)
@@ -19,7 +36,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``reproduce`` to ``subparsers``; sets ``func=cmd_reproduce``."""
+    """Add ``reproduce`` to ``subparsers``; sets ``func=cmd_reproduce``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``reproduce`` parser.
+    """
     p = subparsers.add_parser("reproduce", help="the paper's cases a-e: table and Figure 3 (a)-(f)",
                        description="Run cases a-e on the paper preset, print the table and write the six "
                        "panels of the paper's Figure 3 as PNG. Example: clgp reproduce --out figures --json r.json")

@@ -12,7 +12,26 @@ from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
-    """Plant, design, law, settings and reference from the parsed options."""
+    """Plant, design, law, settings and reference from the parsed options.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``simulate`` options; its :class:`~clgp_casadi.cli.args.Default` values are
+        resolved in place.
+
+    Returns
+    -------
+    dict[str, Any]
+        ``plant``, ``design``, ``law``, ``settings`` and ``reference``: the keyword arguments
+        of :func:`clgp_casadi.simulation.simulate` besides the case.
+
+    Raises
+    ------
+    ClgpError
+        For an invalid plant or option value (including ``--delta`` that is neither a number
+        nor ``auto``).
+    """
     resolve_defaults(args)
     from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
@@ -55,7 +74,34 @@ def _delta(text: str, des: Any, sensors: Any) -> float:
 
 
 def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, settings: Any) -> Any:
-    """r(t) of ``--reference`` (a formula, or ``auto``: designed) or of ``--amplitude/--omega``."""
+    """r(t) of ``--reference`` (a formula, or ``auto``: designed) or of ``--amplitude/--omega``.
+
+    With ``auto`` the designed reference is printed (with its proxy stack lambda_min).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Reads ``reference``, ``state_limit``, ``amplitude`` and ``omega``.
+    plant : Plant
+        The plant (for ``auto``).
+    des : Design
+        The design (for ``auto``).
+    law : LawSettings
+        The law settings (for ``auto``).
+    settings : SimulationSettings
+        The simulation settings (for ``auto``).
+
+    Returns
+    -------
+    Reference
+        ``Reference.sinusoid(amplitude, omega)``, ``Reference.parse(formula)`` or the reference
+        chosen by :func:`~clgp_casadi.excitation.design_reference`.
+
+    Raises
+    ------
+    ClgpError
+        If ``--state-limit`` is given without ``--reference auto``, or the formula is invalid.
+    """
     from clgp_casadi.reference import Reference
 
     if args.reference is None:
@@ -77,6 +123,25 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``clgp simulate``: run one case, print the metrics and warnings, write JSON / plot.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``simulate`` options.
+
+    Returns
+    -------
+    int
+        0.
+
+    Raises
+    ------
+    ClgpError
+        For an unwritable ``--json`` / ``--plot``, an invalid plant or option value.
+    SimulationDiverged
+        If the closed loop diverged (``main`` exits 3).
+    """
     from clgp_casadi.simulation import simulate
 
     resolve_defaults(args)
@@ -112,6 +177,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def add_simulation_options(p: argparse.ArgumentParser) -> None:
+    """The run, design, stack, disturbance, GP-target and plant-interface options of ``simulate``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand parser the options are added to.
+    """
     add_run_options(p)
     add_design_options(p)
     stack = "clgp_casadi.concurrent_learning:StackSettings"
@@ -129,7 +201,13 @@ def add_simulation_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_interface_options(p: argparse.ArgumentParser) -> None:
-    """The real plant interface: --x0, sensors (--meas-noise, --seed, --accel), actuator."""
+    """The real plant interface: --x0, sensors (--meas-noise, --seed, --accel), --delta, actuator.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand parser the options are added to.
+    """
     p.add_argument("--x0", type=float_list("x0"), default=None, help="initial state X1,...,Xn (default 0)")
     sensors = "clgp_casadi.sensing:SensorSettings"
     p.add_argument("--meas-noise", type=float_list("meas-noise"), default=Default(sensors, "meas_noise", list),
@@ -147,7 +225,13 @@ def add_interface_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_actuator_options(p: argparse.ArgumentParser) -> None:
-    """The actuator: --u-max, --rate-max, --delay (``ActuatorSettings``)."""
+    """The actuator: --u-max, --rate-max, --delay (``ActuatorSettings``).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand parser the options are added to.
+    """
     p.add_argument("--u-max", type=float, default=None, help="actuator saturation |u| <= U (default none)")
     p.add_argument("--rate-max", type=float, default=None, help="actuator rate limit |u'| <= R (default none)")
     p.add_argument("--delay", type=int, default=Default("clgp_casadi.actuator:ActuatorSettings", "delay"),
@@ -155,7 +239,18 @@ def add_actuator_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``simulate`` to ``subparsers``; sets ``func=cmd_simulate``."""
+    """Add ``simulate`` to ``subparsers``; sets ``func=cmd_simulate``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``simulate`` parser.
+    """
     p = subparsers.add_parser("simulate", help="simulate one paper case on a plant",
                        description="Simulate case a-e of the paper on PLANT (bundled name or plant file). "
                        "Example: clgp simulate chowdhary2010 --case b --json b.json --plot b.png")

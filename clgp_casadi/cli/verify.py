@@ -18,7 +18,23 @@ from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    """``clgp verify``: print the summary, write JSON / PNG; 0 if verified, else 1."""
+    """``clgp verify``: print the summary, write JSON / PNG; 0 if verified, else 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``verify`` options.
+
+    Returns
+    -------
+    int
+        0 verified, 1 (``EXIT_FAILED``) a check failed.
+
+    Raises
+    ------
+    ClgpError
+        For an unwritable ``--json`` / ``--plot``, an invalid plant or option value.
+    """
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import chosen_reference
     from clgp_casadi.control_law import LawSettings
@@ -56,7 +72,19 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def format_report(j: dict[str, Any]) -> str:
-    """A few lines of text for the terminal."""
+    """A few lines of text for the terminal.
+
+    Parameters
+    ----------
+    j : dict[str, Any]
+        The verification report as JSON (``VerificationReport.to_json()``).
+
+    Returns
+    -------
+    str
+        The summary: verdict, static checks, pointwise checks, trajectories, sampled loop and
+        the reasons of a failure, one per line.
+    """
     st, pw = j["static"], j["pointwise"]
     lines = [
         (f"{j['plant']} (order {j['order']}, k = {j['gains']}, rho = {j['rho']:g}, {j['robust_mode']}): "
@@ -101,7 +129,18 @@ def _pct(v: float | None) -> str:
 
 
 def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``verify`` to ``subparsers`` (from ``add_subparsers``); sets ``func=cmd_verify``."""
+    """Add ``verify`` to ``subparsers`` (from ``add_subparsers``); sets ``func=cmd_verify``.
+
+    Parameters
+    ----------
+    subparsers : Any
+        The object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``verify`` parser.
+    """
     p = subparsers.add_parser(
         "verify", help="check the Lyapunov decrease: static, sampled pointwise, along trajectories",
         description="Verify V = e^T P e for PLANT: eigenvalue checks, V' < 0 on N random samples of a box, "
