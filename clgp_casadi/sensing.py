@@ -69,7 +69,24 @@ class SensorSettings:
         return any(v > 0 for v in self.meas_noise)
 
     def noise_std(self, n: int) -> np.ndarray:
-        """Standard deviations of [x_1 .. x_n, x_n'] (length n + 1)."""
+        """Standard deviations of [x_1 .. x_n, x_n'] (length n + 1).
+
+        Parameters
+        ----------
+        n : int
+            Plant order.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``sigma_1 .. sigma_n, sigma_a``: one value repeated, n values with x_n' given sigma_n,
+            or the n + 1 values as given.
+
+        Raises
+        ------
+        ClgpError
+            ``meas-noise`` when it has neither 1, n nor n + 1 values.
+        """
         s = self.meas_noise
         if len(s) == 1:
             return np.full(n + 1, s[0])
@@ -80,7 +97,25 @@ class SensorSettings:
         raise ClgpError("meas-noise", f"needs 1, {n} (one per state) or {n + 1} (and x_n') values, got {len(s)}")
 
     def noise_samples(self, K: int, n: int) -> np.ndarray:
-        """K x (n + 1) noise of [x, x_n'] per sample, from ``numpy.random.default_rng(seed)``."""
+        """K x (n + 1) noise of [x, x_n'] per sample, from ``numpy.random.default_rng(seed)``.
+
+        Parameters
+        ----------
+        K : int
+            Number of samples.
+        n : int
+            Plant order.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (K, n + 1): standard normal draws times :meth:`noise_std` column-wise.
+
+        Raises
+        ------
+        ClgpError
+            As :meth:`noise_std`.
+        """
         std = self.noise_std(n)
         return np.random.default_rng(self.seed).standard_normal((K, n + 1)) * std
 
@@ -91,6 +126,20 @@ def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     z = [xh, rh], ``A_o = [[-2 omega, 1], [-omega^2, 0]]``, ``B_o = [[2 omega, 1], [omega^2, 0]]``
     (``known`` = w^T phi + g u, the modelled part of x_n'); Ad = e^(A_o dt),
     Bd = int_0^dt e^(A_o s) ds B_o, both from one matrix exponential.
+
+    Parameters
+    ----------
+    omega : float
+        Observer bandwidth in rad/s (both poles at -omega).
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    Ad : numpy.ndarray
+        2 x 2 state matrix.
+    Bd : numpy.ndarray
+        2 x 2 input matrix (columns: x_n,meas, known).
     """
     A = np.array([[-2 * omega, 1.0], [-omega**2, 0.0]])
     B = np.array([[2 * omega, 1.0], [omega**2, 0.0]])
@@ -101,7 +150,26 @@ def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def observer_step(z: ca.SX, xn_meas: ca.SX, known: ca.SX, omega: float, dt: float) -> ca.SX:
-    """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_(k-1)]: the ESO over one sample."""
+    """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_(k-1)]: the ESO over one sample.
+
+    Parameters
+    ----------
+    z : casadi.SX
+        Observer state [xh, rh] of the previous sample (2).
+    xn_meas : casadi.SX
+        Measured x_n at this sample.
+    known : casadi.SX
+        ``w^T phi(x_meas) + g(x_meas) u_(k-1)`` of the previous sample.
+    omega : float
+        Observer bandwidth in rad/s.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    casadi.SX
+        The next observer state z_k (2); z_k[1] is the residual estimate rh.
+    """
     Ad, Bd = observer_matrices(omega, dt)
     return ca.DM(Ad) @ z + ca.DM(Bd) @ ca.vertcat(xn_meas, known)
 
@@ -111,6 +179,18 @@ def observer_function(omega: float, dt: float) -> ca.Function:
 
     ``known`` = w^T phi(x_meas) + g(x_meas) u_(k-1); the free-acceleration estimate is
     ``a_hat = w^T phi + r_hat``.
+
+    Parameters
+    ----------
+    omega : float
+        Observer bandwidth in rad/s.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    casadi.Function
+        :func:`observer_step` as a function, with ``r_hat = z_next[1]``.
     """
     z, xn, known = ca.SX.sym("z", 2), ca.SX.sym("xn_meas"), ca.SX.sym("known")
     z_next = observer_step(z, xn, known, omega, dt)
@@ -125,10 +205,26 @@ def noise_boundary_layer(Pb: np.ndarray, sensors: SensorSettings, factor: float 
     ``sigma_s = sqrt(sum_i (P b)_i^2 sigma_i^2)``; a layer a few sigma_s wide keeps
     ``sat(s / delta)`` from switching on noise (docs/theory.md, "Measurement noise").
 
+    Parameters
+    ----------
+    Pb : numpy.ndarray
+        The vector P b of the design (n).
+    sensors : SensorSettings
+        Supplies sigma_1 .. sigma_n (:meth:`SensorSettings.noise_std`).
+    factor : float, optional
+        Width in units of sigma_s (default 3).
+
+    Returns
+    -------
+    float
+        delta.
+
     Raises
     ------
     ClgpError
-        ``delta`` when the sensors are noise-free (there is no noise level to size it from).
+        ``delta`` when the sensors are noise-free (there is no noise level to size it from);
+        ``boundary-layer factor`` when ``factor`` is not > 0; ``meas-noise`` as
+        :meth:`SensorSettings.noise_std`.
     """
     pb = np.asarray(Pb, dtype=float).ravel()
     sigma = sensors.noise_std(pb.size)[: pb.size]
