@@ -66,9 +66,24 @@ class ControllerSymbols:
         self.input_names = ["t", "x", "w", "cl_M", "Zty", "learn", "m_rob", *self.slot_names]
 
     def step_function(self, name: str = "step") -> ca.Function:
-        """``step(t, x, w, cl_M, Zty, learn, m_rob, <slot>, a_meas)
-        -> (u, w_next, u_gp, u_rob, s, V, m_next)``; ``m_next`` is the ``m_rob`` of the next
-        sample, ``<slot>`` is ``X_gp, alpha_gp, ell_gp, sf2_gp`` or ``u_gp_in``."""
+        """``step(t, x, w, cl_M, Zty, learn, m_rob, <slot>, a_meas) -> (u, w_next, u_gp, u_rob, s, V, m_next)``.
+
+        ``m_next`` is the ``m_rob`` of the next sample, ``<slot>`` is ``X_gp, alpha_gp, ell_gp,
+        sf2_gp`` or ``u_gp_in``. It evaluates the sampled law of the module docstring:
+        ``u_k = -w_k^T phi(x_k) + k e_k + r^(n)(t_k) - u_GP,k - u_rob,k``,
+        ``w_k+1 = w_k + learn (cl_step(w_k) - w_k)`` and
+        ``m_k+1 = (1 + rho) |a_k - w_k^T phi(x_k) - u_GP,k|``.
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the CasADi function (default ``"step"``).
+
+        Returns
+        -------
+        casadi.Function
+            The fused step, with named inputs and the outputs of ``STEP_OUTPUTS``.
+        """
         law = self.law
         return ca.Function(name, [*self.inputs, self.a_meas],
                            [self.u, self.w_next, self.u_gp, self.u_rob, law.s, law.V, self.m_next],
@@ -78,11 +93,32 @@ class ControllerSymbols:
         """``cl_matrix(ZtZ) -> cl_M``: the step's stack matrix, evaluated when the stack changes.
 
         implicit: ``(I + dt Gamma Z^T Z)^-1``; explicit: ``-Gamma Z^T Z``.
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the CasADi function (default ``"cl_matrix"``).
+
+        Returns
+        -------
+        casadi.Function
+            ZtZ (m x m) -> cl_M (m x m).
         """
         return ca.Function(name, [self.law.ZtZ], [self.cl_M_expr], ["ZtZ"], ["cl_M"])
 
     def robust_gain_function(self, name: str = "robust_gain") -> ca.Function:
-        """``robust_gain(a_meas, x, w, <slot>) -> m``."""
+        """``robust_gain(a_meas, x, w, <slot>) -> m``: ``m = (1 + rho) |a_meas - w^T phi(x) - u_GP(x)|``.
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the CasADi function (default ``"robust_gain"``).
+
+        Returns
+        -------
+        casadi.Function
+            The robust gain of the next sample (:func:`~clgp_casadi.robustness.robust_gain`).
+        """
         return ca.Function(
             name, [self.a_meas, self.law.x, self.law.w, *self.slot_inputs],
             [self.m_next], ["a_meas", "x", "w", *self.slot_names], ["m"],

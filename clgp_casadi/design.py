@@ -75,6 +75,18 @@ def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
     poles must come in conjugate pairs (``-1+2j, -1-2j``); an unpaired complex pole is an
     error, never silently dropped to its real part.
 
+    Parameters
+    ----------
+    n : int
+        The order.
+    poles : sequence of complex
+        The n closed-loop poles p_1 .. p_n (real part < 0).
+
+    Returns
+    -------
+    ndarray
+        k = [k_1 .. k_n] (real, length n).
+
     Raises
     ------
     ClgpError
@@ -172,10 +184,22 @@ class Design:
     def for_plant(cls, plant: Plant | SupportsInt, **options: Any) -> Design:
         """``design(plant, **options)``, for code whose ``design=`` parameter shadows the function.
 
+        Parameters
+        ----------
+        plant : Plant or int
+            The plant or its order n (``plant_or_order`` of :func:`design`).
+        **options : Any
+            Keyword arguments of :func:`design` (``gains``, ``poles``, ``lqr``, ``Q``, ``R``).
+
         Returns
         -------
         Design
             See :func:`design`.
+
+        Raises
+        ------
+        ClgpError
+            As :func:`design`.
         """
         return design(plant, **options)
 

@@ -163,7 +163,20 @@ def _round_down(v: float) -> float:
 
 
 def sine_sum_expression(amplitudes: np.ndarray, omegas: np.ndarray) -> str:
-    """``"a1*sin(w1*t) + a2*sin(w2*t) + ..."`` with four significant digits."""
+    """``"a1*sin(w1*t) + a2*sin(w2*t) + ..."`` with four significant digits.
+
+    Parameters
+    ----------
+    amplitudes : numpy.ndarray
+        a_i of r(t) = sum_i a_i sin(omega_i t).
+    omegas : numpy.ndarray
+        omega_i in rad/s, same length.
+
+    Returns
+    -------
+    str
+        The formula in t (readable by :meth:`Reference.parse`).
+    """
     return " + ".join(f"{_round(a):g}*sin({_round(w):g}*t)" for a, w in zip(amplitudes, omegas))
 
 
@@ -174,7 +187,36 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
 
     The search (module docstring) uses the stack settings, learning window and gamma of
     ``settings`` / ``law``; ``confirm=True`` runs case b once over the learning window with
-    the chosen reference and reports its per-weight errors in ``confirmed``.
+    the chosen reference and reports its per-weight errors in ``confirmed``.  The candidate
+    r(t) = sum_i a_i sin(omega_i t) keeps sum_i a_i omega_i^j <= L_j for every limited
+    derivative j < n.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    design : Design or None, optional
+        Gains and P for the confirming run (``None``: the default design).
+    law : LawSettings, optional
+        Its ``gamma`` enters the proxy stack.
+    settings : SimulationSettings or None, optional
+        Learning window (``learning_end``), dt and stack settings (``None``: the defaults).
+    excitation : ExcitationSettings, optional
+        Number of sines, frequency band, state limits L_j, candidates, finalists and seed.
+    confirm : bool, optional
+        Run case b over the learning window with the chosen reference (default True).
+
+    Returns
+    -------
+    ExcitationDesign
+        The reference, its formula, amplitudes, frequencies, the proxy's measurements and
+        (with ``confirm``) the confirming run's errors.
+
+    Raises
+    ------
+    ClgpError
+        ``learning_end`` when the learning window is empty; as
+        :func:`~clgp_casadi.simulation.simulate` for the confirming run.
     """
     with single_threaded_blas():  # small matrices: threads only cost (see blas_threads)
         return _design_reference(plant, design=design, law=law, settings=settings, excitation=excitation,

@@ -30,7 +30,26 @@ _UNARY = {ast.USub: lambda a: -a, ast.UAdd: lambda a: a}
 def parse_expression(text: str, t: ca.SX, field: str = "reference") -> ca.SX:
     """The SX expression of ``text``, a formula in the scalar symbol ``t`` (see the module doc).
 
-    Raises :class:`ClgpError` (``field``) for a syntax error or anything outside the whitelist.
+    Parameters
+    ----------
+    text : str
+        The formula, at most ``MAX_LENGTH`` characters.
+    t : casadi.SX
+        The scalar time symbol the name ``t`` maps to.
+    field : str, optional
+        Name for the error message (default ``"reference"``).
+
+    Returns
+    -------
+    casadi.SX
+        The expression r(t).
+
+    Raises
+    ------
+    ClgpError
+        ``field``, for an empty or too long text, a syntax error, a name, function, operator or
+        constant outside the whitelist, a call with other than one argument, too deep nesting,
+        or an invalid constant sub-expression (``1/0``, ``10.0**400``).
     """
     if not isinstance(text, str) or not text.strip():
         raise ClgpError(field, f"must be a formula in t, got {text!r}")

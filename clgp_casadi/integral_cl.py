@@ -45,7 +45,22 @@ class IntegralCLState:
         return 2 * self.m + 2 + self.N * (self.m + 2)
 
     def initial(self, phi0: np.ndarray, g0: float, xn0: float) -> np.ndarray:
-        """State at k = 0: zero integrals, the first sample as phi_prev/g_prev, ring filled with it."""
+        """State at k = 0: zero integrals, the first sample as phi_prev/g_prev, ring filled with it.
+
+        Parameters
+        ----------
+        phi0 : numpy.ndarray
+            phi(x_0) (m).
+        g0 : float
+            g(x_0).
+        xn0 : float
+            x_n at k = 0.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (length ``size``); every ring row is ``[0 (m), 0, xn0]``.
+        """
         m = self.m
         row = np.concatenate([np.zeros(m + 1), [xn0]])
         return np.concatenate([np.zeros(m + 1), phi0, [g0], np.tile(row, self.N)])
@@ -57,7 +72,37 @@ def integral_cl_step(state: ca.SX, phi: ca.SX, g: ca.SX, u_prev: ca.SX, xn: ca.S
 
     ``phi``, ``g``, ``xn``: regressor, input gain and x_n at the measured state of sample k;
     ``u_prev``: the u applied over [t_(k-1), t_k].  Z, y are the window averages above
-    (valid once N samples have passed).
+    (valid once N samples have passed):
+    ``I_phi,k = I_phi,(k-1) + dt/2 (phi_(k-1) + phi_k)``,
+    ``I_gu,k = I_gu,(k-1) + dt/2 u_(k-1) (g_(k-1) + g_k)``,
+    ``Z = (I_phi,k - I_phi,oldest) / (N dt)``,
+    ``y = (x_n,k - x_n,oldest - (I_gu,k - I_gu,oldest)) / (N dt)``.
+
+    Parameters
+    ----------
+    state : casadi.SX
+        The integral-CL state (``layout.size``).
+    phi : casadi.SX
+        phi(x_k) (m).
+    g : casadi.SX
+        g(x_k).
+    u_prev : casadi.SX
+        u_(k-1).
+    xn : casadi.SX
+        x_n at sample k.
+    layout : IntegralCLState
+        m and the window length N in samples.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    state_next : casadi.SX
+        The state after sample k (the ring shifted by one row).
+    Z : casadi.SX
+        Window average of phi (m).
+    y : casadi.SX
+        Window average of x_n' - g u.
     """
     m, N = layout.m, layout.N
     I_phi, I_gu = state[:m], state[m]
@@ -74,7 +119,23 @@ def integral_cl_step(state: ca.SX, phi: ca.SX, g: ca.SX, u_prev: ca.SX, xn: ca.S
 
 
 def integral_cl_function(m: int, N: int, dt: float) -> ca.Function:
-    """``integral_cl(state, phi, g, u_prev, xn) -> (state_next, Z, y)`` (for code generation)."""
+    """``integral_cl(state, phi, g, u_prev, xn) -> (state_next, Z, y)`` (for code generation).
+
+    Parameters
+    ----------
+    m : int
+        Number of regressors.
+    N : int
+        Window length in samples.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    casadi.Function
+        :func:`integral_cl_step` with inputs ``icl, phi, g, u_prev, xn`` and outputs
+        ``icl_next, Z, y``.
+    """
     layout = IntegralCLState(m, N)
     state, phi = ca.SX.sym("icl", layout.size), ca.SX.sym("phi", m)
     g, u_prev, xn = ca.SX.sym("g"), ca.SX.sym("u_prev"), ca.SX.sym("xn")

@@ -81,7 +81,24 @@ def _check_free_symbols(field_name: str, expr: ca.SX, allowed: Sequence[ca.SX]) 
 
 
 def check_name(name: object) -> str:
-    """Raise a :class:`ClgpError` unless ``name`` is a valid plant name (see :data:`_NAME`)."""
+    """Raise a :class:`ClgpError` unless ``name`` is a valid plant name (see :data:`_NAME`).
+
+    Parameters
+    ----------
+    name : object
+        The candidate name.
+
+    Returns
+    -------
+    str
+        ``name``.
+
+    Raises
+    ------
+    ClgpError
+        ``name``, if it is not a string, is longer than ``NAME_MAX_LENGTH`` characters, or does
+        not start with a letter and hold only letters, digits and single inner underscores.
+    """
     if not isinstance(name, str):
         raise ClgpError("name", f"must be a string, got {type(name).__name__}")
     if len(name) > NAME_MAX_LENGTH:
