@@ -26,15 +26,39 @@ STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 20
 
 
 def styled(legend_fontsize: float = 8) -> AbstractContextManager[Any]:
-    """``matplotlib.rc_context`` with :data:`STYLE` (and the given legend font size)."""
+    """``matplotlib.rc_context`` with :data:`STYLE` (and the given legend font size).
+
+    Parameters
+    ----------
+    legend_fontsize : float, optional
+        ``legend.fontsize`` in pt (default 8).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        The context in which figures are created and saved.
+    """
     import matplotlib
 
     return matplotlib.rc_context({**STYLE, "legend.fontsize": legend_fontsize})  # type: ignore[dict-item]
 
 
 def new_figure(**kwargs: Any) -> Figure:
-    """A ``matplotlib.figure.Figure`` without pyplot: no backend is selected, no global
-    figure registry; ``savefig`` renders PNG with Agg.  Create it inside :func:`styled`."""
+    """A ``matplotlib.figure.Figure`` without pyplot.
+
+    No backend is selected, no global figure registry; ``savefig`` renders PNG with Agg.
+    Create it inside :func:`styled`.
+
+    Parameters
+    ----------
+    **kwargs : Any
+        Passed to ``matplotlib.figure.Figure`` (``figsize``, ``layout``, ...).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The new figure.
+    """
     from matplotlib.figure import Figure
 
     return Figure(**kwargs)
@@ -45,13 +69,31 @@ _COLUMNS = 2 * int(5.2 * STYLE["savefig.dpi"])
 
 
 def envelope(t: np.ndarray, y: np.ndarray, buckets: int = _COLUMNS) -> tuple[np.ndarray, np.ndarray]:
-    """The samples of ``y(t)`` a raster image can show: in each of ``buckets`` equal runs
-    of ``len(y) // buckets`` samples, the minimum and the maximum (in time order); the
-    last ``len(y) % buckets`` samples, or a series of at most ``2 buckets``, are kept as they are.
+    """The samples of ``y(t)`` a raster image can show.
+
+    In each of ``buckets`` equal runs of ``len(y) // buckets`` samples, the minimum and the
+    maximum (in time order); the last ``len(y) % buckets`` samples, or a series of at most
+    ``2 buckets``, are kept as they are.
 
     With at least one bucket per pixel column, the polyline through these points covers
     the same pixels as the full series (each column spans min..max of its samples), so
     the figure looks the same and Agg strokes ~4k points instead of 30k per line.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times (1-D).
+    y : numpy.ndarray
+        Values at ``t`` (same length).
+    buckets : int, optional
+        Number of runs (default: two per pixel column of a 5.2 in panel at 200 dpi).
+
+    Returns
+    -------
+    t_kept : numpy.ndarray
+        Times of the kept samples.
+    y_kept : numpy.ndarray
+        The kept samples.
     """
     k = len(y)
     if k <= 2 * buckets:
@@ -66,7 +108,15 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = _COLUMNS) -> tuple[np.
 
 
 def mark_phases(ax: Axes, res: SimulationResult) -> None:
-    """Dashed lines at the phase boundaries (disturbance on, GP compensating)."""
+    """Dashed lines at the phase boundaries (disturbance on, GP compensating).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The panel to draw on.
+    res : SimulationResult
+        Supplies ``phases`` and ``t``; only boundaries before the end of the run are drawn.
+    """
     for a, _ in res.phases[1:]:
         if a < res.t[-1]:
             ax.axvline(a, color="0.4", ls="--", lw=0.8)

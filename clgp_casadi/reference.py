@@ -81,8 +81,26 @@ class Reference:
 
     @classmethod
     def parse(cls, text: str) -> Reference:
-        """r(t) from a formula in t, e.g. ``"0.5*sin(t) + 0.2*sin(3.1*t)"``, parsed safely
-        (:func:`clgp_casadi.expression.parse_expression`: a whitelist, never ``eval``)."""
+        """r(t) from a formula in t, e.g. ``"0.5*sin(t) + 0.2*sin(3.1*t)"``, parsed safely.
+
+        :func:`clgp_casadi.expression.parse_expression`: a whitelist, never ``eval``.
+
+        Parameters
+        ----------
+        text : str
+            The formula; its label is the text with whitespace runs collapsed.
+
+        Returns
+        -------
+        Reference
+            r(t) as an SX expression of its own symbol ``t``.
+
+        Raises
+        ------
+        ClgpError
+            ``reference``, for a formula :func:`~clgp_casadi.expression.parse_expression` rejects
+            or one that is not finite at t = 0.
+        """
         from clgp_casadi.expression import parse_expression
 
         t = ca.SX.sym("t")
@@ -170,13 +188,41 @@ class FreeReference:
         self.xi = ca.SX.sym("xi", self.order + 1)
 
     def derivatives(self, n: int) -> list[ca.SX]:
-        """[xi_0, ..., xi_n] (n must be the order given at construction)."""
+        """[xi_0, ..., xi_n] (n must be the order given at construction).
+
+        Parameters
+        ----------
+        n : int
+            The plant order.
+
+        Returns
+        -------
+        list of SX
+            The n + 1 entries of ``xi`` (r, r', ..., r^(n)).
+
+        Raises
+        ------
+        ValueError
+            If ``n`` differs from the order given at construction.
+        """
         if n != self.order:
             raise ValueError(f"free reference is of order {self.order}, asked for {n}")
         return [self.xi[j] for j in range(n + 1)]
 
     def time_derivative(self, expr: ca.SX) -> ca.SX:
         """``d expr / dt`` along ``xi_j' = xi_{j+1}``.
+
+        ``d/dt = d/dt|_xi + sum_{j<n} xi_{j+1} d/d xi_j``.
+
+        Parameters
+        ----------
+        expr : SX
+            An expression of ``t`` and ``xi_0 .. xi_{n-1}`` (and other symbols held fixed).
+
+        Returns
+        -------
+        SX
+            The total time derivative.
 
         Raises
         ------

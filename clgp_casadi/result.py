@@ -61,6 +61,51 @@ class SimulationResult:
               law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray,
               stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float,
               warnings: list[str] | None = None) -> SimulationResult:
+        """The result of a run from its recorded time series: derived signals and the metrics.
+
+        With t_k = k dt and x_ref from ``reference``, ``e = x_ref - x``; the tracking error in % is
+        ``100 |e_1| / max |r|`` (averaged over the run and per phase, the phases bounded by
+        0, ``disturbance_start``, ``gp.compensate_start`` and ``max(T, compensate_start, 30)``);
+        the parameter error at the end of learning is ``100 ||w - w*|| / ||w*||`` at
+        t = ``learning_end`` (t = 0 when the case does not learn).
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant (name, order, w*).
+        case : Case
+            The case run.
+        design : Design
+            Its gains enter the metrics' settings.
+        reference : Reference
+            r(t).
+        settings : SimulationSettings
+            The run settings.
+        law : LawSettings
+            The law settings (gamma, cl_step, robust).
+        X : numpy.ndarray
+            True states, (K + 1) x n.
+        W : numpy.ndarray
+            Weights, (K + 1) x m.
+        LOG : numpy.ndarray
+            K x len(LOG_FIELDS) logged terms, one column per :data:`LOG_FIELDS` entry.
+        PHI : numpy.ndarray
+            Regressor phi(x_meas) per sample, K x m.
+        stack : dict[str, Any]
+            History-stack summary: ``size``, ``lambda_min``, ``rank``, ``time_constant_s`` and
+            optionally ``predicted_param_error_pct``.
+        gp : dict[str, Any] or None
+            GP summary for the JSON, or None.
+        wall_s : float
+            Wall time of the run in s.
+        warnings : list[str] or None, optional
+            The run's warning messages, in order.
+
+        Returns
+        -------
+        SimulationResult
+            The time series, ``phases`` and ``metrics`` (the simulate JSON).
+        """
         K = LOG.shape[0]
         dt = settings.dt
         t = np.arange(K + 1) * dt

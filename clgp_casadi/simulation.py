@@ -59,8 +59,25 @@ MEMORY_FRACTION = 0.5
 
 
 def run_memory_bytes(steps: float, n: int, m: int) -> float:
-    """Bytes of the recorded time series of ``steps`` samples: x, w (K+1 rows), log and phi
-    (K rows), float64."""
+    """Bytes of the recorded time series of ``steps`` samples, float64.
+
+    x, w (K+1 rows), log and phi (K rows):
+    ``8 (K + 1) (n + m) + 8 K (len(LOG_FIELDS) + m)``.
+
+    Parameters
+    ----------
+    steps : float
+        K = T / dt (float: it may be huge).
+    n : int
+        Plant order.
+    m : int
+        Number of weights.
+
+    Returns
+    -------
+    float
+        The size in bytes.
+    """
     return 8.0 * (steps + 1) * (n + m) + 8.0 * steps * (len(LOG_FIELDS) + m)
 
 
@@ -74,7 +91,18 @@ def physical_memory_bytes() -> float:
 
 
 def format_bytes(v: float) -> str:
-    """``1.5e10`` -> ``"14 GiB"``."""
+    """``1.5e10`` -> ``"14 GiB"``.
+
+    Parameters
+    ----------
+    v : float
+        A size in bytes.
+
+    Returns
+    -------
+    str
+        Three significant digits and a binary unit (B to PiB).
+    """
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if v < 1024 or unit == "PiB":
             return f"{v:.3g} {unit}"
@@ -129,9 +157,24 @@ class SimulationSettings:
         return int(round(self.T / self.dt))
 
     def check_size(self, n: int, m: int) -> None:
-        """Raise a :class:`ClgpError` if the time series of a run (T / dt samples of the
-        state, weights, log and regressor, :func:`run_memory_bytes`) would not fit in
-        :data:`MEMORY_FRACTION` of the physical memory."""
+        """Raise a :class:`ClgpError` if the time series of a run would not fit in memory.
+
+        The series are T / dt samples of the state, weights, log and regressor
+        (:func:`run_memory_bytes`); the limits are :data:`MAX_STEPS` samples and
+        :data:`MEMORY_FRACTION` of the physical memory.
+
+        Parameters
+        ----------
+        n : int
+            Plant order.
+        m : int
+            Number of weights.
+
+        Raises
+        ------
+        ClgpError
+            ``T`` (or ``dt`` when dt < 1e-6) when a limit is exceeded.
+        """
         K = self.T / self.dt
         need = run_memory_bytes(K, n, m)
         have = physical_memory_bytes()
@@ -142,7 +185,18 @@ class SimulationSettings:
                             f"{format_bytes(have)}); use a shorter T or a larger dt")
 
     def index(self, t: float) -> int:
-        """Sample index of time t (rounded to the grid)."""
+        """Sample index of time t (rounded to the grid).
+
+        Parameters
+        ----------
+        t : float
+            Time in s.
+
+        Returns
+        -------
+        int
+            ``round(t / dt)``.
+        """
         return int(round(t / self.dt))
 
 
@@ -181,6 +235,29 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     y = gp_sign (a - w^T phi), the stack novelty, the next robust gain, the applied u, the
     saturation flag and the stack target; ``(stack_phi, stack_y)`` is the pair the history
     stack may record (phi(x_meas), a; or the integral-CL window averages).
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic law (plant, regressor, gains, settings).
+    dt : float
+        Sample time in s.
+    substeps : int
+        RK4 steps per sample.
+    N : int
+        GP window size of the ``X_gp`` slot.
+    sensors : SensorSettings, optional
+        Noise inputs and whether x_n' is measured or estimated (default: the paper's exact
+        sensors).
+    actuator : ActuatorSettings, optional
+        Delay, rate limit and saturation (default: the ideal actuator).
+    compensator : casadi.Function or None, optional
+        A fixed compensator ``x -> u_gp`` replacing the GP window slot.
+
+    Returns
+    -------
+    casadi.Function
+        ``sim_step`` with the named inputs and outputs above.
     """
     n, m = law.n, law.m
     ctrl = ControllerSymbols(law, dt, N, window=compensator is None)
