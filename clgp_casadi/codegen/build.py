@@ -47,7 +47,18 @@ class CompileError(RuntimeError):
 
 
 def find_compiler(compiler: str = "gcc") -> str | None:
-    """Absolute path of ``compiler`` on PATH, or None."""
+    """Absolute path of ``compiler`` on PATH, or None.
+
+    Parameters
+    ----------
+    compiler : str, optional
+        Compiler command name or path (default ``"gcc"``).
+
+    Returns
+    -------
+    str or None
+        The path ``shutil.which`` finds, or None if there is none.
+    """
     return shutil.which(compiler)
 
 
@@ -59,6 +70,27 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
     and ``generate(prefix)`` with an explicit directory prefix (no chdir). With
     ``with_jacobians``, each ``f.jacobian()`` (named ``jac_{f}``) is emitted too, which is
     what lets ``ca.external`` differentiate the loaded ``f`` once.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The Functions to generate, at least one, with unique names.
+    name : str
+        Base name of the C and header files; a C identifier.
+    directory : Path
+        Output directory (created if missing).
+    with_jacobians : bool, optional
+        Also generate each Function's Jacobian (default False).
+
+    Returns
+    -------
+    Path
+        ``directory/{name}.c``.
+
+    Raises
+    ------
+    ClgpError
+        If ``name`` is not a C identifier, ``functions`` is empty or its names repeat.
     """
     if not _C_NAME.match(name):
         raise ClgpError("name", f"must be a C identifier, got {name!r}")
@@ -80,7 +112,19 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
 
 @lru_cache(maxsize=8)
 def compiler_identity(cc: str) -> str:
-    """``cc --version`` (first line), part of the cache key: a compiler upgrade rebuilds."""
+    """``cc --version`` (first line), part of the cache key: a compiler upgrade rebuilds.
+
+    Parameters
+    ----------
+    cc : str
+        Compiler path.
+
+    Returns
+    -------
+    str
+        ``"{cc} {first line of --version}"``, or just ``cc`` if it cannot be run (or times
+        out after 30 s).
+    """
     try:
         proc = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False, timeout=30)
     except (OSError, subprocess.TimeoutExpired):
@@ -89,7 +133,22 @@ def compiler_identity(cc: str) -> str:
 
 
 def library_key(source: bytes, cc: str, flags: Sequence[str]) -> str:
-    """16 hex digits of sha256 over the source, the compiler identity, flags and CasADi version."""
+    """16 hex digits of sha256 over the source, the compiler identity, flags and CasADi version.
+
+    Parameters
+    ----------
+    source : bytes
+        The C source.
+    cc : str
+        Compiler path (hashed through :func:`compiler_identity`).
+    flags : sequence of str
+        Compiler flags, in order.
+
+    Returns
+    -------
+    str
+        The first 16 hex digits of the digest.
+    """
     digest = hashlib.sha256()
     for part in (source, compiler_identity(cc).encode(), "\0".join(flags).encode(),
                  ca.CasadiMeta.version().encode()):
@@ -104,8 +163,32 @@ def compile_library(c_file: Path, name: str, directory: Path, *, compiler: str =
 
     ``key`` is :func:`library_key`; an existing library of that name is reused unless
     ``rebuild``. The compiler gets an argument list (no shell) and writes a private
-    temporary file (``mkstemp``) that is renamed atomically. Raises :class:`CompileError`
-    with the compiler's stderr if compilation fails or the compiler is missing.
+    temporary file (``mkstemp``) that is renamed atomically.
+
+    Parameters
+    ----------
+    c_file : Path
+        The C source to compile.
+    name : str
+        Base name of the library.
+    directory : Path
+        Output directory (created if missing).
+    compiler : str, optional
+        Compiler command (default ``"gcc"``).
+    extra_flags : sequence of str, optional
+        Flags appended after :data:`BASE_FLAGS` (they are part of the key).
+    rebuild : bool, optional
+        Compile even if the library exists (default False).
+
+    Returns
+    -------
+    Path
+        The library path.
+
+    Raises
+    ------
+    CompileError
+        If the compiler is not found on PATH or compilation fails (with its stderr).
     """
     cc = find_compiler(compiler)
     if cc is None:
@@ -137,8 +220,36 @@ def build_library(functions: Sequence[ca.Function], name: str, directory: Path, 
 
     Returns ``directory/{name}_{key}.so`` (:func:`compile_library`); ``directory/{name}.c``
     and ``.h`` are left beside it. The source is generated in a private directory and
-    compiled from there, so parallel builds cannot mix sources. ``with_jacobians`` as in
-    :func:`generate_source`.
+    compiled from there, so parallel builds cannot mix sources.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The Functions to put in the library (see :func:`generate_source`).
+    name : str
+        Base name of the source and library; a C identifier.
+    directory : Path
+        Output directory (created if missing).
+    compiler : str, optional
+        Compiler command (default ``"gcc"``).
+    extra_flags : sequence of str, optional
+        Flags appended after :data:`BASE_FLAGS`.
+    with_jacobians : bool, optional
+        As in :func:`generate_source` (default False).
+    rebuild : bool, optional
+        Compile even if the library exists (default False).
+
+    Returns
+    -------
+    Path
+        The library path.
+
+    Raises
+    ------
+    ClgpError
+        As :func:`generate_source`.
+    CompileError
+        As :func:`compile_library`.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -152,7 +263,27 @@ def build_library(functions: Sequence[ca.Function], name: str, directory: Path, 
 
 
 def load_external(fname: str, lib_path: Path) -> ca.Function:
-    """Load Function ``fname`` from the compiled library ``lib_path`` with ``ca.external``."""
+    """Load Function ``fname`` from the compiled library ``lib_path`` with ``ca.external``.
+
+    Parameters
+    ----------
+    fname : str
+        Name of the Function in the library.
+    lib_path : Path
+        The shared library.
+
+    Returns
+    -------
+    casadi.Function
+        The loaded external Function.
+
+    Raises
+    ------
+    ClgpError
+        If ``lib_path`` is not a file.
+    RuntimeError
+        From ``ca.external`` if the library does not load or lacks ``fname``.
+    """
     lib_path = Path(lib_path)
     if not lib_path.is_file():
         raise ClgpError("lib_path", f"no such library: {lib_path}")
@@ -168,7 +299,18 @@ def default_cache_dir() -> Path:
 
 
 def same_signature(f: ca.Function, g: ca.Function) -> bool:
-    """Whether ``g`` has ``f``'s input/output names and sparsity patterns."""
+    """Whether ``g`` has ``f``'s input/output names and sparsity patterns.
+
+    Parameters
+    ----------
+    f, g : casadi.Function
+        The Functions to compare.
+
+    Returns
+    -------
+    bool
+        True if the numbers, names and sparsities of inputs and outputs all match.
+    """
     if (f.n_in(), f.n_out()) != (g.n_in(), g.n_out()) or f.name_in() != g.name_in() \
             or f.name_out() != g.name_out():
         return False
@@ -184,6 +326,30 @@ def compile_function(f: ca.Function, directory: Path | None = None, *,
     same operations in double precision; ``Function.buffer()`` works on it as on ``f``.
     Load-back check: a cached library that does not load, or whose Function does not have
     ``f``'s signature, is rebuilt once (a damaged or foreign file never sticks).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The Function to compile; its name must be a C identifier.
+    directory : Path, optional
+        Library cache; None (default) means :func:`default_cache_dir`.
+    compiler : str, optional
+        Compiler command (default ``"gcc"``).
+
+    Returns
+    -------
+    casadi.Function
+        The loaded external Function.
+
+    Raises
+    ------
+    CompileError
+        If compilation fails, the compiler is missing, or the rebuilt library still lacks
+        ``f``'s signature.
+    ClgpError
+        If ``f``'s name is not a C identifier.
+    RuntimeError
+        From ``ca.external`` if the rebuilt library does not load.
     """
     directory = default_cache_dir() if directory is None else Path(directory)
     lib = build_library([f], f.name(), directory, compiler=compiler)

@@ -183,7 +183,25 @@ class CodegenResult:
         return self.directory / f"{self.plant}_sim"
 
     def load(self, component: str) -> ca.Function:
-        """``ca.external`` of ``{plant}_{component}`` (or ``jac_...``) from the library."""
+        """``ca.external`` of ``{plant}_{component}`` (or ``jac_...``) from the library.
+
+        Parameters
+        ----------
+        component : str
+            A component of :data:`COMPONENTS` (prefixed with the plant name), or an exported C
+            function name as is (e.g. a ``jac_...`` Jacobian).
+
+        Returns
+        -------
+        casadi.Function
+            The Function loaded from :attr:`library`.
+
+        Raises
+        ------
+        ClgpError
+            If no library was built (``compile=False``), the component is not exported, or the
+            library file is missing.
+        """
         if self.library is None:
             raise ClgpError("library", "not built: generate with compile=True")
         name = component if component in self.exported else f"{self.plant}_{component}"
@@ -193,7 +211,21 @@ class CodegenResult:
 
 
 def example_inputs(step: ca.Function) -> list[np.ndarray]:
-    """Deterministic, plausible inputs of ``{plant}_step`` (the example's stdin)."""
+    """Deterministic, plausible inputs of ``{plant}_step`` (the example's stdin).
+
+    ``t = 0.75``, ``ell_gp = sf2_gp = learn = 1``, ``m_rob = 0.05``, ``cl_M = I``; every other
+    input uniform in [-1, 1] (``alpha_gp`` scaled by 0.1) from a fixed seed.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        The fused step Function (its input names and sizes are used).
+
+    Returns
+    -------
+    list of ndarray
+        One array per input of ``step``, of that input's shape.
+    """
     rng = np.random.default_rng(20240601)
     out = []
     for i, name in enumerate(step.name_in()):

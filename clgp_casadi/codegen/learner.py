@@ -42,6 +42,22 @@ def step_record_function(ctrl: ControllerSymbols, name: str, r_ref: ca.SX | None
     With ``r_ref`` (the ``xi`` of a law built on a :class:`~clgp_casadi.reference.FreeReference`),
     the first input is ``r_ref = [r, r', ..., r^(n)]`` at the sample instead of ``t``: the
     reference is a run-time input.
+
+    Parameters
+    ----------
+    ctrl : ControllerSymbols
+        The controller's symbols (law, step inputs and outputs).
+    name : str
+        Name of the Function.
+    r_ref : SX, optional
+        The free reference's symbol, n + 1 entries; None (default) keeps ``t`` as the first
+        input.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs: the step's (``t`` or ``r_ref`` first) and ``a_meas``; outputs:
+        :data:`~clgp_casadi.controller.STEP_OUTPUTS`, ``phi`` and ``w_phi``.
     """
     law = ctrl.law
     outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next, law.phi, ctrl.w_phi])
@@ -55,6 +71,18 @@ def kernel_gradient_function(n: int, name: str) -> ca.Function:
 
     k = se_kernel(d, 0, exp(log_ell), exp(log_sf2)) for the difference d = x_a - x_b, and
     its CasADi gradient: the dK/dtheta of the marginal-likelihood gradient.
+
+    Parameters
+    ----------
+    n : int
+        Input dimension.
+    name : str
+        Name of the Function.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``d``, ``log_ell``, ``log_sf2``; outputs ``k`` and ``dk_dtheta`` (n + 1).
     """
     d, log_ell, log_sf2 = ca.SX.sym("d", n), ca.SX.sym("log_ell", n), ca.SX.sym("log_sf2")
     k = se_kernel(d, ca.SX.zeros(n), ca.exp(log_ell), ca.exp(log_sf2))
@@ -69,6 +97,22 @@ def learner_functions(law: ControlLaw, dt: float, gp_points: int,
     (The learner also calls ``{plant}_cl_matrix`` when the stack changes.) With
     ``runtime_reference`` the step_record is built from the same law on a
     :class:`~clgp_casadi.reference.FreeReference` and takes ``r_ref`` instead of ``t``.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic control law.
+    dt : float
+        Sample time of the CL step [s].
+    gp_points : int
+        GP window size N of the step.
+    runtime_reference : bool, optional
+        Take ``r_ref`` at run time instead of ``t`` (default False).
+
+    Returns
+    -------
+    dict of str to casadi.Function
+        Keys ``step_record``, ``gp_kernel`` and ``gp_kernel_grad``.
     """
     p, n = law.plant.name, law.n
     if runtime_reference:
@@ -94,6 +138,20 @@ def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict
     r_hat``) and of integral CL (:func:`~clgp_casadi.integral_cl.integral_cl_step`; the
     stack pair is the window average), exactly as the simulator composes them; and
     ``{p}_sense_init(x0) -> sense0``, the state at k = 0.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic control law.
+    sensors : SensorSettings
+        Observer bandwidth and integral-CL window.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    dict of str to casadi.Function
+        Keys ``sense`` and ``sense_init``.
     """
     p, n, m = law.plant.name, law.n, law.m
     icl = IntegralCLState(m, max(int(round(sensors.icl_window / dt)), 1))
@@ -117,7 +175,27 @@ def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict
 def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> list[ca.Function]:
     """The true plant of the C simulation: ``{p}_plant_step(x, u, t, d_scale) -> x_next`` (RK4
     with u held), ``{p}_free_acceleration(x, t, d_scale) -> a`` and ``{p}_reference(t) -> r_ref`` (=
-    [r, r', ..., r^(n)]: x_ref is its first n entries)."""
+    [r, r', ..., r^(n)]: x_ref is its first n entries).
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The law; its plant and reference r(t) are used.
+    dt : float
+        Sample time [s].
+    substeps : int, optional
+        RK4 substeps per sample (default 1).
+
+    Returns
+    -------
+    list of casadi.Function
+        ``[plant_step, free_acceleration, reference]``.
+
+    Raises
+    ------
+    ClgpError
+        If the law's reference is not a :class:`~clgp_casadi.reference.Reference` (a free one).
+    """
     p = law.plant.name
     x, u, t, ds = ca.SX.sym("x", law.n), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX.sym("d_scale")
     f = ca.Function("plant", [t, x, u, ds], [law.plant.rhs(t, x, u, ds)])
@@ -157,7 +235,24 @@ def _array(values: np.ndarray) -> str:
 
 
 def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: list[ca.Function]) -> str:
-    """``clgp_learner_config.h``: sizes, compiled-in settings and the generated functions' names."""
+    """``clgp_learner_config.h``: sizes, compiled-in settings and the generated functions' names.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic control law (plant name, n, m, CL step).
+    ls : LearnerSettings
+        Case, simulation settings and refit options compiled in.
+    gp_points : int
+        GP window size N.
+    called : list of casadi.Function
+        The generated Functions the learner calls; ``CLGP_SZ_*`` is their largest work size.
+
+    Returns
+    -------
+    str
+        The header text.
+    """
     p, n, m = law.plant.name, law.n, law.m
     s = ls.settings
     stack: StackSettings = s.stack
@@ -239,7 +334,24 @@ def config_header(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: 
 
 
 def sim_main(law: ControlLaw, ls: LearnerSettings, w0: np.ndarray, plant_fns: list[ca.Function]) -> str:
-    """``{plant}_sim.c``: the closed loop of case ``ls.case`` in C; prints the simulate JSON keys."""
+    """``{plant}_sim.c``: the closed loop of case ``ls.case`` in C; prints the simulate JSON keys.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic control law.
+    ls : LearnerSettings
+        Case and simulation settings (x0, disturbance start, horizon).
+    w0 : ndarray
+        Initial weights w(0), shape (m,).
+    plant_fns : list of casadi.Function
+        The plant Functions of :func:`plant_functions`.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     p, n = law.plant.name, law.n
     s = ls.settings
     case = ls.case
@@ -376,7 +488,29 @@ int main(int argc, char **argv) {{
 
 def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, called: list[ca.Function],
                   w0: np.ndarray, plant_fns: list[ca.Function]) -> dict[str, str]:
-    """The learner's and the simulation's C files by name."""
+    """The learner's and the simulation's C files by name.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The symbolic control law.
+    ls : LearnerSettings
+        What the learner compiles in.
+    gp_points : int
+        GP window size N.
+    called : list of casadi.Function
+        The generated Functions the learner calls (see :func:`config_header`).
+    w0 : ndarray
+        Initial weights w(0), shape (m,).
+    plant_fns : list of casadi.Function
+        The plant Functions of :func:`plant_functions`.
+
+    Returns
+    -------
+    dict of str to str
+        ``clgp_learner_config.h``, ``clgp_learner.h``, ``clgp_learner.c`` and
+        ``{plant}_sim.c`` to their text.
+    """
     return {
         "clgp_learner_config.h": config_header(law, ls, gp_points, called),
         "clgp_learner.h": LEARNER_H,

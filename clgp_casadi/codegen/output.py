@@ -32,7 +32,20 @@ def _sha256(data: bytes) -> str:
 
 @contextmanager
 def locked(directory: Path) -> Iterator[None]:
-    """Hold an exclusive advisory lock on ``directory`` (``flock``; a no-op without fcntl)."""
+    """Hold an exclusive advisory lock on ``directory`` (``flock``; a no-op without fcntl).
+
+    The lock file is ``directory/.clgp-codegen.lock``; ``directory`` is created if missing.
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory.
+
+    Yields
+    ------
+    None
+        While the lock is held; it is released on exit.
+    """
     directory.mkdir(parents=True, exist_ok=True)
     try:
         import fcntl
@@ -48,7 +61,18 @@ def locked(directory: Path) -> Iterator[None]:
 
 
 def read_manifest(directory: Path) -> dict[str, str]:
-    """``{file name: sha256}`` of the files codegen wrote into ``directory`` ({} if none)."""
+    """``{file name: sha256}`` of the files codegen wrote into ``directory`` ({} if none).
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory holding ``.clgp-codegen.json``.
+
+    Returns
+    -------
+    dict of str to str
+        The manifest's ``files`` entry; {} if it is missing, unreadable or malformed.
+    """
     try:
         data = json.loads((Path(directory) / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -58,7 +82,15 @@ def read_manifest(directory: Path) -> dict[str, str]:
 
 
 def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a private temporary file and ``os.replace``."""
+    """Write ``data`` to ``path`` through a private temporary file and ``os.replace``.
+
+    Parameters
+    ----------
+    path : Path
+        Destination; its directory must exist.
+    data : bytes
+        The content.
+    """
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -69,7 +101,23 @@ def atomic_write(path: Path, data: bytes) -> None:
 
 
 def foreign_files(directory: Path, names: list[str], manifest: Mapping[str, str]) -> list[str]:
-    """Those of ``names`` that exist in ``directory`` but were not written by codegen as they are."""
+    """Those of ``names`` that exist in ``directory`` but were not written by codegen as they are.
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory.
+    names : list of str
+        File names about to be written.
+    manifest : mapping of str to str
+        ``{file name: sha256}`` from :func:`read_manifest`.
+
+    Returns
+    -------
+    list of str
+        The names that exist and are not in the manifest, are not regular files, or whose
+        sha256 differs from the manifest's.
+    """
     bad = []
     for name in names:
         path = directory / name
@@ -84,6 +132,20 @@ def write_files(directory: Path, files: Mapping[str, bytes], *, force: bool = Fa
 
     Refuses (one ClgpError naming ``out``) if one of them would replace a file codegen did
     not write, unless ``force``. Updates the manifest after the files are in place.
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory.
+    files : mapping of str to bytes
+        File name to content.
+    force : bool, optional
+        Overwrite foreign or edited files (default False).
+
+    Raises
+    ------
+    ClgpError
+        If, without ``force``, a file would replace one that :func:`foreign_files` reports.
     """
     directory = Path(directory)
     manifest = read_manifest(directory)

@@ -96,7 +96,20 @@ def _list(values: Sequence[int]) -> str:
 
 
 def sizes_header(info: ControllerInfo, functions: Sequence[ca.Function]) -> str:
-    """``{plant}_controller_sizes.h``: dimensions, nonzeros and work sizes as macros."""
+    """``{plant}_controller_sizes.h``: dimensions, nonzeros and work sizes as macros.
+
+    Parameters
+    ----------
+    info : ControllerInfo
+        Plant name, dimensions, window size and sample time.
+    functions : sequence of casadi.Function
+        Every Function in ``{plant}_controller.c``.
+
+    Returns
+    -------
+    str
+        The header text.
+    """
     P = info.macro
     guard = f"{P}_CONTROLLER_SIZES_H"
     lines = [
@@ -133,7 +146,20 @@ def sizes_header(info: ControllerInfo, functions: Sequence[ca.Function]) -> str:
 
 
 def example_main(info: ControllerInfo, step: ca.Function) -> str:
-    """``main.c``: read the step inputs from stdin, run one step, print every output."""
+    """``main.c``: read the step inputs from stdin, run one step, print every output.
+
+    Parameters
+    ----------
+    info : ControllerInfo
+        Plant name and dimensions.
+    step : casadi.Function
+        The fused ``{plant}_step`` Function.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     p, F = info.plant, step.name().upper()
     order = "\n".join(f" *   {name:<9} {_nnz(step, False)[i]:>5} numbers  {DESCRIPTIONS.get(name, '')}"
                       for i, name in enumerate(step.name_in()))
@@ -225,6 +251,20 @@ def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True) -> str:
 
     Without ``sim`` (a controller with an external compensator, no learner), ``make sim``
     says so and fails.
+
+    Parameters
+    ----------
+    info : ControllerInfo
+        Plant name.
+    step : casadi.Function
+        The fused step Function.
+    sim : bool, optional
+        Include the learner and closed-loop simulation targets (default True).
+
+    Returns
+    -------
+    str
+        The Makefile text.
     """
     text = _makefile(info)
     if not sim:
@@ -296,7 +336,20 @@ clean:
 
 
 def example_input(step: ca.Function, inputs: Sequence[np.ndarray]) -> str:
-    """``example_input.txt``: one line per step input, entries column-major (%.17g)."""
+    """``example_input.txt``: one line per step input, entries column-major (%.17g).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        The fused step Function.
+    inputs : sequence of ndarray
+        One array per step input (e.g. from ``example_inputs``).
+
+    Returns
+    -------
+    str
+        The text, one line per input.
+    """
     lines = [" ".join(f"{x:.17g}" for x in np.asarray(v, dtype=float).ravel(order="F")) for v in inputs]
     return "\n".join(lines) + "\n"
 
@@ -315,7 +368,22 @@ def _work(f: ca.Function) -> str:
 
 
 def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Function) -> str:
-    """``README.md``: files, build, calling sequence, and every function's signature."""
+    """``README.md``: files, build, calling sequence, and every function's signature.
+
+    Parameters
+    ----------
+    info : ControllerInfo
+        Plant, dimensions, gains, reference and law settings.
+    functions : sequence of casadi.Function
+        Every Function in ``{plant}_controller.c``.
+    step : casadi.Function
+        The fused step Function.
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     p, P = info.plant, info.macro
     law = info.law
     parts = [
