@@ -124,7 +124,33 @@ class VerificationBox:
             raise ClgpError("box small_e_decades", f"must be >= 0, got {self.small_e_decades}")
 
     def sample(self, n: int, m: int, N: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp, u_ref`` (1 x N)."""
+        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp, u_ref`` (1 x N).
+
+        Each coordinate is uniform in its box (``|e_i| <= e``, ``|x_i| <= x``, ``|w~_j| <=
+        w_tilde``, the (low, high) ranges of d, u_GP, r^(n)); a ``small_e_fraction`` of the e
+        samples is then scaled by ``10^U(-small_e_decades, 0)``.
+
+        Parameters
+        ----------
+        n : int
+            Plant order (length of e and x).
+        m : int
+            Regressor length (length of w~).
+        N : int
+            Number of samples.
+        rng : numpy.random.Generator
+            The random source.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Keys ``e``, ``x``, ``w_tilde``, ``d``, ``u_gp`` and ``u_ref``.
+
+        Raises
+        ------
+        ClgpError
+            If a half-width has neither 1 nor the needed number of entries.
+        """
         be, bx, bw = (_half_widths(k, getattr(self, k), s) for k, s in (("e", n), ("x", n), ("w_tilde", m)))
         e = rng.uniform(-1.0, 1.0, (n, N)) * be[:, None]
         small = rng.random(N) < self.small_e_fraction
@@ -140,7 +166,27 @@ class VerificationBox:
 
     def x_grid(self, n: int, per_axis: int = 11, max_points: int = 100_000) -> np.ndarray:
         """A regular grid of the x box (n x G; ``per_axis`` points per axis, corners included),
-        thinned to 3 points per axis when it would exceed ``max_points`` (empty beyond that)."""
+        thinned to 3 points per axis when it would exceed ``max_points`` (empty beyond that).
+
+        Parameters
+        ----------
+        n : int
+            Plant order.
+        per_axis : int, optional
+            Points per axis (default 11).
+        max_points : int, optional
+            Largest grid size G allowed (default 100000).
+
+        Returns
+        -------
+        ndarray
+            The grid, n x G with G = per_axis^n, 3^n or 0.
+
+        Raises
+        ------
+        ClgpError
+            If the x half-widths have neither 1 nor n entries.
+        """
         bx = _half_widths("x", self.x, n)
         k = next((k for k in (per_axis, 3) if k**n <= max_points), 0)
         if k == 0:
@@ -161,10 +207,34 @@ def unchecked_design(order: int, k: Sequence[float], *, Q: np.ndarray | None = N
     """A :class:`Design` for any gains, bypassing the Hurwitz check of :func:`design`.
 
     For negative controls only.  Without ``P``, P solves ``A_cl^T P + P A_cl + S = 0``
-    (scipy); for non-Hurwitz k that P is indefinite, so ``V = e^T P e`` is no Lyapunov
-    function even though ``V' = -e^T S e + ...`` still holds by construction: the static
-    checks (hurwitz, p_min_eig) catch it, not the pointwise test.  Giving the P of a
-    valid design instead makes the pointwise test find violations.
+    (scipy), ``A_cl = A - b k^T``, ``S = Q + R k k^T``; for non-Hurwitz k that P is
+    indefinite, so ``V = e^T P e`` is no Lyapunov function even though ``V' = -e^T S e + ...``
+    still holds by construction: the static checks (hurwitz, p_min_eig) catch it, not the
+    pointwise test.  Giving the P of a valid design instead makes the pointwise test find
+    violations.
+
+    Parameters
+    ----------
+    order : int
+        Plant order n.
+    k : sequence of float
+        Gains k, n finite values.
+    Q : ndarray, optional
+        State weight, n x n (default I).
+    R : float, optional
+        Input weight (default 1).
+    P : ndarray, optional
+        Lyapunov matrix to use as is (symmetrized); default: solve the equation above.
+
+    Returns
+    -------
+    Design
+        The design with ``P = (P + P^T) / 2``.
+
+    Raises
+    ------
+    ClgpError
+        If ``k`` is not n finite numbers, or the Lyapunov equation has no unique solution.
     """
     n = int(order)
     kk = finite_vector("gains", k, length=n)
@@ -261,6 +331,17 @@ def vdot_function(loop: ClosedLoop) -> ca.Function:
     ``e2 = ||e||^2``, ``s = b^T P e``, ``r0`` = the residual ``b^T (e' - A_cl e)`` without
     the robust term (m = 0).
 
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop of :func:`verification_loop`.
+
+    Returns
+    -------
+    casadi.Function
+        SX Function with inputs ``e`` (n), ``x`` (n), ``w_tilde`` (m), ``d``, ``u_gp``,
+        ``u_ref`` and outputs ``vdot``, ``e2``, ``s``, ``r0``.
+
     Raises
     ------
     TypeError
@@ -292,7 +373,24 @@ def vdot_function(loop: ClosedLoop) -> ca.Function:
 
 def check_samples_memory(samples: int, n: int, m: int) -> None:
     """Raise a :class:`ClgpError` if ``samples`` points (inputs, outputs and ratios, float64)
-    would take more than :data:`~clgp_casadi.simulation.MEMORY_FRACTION` of the physical memory."""
+    would take more than :data:`~clgp_casadi.simulation.MEMORY_FRACTION` of the physical memory.
+
+    The need is estimated as ``8 samples (2 n + m + 8)`` bytes.
+
+    Parameters
+    ----------
+    samples : int
+        Number of pointwise samples.
+    n : int
+        Plant order.
+    m : int
+        Regressor length.
+
+    Raises
+    ------
+    ClgpError
+        If the estimate exceeds ``MEMORY_FRACTION`` of the physical memory.
+    """
     from clgp_casadi.simulation import MEMORY_FRACTION, format_bytes, physical_memory_bytes
     need = 8.0 * samples * (2 * n + m + 2 + 4 + 2)  # e, x, w~, d, u_GP; 4 outputs; ratios, mask
     have = physical_memory_bytes()
@@ -475,7 +573,31 @@ def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("
                       law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
                       reference: ReferenceSpec = None,
                       floor_factor: float = DEFAULT_FLOOR_FACTOR) -> tuple[TrajectoryCheck, ...]:
-    """Simulate each of ``cases`` and return its :func:`trajectory_check`."""
+    """Simulate each of ``cases`` and return its :func:`trajectory_check`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    design : Design
+        Gains and P.
+    cases : sequence of str, optional
+        Case names (default b, d and e).
+    law : LawSettings, optional
+        Law settings; ``law.gamma`` is the Gamma of the composite function.
+    settings : SimulationSettings, optional
+        Simulation settings; ``settings.learning_end`` ends the CL phase.
+    reference : ReferenceSpec, optional
+        The reference r(t), as :func:`~clgp_casadi.simulation.simulate` takes it (None: its
+        default).
+    floor_factor : float, optional
+        The noise floor factor F (floor ``F dt (1 + |u_rob|)`` on ||e||).
+
+    Returns
+    -------
+    tuple of TrajectoryCheck
+        One per case, in order.
+    """
     results = simulate_cases(plant, design, cases=cases, law=law, settings=settings, reference=reference)
     return tuple(trajectory_check(res, law.gamma, settings.learning_end, floor_factor) for res in results)
 
@@ -483,7 +605,29 @@ def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("
 def simulate_cases(plant: Plant, design: Design, *, cases: Sequence[str] = ("b", "d", "e"),
                    law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
                    reference: ReferenceSpec = None) -> tuple[SimulationResult, ...]:
-    """The simulated runs the trajectory and sampled-loop checks read, one per case."""
+    """The simulated runs the trajectory and sampled-loop checks read, one per case.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    design : Design
+        Gains and P.
+    cases : sequence of str, optional
+        Case names (default b, d and e).
+    law : LawSettings, optional
+        Law settings.
+    settings : SimulationSettings, optional
+        Simulation settings.
+    reference : ReferenceSpec, optional
+        The reference r(t), as :func:`~clgp_casadi.simulation.simulate` takes it (None: its
+        default).
+
+    Returns
+    -------
+    tuple of SimulationResult
+        One per case, in order.
+    """
     return tuple(simulate(plant, c, design=design, reference=reference, law=law, settings=settings) for c in cases)
 
 

@@ -26,7 +26,17 @@ def _positive(v: np.ndarray) -> np.ndarray:
 
 
 def plot_lyapunov_trajectories(ax: Axes, trajectories: tuple[TrajectoryCheck, ...]) -> None:
-    """V(t) of each case on a log scale; composite during learning dashed; phases shaded."""
+    """V(t) of each case on a log scale; composite during learning dashed; phases shaded.
+
+    The composite is ``V + w~^T Gamma^-1 w~`` with ``V = e^T P e``.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axes to draw on.
+    trajectories : tuple of TrajectoryCheck
+        The checked runs; if empty, the axes only say so.
+    """
     if not trajectories:
         ax.text(0.5, 0.5, "no trajectories simulated", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
@@ -56,7 +66,18 @@ def plot_lyapunov_trajectories(ax: Axes, trajectories: tuple[TrajectoryCheck, ..
 
 
 def plot_vdot_histogram(ax: Axes, report: VerificationReport) -> None:
-    """Histogram of V'/||e||^2 over the samples, log count axis."""
+    """Histogram of V'/||e||^2 over the samples, log count axis.
+
+    Negative ratios (decrease) and violations (V' >= 0) are drawn in two colors, with the
+    bound ``-lambda_min(S)`` as a dashed line.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axes to draw on.
+    report : VerificationReport
+        The report whose pointwise ratios are plotted.
+    """
     pw = report.pointwise
     r = pw.ratios[np.isfinite(pw.ratios)]
     if r.size == 0:

@@ -89,7 +89,21 @@ class SampledCase:
 
 
 def sampled_case(result: SimulationResult) -> SampledCase:
-    """:class:`SampledCase` of one run: V_k is the logged ``e_k^T P e_k`` at sample k."""
+    """:class:`SampledCase` of one run: V_k is the logged ``e_k^T P e_k`` at sample k.
+
+    A step k -> k + 1 decreases when ``V_k+1 < V_k`` (a NaN step does not); the ultimate
+    bound of a sample range is the largest ``||e_k||`` over its non-decreasing steps.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The simulated run (its V, e, phases and reference).
+
+    Returns
+    -------
+    SampledCase
+        Bounds and decrease fractions for the run and per phase.
+    """
     V = np.asarray(result.V, float)
     K = V.size
     e_norm = np.linalg.norm(result.e[:K], axis=1)
