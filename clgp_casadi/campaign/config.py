@@ -73,6 +73,24 @@ class CampaignConfig:
     plant_size: tuple[int, int] = (1, 1)
 
     def with_verify_samples(self, n: int) -> CampaignConfig:
+        """This campaign with every run's ``verify_samples`` set to ``n``.
+
+        Parameters
+        ----------
+        n : int
+            Pointwise samples per run, an integer >= 1.
+
+        Returns
+        -------
+        CampaignConfig
+            A copy with the new sample count.
+
+        Raises
+        ------
+        ClgpError
+            Naming ``verify_samples``, if ``n`` is not an integer >= 1 or the samples would not
+            fit in memory for the largest plant (:func:`~clgp_casadi.verification.checks.check_samples_memory`).
+        """
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")
         _wrap("verify_samples", check_samples_memory, n, *self.plant_size)
@@ -304,7 +322,23 @@ def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
 
 
 def load_config(path: str | Path) -> CampaignConfig:
-    """Read and validate a campaign TOML file."""
+    """Read and validate a campaign TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file; relative plant file (.py) paths in it are taken from its directory.
+
+    Returns
+    -------
+    CampaignConfig
+        The validated run list (see :func:`parse_config`).
+
+    Raises
+    ------
+    ClgpError
+        If the file does not exist, is not valid TOML, or its contents are invalid.
+    """
     p = Path(path)
     if not p.is_file():
         raise ClgpError("config", f"no such file: {p}")

@@ -41,6 +41,16 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
     BLAS runs on one thread inside (:func:`clgp_casadi.blas_threads.single_threaded_blas`,
     threadpoolctl at run time), in every executor alike: the GP fit's last digits depend on
     the BLAS thread count, so serial, process and dask runs give the same table.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run: plant, case, gains, law, simulation and verification settings.
+
+    Returns
+    -------
+    dict of str to Any
+        The run's row: its parameters, ``status`` and the results (or the failure).
     """
     with single_threaded_blas():
         return _execute_run(spec)
@@ -146,7 +156,26 @@ RowSink = Callable[[dict[str, Any]], None]
 def check_scheduler(address: str, timeout: float) -> str:
     """Return ``address`` as ``scheme://host:port`` after checking, within ``timeout`` seconds,
     that the host resolves and something accepts TCP connections on the port; else a
-    :class:`ClgpError` naming ``scheduler``."""
+    :class:`ClgpError` naming ``scheduler``.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://HOST:PORT``, ``tls://HOST:PORT`` or ``HOST:PORT`` (then ``tcp://`` is added).
+    timeout : float
+        Connection timeout [s].
+
+    Returns
+    -------
+    str
+        The address with its scheme.
+
+    Raises
+    ------
+    ClgpError
+        If the address is malformed, the host does not resolve, or no connection is
+        accepted within ``timeout``.
+    """
     import socket
     from urllib.parse import urlsplit
 
@@ -173,13 +202,41 @@ def check_scheduler(address: str, timeout: float) -> str:
 
 def estimate_seconds(runs: Sequence[RunSpec], workers: int) -> float:
     """Rough wall time of ``runs`` on ``workers``: :data:`SECONDS_PER_STEP` per simulated
-    sample plus :data:`SECONDS_PER_VERIFY_SAMPLE` per pointwise sample."""
+    sample plus :data:`SECONDS_PER_VERIFY_SAMPLE` per pointwise sample.
+
+    ``T = sum_runs (steps SECONDS_PER_STEP + verify_samples SECONDS_PER_VERIFY_SAMPLE) / workers``.
+
+    Parameters
+    ----------
+    runs : sequence of RunSpec
+        The runs.
+    workers : int
+        Parallel workers (at least 1 is assumed).
+
+    Returns
+    -------
+    float
+        The estimate [s].
+    """
     total = sum(r.settings.steps() * SECONDS_PER_STEP + r.verify_samples * SECONDS_PER_VERIFY_SAMPLE for r in runs)
     return total / max(workers, 1)
 
 
 def large_campaign_message(config: CampaignConfig, workers: int) -> str | None:
-    """The warning for a campaign of more than :data:`LARGE_CAMPAIGN_RUNS` runs (else None)."""
+    """The warning for a campaign of more than :data:`LARGE_CAMPAIGN_RUNS` runs (else None).
+
+    Parameters
+    ----------
+    config : CampaignConfig
+        The campaign.
+    workers : int
+        Parallel workers, for :func:`estimate_seconds`.
+
+    Returns
+    -------
+    str or None
+        The message with the run count and estimated duration, or None for a small campaign.
+    """
     if len(config.runs) <= LARGE_CAMPAIGN_RUNS:
         return None
     eta = estimate_seconds(config.runs, workers)
@@ -287,6 +344,19 @@ class CampaignResult:
         return sorted(self.rows, key=key)
 
     def summary_text(self, top: int = 10) -> str:
+        """The summary: a head line (runs, failures, executor, workers, wall time, runs/min)
+        and a Markdown table of the worst runs (:meth:`worst_first`).
+
+        Parameters
+        ----------
+        top : int, optional
+            Rows in the table (default 10).
+
+        Returns
+        -------
+        str
+            The text.
+        """
         n_fail = sum(1 for r in self.rows if not (r.get("status") == "ok" and r.get("passed")))
         done = f" (interrupted: {len(self.rows)} of {self.planned} runs)" if self.interrupted else ""
         head = (f"campaign {self.name}{done}: {len(self.rows)} runs, {n_fail} failed or unverified; "
@@ -317,6 +387,40 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     and returns the rows finished so far (``result.interrupted``).  A ``scheduler`` address
     is checked first (:func:`check_scheduler`, ``scheduler_timeout`` seconds).  Above
     :data:`LARGE_CAMPAIGN_RUNS` runs a warning with :func:`estimate_seconds` comes first.
+
+    Parameters
+    ----------
+    config : CampaignConfig
+        The campaign (:func:`~clgp_casadi.campaign.config.load_config`).
+    executor : {"dask", "process", "serial"}, optional
+        Default: ``"dask"`` if dask.distributed is installed, else ``"process"``.
+    workers : int, optional
+        Parallel workers (default ``os.cpu_count()``); ignored for ``"serial"``.
+    scheduler : str, optional
+        Address of a running dask scheduler (dask executor only).
+    progress : bool, optional
+        Show a progress bar on stderr (default True).
+    sink : callable, optional
+        ``sink(row)`` for each finished run.
+    scheduler_timeout : float, optional
+        Timeout [s] of the scheduler check (default :data:`DEFAULT_SCHEDULER_TIMEOUT`).
+
+    Returns
+    -------
+    CampaignResult
+        The rows sorted by run id, with executor, workers and wall time.
+
+    Warns
+    -----
+    LargeCampaignWarning
+        For more than :data:`LARGE_CAMPAIGN_RUNS` runs.
+
+    Raises
+    ------
+    ClgpError
+        If ``config`` is not a CampaignConfig, ``scheduler`` is given with a non-dask
+        executor, the executor is unknown or dask is not installed for it, ``workers < 1``,
+        ``scheduler_timeout`` is not positive, or the scheduler check fails.
     """
     if not isinstance(config, CampaignConfig):
         raise ClgpError("config", f"must be a CampaignConfig (load_config(path)), got {type(config).__name__}")
