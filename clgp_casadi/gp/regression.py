@@ -437,9 +437,10 @@ class GaussianProcess:
         ------
         ClgpError
             If ``X``/``y`` are not numeric arrays of matching shapes, are not finite or have
-            fewer than 2 points; if ``ell`` has neither 1 nor n (1 if isotropic) entries; if the
-            given ``ell``/``sf2``/``sn2`` lie outside their bounds; if no start gives a finite
-            log marginal likelihood; or if the kernel matrix is not finite.
+            fewer than 2 points; if ``ell`` has neither 1 nor n (1 if isotropic) entries; if
+            the given ``ell``/``sf2``/``sn2`` lie outside their bounds (with ``optimize=True``);
+            if no start gives a finite log marginal likelihood; or if the kernel matrix is not
+            finite.
         """
         with single_threaded_blas():
             return self._fit(X, y)
