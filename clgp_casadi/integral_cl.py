@@ -42,6 +42,7 @@ class IntegralCLState:
 
     @property
     def size(self) -> int:
+        """Length 2 m + 2 + N (m + 2): I_phi, I_gu, phi_prev, g_prev, then N ring rows [I_phi, I_gu, x_n]."""
         return 2 * self.m + 2 + self.N * (self.m + 2)
 
     def initial(self, phi0: np.ndarray, g0: float, xn0: float) -> np.ndarray:

@@ -46,10 +46,12 @@ class SimulationResult:
 
     @property
     def u(self) -> np.ndarray:
+        """The commanded control u_k at every sample (length K)."""
         return self.terms["u"]
 
     @property
     def V(self) -> np.ndarray:
+        """The Lyapunov function V_k = e_k^T P e_k at every sample (length K)."""
         return self.terms["V"]
 
     def to_json(self) -> dict[str, Any]:

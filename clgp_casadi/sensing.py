@@ -66,6 +66,7 @@ class SensorSettings:
 
     @property
     def noisy(self) -> bool:
+        """True when some measurement has a positive noise standard deviation."""
         return any(v > 0 for v in self.meas_noise)
 
     def noise_std(self, n: int) -> np.ndarray:

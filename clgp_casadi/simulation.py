@@ -154,6 +154,7 @@ class SimulationSettings:
                             f"got {self.sensors.icl_window:g} s")
 
     def steps(self) -> int:
+        """Number of samples K = round(T / dt)."""
         return int(round(self.T / self.dt))
 
     def check_size(self, n: int, m: int) -> None:

@@ -134,6 +134,7 @@ class _Progress:
 
 
 def dask_available() -> bool:
+    """True when dask.distributed is importable (the ``distributed`` extra)."""
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -325,14 +326,17 @@ class CampaignResult:
 
     @property
     def interrupted(self) -> bool:
+        """True when the campaign stopped before every planned run finished (e.g. Ctrl-C)."""
         return 0 <= self.planned != len(self.rows)
 
     @property
     def all_passed(self) -> bool:
+        """True when every run finished without error and passed its verification."""
         return all(r.get("status") == "ok" and r.get("passed") for r in self.rows)
 
     @property
     def runs_per_minute(self) -> float:
+        """Throughput, 60 * runs / wall_s (NaN before any wall time was measured)."""
         return 60.0 * len(self.rows) / self.wall_s if self.wall_s > 0 else float("nan")
 
     def worst_first(self) -> list[dict[str, Any]]:

@@ -28,6 +28,7 @@ class Default:
         self.target, self.attr, self.convert = target, attr, convert
 
     def value(self) -> Any:
+        """The default itself, looked up in its settings dataclass or function only now (lazily)."""
         module, _, name = self.target.partition(":")
         obj: Any = importlib.import_module(module)
         for part in name.split("."):

@@ -76,6 +76,7 @@ class ControllerInfo:
 
     @property
     def macro(self) -> str:
+        """The plant name in upper case, the prefix of the generated C macros."""
         return self.plant.upper()
 
 

@@ -109,9 +109,11 @@ class PredictorCallback(ca.Callback):
         self.construct(name, dict(opts or {}))
 
     def get_n_in(self) -> int:
+        """One input, x (CasADi ``Callback`` interface)."""
         return 1
 
     def get_n_out(self) -> int:
+        """One output, u_GP = mu(x) (CasADi ``Callback`` interface)."""
         return 1
 
     def get_name_in(self, i: int) -> str:

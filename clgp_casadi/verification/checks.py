@@ -195,6 +195,7 @@ class VerificationBox:
         return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
 
     def to_json(self) -> dict[str, Any]:
+        """The box as plain JSON values."""
         return {"e": np.asarray(self.e, float).tolist(), "x": np.asarray(self.x, float).tolist(),
                 "w_tilde": np.asarray(self.w_tilde, float).tolist(), "d": list(map(float, self.d)),
                 "u_gp": list(map(float, self.u_gp)), "u_ref": list(map(float, self.u_ref)),
@@ -267,10 +268,12 @@ class StaticChecks:
 
     @property
     def passed(self) -> bool:
+        """A_cl Hurwitz, P > 0, S > 0 and the relative Lyapunov residual within ``LYAP_RTOL``."""
         return (self.hurwitz and self.p_min_eig > 0 and self.s_min_eig > 0
                 and self.lyap_residual_rel <= LYAP_RTOL)
 
     def to_json(self) -> dict[str, Any]:
+        """The static checks as plain JSON values, ``passed`` included."""
         return {"hurwitz": self.hurwitz, "max_real_pole": self.max_real_pole,
                 "poles": [[float(p.real), float(p.imag)] for p in self.poles],
                 "p_min_eig": self.p_min_eig, "p_asymmetry": self.p_asymmetry, "s_min_eig": self.s_min_eig,
@@ -412,6 +415,7 @@ class PointwiseCheck:
     ratios: np.ndarray = field(repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
+        """The pointwise check as plain JSON values (quantiles of V'/||e||^2, the worst sample)."""
         q = np.quantile(self.ratios, [0.0, 0.5, 1.0]) if self.ratios.size else [np.nan] * 3
         return {"samples": self.samples, "violations": self.violations,
                 "max_vdot_over_e2": self.max_vdot_over_e2, "vdot_bound_neg_lambda_min_S": self.vdot_bound,
@@ -509,6 +513,7 @@ class TrajectoryCheck:
     composite: np.ndarray = field(repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
+        """This case's trajectory figures as plain JSON values."""
         return {"case": self.case, "floor_factor": self.floor_factor, "steps": self.steps,
                 "steps_above_floor": self.steps_above_floor, "decrease_fraction": self.decrease_fraction,
                 "phase_fractions": self.phase_fractions, "composite_fraction": self.composite_fraction,

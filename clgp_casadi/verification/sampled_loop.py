@@ -80,6 +80,7 @@ class SampledCase:
     finite: bool
 
     def to_json(self) -> dict[str, Any]:
+        """This case's figures as plain JSON values."""
         return {"case": self.case, "certified": self.certified, "steps": self.steps,
                 "final_phase": self.final_phase, "ultimate_bound_e": self.ultimate_bound_e,
                 "run_ultimate_bound_e": self.run_ultimate_bound_e, "decrease_fraction": self.decrease_fraction,
@@ -150,10 +151,12 @@ class SampledLoopCheck:
 
     @property
     def certified(self) -> tuple[SampledCase, ...]:
+        """The cases that decide the verdict (those with the robust term on: d and e)."""
         return tuple(c for c in self.cases if c.certified)
 
     @property
     def ultimate_bound_e(self) -> float | None:
+        """The largest final-phase bound of the deciding cases (NaN if any is not finite; None without them)."""
         vals = [c.ultimate_bound_e for c in self.certified]
         if not vals:
             return None
@@ -161,11 +164,13 @@ class SampledLoopCheck:
 
     @property
     def limit(self) -> float | None:
+        """The accepted bound, ``tolerance * max ||x_ref||`` over the deciding cases (None without them)."""
         refs = [c.reference_norm for c in self.certified]
         return self.tolerance * max(refs) if refs else None
 
     @property
     def passed(self) -> bool | None:
+        """``ultimate_bound_e <= limit`` with every figure finite (None when no deciding case ran)."""
         ub, lim = self.ultimate_bound_e, self.limit
         if ub is None or lim is None:
             return None
@@ -183,6 +188,7 @@ class SampledLoopCheck:
                 f"{self.tolerance:g} x max ||x_ref|| = {lim:.3g}")
 
     def to_json(self) -> dict[str, Any]:
+        """The ``sampled_loop`` key of the verify JSON: bound, verdict, tolerance, limit and each case."""
         return {"ultimate_bound_e": self.ultimate_bound_e, "passed": self.passed, "tolerance": self.tolerance,
                 "limit": self.limit, "cases": {c.case: c.to_json() for c in self.cases}}
 
