@@ -89,6 +89,25 @@ def test_mean_parameters_are_padded_for_fixed_size_function():
     np.testing.assert_allclose(got, w.predict(xs), atol=1e-12)
 
 
+def test_window_reads_test_points_as_gaussian_process_does():
+    """One reading of X for every predict: a 1-D X is M points when n = 1, one point when n > 1."""
+    w1 = GPWindow(capacity=10)
+    for x in np.linspace(-1.0, 1.0, 8):
+        w1.add([x], np.sin(3 * x))
+    gp = w1.refit()
+    Xs = np.array([-0.3, 0.1, 0.4])
+    np.testing.assert_array_equal(w1.predict(Xs), w1.predict(Xs[:, None]))
+    np.testing.assert_allclose(w1.predict(Xs), gp.predict(Xs), atol=1e-12)  # same factor, same code
+    w2 = GPWindow(capacity=5)
+    for x in ([0.0, 1.0], [1.0, 0.0], [0.5, 0.5]):
+        w2.add(x, sum(x))
+    w2.refit()
+    np.testing.assert_array_equal(w2.predict([0.2, 0.3]), w2.predict([[0.2, 0.3]]))
+    with pytest.raises(ClgpError) as err:
+        w2.predict("not numbers")
+    assert err.value.field == "X"
+
+
 def test_window_errors():
     w = GPWindow(capacity=5)
     with pytest.raises(ClgpError, match="no fitted posterior"):

@@ -333,6 +333,44 @@ def _as_training_data(X: object, y: object) -> tuple[np.ndarray, np.ndarray]:
     return Xa, ya
 
 
+def as_test_points(X: object, n: int) -> np.ndarray:
+    """Test inputs as an M x n array, read as :meth:`GaussianProcess.fit` reads its X.
+
+    A scalar is one point; a 1-D X is M points of dimension 1 when n = 1 (a column) and, for
+    n > 1, one point of length n (a row).
+
+    Parameters
+    ----------
+    X : array_like
+        The test inputs.
+    n : int
+        The input dimension of the training data.
+
+    Returns
+    -------
+    ndarray
+        ``X`` as a finite M x n float array.
+
+    Raises
+    ------
+    ClgpError
+        If ``X`` is not numeric, has not n columns or is not finite.
+    """
+    try:
+        Xa = np.asarray(X, dtype=float)
+    except (TypeError, ValueError):
+        raise ClgpError("X", "must be an array of numbers") from None
+    if Xa.ndim == 0:
+        Xa = Xa.reshape(1, 1)
+    elif Xa.ndim == 1:
+        Xa = Xa[:, None] if n == 1 else Xa[None, :]
+    if Xa.shape[-1] != n or Xa.ndim != 2:
+        raise ClgpError("X", f"must have {n} columns (input dimension), got {Xa.shape}")
+    if not np.all(np.isfinite(Xa)):
+        raise ClgpError("X", "must be finite (found NaN or inf)")
+    return Xa
+
+
 @overload
 def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 @overload
@@ -614,22 +652,7 @@ class GaussianProcess:
 
     def _check_x(self, X: object) -> np.ndarray:
         self._check_fitted()
-        n = self.X_train_.shape[1]
-        try:
-            Xa = np.asarray(X, dtype=float)
-        except (TypeError, ValueError):
-            raise ClgpError("X", "must be an array of numbers") from None
-        # As in fit: a 1-D X is N points of dimension 1 when n = 1 (a column); for n > 1 a
-        # 1-D X of length n is one point (a row).
-        if Xa.ndim == 0:
-            Xa = Xa.reshape(1, 1)
-        elif Xa.ndim == 1:
-            Xa = Xa[:, None] if n == 1 else Xa[None, :]
-        if Xa.shape[-1] != n or Xa.ndim != 2:
-            raise ClgpError("X", f"must have {n} columns (input dimension), got {Xa.shape}")
-        if not np.all(np.isfinite(Xa)):
-            raise ClgpError("X", "must be finite (found NaN or inf)")
-        return Xa
+        return as_test_points(X, self.X_train_.shape[1])
 
     def predict(self, X: object, return_std: bool = False, include_noise: bool = False
                 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:

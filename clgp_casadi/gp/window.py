@@ -31,6 +31,7 @@ from clgp_casadi.gp.regression import (
     GaussianProcess,
     GPMeanParameters,
     GPSettings,
+    as_test_points,
     cholesky_with_jitter,
     posterior,
     se_kernel_diag,
@@ -271,7 +272,8 @@ class GPWindow:
         Parameters
         ----------
         X : array_like
-            Test points, M x n (a 1-D array is one point).
+            Test points, M x n, read as :func:`~clgp_casadi.gp.regression.as_test_points`
+            reads them (as ``GaussianProcess.predict`` does).
         return_std : bool, optional
             Also return the latent standard deviation (default False).
 
@@ -289,10 +291,7 @@ class GPWindow:
         L = self._require_factor()
         ell, sf2, _ = self._hyperparameters()
         Xw = self._points()
-        Xa = np.atleast_2d(np.asarray(X, dtype=float))
-        if Xa.ndim != 2 or Xa.shape[1] != Xw.shape[1] or not np.all(np.isfinite(Xa)):
-            raise ClgpError("X", f"must be finite with {Xw.shape[1]} columns, "
-                            f"got shape {Xa.shape}")
+        Xa = as_test_points(X, Xw.shape[1])
         Ks = se_kernel_matrix(Xa, Xw, ell, sf2)
         if not return_std:
             return posterior(L, self.alpha, Ks, None)[0]
