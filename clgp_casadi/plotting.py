@@ -1,6 +1,7 @@
 """Figures: one run (``clgp simulate --plot``) and the paper's Figure 3 panels."""
 from __future__ import annotations
 
+import contextlib
 import gc
 import multiprocessing
 import os
@@ -323,17 +324,16 @@ def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:
     drawn (a worker that raised or died, or no process could be forked)."""
     left = list(range(len(_PANELS)))
     gc.freeze()  # the objects inherited stay untouched by the workers' collections: fewer copied pages
+    # A fork that fails (process limit, memory) leaves every panel to this process; a worker
+    # that raised or died leaves its panel, drawn again here, where an error is raised properly.
     try:
-        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        with (contextlib.suppress(OSError),
+              ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool):
             futures = [(i, pool.submit(_draw_panel, i)) for i in left]
             for i, future in futures:
-                try:
+                with contextlib.suppress(Exception):
                     paths[i] = future.result()
                     left.remove(i)
-                except Exception:  # noqa: BLE001 - drawn again in this process, which raises it properly
-                    pass
-    except OSError:  # fork failed (process limit, memory): draw what is left here
-        pass
     finally:
         gc.unfreeze()
     return left

@@ -1,6 +1,7 @@
 """``clgp reproduce``: the paper's cases a-e on the paper preset, table and Figure 3."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import multiprocessing
@@ -110,10 +111,9 @@ class _Offloaded:
     def result(self) -> SimulationResult:
         assert self.case is not None
         if self.future is not None:
-            try:
+            # a worker that raised or died: run again here, where a real error is raised properly
+            with contextlib.suppress(Exception):
                 return SimulationResult(plant=self.plant, **self.future.result())
-            except Exception:  # noqa: BLE001 - run again here: a real error is raised with its own traceback
-                pass
         return simulate(self.plant, self.case, law=PAPER_LAW)
 
     def __exit__(self, *exc: object) -> None:

@@ -14,6 +14,7 @@ time and the working directory is never changed.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -353,12 +354,10 @@ def compile_function(f: ca.Function, directory: Path | None = None, *,
     """
     directory = default_cache_dir() if directory is None else Path(directory)
     lib = build_library([f], f.name(), directory, compiler=compiler)
-    try:
+    with contextlib.suppress(RuntimeError):  # a cached library that does not load: rebuilt below
         loaded = load_external(f.name(), lib)
         if same_signature(f, loaded):
             return loaded
-    except RuntimeError:
-        pass
     lib = build_library([f], f.name(), directory, compiler=compiler, rebuild=True)
     loaded = load_external(f.name(), lib)
     if not same_signature(f, loaded):
