@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Union
 
 import casadi as ca
+import numpy as np
 
 from clgp_casadi.errors import ClgpError, positive_scalar
 
@@ -126,7 +127,8 @@ class Reference:
         Raises
         ------
         ClgpError
-            A derivative below order n uses a non-smooth operation (fabs, sign, ...).
+            A derivative below order n uses a non-smooth operation (fabs, sign, ...), or some
+            r^(j)(0), j <= n, is not finite (runs start at t = 0: x_ref(0) and u_ref(0) must exist).
         """
         out = [self.expr]
         for j in range(n):
@@ -137,6 +139,11 @@ class Reference:
                     f"is not {n} times differentiable: its derivative of order {j} uses {', '.join(bad)}",
                 )
             out.append(ca.jacobian(out[-1], self.t))
+        at_zero = np.asarray(ca.Function("ref_at_0", [self.t], [ca.vertcat(*out)])(0.0), dtype=float).ravel()
+        if not np.all(np.isfinite(at_zero)):
+            j = int(np.argmax(~np.isfinite(at_zero)))
+            raise ClgpError("reference", f"its derivative of order {j} is not finite at t = 0 "
+                            f"(r^({j})(0) = {at_zero[j]}); runs start at t = 0")
         return out
 
     def time_derivative(self, expr: ca.SX) -> ca.SX:

@@ -33,3 +33,11 @@ def test_reference_errors() -> None:
         Reference.sinusoid(-1.0)
     with pytest.raises(ClgpError, match="t only"):
         Reference(ca.SX.sym("q"))
+
+
+def test_derivatives_must_be_finite_at_the_start() -> None:
+    """sqrt(t) is smooth for t > 0 but r'(0) = inf: x_ref(0) does not exist, so it is refused
+    up front (it used to end as NaN in the first sample)."""
+    with pytest.raises(ClgpError, match=r"order 1 is not finite at t = 0"):
+        Reference.parse("t**0.5").derivatives(2)
+    assert len(Reference.parse("t**2.5").derivatives(2)) == 3  # r, r', r'' finite at 0: accepted
