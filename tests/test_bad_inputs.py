@@ -146,6 +146,9 @@ CORPUS: dict[str, Cli | Api] = {
     "verify cases z": Cli(("verify", "chowdhary2010", "--cases", "z", "--samples", "10"), 2, "case"),
     "verify T 1e308": Cli(("verify", "chowdhary2010", "--T", "1e308", "--samples", "10"), 2, "T"),
     "verify seed -1": Cli(("verify", "chowdhary2010", "--seed", "-1", "--samples", "10"), 2, "seed"),
+    # refused before any run is simulated, and also when none is (it used to pass with exit 0)
+    "verify sampled-tolerance -1": Cli(("verify", "chowdhary2010", "--sampled-tolerance", "-1", "--samples", "10",
+                                        "--no-trajectories"), 2, "sampled_loop tolerance"),
     "verify floor-factor -1": Cli(("verify", "chowdhary2010", "--floor-factor", "-1", "--samples", "10"),
                                   2, "floor"),
     # --- design options ---------------------------------------------------------------------

@@ -764,6 +764,8 @@ def verify(
         if c not in CASES:
             raise ClgpError("cases", f"entries must be one of {', '.join(CASES)}, got {c!r}")
     floor_factor = positive_scalar("floor_factor", floor_factor, allow_zero=True)
+    # checked before any work (and also when no runs are simulated to use it)
+    sampled_tolerance = positive_scalar("sampled_loop tolerance", sampled_tolerance)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
     if trajectories:
