@@ -149,7 +149,9 @@ def format_table(results: dict[str, SimulationResult]) -> str:
     return "\n".join(lines)
 
 
-def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = None) -> dict[str, SimulationResult]:
+def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = None,
+              on_results: Callable[[dict[str, SimulationResult]], None] | None = None
+              ) -> dict[str, SimulationResult]:
     """Run a-e with a per-case progress line on ``stream`` (default: stderr at call time);
     write Figure 3 into ``out_dir``.
 
@@ -159,6 +161,9 @@ def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = No
         Where the six PNG panels go (None: no figures).
     stream : text stream, optional
         For the progress lines.
+    on_results : callable, optional
+        Called with the results before the figures are drawn (``clgp reproduce`` prints the
+        table and writes the JSON there, so an interrupt while drawing loses no result).
 
     Returns
     -------
@@ -176,6 +181,8 @@ def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = No
             preload()  # while case e finishes in its worker (run_cases), not after it
 
     results = run_cases(progress=progress)
+    if on_results is not None:
+        on_results(results)
     if out_dir is not None:
         from clgp_casadi.plotting import plot_figure3
 

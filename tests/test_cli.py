@@ -99,3 +99,24 @@ def test_cli_defaults_are_the_settings_defaults() -> None:
     assert (tuple(args.meas_noise), args.seed, args.accel, args.ablation) == (sens.meas_noise, sens.seed,
                                                                                sens.accel, "none")
     assert (args.amplitude, args.omega) == (0.5, 1.0)  # Reference.sinusoid's parameters
+
+
+def test_reproduce_interrupted_while_drawing_keeps_table_and_json(tmp_path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The table and the JSON are written before the figures: Ctrl-C while drawing loses no result."""
+    from clgp_casadi import SimulationSettings, load_plant, plotting, simulate
+    from clgp_casadi import reproduce as reproduce_module
+
+    plant = load_plant("chowdhary2010")
+    short = {c: simulate(plant, c, settings=SimulationSettings(T=0.2)) for c in "abcde"}  # cheap stand-ins
+
+    def draw(*_: object, **__: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce_module, "run_cases", lambda progress=None, **_: short)
+    monkeypatch.setattr(plotting, "plot_figure3", draw)
+    out = tmp_path / "r.json"
+    assert main(["reproduce", "--out", str(tmp_path / "figs"), "--json", str(out)]) == 130
+    captured = capsys.readouterr()
+    assert "interrupted" in captured.err and "Traceback" not in captured.err
+    assert "case     avg %" in captured.out
+    assert set(json.loads(out.read_text())["cases"]) == set("abcde")

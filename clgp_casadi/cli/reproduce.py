@@ -2,13 +2,16 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from clgp_casadi.cli.common import check_output_dir, check_output_file, write_json
 
+if TYPE_CHECKING:
+    from clgp_casadi.result import SimulationResult
+
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    """``clgp reproduce``: run cases a-e, print the table, write the figures and the JSON.
+    """``clgp reproduce``: run cases a-e, print the table, write the JSON, then the figures.
 
     Parameters
     ----------
@@ -29,9 +32,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     check_output_dir("--out", args.out)
     check_output_file("--json", args.json)
-    results = reproduce(args.out)
-    print(format_table(results))
-    write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
+    def report(results: dict[str, SimulationResult]) -> None:  # before the figures: kept on an interrupt
+        print(format_table(results), flush=True)
+        write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
+
+    reproduce(args.out, on_results=report)
     return 0
 
 
