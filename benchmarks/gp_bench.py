@@ -170,7 +170,7 @@ def fit_profile(N: int = 100, fits: int = 20) -> dict[str, Any]:
 
 def predict_section() -> dict[str, Any]:
     from clgp_casadi import GaussianProcess
-    from clgp_casadi.codegen.build import build_library, load_external
+    from clgp_casadi.jit import build_library, load_external
 
     X, y = make_data(100)
     with single_threaded_blas():

@@ -7,7 +7,7 @@ line starts without python-control or matplotlib::
     from clgp_casadi import Plant, load_plant, design, simulate, verify, generate_controller
 
 Plumbing (``build_library``, ``PredictorCallback``, ``lyapunov_function_of_gains``, ...)
-is imported from its module (``clgp_casadi.codegen.build``, ``clgp_casadi.gp.compensator``,
+is imported from its module (``clgp_casadi.jit``, ``clgp_casadi.gp.compensator``,
 ``clgp_casadi.design``, ...).
 """
 from __future__ import annotations

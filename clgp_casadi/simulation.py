@@ -21,7 +21,6 @@ from clgp_casadi.actuator import ActuatorSettings, actuator_step, gated_update
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.choices import Backend
-from clgp_casadi.codegen.build import compile_function
 from clgp_casadi.concurrent_learning import EXPLICIT_STABILITY_BOUND, HistoryStack, StackSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -41,6 +40,8 @@ from clgp_casadi.errors import ClgpError, SimulationDiverged, check_types, finit
 from clgp_casadi.gp.compensator import Compensator, compensator_function
 from clgp_casadi.gp.schedule import GPSchedule, OnlineGP
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
+from clgp_casadi.integration import rk4
+from clgp_casadi.jit import compile_function
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
@@ -201,19 +202,6 @@ class SimulationSettings:
         return int(round(t / self.dt))
 
 
-def _rk4(f: ca.Function, t: ca.SX, x: ca.SX, u: ca.SX, dt: float, substeps: int, d_scale: ca.SX) -> ca.SX:
-    """Classical RK4 of ``x' = f(t, x, u, d_scale)`` over [t, t + dt], u held constant."""
-    h = dt / substeps
-    for i in range(substeps):
-        ti = t + i * h
-        k1 = f(ti, x, u, d_scale)
-        k2 = f(ti + h / 2, x + h / 2 * k1, u, d_scale)
-        k3 = f(ti + h / 2, x + h / 2 * k2, u, d_scale)
-        k4 = f(ti + h, x + h * k3, u, d_scale)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
-
-
 def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
                           sensors: SensorSettings = SensorSettings(),
                           actuator: ActuatorSettings = ActuatorSettings(),
@@ -298,7 +286,7 @@ def build_simulation_step(law: ControlLaw, dt: float, substeps: int, N: int,
     u_app, act_next, saturated = actuator_step(u, act, actuator, dt)
     if not actuator.ideal:  # no learning from saturated samples (the update is gated as a whole)
         w_next = gated_update(law.w, w_next, saturated)
-    x_next = _rk4(f, law.t, x_true, u_app, dt, substeps, d_scale)
+    x_next = rk4(f, law.t, x_true, u_app, dt, substeps, d_scale)
     dphi = stack_phi - phi_last
     norm_phi = ca.norm_2(stack_phi)
     novelty = ca.if_else(norm_phi > 0, ca.dot(dphi, dphi) / norm_phi, 0)
@@ -403,7 +391,7 @@ def simulate(
         Initial weights (default: the case's).
     backend : {"casadi", "compiled"}
         ``"compiled"`` evaluates the same fused step as C compiled with gcc and loaded
-        with ``ca.external`` (:func:`clgp_casadi.codegen.build.compile_function`, cached by
+        with ``ca.external`` (:func:`clgp_casadi.jit.compile_function`, cached by
         source hash; a build counts in ``wall_s``).
     compensator : Compensator or casadi.Function, optional
         Replaces the online GP in the u_GP slot: ``u_GP = C(x_meas)`` from the schedule's

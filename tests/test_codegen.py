@@ -19,8 +19,8 @@ import pytest
 
 from clgp_casadi import ClgpError, bundled_models, design, load_plant, simulate
 from clgp_casadi.cli.codegen import add_codegen_parser
-from clgp_casadi.codegen.build import CompileError, build_library, compile_library, find_compiler, load_external
 from clgp_casadi.codegen.controller import COMPONENTS, JACOBIAN_COMPONENTS, generate_controller
+from clgp_casadi.jit import CompileError, build_library, compile_library, find_compiler, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 #: A small window keeps each model's compile short; the N = 100 build is in the standalone tests.
@@ -245,7 +245,7 @@ def test_cli_compile_end_to_end(tmp_path, capsys, monkeypatch) -> None:
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gp-points", "3", "--gains", "5"]) == 0
     assert len(sorted(out.glob("speed_drag_controller_*.so"))) == 2
     # compiler failures are surfaced as one message and exit status 1
-    monkeypatch.setattr("clgp_casadi.codegen.build.find_compiler", lambda compiler="gcc": None)
+    monkeypatch.setattr("clgp_casadi.jit.find_compiler", lambda compiler="gcc": None)
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gains", "6"]) == 1
     assert "not found" in capsys.readouterr().err
 

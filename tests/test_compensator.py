@@ -7,7 +7,6 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from clgp_casadi.codegen.build import CompileError, build_library, find_compiler, generate_source, load_external
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.compensator import (
     CallbackCompensator,
@@ -18,6 +17,7 @@ from clgp_casadi.gp.compensator import (
 )
 from clgp_casadi.gp.regression import GaussianProcess
 from clgp_casadi.gp.window import GPWindow
+from clgp_casadi.jit import CompileError, build_library, find_compiler, generate_source, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 

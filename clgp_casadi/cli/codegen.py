@@ -73,10 +73,10 @@ def cmd_codegen(args: argparse.Namespace) -> int:
         options.
     """
     resolve_defaults(args)
-    from clgp_casadi.codegen.build import CompileError
     from clgp_casadi.codegen.controller import generate_controller
     from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
+    from clgp_casadi.jit import CompileError
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
 

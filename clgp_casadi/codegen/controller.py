@@ -4,7 +4,7 @@ In two steps as in acados: first *collect* the Functions (:func:`controller_func
 every one derived from the one symbolic :class:`~clgp_casadi.control_law.ControlLaw`),
 then *emit* them into ONE C file plus its header with predictable names
 ``{plant}_{component}`` (:func:`generate_controller`), with ``casadi_real = double``.
-Compilation and loading live in :mod:`clgp_casadi.codegen.build`.
+Compilation and loading live in :mod:`clgp_casadi.jit`.
 """
 from __future__ import annotations
 
@@ -21,12 +21,6 @@ from clgp_casadi.actuator import actuator_functions
 from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
-from clgp_casadi.codegen.build import (
-    CompileError,
-    compile_library,
-    generate_source,
-    load_external,
-)
 from clgp_casadi.codegen.learner import (
     LearnerSettings,
     learner_functions,
@@ -41,6 +35,12 @@ from clgp_casadi.design import Design
 from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.gp.compensator import compensator_function
 from clgp_casadi.gp.kernel import gp_mean_function
+from clgp_casadi.jit import (
+    CompileError,
+    compile_library,
+    generate_source,
+    load_external,
+)
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference

@@ -26,9 +26,10 @@ from clgp_casadi.gp.kernel import se_kernel, se_kernel_function
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
+from clgp_casadi.integration import rk4
 from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.sensing import SensorSettings, observer_step
-from clgp_casadi.simulation import SimulationSettings, _rk4
+from clgp_casadi.simulation import SimulationSettings
 
 #: Samples the step can queue for the learner before it drops one.
 QUEUE = 64
@@ -203,7 +204,7 @@ def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> list[ca.Fu
         raise ClgpError("reference", "the C simulation needs a reference r(t) (a Reference), not a free one")
     ref = law.reference.function(law.n)
     return [
-        ca.Function(f"{p}_plant_step", [x, u, t, ds], [_rk4(f, t, x, u, dt, substeps, ds)],
+        ca.Function(f"{p}_plant_step", [x, u, t, ds], [rk4(f, t, x, u, dt, substeps, ds)],
                     ["x", "u", "t", "d_scale"], ["x_next"]),
         ca.Function(f"{p}_free_acceleration", [x, t, ds], [law.plant.free_acceleration(t, x, ds)],
                     ["x", "t", "d_scale"], ["a"]),

@@ -9,7 +9,7 @@
 | :mod:`~clgp_casadi.gp.compensator` | the u_GP slot: CasADi mean, ``ca.Callback``, compiled external |
 
 Dependencies point one way: kernel <- regression <- window <- schedule; compensator uses
-kernel, regression and the leaf :mod:`clgp_casadi.codegen.build`.
+kernel, regression and the leaf :mod:`clgp_casadi.jit`.
 """
 from __future__ import annotations
 

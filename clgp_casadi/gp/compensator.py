@@ -13,7 +13,7 @@ section 5); the control law subtracts it (``u = ... - u_GP``). Each form is a
    scikit-learn regressor: for prototyping, no derivatives unless finite differences are
    enabled in ``opts``.
 3. :class:`ExternalCompensator` -- ``gp_mean_function(n, N)`` compiled to a shared library
-   (:func:`clgp_casadi.codegen.build.build_library`) and loaded with ``ca.external``. The window
+   (:func:`clgp_casadi.jit.build_library`) and loaded with ``ca.external``. The window
    stays a Function input, so one library serves every refit of the same size.
 """
 from __future__ import annotations
@@ -25,10 +25,10 @@ from typing import Any, Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.codegen.build import build_library, load_external
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.kernel import gp_mean_function
 from clgp_casadi.gp.regression import GPMeanParameters
+from clgp_casadi.jit import build_library, load_external
 
 
 @runtime_checkable
