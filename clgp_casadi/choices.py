@@ -21,7 +21,7 @@ CLStep = Literal["implicit", "explicit"]
 #: Whether x_n' is measured or estimated.
 AccelMode = Literal["measured", "estimated"]
 #: The fused simulation step: CasADi's VM, or the same step compiled with gcc.
-Backend = Literal["casadi", "compiled"]
+Backend = Literal["compiled"]
 #: Where a campaign runs.
 Executor = Literal["dask", "process", "serial"]
 

@@ -352,3 +352,32 @@ class HistoryStack:
         return {"size": self.size, "rank": self.rank(), "lambda_min": self.lambda_min(),
                 "time_constant_s": self.time_constant(gamma), "recorded": self.recorded,
                 "replaced": self.replaced}
+
+
+def stack_summary(Z: np.ndarray, recorded: int, replaced: int, gamma: float) -> dict[str, float | int]:
+    """The history stack's summary from its points Z (p x m, one phi_j per row).
+
+    ``lambda_min`` is lambda_min(Z^T Z) clipped at 0, ``rank`` the numerical rank of Z,
+    ``time_constant_s`` = 1 / (gamma lambda_min) (inf while lambda_min <= 0): the expected
+    parameter time constant of docs/theory.md section 4.
+
+    Parameters
+    ----------
+    Z : numpy.ndarray
+        The stored regressors, p x m (p may be 0).
+    recorded, replaced : int
+        How many points were recorded and how many of those replaced a stored one.
+    gamma : float
+        The CL gain Gamma_W (Gamma = gamma I).
+
+    Returns
+    -------
+    dict of str to float or int
+        Keys ``size``, ``rank``, ``lambda_min``, ``time_constant_s``, ``recorded``, ``replaced``.
+    """
+    Z = np.asarray(Z, dtype=float)
+    size = int(Z.shape[0])
+    lam = float(max(np.linalg.eigvalsh(Z.T @ Z)[0], 0.0)) if size else 0.0
+    return {"size": size, "rank": int(np.linalg.matrix_rank(Z)) if size else 0, "lambda_min": lam,
+            "time_constant_s": 1.0 / (gamma * lam) if lam > 0 else float("inf"),
+            "recorded": int(recorded), "replaced": int(replaced)}

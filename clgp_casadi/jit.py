@@ -21,7 +21,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 
@@ -363,3 +363,63 @@ def compile_function(f: ca.Function, directory: Path | None = None, *,
     if not same_signature(f, loaded):
         raise CompileError(f"library {lib} does not provide {f.name()} with its signature")
     return loaded
+
+
+def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: str, directory: Path, *,
+                    compiler: str = "gcc", extra_flags: Sequence[str] = ()) -> Path:
+    """Compile a small C project (several files) to ``directory/{name}_{key}.so``.
+
+    The files are written to a private directory and compiled from there with ``-I`` on it;
+    ``key`` hashes every file (name and contents, sorted by name), the compiler identity, the
+    flags and the CasADi version, so any change gives a new library and an unchanged project
+    reuses the cached one.
+
+    Parameters
+    ----------
+    files : mapping of str to bytes
+        File name (no directories) to contents: sources and headers.
+    c_files : sequence of str
+        The names among ``files`` to compile and link.
+    name : str
+        Base name of the library; a C identifier.
+    directory : Path
+        Cache directory (created if missing).
+    compiler : str, optional
+        Compiler command (default ``"gcc"``).
+    extra_flags : sequence of str, optional
+        Flags appended after :data:`BASE_FLAGS`.
+
+    Returns
+    -------
+    Path
+        The library path.
+
+    Raises
+    ------
+    CompileError
+        If the compiler is not found on PATH or compilation fails (with its stderr).
+    """
+    if not _C_NAME.match(name):
+        raise ClgpError("name", f"must be a C identifier, got {name!r}")
+    cc = find_compiler(compiler)
+    if cc is None:
+        raise CompileError(f"C compiler {compiler!r} not found on PATH (simulate and codegen --compile need one; "
+                           "install gcc, or set CC)")
+    flags = list(BASE_FLAGS) + [str(f) for f in extra_flags]
+    blob = b"".join(k.encode() + b"\0" + files[k] + b"\0" for k in sorted(files))
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    lib = directory / f"{name}_{library_key(blob, cc, flags)}.so"
+    if lib.exists():
+        return lib
+    with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=directory) as private:
+        src = Path(private)
+        for fname, data in files.items():
+            (src / fname).write_bytes(data)
+        tmp = src / "out.so"
+        cmd = [cc, *flags, "-I", str(src), *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
+        os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
+    return lib

@@ -1,0 +1,248 @@
+"""The binding: the runtime compiled for one law and called from Python through ctypes.
+
+:func:`runtime_library` generates the law's Functions (:mod:`~clgp_casadi.runtime.functions`)
+into C, adds the config header (:mod:`~clgp_casadi.runtime.config`) and the runtime files
+verbatim, and compiles them with :func:`clgp_casadi.jit.compile_sources` (cached by content:
+the same law and structure reuse the library, in this process and across processes).
+:meth:`RuntimeLibrary.run` runs one closed loop (``clgp_sim_run``) in one call and returns
+the recorded arrays. A compensator given as a Python object is called back from C once per
+sample (the slow path).
+"""
+from __future__ import annotations
+
+import ctypes
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from clgp_casadi.errors import ClgpError
+from clgp_casadi.jit import compile_sources, default_cache_dir, generate_source
+from clgp_casadi.runtime import runtime_source
+from clgp_casadi.runtime.config import CONFIG_FIELDS, Structure, config_header
+
+#: Columns of the runtime's per-sample log (``CLGP_LOG_*`` in ``clgp_learner.h``), in order.
+LOG_COLUMNS: tuple[str, ...] = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target",
+                                "novelty", "m_next", "u_applied", "saturated", "stack_y")
+#: ``clgp_run.status`` values.
+RUN_OK, RUN_LEARNER, RUN_DIVERGED, RUN_FAULT = 0, 1, 3, 4
+#: ``clgp_run.fault_what``: what was not finite.
+FAULT_WHAT = {1: "the measured state x", 2: "the measured free acceleration a", 3: "the command u",
+              4: "the weights w"}
+
+_P = ctypes.POINTER
+_CTYPES = {"long": ctypes.c_long, "int": ctypes.c_int, "double": ctypes.c_double}
+_COMPENSATOR = ctypes.CFUNCTYPE(ctypes.c_double, _P(ctypes.c_double), ctypes.c_void_p)
+
+
+def _config_type(n: int) -> type[ctypes.Structure]:
+    fields = [(name, ctypes.c_double * n if ctype == "double[n]" else _CTYPES[ctype]) for name, ctype in CONFIG_FIELDS]
+    return type("clgp_config", (ctypes.Structure,), {"_fields_": fields})
+
+
+class _Run(ctypes.Structure):
+    _fields_ = [
+        ("K", ctypes.c_long), ("d_scale", ctypes.c_double), ("k_dist", ctypes.c_long), ("bound", ctypes.c_double),
+        ("x0", _P(ctypes.c_double)), ("w0", _P(ctypes.c_double)), ("noise", _P(ctypes.c_double)),
+        ("X", _P(ctypes.c_double)), ("W", _P(ctypes.c_double)), ("LOG", _P(ctypes.c_double)),
+        ("PHI", _P(ctypes.c_double)), ("ev_k", _P(ctypes.c_long)), ("ev_lam", _P(ctypes.c_double)),
+        ("ev_capacity", ctypes.c_long), ("ev_count", ctypes.c_long), ("Z_end", _P(ctypes.c_double)),
+        ("y_end", _P(ctypes.c_double)), ("stack_end", ctypes.c_long * 3), ("refit_seconds", ctypes.c_double),
+        ("update_seconds", ctypes.c_double), ("k_stop", ctypes.c_long), ("status", ctypes.c_int),
+        ("fault_what", ctypes.c_int), ("learner_error", ctypes.c_int),
+    ]
+
+
+def _ptr(a: np.ndarray | None, ctype: type = ctypes.c_double) -> ctypes._Pointer | None:
+    return None if a is None else a.ctypes.data_as(_P(ctype))
+
+
+@dataclass
+class RunArrays:
+    """What one closed-loop run recorded (row k is sample k; ``k_stop`` rows are valid).
+
+    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_COLUMNS)),
+    ``PHI`` (K x m) phi(x_meas); stack events ``events_k`` (the sample after which the stack
+    changed) with ``events_lambda`` (lambda_min, lambda_max of Z^T Z then); the stack at the
+    end of learning ``Z_end``/``y_end`` (its first ``stack_end[0]`` rows) with
+    ``stack_end = (size, recorded, replaced)``; the learner's counters ``summary``.
+    """
+
+    X: np.ndarray
+    W: np.ndarray
+    LOG: np.ndarray
+    PHI: np.ndarray
+    events_k: np.ndarray
+    events_lambda: np.ndarray
+    Z_end: np.ndarray
+    y_end: np.ndarray
+    stack_end: tuple[int, int, int]
+    summary: dict[str, float | int | list[float]]
+    refit_seconds: float
+    update_seconds: float
+    status: int
+    k_stop: int
+    fault: str
+
+
+class RuntimeLibrary:
+    """The compiled runtime of one law and structure (:class:`~clgp_casadi.runtime.config.Structure`)."""
+
+    def __init__(self, path: Path, st: Structure) -> None:
+        self.path, self.structure = path, st
+        self.lib = ctypes.CDLL(str(path))
+        self.lib.clgp_sim_run.restype = ctypes.c_int
+        for f in ("clgp_sizeof_controller", "clgp_sizeof_config", "clgp_sizeof_run"):
+            getattr(self.lib, f).restype = ctypes.c_ulong
+        self.Config = _config_type(st.n)
+        if (self.lib.clgp_sizeof_config() != ctypes.sizeof(self.Config)
+                or self.lib.clgp_sizeof_run() != ctypes.sizeof(_Run)):
+            raise ClgpError("runtime", f"the binding's structs do not match {path.name} (rebuild the cache)")
+        self._controller_doubles = int(self.lib.clgp_sizeof_controller()) // 8 + 1
+        self._lock = threading.Lock()  # the generated functions' work arrays are static
+
+    def run(self, config: Mapping[str, float | int | list], *, K: int, x0: np.ndarray, w0: np.ndarray,
+            d_scale: float, k_dist: int, bound: float, noise: np.ndarray | None = None,
+            compensator: Callable[[np.ndarray], float] | None = None) -> RunArrays:
+        """Run the closed loop (``clgp_sim_run``) for K samples; see :class:`RunArrays`.
+
+        Parameters
+        ----------
+        config : mapping
+            The ``clgp_config`` fields (:func:`~clgp_casadi.runtime.config.config_values`).
+        K : int
+            Samples.
+        x0, w0 : numpy.ndarray
+            Initial true state (n) and weights (m).
+        d_scale : float
+            The disturbance acts as ``d_scale d(x, t)`` from sample ``k_dist`` (-1: never).
+        k_dist : int
+            First disturbed sample, or -1.
+        bound : float
+            Divergence bound on max |x_i|.
+        noise : numpy.ndarray, optional
+            K x (n + 1) measurement noise (states, then x_n'), or None.
+        compensator : callable, optional
+            ``x_meas -> u_gp`` called from C at every sample from the schedule's
+            compensation start (replaces the online window).
+
+        Returns
+        -------
+        RunArrays
+            The recorded run.
+        """
+        st = self.structure
+        n, m, p = st.n, st.m, st.stack_capacity
+        cfg = self.Config()
+        for name, _ in CONFIG_FIELDS:
+            v = config[name]
+            if isinstance(v, list):
+                getattr(cfg, name)[:] = v
+            else:
+                setattr(cfg, name, v)
+        X, W = np.zeros((K + 1, n)), np.zeros((K + 1, m))
+        LOG, PHI = np.zeros((K, len(LOG_COLUMNS))), np.zeros((K, m))
+        cap = max(int(config["k_learn_end"]), 1)  # type: ignore[arg-type]
+        ev_k, ev_lam = np.zeros(cap, dtype=np.int_), np.zeros((cap, 2))
+        Z_end, y_end = np.zeros((p, m)), np.zeros(p)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        w0 = np.ascontiguousarray(w0, dtype=float)
+        noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
+        run = _Run(K=K, d_scale=d_scale, k_dist=k_dist, bound=bound, x0=_ptr(x0), w0=_ptr(w0), noise=_ptr(noise_c),
+                   X=_ptr(X), W=_ptr(W), LOG=_ptr(LOG), PHI=_ptr(PHI), ev_k=_ptr(ev_k, ctypes.c_long),
+                   ev_lam=_ptr(ev_lam), ev_capacity=cap, Z_end=_ptr(Z_end), y_end=_ptr(y_end))
+        ctrl = (ctypes.c_double * self._controller_doubles)()
+        raised: list[BaseException] = []
+        callback = None
+        if compensator is not None:
+            def _call(x: ctypes._Pointer, _ctx: int) -> float:
+                try:
+                    return float(compensator(np.ctypeslib.as_array(x, shape=(n,)).copy()))
+                except BaseException as exc:  # re-raised below: C cannot unwind Python
+                    raised.append(exc)
+                    return float("nan")
+            callback = _COMPENSATOR(_call)
+            self.lib.clgp_set_compensator(ctrl, callback, None)
+        with self._lock:
+            status = self.lib.clgp_sim_run(ctrl, ctypes.byref(cfg), ctypes.byref(run))
+        if raised:
+            raise raised[0]
+        out = (ctypes.c_double * (11 + n))()
+        self.lib.clgp_summary(ctrl, out)
+        s = list(out)
+        summary: dict[str, float | int | list[float]] = {
+            "fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
+            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
+            "saturated": int(s[8]), "faults": int(s[9]), "ell": s[11:]}
+        n_ev = min(int(run.ev_count), cap)
+        return RunArrays(X=X, W=W, LOG=LOG, PHI=PHI, events_k=ev_k[:n_ev].astype(int), events_lambda=ev_lam[:n_ev],
+                         Z_end=Z_end, y_end=y_end, stack_end=(int(run.stack_end[0]), int(run.stack_end[1]),
+                                                              int(run.stack_end[2])),
+                         summary=summary, refit_seconds=float(run.refit_seconds),
+                         update_seconds=float(run.update_seconds), status=int(status), k_stop=int(run.k_stop),
+                         fault=FAULT_WHAT.get(int(run.fault_what), ""))
+
+
+_LOADED: dict[Path, RuntimeLibrary] = {}
+_LOADED_LOCK = threading.Lock()
+
+
+def project_files(st: Structure, functions_name: str = "clgp_functions") -> dict[str, bytes]:
+    """The runtime project of ``st``: generated functions, config header and the runtime files.
+
+    Parameters
+    ----------
+    st : Structure
+        Sizes, structure and the generated Functions (with the closed loop's).
+    functions_name : str, optional
+        Base name of the generated C file and header.
+
+    Returns
+    -------
+    dict of str to bytes
+        File name to contents.
+    """
+    import tempfile
+
+
+    fns: list[ca.Function] = [*st.functions.values(), *st.sim_functions.values()]
+    with tempfile.TemporaryDirectory(prefix="clgp-rt-") as d:
+        c_path = generate_source(fns, functions_name, Path(d))
+        files = {c_path.name: c_path.read_bytes(), c_path.with_suffix(".h").name: c_path.with_suffix(".h").read_bytes()}
+    zero = {name: ([0.0] * st.n if ctype == "double[n]" else 0) for name, ctype in CONFIG_FIELDS}
+    files["clgp_learner_config.h"] = config_header(st, zero, f"{functions_name}.h").encode()
+    for name in ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c"):
+        files[name] = runtime_source(name).encode()
+    return files
+
+
+def runtime_library(st: Structure, directory: Path | None = None) -> RuntimeLibrary:
+    """The compiled runtime of ``st``, from the cache when its project is unchanged.
+
+    Parameters
+    ----------
+    st : Structure
+        Sizes, structure and Functions (``sim_functions`` must be set).
+    directory : Path, optional
+        Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+
+    Returns
+    -------
+    RuntimeLibrary
+        Loaded once per process and library file.
+
+    Raises
+    ------
+    CompileError
+        If there is no C compiler or the project does not compile.
+    """
+    files = project_files(st)
+    path = compile_sources(files, ["clgp_functions.c", "clgp_learner.c", "clgp_sim.c"], f"clgp_rt_{st.prefix}",
+                           directory or default_cache_dir() / "runtime")
+    with _LOADED_LOCK:
+        if path not in _LOADED:
+            _LOADED[path] = RuntimeLibrary(path, st)
+        return _LOADED[path]

@@ -1,0 +1,874 @@
+/* clgp_learner.c: see clgp_learner.h. Part of the clgp_casadi runtime (the same file in
+ * every generated project and in `simulate`); ISO C99, libm only, no dynamic allocation. */
+#include <math.h>
+#include <string.h>
+
+#include "clgp_learner.h"
+
+#define NX CLGP_NX
+#define NW CLGP_NW
+#define NGP CLGP_NGP
+#define NSTACK CLGP_NSTACK
+#define NTHETA (NX + 2)
+
+/* Work arrays of the generated functions (the largest over those called here). */
+static casadi_int iw_step[CLGP_SZ_IW], iw_learn[CLGP_SZ_IW];
+static casadi_real w_step[CLGP_SZ_W], w_learn[CLGP_SZ_W];
+
+/* ---- dense linear algebra (row-major, leading dimension ld) ---------------------------- */
+
+/* A = L L^T in place (lower; the strict upper triangle is zeroed). 0 on success, else the
+ * (1-based) index of the first pivot that is not positive (LAPACK dpotrf's criterion). */
+static int chol(double *A, int n, int ld) {
+  int i, j, k;
+  for (j = 0; j < n; ++j) {
+    double s = A[j * ld + j];
+    for (k = 0; k < j; ++k) s -= A[j * ld + k] * A[j * ld + k];
+    if (!(s > 0.0)) return j + 1;
+    s = sqrt(s);
+    A[j * ld + j] = s;
+    s = 1.0 / s;
+    for (i = j + 1; i < n; ++i) {
+      double v = A[i * ld + j];
+      for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
+      A[i * ld + j] = v * s;
+    }
+    for (i = 0; i < j; ++i) A[i * ld + j] = 0.0;
+  }
+  return 0;
+}
+
+/* b <- L^-1 b (forward substitution). */
+static void solve_lower(const double *L, int n, int ld, double *b) {
+  int i, k;
+  for (i = 0; i < n; ++i) {
+    double v = b[i];
+    for (k = 0; k < i; ++k) v -= L[i * ld + k] * b[k];
+    b[i] = v / L[i * ld + i];
+  }
+}
+
+/* b <- L^-T b (back substitution). */
+static void solve_upper_t(const double *L, int n, int ld, double *b) {
+  int i, k;
+  for (i = n - 1; i >= 0; --i) {
+    double v = b[i];
+    for (k = i + 1; k < n; ++k) v -= L[k * ld + i] * b[k];
+    b[i] = v / L[i * ld + i];
+  }
+}
+
+/* L L^T + v v^T = L+ L+^T in O(n^2) (a stable update; v is overwritten). */
+static void chol_update(double *L, int n, int ld, double *v) {
+  int i, k;
+  for (k = 0; k < n; ++k) {
+    double lkk = L[k * ld + k];
+    double r = sqrt(lkk * lkk + v[k] * v[k]);
+    double c = r / lkk, s = v[k] / lkk, ci = lkk / r;
+    L[k * ld + k] = r;
+    for (i = k + 1; i < n; ++i) {
+      L[i * ld + k] = (L[i * ld + k] + s * v[i]) * ci;
+      v[i] = c * v[i] - s * L[i * ld + k];
+    }
+  }
+}
+
+/* Smallest and largest eigenvalue of the symmetric n x n matrix A (row-major, n <= CLGP_NW)
+ * by cyclic Jacobi rotations: accurate to a few ulp of ||A||, as LAPACK's dsyevd. */
+void clgp_sym_eig_extremes(const double *A, int n, double *lo, double *hi) {
+  double a[NW * NW];
+  int i, j, k, sweep;
+  memcpy(a, A, sizeof(double) * (size_t)(n * n));
+  for (sweep = 0; sweep < 60; ++sweep) {
+    double off = 0.0, diag = 0.0;
+    for (i = 0; i < n; ++i) {
+      diag += a[i * n + i] * a[i * n + i];
+      for (j = i + 1; j < n; ++j) off += a[i * n + j] * a[i * n + j];
+    }
+    if (off <= 1e-36 * diag || off == 0.0) break;
+    for (i = 0; i < n; ++i) {
+      for (j = i + 1; j < n; ++j) {
+        double apq = a[i * n + j], app, aqq, theta, t, c, s;
+        if (apq == 0.0) continue;
+        app = a[i * n + i];
+        aqq = a[j * n + j];
+        theta = (aqq - app) / (2.0 * apq);
+        t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+        c = 1.0 / sqrt(t * t + 1.0);
+        s = t * c;
+        for (k = 0; k < n; ++k) { /* columns i, j */
+          double aki = a[k * n + i], akj = a[k * n + j];
+          a[k * n + i] = c * aki - s * akj;
+          a[k * n + j] = s * aki + c * akj;
+        }
+        for (k = 0; k < n; ++k) { /* rows i, j */
+          double aik = a[i * n + k], ajk = a[j * n + k];
+          a[i * n + k] = c * aik - s * ajk;
+          a[j * n + k] = s * aik + c * ajk;
+        }
+        a[i * n + j] = a[j * n + i] = 0.0;
+      }
+    }
+  }
+  *lo = *hi = a[0];
+  for (i = 1; i < n; ++i) {
+    if (a[i * n + i] < *lo) *lo = a[i * n + i];
+    if (a[i * n + i] > *hi) *hi = a[i * n + i];
+  }
+}
+
+double clgp_sym_eig_min(const double *A, int n) {
+  double lo, hi;
+  clgp_sym_eig_extremes(A, n, &lo, &hi);
+  return lo;
+}
+
+/* ---- history stack (docs/theory.md, "History stack") ------------------------------------- */
+
+void clgp_stack_init(clgp_stack *s) { memset(s, 0, sizeof(*s)); }
+
+/* ||phi - phi_last||^2 / ||phi|| (HUGE_VAL before the first point, 0 for phi = 0). */
+double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
+  double nrm = 0.0, d2 = 0.0;
+  int i;
+  if (!s->has_last) return HUGE_VAL;
+  for (i = 0; i < NW; ++i) nrm += phi[i] * phi[i];
+  nrm = sqrt(nrm);
+  if (nrm == 0.0) return 0.0;
+  for (i = 0; i < NW; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
+  return d2 / nrm;
+}
+
+static void stack_eigen(clgp_stack *s) {
+  if (!s->lam_valid) {
+    double lo = 0.0, hi = 0.0;
+    if (s->size > 0) clgp_sym_eig_extremes(s->ZtZ, NW, &lo, &hi);
+    s->lam_min = lo > 0.0 ? lo : 0.0;
+    s->lam_max = hi > 0.0 ? hi : 0.0;
+    s->lam_valid = 1;
+  }
+}
+
+/* lambda_min(Z^T Z) (0 for an empty stack; clipped at 0). */
+double clgp_stack_lambda_min(clgp_stack *s) {
+  stack_eigen(s);
+  return s->lam_min;
+}
+
+/* lambda_max(Z^T Z) (0 for an empty stack). */
+double clgp_stack_lambda_max(clgp_stack *s) {
+  stack_eigen(s);
+  return s->lam_max;
+}
+
+/* The stored point whose replacement by phi most raises lambda_min, or -1. The exact
+ * pre-test first: replacing z_j can beat tau = lambda_min(Z^T Z) only if M = B - tau I > 0
+ * (B = Z^T Z + phi phi^T) and z_j^T M^-1 z_j < 1 (Schur complement). */
+static int best_replacement(clgp_stack *s, const double *phi) {
+  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW];
+  double tau = clgp_stack_lambda_min(s) * (1.0 + 1e-12), qmin = HUGE_VAL, best = -HUGE_VAL;
+  int i, j, r, jbest = -1;
+  for (i = 0; i < NW; ++i)
+    for (j = 0; j < NW; ++j) {
+      B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
+      M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
+    }
+  if (chol(M, NW, NW) != 0) return -1;
+  for (r = 0; r < NSTACK; ++r) {
+    double q = 0.0;
+    memcpy(v, s->Z + r * NW, sizeof(v));
+    solve_lower(M, NW, NW, v);
+    for (i = 0; i < NW; ++i) q += v[i] * v[i];
+    if (q < qmin) qmin = q;
+  }
+  if (qmin >= 1.0 + 1e-9) return -1;
+  for (r = 0; r < NSTACK; ++r) {
+    const double *z = s->Z + r * NW;
+    double lam;
+    for (i = 0; i < NW; ++i)
+      for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
+    lam = clgp_sym_eig_min(cand, NW);
+    if (lam > best) {
+      best = lam;
+      jbest = r;
+    }
+  }
+  return best > tau ? jbest : -1;
+}
+
+/* Record (phi, y) if novel and useful; 1 if the stack changed. */
+int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec) {
+  int i, j, r;
+  if (clgp_stack_novelty(s, phi) < eps_rec) return 0;
+  if (s->size < NSTACK) {
+    memcpy(s->Z + s->size * NW, phi, sizeof(double) * NW);
+    s->y[s->size] = y;
+    s->size += 1;
+  } else {
+    r = best_replacement(s, phi);
+    if (r < 0) return 0;
+    memcpy(s->Z + r * NW, phi, sizeof(double) * NW);
+    s->y[r] = y;
+    s->replaced += 1;
+  }
+  memcpy(s->phi_last, phi, sizeof(double) * NW);
+  s->has_last = 1;
+  s->recorded += 1;
+  for (i = 0; i < NW; ++i) {
+    double b = 0.0;
+    for (j = 0; j < NW; ++j) {
+      double a = 0.0;
+      for (r = 0; r < s->size; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
+      s->ZtZ[i * NW + j] = a;
+    }
+    for (r = 0; r < s->size; ++r) b += s->Z[r * NW + i] * s->y[r];
+    s->Zty[i] = b;
+  }
+  s->lam_valid = 0;
+  return 1;
+}
+
+/* ---- GP window (docs/theory.md, "Online GP") ------------------------------------------- */
+
+/* k(x, x2) from the generated kernel (the one CasADi SE kernel), with the given work arrays. */
+static double kernel_in(const double *x, const double *x2, const double *ell, double sf2, casadi_int *iw,
+                        casadi_real *w) {
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
+  double k;
+  arg[0] = x;
+  arg[1] = x2;
+  arg[2] = ell;
+  arg[3] = &sf2;
+  res[0] = &k;
+  CLGP_KERNEL(arg, res, iw, w, 0);
+  return k;
+}
+
+static double kernel(const double *x, const double *x2, const double *ell, double sf2) {
+  return kernel_in(x, x2, ell, sf2, iw_learn, w_learn);
+}
+
+/* The posterior mean mu(x) = sum_j alpha_j k(x, X_j) over the n rows of X (row-major, NX
+ * columns), with the step's work arrays (called from clgp_step). */
+double clgp_window_mean(const double *X, const double *alpha, int n, const double *ell, double sf2,
+                        const double *x) {
+  double mu = 0.0;
+  int j;
+  for (j = 0; j < n; ++j) mu += alpha[j] * kernel_in(x, X + j * NX, ell, sf2, iw_step, w_step);
+  return mu;
+}
+
+void clgp_window_init(clgp_window *g) { memset(g, 0, sizeof(*g)); }
+
+/* L + (noise + j) I factorizable: the jitter loop of gp.regression.cholesky_with_jitter.
+ * K holds the kernel matrix without noise (n x n, leading dimension NGP); the factor goes
+ * to L. Returns 0 (jitter in *jitter) or -1 for a non-finite K. */
+static int cholesky_with_jitter(const double *K, int n, double noise, double *L, double *jitter) {
+  double scale = 1e-300, j = *jitter > 0.0 ? *jitter : 0.0;
+  int a, b;
+  for (a = 0; a < n; ++a) {
+    if (!(fabs(K[a * NGP + a]) <= HUGE_VAL)) return -1;
+    if (fabs(K[a * NGP + a]) > scale) scale = fabs(K[a * NGP + a]);
+  }
+  for (;;) {
+    for (a = 0; a < n; ++a)
+      for (b = 0; b < n; ++b) L[a * NGP + b] = K[a * NGP + b] + (a == b ? noise + j : 0.0);
+    if (chol(L, n, NGP) == 0) {
+      *jitter = j;
+      return 0;
+    }
+    if (j > 10.0 * scale) return -1;
+    j = 10.0 * j > 1e-12 * scale ? 10.0 * j : 1e-12 * scale;
+  }
+}
+
+/* Full factorization of the window plus (optionally) one more point xnew. */
+static int refactor(clgp_window *g, const double *xnew, double *K) {
+  int n = g->size + (xnew ? 1 : 0), a, b;
+  for (a = 0; a < n; ++a) {
+    const double *xa = a < g->size ? g->X + a * NX : xnew;
+    for (b = 0; b <= a; ++b) {
+      const double *xb = b < g->size ? g->X + b * NX : xnew;
+      double kab = kernel(xa, xb, g->ell, g->sf2);
+      K[a * NGP + b] = kab;
+      K[b * NGP + a] = kab;
+    }
+  }
+  return cholesky_with_jitter(K, n, g->sn2, g->L, &g->jitter);
+}
+
+static void drop_oldest(clgp_window *g) {
+  double v[NGP];
+  int i, j, n = g->size - 1;
+  if (g->factored) {
+    for (i = 0; i < n; ++i) v[i] = g->L[(i + 1) * NGP];
+    for (i = 0; i < n; ++i)
+      for (j = 0; j <= i; ++j) g->L[i * NGP + j] = g->L[(i + 1) * NGP + j + 1];
+    for (i = 0; i < n; ++i) g->L[i * NGP + n] = 0.0;
+    for (j = 0; j <= n; ++j) g->L[n * NGP + j] = 0.0;
+    chol_update(g->L, n, NGP, v);
+  }
+  memmove(g->X, g->X + NX, sizeof(double) * (size_t)(n * NX));
+  memmove(g->y, g->y + 1, sizeof(double) * (size_t)n);
+  g->size = n;
+}
+
+/* Append (x, y), dropping the oldest point when full; O(N^2) once factored (wk: scratch
+ * of the rare full refactorization when a pivot loses accuracy). */
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y) {
+  int i, n;
+  if (g->size == NGP) drop_oldest(g);
+  n = g->size;
+  if (g->factored) {
+    double noise = g->sn2 + g->jitter, kss = kernel(x, x, g->ell, g->sf2), d2;
+    if (n == 0) {
+      g->L[0] = sqrt(kss + noise);
+    } else {
+      double l[NGP];
+      for (i = 0; i < n; ++i) l[i] = kernel(g->X + i * NX, x, g->ell, g->sf2);
+      solve_lower(g->L, n, NGP, l);
+      d2 = kss + noise;
+      for (i = 0; i < n; ++i) d2 -= l[i] * l[i];
+      if (!(d2 >= 0.5 * noise)) { /* accuracy lost: refactor */
+        if (refactor(g, x, wk->K) != 0) return -1;
+      } else {
+        for (i = 0; i < n; ++i) g->L[n * NGP + i] = l[i];
+        g->L[n * NGP + n] = sqrt(d2);
+      }
+    }
+  }
+  memcpy(g->X + n * NX, x, sizeof(double) * NX);
+  g->y[n] = y;
+  g->size = n + 1;
+  return 0;
+}
+
+/* alpha = (K + (sn2 + jitter) I)^-1 y by two triangular solves. */
+void clgp_window_alpha(clgp_window *g) {
+  memcpy(g->alpha, g->y, sizeof(double) * (size_t)g->size);
+  solve_lower(g->L, g->size, NGP, g->alpha);
+  solve_upper_t(g->L, g->size, NGP, g->alpha);
+}
+
+/* log p(y | X, theta) and its gradient (gp.regression.GaussianProcess._evaluate):
+ * theta = [log ell_1..n, log sf2, log sn2], K + (sn2 + jitter) I = L L^T in wk->A,
+ * alpha in wk->alpha; grad_j = 1/2 sum_ab (alpha_a alpha_b - Ky^-1_ab) dK_ab/dtheta_j with
+ * dK/dtheta from the generated kernel gradient. grad may be NULL. */
+double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk,
+                   double jitter) {
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
+  double d[NX], kg[NX + 1], k, lml, sn2 = exp(theta[NX + 1]);
+  int N = g->size, a, b, i, j;
+  const double log_sf2 = theta[NX];
+  arg[0] = d;
+  arg[1] = theta;
+  arg[2] = &log_sf2;
+  res[0] = &k;
+  res[1] = kg;
+  for (a = 0; a < N; ++a)
+    for (b = a; b < N; ++b) {
+      for (i = 0; i < NX; ++i) d[i] = g->X[a * NX + i] - g->X[b * NX + i];
+      res[1] = 0;
+      CLGP_KERNEL_GRAD(arg, res, iw_learn, w_learn, 0);
+      wk->K[a * NGP + b] = k;
+      wk->K[b * NGP + a] = k;
+    }
+  for (a = 0; a < N; ++a)
+    for (b = 0; b < N; ++b) wk->A[a * NGP + b] = wk->K[a * NGP + b] + (a == b ? sn2 + jitter : 0.0);
+  if (chol(wk->A, N, NGP) != 0 && cholesky_with_jitter(wk->K, N, sn2, wk->A, &jitter) != 0)
+    return -HUGE_VAL;
+  memcpy(wk->alpha, g->y, sizeof(double) * (size_t)N);
+  solve_lower(wk->A, N, NGP, wk->alpha);
+  solve_upper_t(wk->A, N, NGP, wk->alpha);
+  lml = -0.5 * (double)N * log(2.0 * 3.14159265358979323846);
+  for (a = 0; a < N; ++a) lml += -0.5 * g->y[a] * wk->alpha[a] - log(wk->A[a * NGP + a]);
+  if (!grad) return lml;
+  /* Ky^-1 = L^-T L^-1; the inverse of L is stored transposed in K (K is free now) */
+  for (j = 0; j < N; ++j) { /* column j of L^-1 */
+    for (i = 0; i < N; ++i) wk->tmp[i] = (i == j) ? 1.0 : 0.0;
+    for (i = j; i < N; ++i) {
+      double v = wk->tmp[i];
+      int q;
+      for (q = j; q < i; ++q) v -= wk->A[i * NGP + q] * wk->tmp[q];
+      wk->tmp[i] = v / wk->A[i * NGP + i];
+    }
+    for (i = 0; i < N; ++i) wk->K[j * NGP + i] = i >= j ? wk->tmp[i] : 0.0; /* row j of L^-T */
+  }
+  /* Kinv_ab = sum_q Linv_qa Linv_qb over q >= max(a, b): rows a and b of L^-T, contiguous */
+  for (i = 0; i < NTHETA; ++i) grad[i] = 0.0;
+  {
+    double tr = 0.0, aa = 0.0;
+    for (a = 0; a < N; ++a)
+      for (b = a; b < N; ++b) {
+        double kinv = 0.0, v;
+        int q;
+        for (q = b; q < N; ++q) kinv += wk->K[a * NGP + q] * wk->K[b * NGP + q];
+        if (a == b) tr += kinv;
+        v = (wk->alpha[a] * wk->alpha[b] - kinv) * (a == b ? 1.0 : 2.0);
+        for (i = 0; i < NX; ++i) d[i] = g->X[a * NX + i] - g->X[b * NX + i];
+        res[1] = kg;
+        CLGP_KERNEL_GRAD(arg, res, iw_learn, w_learn, 0);
+        for (i = 0; i <= NX; ++i) grad[i] += 0.5 * v * kg[i];
+      }
+    for (a = 0; a < N; ++a) aa += wk->alpha[a] * wk->alpha[a];
+    grad[NX + 1] = 0.5 * sn2 * (aa - tr);
+  }
+  return lml;
+}
+
+/* Projected gradient of f = -lml on the box: 0 where a bound is active. */
+static double projected_norm(const double *x, const double *g, const double *lo, const double *hi) {
+  double m = 0.0;
+  int i;
+  for (i = 0; i < NTHETA; ++i) {
+    double pg = g[i];
+    if ((x[i] <= lo[i] && pg > 0.0) || (x[i] >= hi[i] && pg < 0.0)) pg = 0.0;
+    if (fabs(pg) > m) m = fabs(pg);
+  }
+  return m;
+}
+
+/* Minimize f = -lml from x (in place) by projected BFGS with Armijo backtracking on the box
+ * [lo, hi]; returns the final f (HUGE_VAL if the start cannot be evaluated). */
+static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, double *x,
+                             const double *lo, const double *hi, long *evaluations, long *iterations) {
+  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], H[NTHETA * NTHETA], s[NTHETA], yv[NTHETA];
+  double Hy[NTHETA], f, fn = 0.0;
+  int i, j, ls, free_[NTHETA];
+  long it;
+  for (i = 0; i < NTHETA; ++i) x[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
+  f = -clgp_gp_lml(g, x, gr, wk, cfg->gp_jitter);
+  *evaluations += 1;
+  if (!(f < HUGE_VAL)) return HUGE_VAL;
+  for (i = 0; i < NTHETA; ++i) gr[i] = -gr[i];
+  for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
+  for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
+  for (it = 0; it < cfg->refit_maxiter; ++it) {
+    double slope = 0.0, pmax = 0.0, t = 1.0, sy = 0.0, yHy = 0.0;
+    if (projected_norm(x, gr, lo, hi) < cfg->refit_gtol) break;
+    for (i = 0; i < NTHETA; ++i) free_[i] = !((x[i] <= lo[i] && gr[i] > 0.0) || (x[i] >= hi[i] && gr[i] < 0.0));
+    for (i = 0; i < NTHETA; ++i) {
+      p[i] = 0.0;
+      if (!free_[i]) continue;
+      for (j = 0; j < NTHETA; ++j)
+        if (free_[j]) p[i] -= H[i * NTHETA + j] * gr[j];
+    }
+    for (i = 0; i < NTHETA; ++i) slope += p[i] * gr[i];
+    if (!(slope < 0.0)) { /* not a descent direction: restart from steepest descent */
+      for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
+      for (i = 0; i < NTHETA; ++i) {
+        H[i * NTHETA + i] = 1.0;
+        p[i] = free_[i] ? -gr[i] : 0.0;
+      }
+    }
+    for (i = 0; i < NTHETA; ++i)
+      if (fabs(p[i]) > pmax) pmax = fabs(p[i]);
+    if (pmax > 1.0) t = 1.0 / pmax; /* at most one e-fold per hyperparameter and step */
+    for (ls = 0; ls < 40; ++ls) {
+      double dec = 0.0;
+      for (i = 0; i < NTHETA; ++i) {
+        xn[i] = x[i] + t * p[i];
+        xn[i] = xn[i] < lo[i] ? lo[i] : (xn[i] > hi[i] ? hi[i] : xn[i]);
+        dec += gr[i] * (xn[i] - x[i]);
+      }
+      fn = -clgp_gp_lml(g, xn, gn, wk, cfg->gp_jitter);
+      *evaluations += 1;
+      if (fn < HUGE_VAL && fn <= f + 1e-4 * dec) break;
+      t *= 0.5;
+    }
+    *iterations += 1;
+    if (ls == 40) break; /* no decrease along p: converged to round-off */
+    for (i = 0; i < NTHETA; ++i) {
+      gn[i] = -gn[i];
+      s[i] = xn[i] - x[i];
+      yv[i] = gn[i] - gr[i];
+      sy += s[i] * yv[i];
+    }
+    if (sy > 1e-12) { /* BFGS update of the inverse Hessian */
+      for (i = 0; i < NTHETA; ++i) {
+        Hy[i] = 0.0;
+        for (j = 0; j < NTHETA; ++j) Hy[i] += H[i * NTHETA + j] * yv[j];
+      }
+      for (i = 0; i < NTHETA; ++i) yHy += yv[i] * Hy[i];
+      for (i = 0; i < NTHETA; ++i)
+        for (j = 0; j < NTHETA; ++j)
+          H[i * NTHETA + j] += (sy + yHy) * s[i] * s[j] / (sy * sy) - (Hy[i] * s[j] + s[i] * Hy[j]) / sy;
+    }
+    {
+      double scale = fabs(f) > fabs(fn) ? fabs(f) : fabs(fn);
+      int done = (f - fn) <= cfg->refit_ftol * (scale > 1.0 ? scale : 1.0);
+      memcpy(x, xn, sizeof(xn));
+      memcpy(gr, gn, sizeof(gn));
+      f = fn;
+      if (done) break;
+    }
+  }
+  return f;
+}
+
+/* Refit the hyperparameters on the window and refactor: from each of the two data-derived
+ * starts (sn2 = sf2/100 for noisy data, sn2 at its lower bound for noise-free data), at most
+ * cfg->refit_maxiter projected-BFGS iterations on the box of the log-hyperparameters
+ * theta = [log ell_1..n, log sf2, log sn2]; the better optimum wins (the first on a tie).
+ * With cfg->fixed_hyper the fixed values are used (a budgeted GP: one factorization). */
+int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
+                      long *iterations) {
+  double lo[NTHETA], hi[NTHETA], x[NTHETA], x0[NTHETA], best_x[NTHETA], best_f = HUGE_VAL;
+  double mean, var, sf2g;
+  int N = g->size, i, j, start;
+  if (N < 2) return -2;
+  if (cfg->fixed_hyper) {
+    for (i = 0; i < NX; ++i) g->ell[i] = cfg->fixed_ell[i];
+    g->sf2 = cfg->fixed_sf2;
+    g->sn2 = cfg->fixed_sn2;
+  } else {
+    for (i = 0; i < NX; ++i) {
+      lo[i] = cfg->log_ell_lo;
+      hi[i] = cfg->log_ell_hi;
+    }
+    lo[NX] = cfg->log_sf2_lo;
+    hi[NX] = cfg->log_sf2_hi;
+    lo[NX + 1] = cfg->log_sn2_lo;
+    hi[NX + 1] = cfg->log_sn2_hi;
+    /* data-derived start: ell_i = std of column i (1 if 0), sf2 = mean(y^2) (1 if 0) */
+    for (i = 0; i < NX; ++i) {
+      mean = 0.0;
+      var = 0.0;
+      for (j = 0; j < N; ++j) mean += g->X[j * NX + i];
+      mean /= N;
+      for (j = 0; j < N; ++j) var += (g->X[j * NX + i] - mean) * (g->X[j * NX + i] - mean);
+      var = sqrt(var / N);
+      x0[i] = log(var > 0.0 ? var : 1.0);
+    }
+    sf2g = 0.0;
+    for (j = 0; j < N; ++j) sf2g += g->y[j] * g->y[j];
+    sf2g /= N;
+    if (sf2g == 0.0) sf2g = 1.0;
+    x0[NX] = log(sf2g);
+    x0[NX + 1] = log(1e-2 * sf2g);
+    memcpy(best_x, x0, sizeof(best_x));
+    for (start = 0; start < 2; ++start) {
+      double f;
+      memcpy(x, x0, sizeof(x));
+      x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
+      f = projected_bfgs(g, wk, cfg, x, lo, hi, evaluations, iterations);
+      if (f < best_f) {
+        best_f = f;
+        memcpy(best_x, x, sizeof(best_x));
+      }
+    }
+    if (!(best_f < HUGE_VAL)) return -1;
+    for (i = 0; i < NX; ++i) g->ell[i] = exp(best_x[i]);
+    g->sf2 = exp(best_x[NX]);
+    g->sn2 = exp(best_x[NX + 1]);
+  }
+  g->jitter = cfg->gp_jitter;
+  if (refactor(g, 0, wk->K) != 0) return -1;
+  g->factored = 1;
+  return 0;
+}
+
+/* ---- the controller ---------------------------------------------------------------------- */
+
+/* cl_M = cl_matrix(Z^T Z), the generated stack matrix of the CL step. */
+static void stack_matrix(const double *ZtZ, double *cl_M) {
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
+  arg[0] = ZtZ; /* symmetric: row- = column-major */
+  res[0] = cl_M;
+  CLGP_CL_MATRIX(arg, res, iw_learn, w_learn, 0);
+}
+
+void clgp_init(clgp_controller *c, const double *w0, const double *x0) {
+  static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
+  clgp_init_config(c, &cfg, w0, x0);
+}
+
+void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *w0, const double *x0) {
+  int i;
+  memset(c, 0, sizeof(*c));
+  c->cfg = *cfg;
+#if CLGP_ACCEL_ESTIMATED
+  {
+    const casadi_real *arg[CLGP_SZ_ARG];
+    casadi_real *res[CLGP_SZ_RES];
+    arg[0] = x0;
+    res[0] = c->sense;
+    CLGP_SENSE_INIT(arg, res, iw_learn, w_learn, 0);
+  }
+#else
+  (void)x0;
+#endif
+  for (i = 0; i < NW; ++i) c->w[i] = w0[i];
+  for (i = 0; i < NX; ++i) c->par[0].ell_gp[i] = c->par[1].ell_gp[i] = 1.0;
+  c->par[0].sf2_gp = c->par[1].sf2_gp = 1.0;
+  clgp_stack_init(&c->stack);
+  clgp_window_init(&c->win);
+  stack_matrix(c->stack.ZtZ, c->par[0].cl_M); /* the empty stack's (all-zero Z^T Z) */
+  memcpy(c->par[1].cl_M, c->par[0].cl_M, sizeof(c->par[1].cl_M));
+}
+
+static int all_finite(const double *v, int n) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!(fabs(v[i]) <= HUGE_VAL)) return 0;
+  return 1;
+}
+
+/* The fault path: the safe command, learning frozen, the fault counted. */
+static int fault(clgp_controller *c, int status, int what, double *u) {
+  if (!c->frozen) c->fault_what = what;
+  *u = c->cfg.safe_command == CLGP_SAFE_ZERO ? 0.0 : c->u_safe;
+  c->frozen = 1;
+  c->faults += 1;
+  c->m_rob = 0.0;
+  c->k += 1;
+  return status;
+}
+
+/* One sample: u_k from the generated step with the published parameters. */
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u) {
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
+  const clgp_config *cfg = &c->cfg;
+  const clgp_params *p;
+  double learn = (c->k < cfg->k_learn_end && !c->frozen) ? 1.0 : 0.0;
+  double w_next[NW], phi[NW], s, V, m_next, w_phi, u_gp = 0.0, u_rob, u_fbl, u_sfb, u_ref, cmd, sat = 0.0;
+  double novelty = 0.0;
+  int flags = 0, status = CLGP_OK, i;
+  long k = c->k;
+  const double *zphi = phi;
+  double zy;
+#if CLGP_ACCEL_ESTIMATED
+  double sense_next[CLGP_NSENSE], stack_phi[NW];
+#endif
+  if (!all_finite(x, NX)) return fault(c, CLGP_FAULT_INPUT, 1, u);
+  if (!(fabs(a_meas) <= HUGE_VAL)) return fault(c, CLGP_FAULT_INPUT, 2, u);
+#if CLGP_ACCEL_ESTIMATED
+  { /* no x_n' sensor: a from the observer, the stack pair from integral CL (a_meas unused) */
+    const casadi_real *sarg[CLGP_SZ_ARG];
+    casadi_real *sres[CLGP_SZ_RES];
+    sarg[0] = c->sense;
+    sarg[1] = x;
+    sarg[2] = c->w;
+    sarg[3] = &c->u_prev;
+    sres[0] = sense_next;
+    sres[1] = &a_meas;
+    sres[2] = stack_phi;
+    sres[3] = &zy;
+    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 2, u);
+    zphi = stack_phi;
+  }
+#else
+  zy = a_meas;
+#endif
+  p = &c->par[c->active];
+  CLGP_ACQUIRE_FENCE();
+  if (c->u_gp_fn) {
+    if (k >= cfg->k_gp_comp) u_gp = c->u_gp_fn(x, c->u_gp_ctx);
+  } else if (p->n_gp > 0) {
+    u_gp = clgp_window_mean(p->X_gp, p->alpha_gp, p->n_gp, p->ell_gp, p->sf2_gp, x);
+  }
+#if CLGP_RUNTIME_REFERENCE
+  arg[0] = r_ref;
+#else
+  arg[0] = &t;
+#endif
+  arg[1] = x;
+  arg[2] = c->w;
+  arg[3] = p->cl_M;
+  arg[4] = p->Zty;
+  arg[5] = &learn;
+  arg[6] = &c->m_rob;
+  arg[7] = &u_gp;
+  arg[8] = &a_meas;
+  res[0] = &cmd;
+  res[1] = w_next;
+  res[2] = &u_gp;
+  res[3] = &u_rob;
+  res[4] = &s;
+  res[5] = &V;
+  res[6] = &m_next;
+  res[7] = phi;
+  res[8] = &w_phi;
+  res[9] = &u_fbl;
+  res[10] = &u_sfb;
+  res[11] = &u_ref;
+  if (CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+  if (!(fabs(cmd) <= HUGE_VAL)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+  if (!all_finite(w_next, NW)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
+  *u = cmd;
+#if CLGP_ACTUATED
+  { /* the generated actuator: limit the command; pause CL where the acting u is limited */
+    double u_act, w_gated[NW];
+    arg[0] = &cmd;
+    arg[1] = &c->u_sent;
+    res[0] = u;
+    res[1] = &sat;
+    if (CLGP_ACTUATOR(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+    c->u_sent = *u;
+    u_act = *u;
+#if CLGP_DELAY > 0
+    { /* what acts now was sent CLGP_DELAY samples ago (zeros before) */
+      int j = (int)(k % CLGP_DELAY);
+      double s_now = sat;
+      u_act = c->delay_u[j];
+      sat = c->delay_sat[j];
+      c->delay_u[j] = *u;
+      c->delay_sat[j] = s_now;
+    }
+#endif
+    arg[0] = c->w;
+    arg[1] = w_next;
+    arg[2] = &sat;
+    res[0] = w_gated;
+    if (CLGP_GATE(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
+    memcpy(w_next, w_gated, sizeof(w_gated));
+    if (sat != 0.0) c->saturated += 1;
+    c->u_prev = u_act;
+  }
+#else
+  c->u_prev = *u;
+#endif
+  { /* novelty against the published phi_last (0 for phi = 0) */
+    double nrm = 0.0, d2 = 0.0;
+    for (i = 0; i < NW; ++i) {
+      nrm += zphi[i] * zphi[i];
+      d2 += (zphi[i] - p->phi_last[i]) * (zphi[i] - p->phi_last[i]);
+    }
+    nrm = sqrt(nrm);
+    novelty = nrm > 0.0 ? d2 / nrm : 0.0;
+  }
+  if (learn != 0.0 && k >= cfg->k_stack_from && novelty >= cfg->eps_rec) flags |= CLGP_SAMPLE_STACK;
+  if (cfg->gp_on && !c->u_gp_fn && !c->frozen) {
+    if (k >= cfg->k_gp_data && (k - cfg->k_gp_data) % cfg->gp_every == 0) flags |= CLGP_SAMPLE_GP_DATA;
+    if (k + 1 >= cfg->k_gp_comp && (k + 1 - cfg->k_gp_comp) % cfg->gp_refit_every == 0)
+      flags |= CLGP_SAMPLE_REFIT;
+  }
+  if (flags) {
+    int h = c->head, nh = (h + 1) % CLGP_QUEUE;
+    if (nh == c->tail) {
+      c->dropped += 1;
+      status |= CLGP_DROPPED;
+    } else {
+      clgp_sample *q = &c->q[h];
+      q->k = k;
+      q->flags = flags;
+      memcpy(q->x, x, sizeof(q->x));
+      memcpy(q->phi, zphi, sizeof(q->phi));
+      q->a = zy;
+      q->target = cfg->gp_sign * (a_meas - w_phi);
+      CLGP_PUBLISH_FENCE();
+      c->head = nh;
+    }
+  }
+  c->m_rob = cfg->robust_on ? m_next : 0.0;
+#if CLGP_ACCEL_ESTIMATED
+  memcpy(c->sense, sense_next, sizeof(sense_next));
+#endif
+  memcpy(c->w, w_next, sizeof(w_next));
+  memcpy(c->phi, phi, sizeof(phi));
+  c->log[CLGP_LOG_U] = cmd;
+  c->log[CLGP_LOG_U_FBL] = u_fbl;
+  c->log[CLGP_LOG_U_SFB] = u_sfb;
+  c->log[CLGP_LOG_U_REF] = u_ref;
+  c->log[CLGP_LOG_U_GP] = u_gp;
+  c->log[CLGP_LOG_U_ROB] = u_rob;
+  c->log[CLGP_LOG_S] = s;
+  c->log[CLGP_LOG_V] = V;
+  c->log[CLGP_LOG_A] = a_meas;
+  c->log[CLGP_LOG_GP_TARGET] = cfg->gp_sign * (a_meas - w_phi);
+  c->log[CLGP_LOG_NOVELTY] = novelty;
+  c->log[CLGP_LOG_M_NEXT] = c->m_rob;
+  c->log[CLGP_LOG_U_APPLIED] = c->u_prev;
+  c->log[CLGP_LOG_SATURATED] = sat != 0.0 ? 1.0 : 0.0;
+  c->log[CLGP_LOG_STACK_Y] = zy;
+  c->u_safe = *u;
+  c->k = k + 1;
+  return status;
+}
+
+/* Write the inactive parameter set from the learner's state and publish it. */
+static void publish(clgp_controller *c) {
+  int next = 1 - c->active;
+  clgp_params *p = &c->par[next];
+  const clgp_window *g = &c->win;
+  stack_matrix(c->stack.ZtZ, p->cl_M);
+  memcpy(p->Zty, c->stack.Zty, sizeof(p->Zty));
+  memcpy(p->phi_last, c->stack.phi_last, sizeof(p->phi_last));
+  if (g->factored) {
+    memcpy(p->X_gp, g->X, sizeof(double) * (size_t)(g->size * NX));
+    memcpy(p->alpha_gp, g->alpha, sizeof(double) * (size_t)g->size);
+    memcpy(p->ell_gp, g->ell, sizeof(p->ell_gp));
+    p->sf2_gp = g->sf2;
+    p->n_gp = g->size;
+  } else {
+    const clgp_params *q = &c->par[c->active];
+    memcpy(p->X_gp, q->X_gp, sizeof(p->X_gp));
+    memcpy(p->alpha_gp, q->alpha_gp, sizeof(p->alpha_gp));
+    memcpy(p->ell_gp, q->ell_gp, sizeof(p->ell_gp));
+    p->sf2_gp = q->sf2_gp;
+    p->n_gp = q->n_gp;
+  }
+  CLGP_PUBLISH_FENCE();
+  c->active = next;
+}
+
+/* Consume the queued samples (history stack, GP window and refits). Returns 0, or -1 if a
+ * refit failed (c->error set) and -2 if a refit found < 2 points. */
+int clgp_learn(clgp_controller *c) {
+  while (c->tail != c->head) {
+    clgp_sample *q = &c->q[c->tail];
+    int changed = 0, rc;
+    CLGP_ACQUIRE_FENCE();
+    if ((q->flags & CLGP_SAMPLE_STACK) && clgp_stack_consider(&c->stack, q->phi, q->a, c->cfg.eps_rec))
+      changed = 1;
+    if (q->flags & CLGP_SAMPLE_GP_DATA) {
+      if (clgp_window_add(&c->win, &c->work, q->x, q->target) != 0) return c->error = -1;
+      c->updates += 1;
+      if (c->fits > 0) {
+        clgp_window_alpha(&c->win);
+        changed = 1;
+      }
+    }
+    if (q->flags & CLGP_SAMPLE_REFIT) {
+      rc = clgp_window_refit(&c->win, &c->work, &c->cfg, &c->evaluations, &c->iterations);
+      if (rc != 0) return c->error = rc;
+      clgp_window_alpha(&c->win);
+      c->fits += 1;
+      changed = 1;
+    }
+    c->tail = (c->tail + 1) % CLGP_QUEUE;
+    if (changed) publish(c);
+  }
+  return 0;
+}
+
+unsigned long clgp_sizeof_controller(void) { return (unsigned long)sizeof(clgp_controller); }
+unsigned long clgp_sizeof_config(void) { return (unsigned long)sizeof(clgp_config); }
+
+void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx) {
+  c->u_gp_fn = fn;
+  c->u_gp_ctx = ctx;
+}
+
+/* The learner's counters and the GP window's hyperparameters, for a binding:
+ * out = [fits, window updates, LML evaluations, iterations, window size, sf2, sn2,
+ *        dropped, saturated, faults, stack size, ell_1..ell_n] (CLGP_NSUMMARY numbers). */
+void clgp_summary(const clgp_controller *c, double *out) {
+  int i;
+  out[0] = (double)c->fits;
+  out[1] = (double)c->updates;
+  out[2] = (double)c->evaluations;
+  out[3] = (double)c->iterations;
+  out[4] = (double)c->win.size;
+  out[5] = c->win.sf2;
+  out[6] = c->win.sn2;
+  out[7] = (double)c->dropped;
+  out[8] = (double)c->saturated;
+  out[9] = (double)c->faults;
+  out[10] = (double)c->stack.size;
+  for (i = 0; i < NX; ++i) out[11 + i] = c->win.ell[i];
+}

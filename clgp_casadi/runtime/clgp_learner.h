@@ -1,0 +1,261 @@
+/* clgp_learner.h: the online learner of clgp_casadi in ISO C99, fixed memory, no malloc.
+ *
+ * Part of the clgp_casadi runtime: this file is the same for every plant and is used
+ * verbatim by `simulate` (compiled once per plant structure and loaded through ctypes) and
+ * by every generated project. Sizes and the names of the generated CasADi functions it
+ * calls come from clgp_learner_config.h, written per plant.
+ *
+ * Calling sequence (one clgp_controller, statically allocated by the caller):
+ *
+ *   clgp_init(&c, w0, x0);                      once, before the loop, with the compiled-in
+ *                                               settings (CLGP_DEFAULT_CONFIG); or
+ *   clgp_init_config(&c, &cfg, w0, x0);         with settings of the caller's (x0: the first
+ *                                               measured state, used without an x_n' sensor)
+ *   every sample, in the control interrupt:
+ *     status = clgp_step(&c, t_k, x_k, a_k, &u_k);
+ *                                               a_k = measured x_n' - g(x_k) u_(k-1); apply u_k
+ *                                               (r_ref_k instead of t_k: see CLGP_REFERENCE_ARG)
+ *   in the background (main loop or a low-priority task), as often as possible:
+ *     clgp_learn(&c);                           history stack, GP window, refits; returns
+ *                                               at once when nothing is queued
+ *
+ * Status of clgp_step (CLGP_OK = 0, else a bit set):
+ *   CLGP_FAULT_INPUT   x_k or a_k is not finite;
+ *   CLGP_FAULT_OUTPUT  the generated step failed or gave a non-finite u_k or w_k+1;
+ *   CLGP_DROPPED       the queue to clgp_learn was full: this sample was not queued (u_k is
+ *                      valid; the learner falls behind, see c.dropped).
+ * On a fault (INPUT or OUTPUT) u_k is the safe command -- the last finite u (cfg.safe_command
+ * = CLGP_SAFE_HOLD, default) or 0 (CLGP_SAFE_ZERO) -- the weights keep their last finite
+ * values, learning is frozen for the rest of the run (c.frozen, nothing more is queued) and
+ * c.faults counts the faulty samples. A fault never lets a non-finite number reach u_k.
+ *
+ * With actuator limits (CLGP_ACTUATED), u_k is the command after the generated rate limit and
+ * saturation (what the device can apply); the u acting at sample k is the one sent
+ * CLGP_DELAY samples earlier (the device's transport delay). On a sample where the acting u
+ * was limited the CL weight update is paused (c.saturated counts them), and c.u_prev is the
+ * acting u.
+ *
+ * clgp_step never waits for clgp_learn: it reads the parameter set c.par[c.active] (the CL
+ * step matrix cl_M = cl_matrix(Z^T Z), Z^T y, phi_last; the GP window X, alpha, ell, sf2),
+ * evaluates u_GP = sum_j alpha_j k(x, X_j) over the published window with the generated
+ * kernel, runs the generated step and puts the sample into a single-producer/single-consumer
+ * queue. clgp_learn consumes the queue, updates its private state, writes the inactive
+ * parameter set and publishes it with one store of c.active (a sig_atomic_t). This is safe
+ * when clgp_step interrupts clgp_learn on one core (the usual ISR + main loop). With clgp_step
+ * and clgp_learn on two cores or threads, define CLGP_PUBLISH_FENCE() as a release fence (e.g.
+ * __atomic_thread_fence(__ATOMIC_RELEASE)) and CLGP_ACQUIRE_FENCE() as an acquire fence, and
+ * call clgp_learn at most once per sample period plus the time of one step (so the set it
+ * writes is not the one read). The generated functions' work arrays are static, one set for
+ * clgp_step and one for clgp_learn: one controller per program.
+ */
+#ifndef CLGP_LEARNER_H
+#define CLGP_LEARNER_H
+
+#include <signal.h>
+
+#include "clgp_learner_config.h"
+
+#ifndef CLGP_PUBLISH_FENCE
+#define CLGP_PUBLISH_FENCE() ((void)0)
+#endif
+#ifndef CLGP_ACQUIRE_FENCE
+#define CLGP_ACQUIRE_FENCE() ((void)0)
+#endif
+
+/* Status bits of clgp_step. */
+#define CLGP_OK 0
+#define CLGP_FAULT_INPUT 1
+#define CLGP_FAULT_OUTPUT 2
+#define CLGP_DROPPED 4
+
+/* The safe command on a fault (clgp_config.safe_command). */
+#define CLGP_SAFE_HOLD 0
+#define CLGP_SAFE_ZERO 1
+
+/* What clgp_step hands to clgp_learn. */
+#define CLGP_SAMPLE_STACK 1   /* a stack candidate (learning and novel) */
+#define CLGP_SAMPLE_GP_DATA 2 /* a GP training point (x_k, y_k) */
+#define CLGP_SAMPLE_REFIT 4   /* the GP hyperparameters are due for a refit after this sample */
+
+/* The per-sample log of clgp_step (c.log), in this order. */
+#define CLGP_LOG_U 0          /* the law's command (before the actuator) */
+#define CLGP_LOG_U_FBL 1
+#define CLGP_LOG_U_SFB 2
+#define CLGP_LOG_U_REF 3
+#define CLGP_LOG_U_GP 4
+#define CLGP_LOG_U_ROB 5
+#define CLGP_LOG_S 6          /* b^T P e */
+#define CLGP_LOG_V 7          /* e^T P e */
+#define CLGP_LOG_A 8          /* the free acceleration used (measured or observed) */
+#define CLGP_LOG_GP_TARGET 9  /* gp_sign (a - w^T phi) */
+#define CLGP_LOG_NOVELTY 10   /* ||phi - phi_last||^2 / ||phi|| */
+#define CLGP_LOG_M_NEXT 11    /* the robust gain of the next sample */
+#define CLGP_LOG_U_APPLIED 12 /* the u acting over this sample (after limits and delay) */
+#define CLGP_LOG_SATURATED 13 /* 1 if the acting u was limited */
+#define CLGP_LOG_STACK_Y 14   /* the stack target of this sample */
+#define CLGP_NLOG 15
+
+/* The run-time settings of one controller (schedule, case, refit). clgp_init takes the
+ * compiled-in CLGP_DEFAULT_CONFIG; the simulator passes its own. Sample counts k are in
+ * samples of CLGP_DT. */
+typedef struct {
+  long k_learn_end;     /* CL runs for samples k < this (0: no learning) */
+  long k_stack_from;    /* first valid stack pair (integral CL: one window) */
+  long k_gp_data;       /* first GP data sample */
+  long gp_every;        /* samples between GP data points */
+  long k_gp_comp;       /* first refit: u_GP compensates from this sample */
+  long gp_refit_every;  /* samples between refits */
+  long refit_maxiter;   /* projected-BFGS iterations per start */
+  int robust_on;        /* 1: the robust term acts */
+  int gp_on;            /* 1: the online GP window learns and compensates */
+  int fixed_hyper;      /* 1: refits use fixed_ell/sf2/sn2, no optimizer */
+  int safe_command;     /* CLGP_SAFE_HOLD or CLGP_SAFE_ZERO */
+  double gp_sign;       /* +1 corrected target, -1 the paper's sign */
+  double eps_rec;       /* stack novelty threshold */
+  double log_ell_lo, log_ell_hi, log_sf2_lo, log_sf2_hi, log_sn2_lo, log_sn2_hi;
+  double gp_jitter;     /* initial Cholesky jitter of a refit */
+  double refit_gtol;    /* projected-gradient max-norm (scipy L-BFGS-B's pgtol) */
+  double refit_ftol;    /* relative decrease of -LML (L-BFGS-B's factr 1e7) */
+  double fixed_ell[CLGP_NX], fixed_sf2, fixed_sn2;
+} clgp_config;
+
+typedef struct {
+  long k;
+  int flags;
+  double x[CLGP_NX];
+  double phi[CLGP_NW]; /* the stack regressor: phi(x_k), or the integral-CL average */
+  double a;            /* the stack target: measured a_k, or the integral-CL y_k */
+  double target;       /* GP target y_k = gp_sign (a_k - w_k^T phi(x_k)) */
+} clgp_sample;
+
+/* The parameters clgp_step reads (one published set). */
+typedef struct {
+  double cl_M[CLGP_NW * CLGP_NW]; /* the CL step's stack matrix cl_matrix(Z^T Z), column-major */
+  double Zty[CLGP_NW];
+  double phi_last[CLGP_NW];        /* last recorded regressor (novelty test) */
+  double X_gp[CLGP_NGP * CLGP_NX]; /* GP window, row-major N x n (the first n_gp rows) */
+  double alpha_gp[CLGP_NGP];
+  double ell_gp[CLGP_NX];
+  double sf2_gp;
+  int n_gp; /* 0: no GP compensation yet (before the first fit) */
+} clgp_params;
+
+/* History stack: p = CLGP_NSTACK points. */
+typedef struct {
+  double Z[CLGP_NSTACK * CLGP_NW]; /* row j = phi_j */
+  double y[CLGP_NSTACK];
+  int size;
+  double ZtZ[CLGP_NW * CLGP_NW];
+  double Zty[CLGP_NW];
+  double phi_last[CLGP_NW];
+  int has_last;
+  double lam_min, lam_max;
+  int lam_valid;
+  long recorded, replaced;
+} clgp_stack;
+
+/* GP window: the last CLGP_NGP points, oldest first, and the lower Cholesky factor of
+ * K + (sn2 + jitter) I (row-major, leading dimension CLGP_NGP). */
+typedef struct {
+  double X[CLGP_NGP * CLGP_NX];
+  double y[CLGP_NGP];
+  int size;
+  double L[CLGP_NGP * CLGP_NGP];
+  int factored;
+  double ell[CLGP_NX], sf2, sn2, jitter;
+  double alpha[CLGP_NGP];
+} clgp_window;
+
+/* Work space of one refit: the kernel matrix and the inverse of its factor. */
+typedef struct {
+  double K[CLGP_NGP * CLGP_NGP];
+  double A[CLGP_NGP * CLGP_NGP];
+  double alpha[CLGP_NGP];
+  double tmp[CLGP_NGP];
+} clgp_refit_work;
+
+/* A compensator in the u_GP slot instead of the online window: u_gp = f(x, ctx), from
+ * sample cfg.k_gp_comp on (c.u_gp_fn; NULL: the window). */
+typedef double (*clgp_u_gp_fn)(const double *x, void *ctx);
+
+typedef struct {
+  clgp_config cfg;
+  /* published parameter sets: clgp_step reads par[active] */
+  clgp_params par[2];
+  volatile sig_atomic_t active;
+  /* owned by clgp_step */
+  double w[CLGP_NW];
+  double m_rob;
+  long k;
+  double log[CLGP_NLOG];     /* the last step's terms (CLGP_LOG_*) */
+  double phi[CLGP_NW];       /* the last step's phi(x_k) */
+  double sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
+  double u_prev;             /* the u acting over the last sample */
+  double u_safe;             /* the last finite u sent (the held safe command) */
+  long saturated;            /* samples on which the acting u was limited (CLGP_ACTUATED) */
+  long faults;               /* samples with a fault status */
+  int frozen;                /* 1 after a fault: no more learning */
+  int fault_what;            /* the first fault: 1 x, 2 a, 3 u (or the generated step), 4 w */
+  clgp_u_gp_fn u_gp_fn;
+  void *u_gp_ctx;
+#if CLGP_ACTUATED
+  double u_sent; /* the last u sent (the rate limit's reference) */
+#if CLGP_DELAY > 0
+  double delay_u[CLGP_DELAY], delay_sat[CLGP_DELAY]; /* sent, not yet acting: u and its flag */
+#endif
+#endif
+  /* the queue: clgp_step writes q[head], clgp_learn reads q[tail] */
+  clgp_sample q[CLGP_QUEUE];
+  volatile sig_atomic_t head, tail;
+  long dropped;
+  /* owned by clgp_learn */
+  clgp_stack stack;
+  clgp_window win;
+  clgp_refit_work work;
+  long fits, updates, evaluations, iterations;
+  int error; /* nonzero: a refit failed (see clgp_learn) */
+} clgp_controller;
+
+/* The reference: compiled in (t, the time in s) or, generated with runtime_reference,
+ * r_ref = [r, r', ..., r^(n)] at the sample (CLGP_NX + 1 numbers). */
+#if CLGP_RUNTIME_REFERENCE
+#define CLGP_REFERENCE_ARG const double *r_ref
+#else
+#define CLGP_REFERENCE_ARG double t
+#endif
+
+void clgp_init(clgp_controller *c, const double *w0, const double *x0);
+void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *w0, const double *x0);
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u);
+int clgp_learn(clgp_controller *c);
+
+/* The pieces, also usable alone. */
+void clgp_stack_init(clgp_stack *s);
+double clgp_stack_novelty(const clgp_stack *s, const double *phi);
+int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec);
+double clgp_stack_lambda_min(clgp_stack *s);
+double clgp_stack_lambda_max(clgp_stack *s);
+void clgp_window_init(clgp_window *g);
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y);
+int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
+                      long *iterations);
+void clgp_window_alpha(clgp_window *g);
+double clgp_window_mean(const double *X, const double *alpha, int n, const double *ell, double sf2,
+                        const double *x);
+double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk,
+                   double jitter);
+void clgp_sym_eig_extremes(const double *A, int n, double *lo, double *hi);
+double clgp_sym_eig_min(const double *A, int n);
+
+/* A compensator in the u_GP slot (NULL: the online window). */
+void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx);
+
+/* Counters and hyperparameters (see clgp_learner.c), CLGP_NSUMMARY numbers. */
+#define CLGP_NSUMMARY (11 + CLGP_NX)
+void clgp_summary(const clgp_controller *c, double *out);
+
+/* Sizes of the structs, for a binding to check its layout against. */
+unsigned long clgp_sizeof_controller(void);
+unsigned long clgp_sizeof_config(void);
+
+#endif /* CLGP_LEARNER_H */

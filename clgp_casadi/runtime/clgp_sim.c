@@ -1,0 +1,130 @@
+/* clgp_sim.c: see clgp_sim.h. Part of the clgp_casadi runtime; ISO C99, no allocation. */
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#include "clgp_sim.h"
+
+static casadi_int iw_sim[CLGP_SIM_SZ_IW];
+static casadi_real w_sim[CLGP_SIM_SZ_W];
+
+static int call4(int (*f)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int),
+                 const double *a0, const double *a1, const double *a2, const double *a3, const double *a4,
+                 double *out) {
+  const casadi_real *arg[CLGP_SIM_SZ_ARG > 5 ? CLGP_SIM_SZ_ARG : 5];
+  casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
+  arg[0] = a0;
+  arg[1] = a1;
+  arg[2] = a2;
+  arg[3] = a3;
+  arg[4] = a4;
+  res[0] = out;
+  return f(arg, res, iw_sim, w_sim, 0);
+}
+
+static void snapshot_stack(clgp_controller *c, clgp_run *run) {
+  const clgp_stack *s = &c->stack;
+  if (run->Z_end) memcpy(run->Z_end, s->Z, sizeof(s->Z));
+  if (run->y_end) memcpy(run->y_end, s->y, sizeof(s->y));
+  run->stack_end[0] = s->size;
+  run->stack_end[1] = s->recorded;
+  run->stack_end[2] = s->replaced;
+}
+
+int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
+  double x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u, a, ds, dt = CLGP_DT;
+#if CLGP_RUNTIME_REFERENCE
+  double r_ref[CLGP_NX + 1];
+#endif
+#if CLGP_SIM_DELAY > 0
+  double u_line[CLGP_SIM_DELAY]; /* the plant side's delay: u sent, not yet acting (0 before t = 0) */
+#endif
+  clgp_u_gp_fn fn = c->u_gp_fn;
+  void *ctx = c->u_gp_ctx;
+  long k, K = run->K, changes = 0;
+  int i, status;
+  for (i = 0; i < CLGP_NX; ++i) xm[i] = run->x0[i] + (run->noise ? run->noise[i] : 0.0);
+  clgp_init_config(c, cfg, run->w0, xm);
+  c->u_gp_fn = fn;
+  c->u_gp_ctx = ctx;
+  memcpy(x, run->x0, sizeof(x));
+#if CLGP_SIM_DELAY > 0
+  memset(u_line, 0, sizeof(u_line));
+#endif
+  run->ev_count = 0;
+  run->refit_seconds = run->update_seconds = 0.0;
+  run->status = CLGP_RUN_OK;
+  run->fault_what = 0;
+  run->learner_error = 0;
+  if (run->X) memcpy(run->X, x, sizeof(x));
+  if (run->W) memcpy(run->W, c->w, sizeof(c->w));
+  snapshot_stack(c, run);
+  for (k = 0; k < K; ++k) {
+    double u_prev = c->u_prev;
+    long fits = c->fits;
+    clock_t c0;
+    t = (double)k * dt;
+    ds = (run->k_dist >= 0 && k >= run->k_dist) ? run->d_scale : 0.0;
+    for (i = 0; i < CLGP_NX; ++i) xm[i] = x[i] + (run->noise ? run->noise[k * (CLGP_NX + 1) + i] : 0.0);
+    if (call4(CLGP_MEASURE, x, xm, &u_prev, &t, &ds, &a)) a = NAN;
+    if (run->noise) a += run->noise[k * (CLGP_NX + 1) + CLGP_NX];
+#if CLGP_RUNTIME_REFERENCE
+    call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r_ref);
+    status = clgp_step(c, r_ref, xm, a, &u);
+#else
+    status = clgp_step(c, t, xm, a, &u);
+#endif
+    if (status & (CLGP_FAULT_INPUT | CLGP_FAULT_OUTPUT)) {
+      run->status = CLGP_RUN_FAULT;
+      run->fault_what = c->fault_what;
+      run->k_stop = k;
+      return run->status;
+    }
+#if CLGP_SIM_DELAY > 0
+    { /* the device's transport delay: the u sent at sample k acts from k + CLGP_SIM_DELAY */
+      double u_now = u_line[k % CLGP_SIM_DELAY];
+      u_line[k % CLGP_SIM_DELAY] = u;
+      u = u_now;
+    }
+#endif
+    call4(CLGP_PLANT_STEP, x, &u, &t, &ds, 0, xn);
+    memcpy(x, xn, sizeof(x));
+    c0 = clock();
+    status = clgp_learn(c);
+    if (c->fits != fits)
+      run->refit_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+    else
+      run->update_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+    if (run->X) memcpy(run->X + (k + 1) * CLGP_NX, x, sizeof(x));
+    if (run->W) memcpy(run->W + (k + 1) * CLGP_NW, c->w, sizeof(c->w));
+    if (run->LOG) memcpy(run->LOG + k * CLGP_NLOG, c->log, sizeof(c->log));
+    if (run->PHI) memcpy(run->PHI + k * CLGP_NW, c->phi, sizeof(c->phi));
+    if (status != 0) {
+      run->status = CLGP_RUN_LEARNER;
+      run->learner_error = status;
+      run->k_stop = k;
+      return run->status;
+    }
+    if (c->stack.recorded != changes) { /* the stack changed after sample k */
+      changes = c->stack.recorded;
+      if (run->ev_count < run->ev_capacity) {
+        run->ev_k[run->ev_count] = k + 1;
+        run->ev_lam[2 * run->ev_count] = clgp_stack_lambda_min(&c->stack);
+        run->ev_lam[2 * run->ev_count + 1] = clgp_stack_lambda_max(&c->stack);
+      }
+      run->ev_count += 1;
+    }
+    if (k + 1 == cfg->k_learn_end) snapshot_stack(c, run);
+    for (i = 0; i < CLGP_NX; ++i)
+      if (!(fabs(x[i]) <= run->bound)) {
+        run->status = CLGP_RUN_DIVERGED;
+        run->k_stop = k + 1;
+        return run->status;
+      }
+  }
+  if (cfg->k_learn_end > K) snapshot_stack(c, run); /* learning ran to the end */
+  run->k_stop = K;
+  return run->status;
+}
+
+unsigned long clgp_sizeof_run(void) { return (unsigned long)sizeof(clgp_run); }

@@ -1,0 +1,69 @@
+/* clgp_sim.h: the closed loop of the clgp_casadi runtime: true plant + clgp_step + clgp_learn.
+ *
+ * The same file runs `simulate` (compiled into a shared library and called once per run
+ * through ctypes) and the generated project's `make sim` (with clgp_sim_main.c). Per sample k
+ * (t_k = k dt, zero-order hold):
+ *
+ *   x_meas = x_k + noise_k[0..n-1]
+ *   a_k    = x_n'(t_k^-) + noise_k[n] - g(x_meas) u_(k-1)      ({plant}_measure)
+ *   status = clgp_step(c, t_k, x_meas, a_k, &u_k)              (or r_ref(t_k): runtime reference)
+ *   x_k+1  = RK4 of the true plant over [t_k, t_k + dt] with the acting u ({plant}_plant_step)
+ *   clgp_learn(c)                                              (no learning latency)
+ *
+ * and records x, w, the step's log and phi(x_meas) into the caller's arrays. The run stops
+ * at the first fault of clgp_step (status CLGP_RUN_FAULT: a non-finite input or output; the
+ * non-finite quantity is named by run->fault_what) or when |x_i| exceeds the bound or is not
+ * finite (CLGP_RUN_DIVERGED), with run->k_stop the sample. Nothing is allocated.
+ */
+#ifndef CLGP_SIM_H
+#define CLGP_SIM_H
+
+#include "clgp_learner.h"
+
+#define CLGP_RUN_OK 0
+#define CLGP_RUN_LEARNER 1  /* clgp_learn failed (run->learner_error) */
+#define CLGP_RUN_DIVERGED 3 /* |x_i| > bound or x not finite at run->k_stop */
+#define CLGP_RUN_FAULT 4    /* clgp_step returned a fault at run->k_stop */
+
+/* What went non-finite on a fault (run->fault_what). */
+#define CLGP_WHAT_STATE 1 /* the measured state x_meas */
+#define CLGP_WHAT_ACCEL 2 /* the measured free acceleration a */
+#define CLGP_WHAT_U 3     /* the command u (or the generated step failed) */
+#define CLGP_WHAT_W 4     /* the weights w_k+1 */
+
+typedef struct {
+  /* inputs */
+  long K;               /* samples */
+  double d_scale;       /* the disturbance acts as d_scale d(x, t) from sample k_dist */
+  long k_dist;          /* < 0: never */
+  double bound;         /* divergence bound on max |x_i| */
+  const double *x0;     /* NX */
+  const double *w0;     /* NW */
+  const double *noise;  /* K x (NX + 1), row-major, or NULL (exact sensors) */
+  /* outputs (row-major); any may be NULL */
+  double *X;            /* (K + 1) x NX true states */
+  double *W;            /* (K + 1) x NW weights */
+  double *LOG;          /* K x CLGP_NLOG, clgp_step's log */
+  double *PHI;          /* K x NW, phi(x_meas) */
+  long *ev_k;           /* stack events: sample k + 1 after which the stack changed */
+  double *ev_lam;       /* ... and lambda_min, lambda_max of Z^T Z then (2 per event) */
+  long ev_capacity;
+  long ev_count;        /* written: events recorded (at most ev_capacity are stored) */
+  double *Z_end;        /* NSTACK x NW: the stack at the end of learning (or of the run) */
+  double *y_end;        /* NSTACK */
+  long stack_end[3];    /* size, recorded, replaced at that time */
+  double refit_seconds; /* clock() time spent in clgp_learn on samples with a refit */
+  double update_seconds;/* ... and on the other samples */
+  long k_stop;          /* the sample the run stopped at (K when it completed) */
+  int status;           /* CLGP_RUN_* */
+  int fault_what;       /* CLGP_WHAT_* on CLGP_RUN_FAULT */
+  int learner_error;    /* clgp_learn's return value on CLGP_RUN_LEARNER */
+} clgp_run;
+
+/* Run the closed loop; c is initialized here with cfg (clgp_init_config), its u_gp_fn and
+ * u_gp_ctx are kept. Returns run->status. */
+int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run);
+
+unsigned long clgp_sizeof_run(void);
+
+#endif /* CLGP_SIM_H */
