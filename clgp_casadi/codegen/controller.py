@@ -17,17 +17,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.actuator import actuator_functions
+from clgp_casadi.actuator import ActuatorSettings, actuator_functions
 from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
-from clgp_casadi.codegen.learner import (
-    LearnerSettings,
-    learner_functions,
-    learner_texts,
-    plant_functions,
-    sense_functions,
-)
+from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts
 from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -44,7 +38,9 @@ from clgp_casadi.jit import (
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
-from clgp_casadi.simulation import SimulationSettings
+from clgp_casadi.runtime.functions import plant_functions, runtime_functions, sense_functions
+from clgp_casadi.sensing import SensorSettings
+from clgp_casadi.settings import SimulationSettings
 
 #: Exported components, in the order they are emitted: ``{plant}_{component}``.
 COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
@@ -134,7 +130,8 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
     if compensator is None:
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
-        out.update(learner_functions(law, dt, gp_points, runtime_reference))
+        rt = runtime_functions(law, dt, SensorSettings(), ActuatorSettings(), runtime_reference)
+        out.update({k: rt[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad")})
         step, gain = _cse(ctrl.step_function(f"{p}_step")), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)
@@ -335,12 +332,12 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
                               law=law, casadi_version=ca.CasadiMeta.version())
     with_learner = comp_fn is None  # the learner runs the online GP window
-    plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else []
+    plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else {}
     with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
         c_private = generate_source(emitted, name, Path(private))
         files = {c_private.name: c_private.read_bytes(), f"{name}.h": c_private.with_suffix(".h").read_bytes()}
         if with_learner:
-            c_plant = generate_source(plant_fns, f"{plant.name}_plant", Path(private))
+            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private))
             files.update({c_plant.name: c_plant.read_bytes(),
                           f"{plant.name}_plant.h": c_plant.with_suffix(".h").read_bytes()})
     texts = {
@@ -352,12 +349,11 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     }
     extra: tuple[str, ...] = ()
     if with_learner:
-        called = [functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix")]
-        called += [functions[k] for k in (*SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions]
+        called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix",
+                                            *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
-        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", "clgp_learner.h",
-                 "clgp_learner.c", f"{plant.name}_sim.c")
+        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES)
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
     c_file = out / f"{name}.c"
     result = CodegenResult(

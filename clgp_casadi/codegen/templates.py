@@ -294,7 +294,7 @@ CFLAGS = -O2
 LDLIBS = -lm
 EXAMPLE = {p}_step_example
 SIM = {p}_sim
-LEARNER_H = clgp_learner.h clgp_learner_config.h {p}_controller.h
+LEARNER_H = clgp_learner.h clgp_learner_config.h {p}_controller.h {p}_plant.h
 
 all: $(EXAMPLE)
 
@@ -318,11 +318,14 @@ clgp_learner.o: clgp_learner.c $(LEARNER_H)
 {p}_plant.o: {p}_plant.c
 \t$(CC) $(STRICT) $(CFLAGS) -c {p}_plant.c -o $@
 
-{p}_sim.o: {p}_sim.c $(LEARNER_H) {p}_plant.h
-\t$(CC) $(STRICT) $(CFLAGS) -c {p}_sim.c -o $@
+clgp_sim.o: clgp_sim.c clgp_sim.h $(LEARNER_H) {p}_plant.h
+\t$(CC) $(STRICT) $(CFLAGS) -c clgp_sim.c -o $@
 
-$(SIM): {p}_sim.o clgp_learner.o {p}_controller.o {p}_plant.o
-\t$(CC) $(CFLAGS) -o $@ {p}_sim.o clgp_learner.o {p}_controller.o {p}_plant.o $(LDLIBS)
+clgp_sim_main.o: clgp_sim_main.c clgp_sim.h $(LEARNER_H) {p}_plant.h
+\t$(CC) $(STRICT) $(CFLAGS) -c clgp_sim_main.c -o $@
+
+$(SIM): clgp_sim_main.o clgp_sim.o clgp_learner.o {p}_controller.o {p}_plant.o
+\t$(CC) $(CFLAGS) -o $@ clgp_sim_main.o clgp_sim.o clgp_learner.o {p}_controller.o {p}_plant.o $(LDLIBS)
 
 sim: $(SIM)
 
@@ -330,7 +333,8 @@ run: $(EXAMPLE)
 \t./$(EXAMPLE) < example_input.txt
 
 clean:
-\trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o clgp_learner.o {p}_sim.o lib{p}_controller.so
+\trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o clgp_learner.o clgp_sim.o clgp_sim_main.o \\
+\t  lib{p}_controller.so
 
 .PHONY: all lib run sim clean
 """

@@ -12,7 +12,7 @@ from __future__ import annotations
 from importlib import resources
 
 #: The runtime's C files, as shipped in the package.
-RUNTIME_FILES: tuple[str, ...] = ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c")
+RUNTIME_FILES: tuple[str, ...] = ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c", "clgp_sim_main.c")
 
 
 def runtime_source(name: str) -> str:

@@ -213,7 +213,7 @@ def project_files(st: Structure, functions_name: str = "clgp_functions") -> dict
         c_path = generate_source(fns, functions_name, Path(d))
         files = {c_path.name: c_path.read_bytes(), c_path.with_suffix(".h").name: c_path.with_suffix(".h").read_bytes()}
     zero = {name: ([0.0] * st.n if ctype == "double[n]" else 0) for name, ctype in CONFIG_FIELDS}
-    files["clgp_learner_config.h"] = config_header(st, zero, f"{functions_name}.h").encode()
+    files["clgp_learner_config.h"] = config_header(st, zero, [f"{functions_name}.h"]).encode()
     for name in ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c"):
         files[name] = runtime_source(name).encode()
     return files

@@ -1,0 +1,185 @@
+/* clgp_sim_main.c: the closed-loop simulation of a generated project (`make sim`).
+ *
+ * Part of the clgp_casadi runtime: the run itself is clgp_sim_run (clgp_sim.c), the same
+ * code `simulate` calls. The case and settings come from clgp_learner_config.h
+ * (CLGP_DEFAULT_CONFIG and the CLGP_SIM_* values).
+ *
+ *   ./<plant>_sim [--T seconds] [--run DIR]
+ *
+ * stdout: one JSON object: avg_tracking_error_pct, phase_tracking_error_pct, w_final, the
+ * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
+ * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI: row k =
+ * sample k, float64 little-endian), which `clgp report` turns into the simulate JSON.
+ * Exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 the loop diverged, 4 a fault
+ * (a non-finite input or output of clgp_step; never printed as a number).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "clgp_sim.h"
+
+#define K_MAX CLGP_SIM_K /* the compiled-in run: --T may shorten it */
+
+static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
+static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW];
+static long ev_k[K_MAX];
+static double ev_lam[2 * K_MAX];
+static const double x0[CLGP_NX] = CLGP_SIM_X0;
+static const double w0[CLGP_NW] = CLGP_SIM_W0;
+static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
+static const double phase_hi[3] = CLGP_SIM_PHASE_HI;
+static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
+
+static casadi_int iw_ref[CLGP_SIM_SZ_IW];
+static casadi_real w_ref[CLGP_SIM_SZ_W];
+
+static void reference(double t, double *r) {
+  const casadi_real *arg[CLGP_SIM_SZ_ARG > 1 ? CLGP_SIM_SZ_ARG : 1];
+  casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
+  arg[0] = &t;
+  res[0] = r;
+  CLGP_REFERENCE(arg, res, iw_ref, w_ref, 0);
+}
+
+/* NumPy .npy v1.0: a 2-D float64 little-endian array, C order. 0 on success. */
+static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
+  char path[4096], header[128];
+  FILE *f;
+  size_t len;
+  int pad;
+  if (snprintf(path, sizeof(path), "%s/%s.npy", dir, name) >= (int)sizeof(path)) return -1;
+  f = fopen(path, "wb");
+  if (!f) return -1;
+  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f8', 'fortran_order': False, 'shape': (%ld, %ld), }",
+                         rows, cols);
+  pad = (int)(64 - (10 + len + 1) % 64) % 64;
+  fwrite("\x93NUMPY\x01\x00", 1, 8, f);
+  fputc((int)((len + (size_t)pad + 1) & 0xff), f);
+  fputc((int)((len + (size_t)pad + 1) >> 8), f);
+  fwrite(header, 1, len, f);
+  while (pad-- > 0) fputc(' ', f);
+  fputc('\n', f);
+  fwrite(a, sizeof(double), (size_t)(rows * cols), f);
+  return fclose(f) == 0 ? 0 : -1;
+}
+
+static void print_number(double v) {
+  if (fabs(v) <= HUGE_VAL)
+    printf("%.17g", v);
+  else
+    printf("null");
+}
+
+int main(int argc, char **argv) {
+  static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
+  double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
+  double r[CLGP_NX + 1], t_end, summary[CLGP_NSUMMARY];
+  const char *run_dir = 0;
+  long k, n_ph[3] = {0, 0, 0};
+  int i, ph, status;
+  clgp_run run;
+  for (i = 1; i < argc; ++i) {
+    if (strcmp(argv[i], "--T") == 0 && i + 1 < argc) {
+      char *end;
+      T = strtod(argv[++i], &end);
+      if (*end != '\0' || !(T >= dt) || !(T <= (double)K_MAX * dt * (1.0 + 1e-12))) {
+        fprintf(stderr, "%s: error: --T must be a number in [dt, %g] s (the compiled-in run), got %s\n", argv[0],
+                (double)K_MAX * dt, argv[i]);
+        return 2;
+      }
+    } else if (strcmp(argv[i], "--run") == 0 && i + 1 < argc) {
+      run_dir = argv[++i];
+    } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
+      printf("usage: %s [--T seconds] [--run DIR]\n"
+             "Simulates the compiled-in case closed-loop (plant, controller, learner) and prints its JSON;\n"
+             "--run DIR also writes X, W, LOG, PHI as .npy files (see the project's README).\n",
+             argv[0]);
+      return 0;
+    } else {
+      fprintf(stderr, "usage: %s [--T seconds] [--run DIR]\n", argv[0]);
+      return 2;
+    }
+  }
+  memset(&run, 0, sizeof(run));
+  run.K = (long)floor(T / dt + 0.5);
+  run.d_scale = CLGP_SIM_D_SCALE;
+  run.k_dist = CLGP_SIM_K_DIST;
+  run.bound = CLGP_SIM_BOUND;
+  run.x0 = x0;
+  run.w0 = w0;
+  run.X = X;
+  run.W = W;
+  run.LOG = LOG;
+  run.PHI = PHI;
+  run.ev_k = ev_k;
+  run.ev_lam = ev_lam;
+  run.ev_capacity = K_MAX;
+  status = clgp_sim_run(&ctl, &cfg, &run);
+  if (status == CLGP_RUN_FAULT) {
+    fprintf(stderr, "%s: error: clgp_step fault at t = %g s (a non-finite %s)\n", argv[0], (double)run.k_stop * dt,
+            ctl.fault_what == 1 ? "state" : ctl.fault_what == 2 ? "free acceleration" : ctl.fault_what == 3 ? "u" : "w");
+    return 4;
+  }
+  if (status == CLGP_RUN_DIVERGED) {
+    fprintf(stderr, "%s: error: diverged at t = %g s (|x| > %g or not finite)\n", argv[0], (double)run.k_stop * dt,
+            run.bound);
+    return 3;
+  }
+  if (status == CLGP_RUN_LEARNER) {
+    fprintf(stderr, "%s: error: %s at t = %g s\n", argv[0],
+            run.learner_error == -2 ? "the GP refit needs >= 2 window points"
+                                    : "the GP refit failed (non-finite kernel matrix)",
+            (double)run.k_stop * dt);
+    return 1;
+  }
+  if (run_dir && (write_npy(run_dir, "X", X, run.K + 1, CLGP_NX) || write_npy(run_dir, "W", W, run.K + 1, CLGP_NW) ||
+                  write_npy(run_dir, "LOG", LOG, run.K, CLGP_NLOG) || write_npy(run_dir, "PHI", PHI, run.K, CLGP_NW))) {
+    fprintf(stderr, "%s: error: cannot write the run into %s\n", argv[0], run_dir);
+    return 2;
+  }
+  t_end = (double)run.K * dt;
+  for (k = 0; k <= run.K; ++k) { /* the tracking error in %: 100 |r - x_1| / max |r| */
+    double t = (double)k * dt, e;
+    reference(t, r);
+    if (fabs(r[0]) > amp) amp = fabs(r[0]);
+    e = fabs(r[0] - X[k * CLGP_NX]);
+    e_all += e;
+    for (ph = 0; ph < 3; ++ph)
+      if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {
+        e_ph[ph] += e;
+        n_ph[ph] += 1;
+      }
+  }
+  if (amp == 0.0) amp = 1.0;
+  clgp_summary(&ctl, summary);
+  printf("{\"plant\": \"%s\", \"case\": \"%s\", \"T\": ", CLGP_SIM_PLANT, CLGP_SIM_CASE);
+  print_number(t_end);
+  printf(",\n \"avg_tracking_error_pct\": ");
+  print_number(100.0 * e_all / (double)(run.K + 1) / amp);
+  printf(",\n \"phase_tracking_error_pct\": {");
+  for (ph = 0; ph < 3; ++ph) {
+    printf("%s\"%s\": ", ph ? ", " : "", phase_label[ph]);
+    if (n_ph[ph] > 0 && phase_lo[ph] < t_end)
+      print_number(100.0 * e_ph[ph] / (double)n_ph[ph] / amp);
+    else
+      printf("null");
+  }
+  printf("},\n \"w_final\": [");
+  for (i = 0; i < CLGP_NW; ++i) {
+    printf("%s", i ? ", " : "");
+    print_number(W[run.K * CLGP_NW + i]);
+  }
+  printf("],\n \"stack\": {\"size\": %ld, \"lambda_min\": ", run.stack_end[0]);
+  print_number(clgp_stack_lambda_min(&ctl.stack));
+  printf(", \"recorded\": %ld, \"replaced\": %ld},\n", run.stack_end[1], run.stack_end[2]);
+  printf(" \"gp\": {\"fits\": %ld, \"window_updates\": %ld, \"likelihood_evaluations\": %ld, "
+         "\"iterations\": %ld, \"window_size\": %d},\n",
+         ctl.fits, ctl.updates, ctl.evaluations, ctl.iterations, ctl.win.size);
+  printf(" \"saturated_fraction\": ");
+  print_number(run.K ? (double)ctl.saturated / (double)run.K : 0.0);
+  printf(",\n \"dropped_samples\": %ld, \"faults\": %ld, \"controller_bytes\": %lu}\n", ctl.dropped, ctl.faults,
+         (unsigned long)sizeof(ctl));
+  return 0;
+}
