@@ -418,6 +418,9 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   return lml;
 }
 
+/* Backtracking steps of one line search at most. */
+#define LS_MAX 30
+
 /* Projected gradient of f = -lml on the box: 0 where a bound is active. */
 static double projected_norm(const double *x, const double *g, const double *lo, const double *hi) {
   double m = 0.0;
@@ -431,20 +434,26 @@ static double projected_norm(const double *x, const double *g, const double *lo,
 }
 
 /* Minimize f = -lml from x (in place) by projected BFGS with Armijo backtracking on the box
- * [lo, hi]; returns the final f (HUGE_VAL if the start cannot be evaluated). */
+ * [lo, hi]; H is the inverse-Hessian estimate, in and out: with H_given it is the last fit's
+ * (a warm start), else it starts as the identity and is scaled by s^T y / y^T y after the
+ * first step (Nocedal & Wright, eq. 6.20). Returns the final f (HUGE_VAL if the start cannot
+ * be evaluated). */
 static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, double *x,
-                             const double *lo, const double *hi, long *evaluations, long *iterations) {
-  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], H[NTHETA * NTHETA], s[NTHETA], yv[NTHETA];
+                             const double *lo, const double *hi, double *H, int H_given, long *evaluations,
+                             long *iterations) {
+  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], s[NTHETA], yv[NTHETA];
   double Hy[NTHETA], f, fn = 0.0;
-  int i, j, ls, free_[NTHETA];
+  int i, j, ls, free_[NTHETA], scaled = H_given;
   long it;
   for (i = 0; i < NTHETA; ++i) x[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
   f = -clgp_gp_lml(g, x, gr, wk, cfg->gp_jitter);
   *evaluations += 1;
   if (!(f < HUGE_VAL)) return HUGE_VAL;
   for (i = 0; i < NTHETA; ++i) gr[i] = -gr[i];
-  for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
-  for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
+  if (!H_given) {
+    for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
+    for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
+  }
   for (it = 0; it < cfg->refit_maxiter; ++it) {
     double slope = 0.0, pmax = 0.0, t = 1.0, sy = 0.0, yHy = 0.0;
     if (projected_norm(x, gr, lo, hi) < cfg->refit_gtol) break;
@@ -466,12 +475,17 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
     for (i = 0; i < NTHETA; ++i)
       if (fabs(p[i]) > pmax) pmax = fabs(p[i]);
     if (pmax > 1.0) t = 1.0 / pmax; /* at most one e-fold per hyperparameter and step */
-    for (ls = 0; ls < 40; ++ls) {
+    for (ls = 0; ls < LS_MAX; ++ls) {
       double dec = 0.0;
       for (i = 0; i < NTHETA; ++i) {
         xn[i] = x[i] + t * p[i];
         xn[i] = xn[i] < lo[i] ? lo[i] : (xn[i] > hi[i] ? hi[i] : xn[i]);
         dec += gr[i] * (xn[i] - x[i]);
+      }
+      /* the first-order decrease of this step is below the relative tolerance: converged */
+      if (-dec <= cfg->refit_ftol * (fabs(f) > 1.0 ? fabs(f) : 1.0)) {
+        ls = LS_MAX;
+        break;
       }
       fn = -clgp_gp_lml(g, xn, gn, wk, cfg->gp_jitter);
       *evaluations += 1;
@@ -479,7 +493,7 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
       t *= 0.5;
     }
     *iterations += 1;
-    if (ls == 40) break; /* no decrease along p: converged to round-off */
+    if (ls == LS_MAX) break; /* no decrease along p: converged to round-off */
     for (i = 0; i < NTHETA; ++i) {
       gn[i] = -gn[i];
       s[i] = xn[i] - x[i];
@@ -487,6 +501,12 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
       sy += s[i] * yv[i];
     }
     if (sy > 1e-12) { /* BFGS update of the inverse Hessian */
+      if (!scaled) { /* the first step fixes the scale of the identity start */
+        double yy = 0.0;
+        for (i = 0; i < NTHETA; ++i) yy += yv[i] * yv[i];
+        for (i = 0; i < NTHETA * NTHETA; ++i) H[i] *= sy / yy;
+        scaled = 1;
+      }
       for (i = 0; i < NTHETA; ++i) {
         Hy[i] = 0.0;
         for (j = 0; j < NTHETA; ++j) Hy[i] += H[i * NTHETA + j] * yv[j];
@@ -508,11 +528,12 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
   return f;
 }
 
-/* Refit the hyperparameters on the window and refactor: from each of the two data-derived
- * starts (sn2 = sf2/100 for noisy data, sn2 at its lower bound for noise-free data), at most
+/* Refit the hyperparameters on the window and refactor: with cfg->warm_start after a first fit,
+ * from the last fit's theta (the window has moved by a few points, so its optimum is close);
+ * else from each of the two data-derived starts (sn2 = sf2/100 for noisy data, sn2 at its
+ * lower bound for noise-free data), the better optimum winning (the first on a tie); at most
  * cfg->refit_maxiter projected-BFGS iterations on the box of the log-hyperparameters
- * theta = [log ell_1..n, log sf2, log sn2]; the better optimum wins (the first on a tie).
- * With cfg->fixed_hyper the fixed values are used (a budgeted GP: one factorization). */
+ * theta = [log ell_1..n, log sf2, log sn2]. With cfg->fixed_hyper the fixed values are used (a budgeted GP: one factorization). */
 int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
                       long *iterations) {
   double lo[NTHETA], hi[NTHETA], x[NTHETA], x0[NTHETA], best_x[NTHETA], best_f = HUGE_VAL;
@@ -549,20 +570,30 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
     x0[NX] = log(sf2g);
     x0[NX + 1] = log(1e-2 * sf2g);
     memcpy(best_x, x0, sizeof(best_x));
-    for (start = 0; start < 2; ++start) {
-      double f;
-      memcpy(x, x0, sizeof(x));
-      x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
-      f = projected_bfgs(g, wk, cfg, x, lo, hi, evaluations, iterations);
-      if (f < best_f) {
-        best_f = f;
-        memcpy(best_x, x, sizeof(best_x));
+    if (cfg->warm_start && g->has_theta) { /* the window moved by a few points: one start, from the last fit */
+      memcpy(x, g->theta, sizeof(x));
+      best_f = projected_bfgs(g, wk, cfg, x, lo, hi, g->H, 1, evaluations, iterations);
+      memcpy(best_x, x, sizeof(best_x));
+    } else {
+      double H[NTHETA * NTHETA];
+      for (start = 0; start < 2; ++start) {
+        double f;
+        memcpy(x, x0, sizeof(x));
+        x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
+        f = projected_bfgs(g, wk, cfg, x, lo, hi, H, 0, evaluations, iterations);
+        if (f < best_f) {
+          best_f = f;
+          memcpy(best_x, x, sizeof(best_x));
+          memcpy(g->H, H, sizeof(H));
+        }
       }
     }
     if (!(best_f < HUGE_VAL)) return -1;
     for (i = 0; i < NX; ++i) g->ell[i] = exp(best_x[i]);
     g->sf2 = exp(best_x[NX]);
     g->sn2 = exp(best_x[NX + 1]);
+    memcpy(g->theta, best_x, sizeof(g->theta));
+    g->has_theta = 1;
   }
   g->jitter = cfg->gp_jitter;
   if (refactor(g, 0, wk->K) != 0) return -1;

@@ -109,6 +109,7 @@ typedef struct {
   int robust_on;        /* 1: the robust term acts */
   int gp_on;            /* 1: the online GP window learns and compensates */
   int fixed_hyper;      /* 1: refits use fixed_ell/sf2/sn2, no optimizer */
+  int warm_start;       /* 1: a refit starts from the last fit's hyperparameters (one start) */
   int safe_command;     /* CLGP_SAFE_HOLD or CLGP_SAFE_ZERO */
   double gp_sign;       /* +1 corrected target, -1 the paper's sign */
   double eps_rec;       /* stack novelty threshold */
@@ -164,6 +165,9 @@ typedef struct {
   int factored;
   double ell[CLGP_NX], sf2, sn2, jitter;
   double alpha[CLGP_NGP];
+  double theta[CLGP_NX + 2]; /* the last fit's log-hyperparameters (warm start) */
+  double H[(CLGP_NX + 2) * (CLGP_NX + 2)]; /* ... and its inverse-Hessian estimate */
+  int has_theta;
 } clgp_window;
 
 /* Work space of one refit: the kernel matrix and the inverse of its factor. */

@@ -29,7 +29,7 @@ REFIT_MAXITER, REFIT_GTOL, REFIT_FTOL = 200, 1e-5, 2.220446049250313e-09
 CONFIG_FIELDS: tuple[tuple[str, str], ...] = (
     ("k_learn_end", "long"), ("k_stack_from", "long"), ("k_gp_data", "long"), ("gp_every", "long"),
     ("k_gp_comp", "long"), ("gp_refit_every", "long"), ("refit_maxiter", "long"),
-    ("robust_on", "int"), ("gp_on", "int"), ("fixed_hyper", "int"), ("safe_command", "int"),
+    ("robust_on", "int"), ("gp_on", "int"), ("fixed_hyper", "int"), ("warm_start", "int"), ("safe_command", "int"),
     ("gp_sign", "double"), ("eps_rec", "double"),
     ("log_ell_lo", "double"), ("log_ell_hi", "double"), ("log_sf2_lo", "double"), ("log_sf2_hi", "double"),
     ("log_sn2_lo", "double"), ("log_sn2_hi", "double"), ("gp_jitter", "double"), ("refit_gtol", "double"),
@@ -88,7 +88,8 @@ class Schedule:
         )
 
 
-def config_values(case: Case, settings: object, n: int, *, safe_command: int = 0) -> dict[str, float | int | list]:
+def config_values(case: Case, settings: object, n: int, *, safe_command: int = 0,
+                  warm_start: bool = True) -> dict[str, float | int | list]:
     """The fields of ``clgp_config`` for ``case`` under ``settings`` (names of :data:`CONFIG_FIELDS`).
 
     Parameters
@@ -101,6 +102,9 @@ def config_values(case: Case, settings: object, n: int, *, safe_command: int = 0
         State dimension (length of ``fixed_ell``).
     safe_command : int, optional
         0 hold the last finite u on a fault (default), 1 command zero.
+    warm_start : bool, optional
+        Refits after the first start from the last fit's hyperparameters (default True);
+        False runs the two data-derived starts at every refit.
 
     Returns
     -------
@@ -127,7 +131,7 @@ def config_values(case: Case, settings: object, n: int, *, safe_command: int = 0
         "k_learn_end": sch.k_learn_end, "k_stack_from": sch.k_stack_from, "k_gp_data": sch.k_gp_data,
         "gp_every": sch.gp_every, "k_gp_comp": sch.k_gp_comp, "gp_refit_every": sch.gp_refit_every,
         "refit_maxiter": REFIT_MAXITER, "robust_on": int(case.robust), "gp_on": int(case.gp),
-        "fixed_hyper": int(fixed), "safe_command": int(safe_command),
+        "fixed_hyper": int(fixed), "warm_start": int(warm_start), "safe_command": int(safe_command),
         "gp_sign": 1.0 if settings.gp.target == "corrected" else -1.0,  # type: ignore[attr-defined]
         "eps_rec": float(settings.stack.eps_rec),  # type: ignore[attr-defined]
         "log_ell_lo": float(np.log(gps.ell_bounds[0])), "log_ell_hi": float(np.log(gps.ell_bounds[1])),
