@@ -434,26 +434,22 @@ static double projected_norm(const double *x, const double *g, const double *lo,
 }
 
 /* Minimize f = -lml from x (in place) by projected BFGS with Armijo backtracking on the box
- * [lo, hi]; H is the inverse-Hessian estimate, in and out: with H_given it is the last fit's
- * (a warm start), else it starts as the identity and is scaled by s^T y / y^T y after the
- * first step (Nocedal & Wright, eq. 6.20). Returns the final f (HUGE_VAL if the start cannot
- * be evaluated). */
+ * [lo, hi]; the inverse-Hessian estimate starts as the identity, scaled by s^T y / y^T y
+ * after the first step (Nocedal & Wright, eq. 6.20). Returns the final f (HUGE_VAL if the
+ * start cannot be evaluated). */
 static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, double *x,
-                             const double *lo, const double *hi, double *H, int H_given, long *evaluations,
-                             long *iterations) {
-  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], s[NTHETA], yv[NTHETA];
+                             const double *lo, const double *hi, long *evaluations, long *iterations) {
+  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], s[NTHETA], yv[NTHETA], H[NTHETA * NTHETA];
   double Hy[NTHETA], f, fn = 0.0;
-  int i, j, ls, free_[NTHETA], scaled = H_given;
+  int i, j, ls, free_[NTHETA], scaled = 0;
   long it;
   for (i = 0; i < NTHETA; ++i) x[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
   f = -clgp_gp_lml(g, x, gr, wk, cfg->gp_jitter);
   *evaluations += 1;
   if (!(f < HUGE_VAL)) return HUGE_VAL;
   for (i = 0; i < NTHETA; ++i) gr[i] = -gr[i];
-  if (!H_given) {
-    for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
-    for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
-  }
+  for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
+  for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
   for (it = 0; it < cfg->refit_maxiter; ++it) {
     double slope = 0.0, pmax = 0.0, t = 1.0, sy = 0.0, yHy = 0.0;
     if (projected_norm(x, gr, lo, hi) < cfg->refit_gtol) break;
@@ -572,19 +568,17 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
     memcpy(best_x, x0, sizeof(best_x));
     if (cfg->warm_start && g->has_theta) { /* the window moved by a few points: one start, from the last fit */
       memcpy(x, g->theta, sizeof(x));
-      best_f = projected_bfgs(g, wk, cfg, x, lo, hi, g->H, 1, evaluations, iterations);
+      best_f = projected_bfgs(g, wk, cfg, x, lo, hi, evaluations, iterations);
       memcpy(best_x, x, sizeof(best_x));
     } else {
-      double H[NTHETA * NTHETA];
       for (start = 0; start < 2; ++start) {
         double f;
         memcpy(x, x0, sizeof(x));
         x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
-        f = projected_bfgs(g, wk, cfg, x, lo, hi, H, 0, evaluations, iterations);
+        f = projected_bfgs(g, wk, cfg, x, lo, hi, evaluations, iterations);
         if (f < best_f) {
           best_f = f;
           memcpy(best_x, x, sizeof(best_x));
-          memcpy(g->H, H, sizeof(H));
         }
       }
     }
@@ -878,6 +872,9 @@ int clgp_learn(clgp_controller *c) {
 }
 
 unsigned long clgp_sizeof_controller(void) { return (unsigned long)sizeof(clgp_controller); }
+unsigned long clgp_sizeof_stack(void) { return (unsigned long)sizeof(clgp_stack); }
+unsigned long clgp_sizeof_window(void) { return (unsigned long)sizeof(clgp_window); }
+unsigned long clgp_sizeof_work(void) { return (unsigned long)sizeof(clgp_refit_work); }
 unsigned long clgp_sizeof_config(void) { return (unsigned long)sizeof(clgp_config); }
 
 void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx) {

@@ -166,7 +166,6 @@ typedef struct {
   double ell[CLGP_NX], sf2, sn2, jitter;
   double alpha[CLGP_NGP];
   double theta[CLGP_NX + 2]; /* the last fit's log-hyperparameters (warm start) */
-  double H[(CLGP_NX + 2) * (CLGP_NX + 2)]; /* ... and its inverse-Hessian estimate */
   int has_theta;
 } clgp_window;
 
@@ -261,5 +260,8 @@ void clgp_summary(const clgp_controller *c, double *out);
 /* Sizes of the structs, for a binding to check its layout against. */
 unsigned long clgp_sizeof_controller(void);
 unsigned long clgp_sizeof_config(void);
+unsigned long clgp_sizeof_stack(void);
+unsigned long clgp_sizeof_window(void);
+unsigned long clgp_sizeof_work(void);
 
 #endif /* CLGP_LEARNER_H */

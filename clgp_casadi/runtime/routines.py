@@ -1,0 +1,191 @@
+"""The runtime's routines one by one, through ctypes: the history stack and the GP window.
+
+For tests and benchmarks that check each C routine against an independent reference (the
+Python oracles in tests/, numpy, scikit-learn): :class:`CStack` and :class:`CWindow` hold a
+``clgp_stack`` / ``clgp_window`` of a loaded :class:`~clgp_casadi.runtime.binding.RuntimeLibrary`
+(its sizes: m weights and p stack points, n inputs and N window points) and call
+``clgp_stack_consider``, ``clgp_window_add``, ``clgp_window_refit``, ``clgp_gp_lml`` on it.
+The structs are mirrored field by field; their sizes are checked against the library's.
+"""
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Mapping
+
+import numpy as np
+
+from clgp_casadi.errors import ClgpError
+from clgp_casadi.runtime.binding import RuntimeLibrary
+
+_P = ctypes.POINTER
+_D, _I = ctypes.c_double, ctypes.c_int
+
+
+def _check(lib: RuntimeLibrary, name: str, struct: type[ctypes.Structure]) -> None:
+    f = getattr(lib.lib, f"clgp_sizeof_{name}")
+    f.restype = ctypes.c_ulong
+    if f() != ctypes.sizeof(struct):
+        raise ClgpError("runtime", f"clgp_{name} of {lib.path.name} does not match its mirror")
+
+
+class CStack:
+    """A ``clgp_stack`` (p points of m regressors) and its routines."""
+
+    def __init__(self, lib: RuntimeLibrary) -> None:
+        st = lib.structure
+        m, p = st.m, st.stack_capacity
+        fields = [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)), ("Zty", _D * m),
+                  ("phi_last", _D * m), ("has_last", _I), ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I),
+                  ("recorded", ctypes.c_long), ("replaced", ctypes.c_long)]
+        self._T = type("clgp_stack", (ctypes.Structure,), {"_fields_": fields})
+        _check(lib, "stack", self._T)
+        self.lib, self.m, self.p = lib.lib, m, p
+        self.s = self._T()
+        self.lib.clgp_stack_init(ctypes.byref(self.s))
+        for f in ("clgp_stack_lambda_min", "clgp_stack_lambda_max", "clgp_stack_novelty"):
+            getattr(self.lib, f).restype = _D
+
+    def consider(self, phi: np.ndarray, y: float, eps_rec: float) -> bool:
+        """``clgp_stack_consider``: record (phi, y) if novel and useful; True if the stack changed.
+
+        Parameters
+        ----------
+        phi : numpy.ndarray
+            The regressor (m).
+        y : float
+            Its target.
+        eps_rec : float
+            The novelty threshold.
+
+        Returns
+        -------
+        bool
+            True if the point was appended or replaced one.
+        """
+        v = np.ascontiguousarray(phi, dtype=float)
+        return bool(self.lib.clgp_stack_consider(ctypes.byref(self.s), v.ctypes.data_as(_P(_D)), _D(y),
+                                                 _D(eps_rec)))
+
+    @property
+    def Z(self) -> np.ndarray:
+        """The stored regressors, size x m."""
+        return np.array(self.s.Z).reshape(self.p, self.m)[: self.s.size]
+
+    @property
+    def y(self) -> np.ndarray:
+        """The stored targets."""
+        return np.array(self.s.y)[: self.s.size]
+
+    def lambda_min(self) -> float:
+        """``clgp_stack_lambda_min``: lambda_min(Z^T Z) (Jacobi), clipped at 0."""
+        return float(self.lib.clgp_stack_lambda_min(ctypes.byref(self.s)))
+
+    def lambda_max(self) -> float:
+        """``clgp_stack_lambda_max``: lambda_max(Z^T Z) (Jacobi)."""
+        return float(self.lib.clgp_stack_lambda_max(ctypes.byref(self.s)))
+
+
+class CWindow:
+    """A ``clgp_window`` (N points of n inputs), its refit work space and its routines."""
+
+    def __init__(self, lib: RuntimeLibrary) -> None:
+        st = lib.structure
+        n, N, nt = st.n, st.gp_points, st.n + 2
+        wfields = [("X", _D * (N * n)), ("y", _D * N), ("size", _I), ("L", _D * (N * N)), ("factored", _I),
+                   ("ell", _D * n), ("sf2", _D), ("sn2", _D), ("jitter", _D), ("alpha", _D * N),
+                   ("theta", _D * nt), ("has_theta", _I)]
+        kfields = [("K", _D * (N * N)), ("A", _D * (N * N)), ("alpha", _D * N), ("tmp", _D * N)]
+        self._W = type("clgp_window", (ctypes.Structure,), {"_fields_": wfields})
+        self._K = type("clgp_refit_work", (ctypes.Structure,), {"_fields_": kfields})
+        _check(lib, "window", self._W)
+        _check(lib, "work", self._K)
+        self.rt, self.lib, self.n, self.N = lib, lib.lib, n, N
+        self.g, self.wk = self._W(), self._K()
+        self.lib.clgp_window_init(ctypes.byref(self.g))
+        self.lib.clgp_gp_lml.restype = _D
+        self.evaluations, self.iterations = ctypes.c_long(0), ctypes.c_long(0)
+
+    def add(self, x: np.ndarray, y: float) -> None:
+        """``clgp_window_add``: append (x, y), dropping the oldest point when full (O(N^2) once fitted).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            The input (n).
+        y : float
+            The target.
+        """
+        v = np.ascontiguousarray(x, dtype=float)
+        if self.lib.clgp_window_add(ctypes.byref(self.g), ctypes.byref(self.wk), v.ctypes.data_as(_P(_D)), _D(y)):
+            raise ClgpError("gp window", "the kernel matrix is not finite")
+
+    def refit(self, config: Mapping[str, float | int | list]) -> None:
+        """``clgp_window_refit`` with the ``clgp_config`` fields ``config``, then ``clgp_window_alpha``.
+
+        Parameters
+        ----------
+        config : mapping
+            The fields of :func:`~clgp_casadi.runtime.config.config_values`.
+        """
+        cfg = self.rt.Config()
+        for name, v in config.items():
+            if isinstance(v, list):
+                getattr(cfg, name)[:] = v
+            else:
+                setattr(cfg, name, v)
+        rc = self.lib.clgp_window_refit(ctypes.byref(self.g), ctypes.byref(self.wk), ctypes.byref(cfg),
+                                        ctypes.byref(self.evaluations), ctypes.byref(self.iterations))
+        if rc:
+            raise ClgpError("gp window", f"the refit failed ({rc})")
+        self.lib.clgp_window_alpha(ctypes.byref(self.g))
+
+    def lml(self, theta: np.ndarray, jitter: float = 1e-10) -> tuple[float, np.ndarray]:
+        """``clgp_gp_lml``: log p(y | X, theta) and its gradient in theta = [log ell, log sf2, log sn2].
+
+        Parameters
+        ----------
+        theta : numpy.ndarray
+            Log-hyperparameters (n + 2).
+        jitter : float, optional
+            The initial diagonal jitter (default 1e-10).
+
+        Returns
+        -------
+        tuple of float and numpy.ndarray
+            The LML and its gradient (n + 2).
+        """
+        th = np.ascontiguousarray(theta, dtype=float)
+        grad = np.zeros(self.n + 2)
+        v = self.lib.clgp_gp_lml(ctypes.byref(self.g), th.ctypes.data_as(_P(_D)), grad.ctypes.data_as(_P(_D)),
+                                 ctypes.byref(self.wk), _D(jitter))
+        return float(v), grad
+
+    @property
+    def size(self) -> int:
+        """Points in the window."""
+        return int(self.g.size)
+
+    @property
+    def X(self) -> np.ndarray:
+        """The window's inputs, size x n, oldest first."""
+        return np.array(self.g.X).reshape(self.N, self.n)[: self.size]
+
+    @property
+    def y(self) -> np.ndarray:
+        """The window's targets."""
+        return np.array(self.g.y)[: self.size]
+
+    @property
+    def L(self) -> np.ndarray:
+        """The lower Cholesky factor of K + (sn2 + jitter) I (size x size)."""
+        return np.array(self.g.L).reshape(self.N, self.N)[: self.size, : self.size]
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """(K + (sn2 + jitter) I)^-1 y."""
+        return np.array(self.g.alpha)[: self.size]
+
+    @property
+    def hyperparameters(self) -> tuple[np.ndarray, float, float, float]:
+        """(ell, sf2, sn2, jitter) of the last fit."""
+        return np.array(self.g.ell), float(self.g.sf2), float(self.g.sn2), float(self.g.jitter)
