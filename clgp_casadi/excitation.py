@@ -28,7 +28,6 @@ import casadi as ca
 import numpy as np
 
 from clgp_casadi.blas_threads import single_threaded_blas
-from clgp_casadi.concurrent_learning import HistoryStack
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.diagnostics import predicted_error_pct
@@ -135,13 +134,16 @@ class _Proxy:
         PHI = self.regressors(a, om)
         if not np.all(np.isfinite(PHI)):
             return {"integral": -math.inf, "lambda_min": 0.0, "predicted_pct": 100.0}
-        stack = HistoryStack(self.m, self.stack_settings)
+        from clgp_casadi.runtime.routines import CStack  # the runtime's stack (compiled once per m, p)
+
+        stack = CStack(self.m, self.stack_settings.capacity)
+        eps = float(self.stack_settings.eps_rec)
         integral, lam, t_last = 0.0, 0.0, 0.0
         for k, phi in enumerate(PHI):
-            if stack.consider(phi, 0.0):
+            if stack.consider(phi, 0.0, eps):
                 tk = k * self.dt
                 integral += lam * (tk - t_last)
-                t_last, lam = tk, stack.eigen_extremes()[0]
+                t_last, lam = tk, stack.lambda_min()
         integral += lam * (self.t_end - t_last)
         return {"integral": integral, "lambda_min": lam, "predicted_pct": predicted_error_pct(self.gamma, integral)}
 

@@ -15,14 +15,13 @@ import numpy as np
 
 from clgp_casadi.cases import Case
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.runtime import runtime_source
+from clgp_casadi.runtime import RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import Schedule, SimValues, Structure, config_header, config_values
 from clgp_casadi.runtime.functions import samples
 from clgp_casadi.settings import SimulationSettings
 
 #: The runtime files a generated project gets, verbatim.
-PROJECT_RUNTIME_FILES: tuple[str, ...] = ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c",
-                                          "clgp_sim_main.c")
+PROJECT_RUNTIME_FILES: tuple[str, ...] = RUNTIME_FILES
 
 
 @dataclass(frozen=True)

@@ -294,7 +294,8 @@ CFLAGS = -O2
 LDLIBS = -lm
 EXAMPLE = {p}_step_example
 SIM = {p}_sim
-LEARNER_H = clgp_learner.h clgp_learner_config.h {p}_controller.h {p}_plant.h
+LEARNER_H = clgp_learner.h clgp_stack.h clgp_linalg.h clgp_learner_config.h {p}_controller.h {p}_plant.h
+RUNTIME_O = clgp_linalg.o clgp_stack.o clgp_learner.o
 
 all: $(EXAMPLE)
 
@@ -315,6 +316,12 @@ lib: lib{p}_controller.so
 clgp_learner.o: clgp_learner.c $(LEARNER_H)
 \t$(CC) $(STRICT) $(CFLAGS) -c clgp_learner.c -o $@
 
+clgp_stack.o: clgp_stack.c clgp_stack.h clgp_linalg.h clgp_learner_config.h
+\t$(CC) $(STRICT) $(CFLAGS) -c clgp_stack.c -o $@
+
+clgp_linalg.o: clgp_linalg.c clgp_linalg.h
+\t$(CC) $(STRICT) $(CFLAGS) -c clgp_linalg.c -o $@
+
 {p}_plant.o: {p}_plant.c
 \t$(CC) $(STRICT) $(CFLAGS) -c {p}_plant.c -o $@
 
@@ -324,8 +331,8 @@ clgp_sim.o: clgp_sim.c clgp_sim.h $(LEARNER_H) {p}_plant.h
 clgp_sim_main.o: clgp_sim_main.c clgp_sim.h $(LEARNER_H) {p}_plant.h
 \t$(CC) $(STRICT) $(CFLAGS) -c clgp_sim_main.c -o $@
 
-$(SIM): clgp_sim_main.o clgp_sim.o clgp_learner.o {p}_controller.o {p}_plant.o
-\t$(CC) $(CFLAGS) -o $@ clgp_sim_main.o clgp_sim.o clgp_learner.o {p}_controller.o {p}_plant.o $(LDLIBS)
+$(SIM): clgp_sim_main.o clgp_sim.o $(RUNTIME_O) {p}_controller.o {p}_plant.o
+\t$(CC) $(CFLAGS) -o $@ clgp_sim_main.o clgp_sim.o $(RUNTIME_O) {p}_controller.o {p}_plant.o $(LDLIBS)
 
 sim: $(SIM)
 
@@ -333,7 +340,7 @@ run: $(EXAMPLE)
 \t./$(EXAMPLE) < example_input.txt
 
 clean:
-\trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o clgp_learner.o clgp_sim.o clgp_sim_main.o \\
+\trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o $(RUNTIME_O) clgp_sim.o clgp_sim_main.o \\
 \t  lib{p}_controller.so
 
 .PHONY: all lib run sim clean

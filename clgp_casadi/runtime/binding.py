@@ -21,7 +21,7 @@ import numpy as np
 
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.jit import compile_sources, default_cache_dir, generate_source
-from clgp_casadi.runtime import runtime_source
+from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import CONFIG_FIELDS, Structure, config_header
 
 #: Columns of the runtime's per-sample log (``CLGP_LOG_*`` in ``clgp_learner.h``), in order.
@@ -214,7 +214,7 @@ def project_files(st: Structure, functions_name: str = "clgp_functions") -> dict
         files = {c_path.name: c_path.read_bytes(), c_path.with_suffix(".h").name: c_path.with_suffix(".h").read_bytes()}
     zero = {name: ([0.0] * st.n if ctype == "double[n]" else 0) for name, ctype in CONFIG_FIELDS}
     files["clgp_learner_config.h"] = config_header(st, zero, [f"{functions_name}.h"]).encode()
-    for name in ("clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c"):
+    for name in RUNTIME_FILES:
         files[name] = runtime_source(name).encode()
     return files
 
@@ -240,7 +240,7 @@ def runtime_library(st: Structure, directory: Path | None = None) -> RuntimeLibr
         If there is no C compiler or the project does not compile.
     """
     files = project_files(st)
-    path = compile_sources(files, ["clgp_functions.c", "clgp_learner.c", "clgp_sim.c"], f"clgp_rt_{st.prefix}",
+    path = compile_sources(files, ["clgp_functions.c", *LIBRARY_SOURCES], f"clgp_rt_{st.prefix}",
                            directory or default_cache_dir() / "runtime")
     with _LOADED_LOCK:
         if path not in _LOADED:

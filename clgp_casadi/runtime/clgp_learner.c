@@ -4,229 +4,16 @@
 #include <string.h>
 
 #include "clgp_learner.h"
+#include "clgp_linalg.h"
 
 #define NX CLGP_NX
 #define NW CLGP_NW
 #define NGP CLGP_NGP
-#define NSTACK CLGP_NSTACK
 #define NTHETA (NX + 2)
 
 /* Work arrays of the generated functions (the largest over those called here). */
 static casadi_int iw_step[CLGP_SZ_IW], iw_learn[CLGP_SZ_IW];
 static casadi_real w_step[CLGP_SZ_W], w_learn[CLGP_SZ_W];
-
-/* ---- dense linear algebra (row-major, leading dimension ld) ---------------------------- */
-
-/* A = L L^T in place (lower; the strict upper triangle is zeroed). 0 on success, else the
- * (1-based) index of the first pivot that is not positive (LAPACK dpotrf's criterion). */
-static int chol(double *A, int n, int ld) {
-  int i, j, k;
-  for (j = 0; j < n; ++j) {
-    double s = A[j * ld + j];
-    for (k = 0; k < j; ++k) s -= A[j * ld + k] * A[j * ld + k];
-    if (!(s > 0.0)) return j + 1;
-    s = sqrt(s);
-    A[j * ld + j] = s;
-    s = 1.0 / s;
-    for (i = j + 1; i < n; ++i) {
-      double v = A[i * ld + j];
-      for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
-      A[i * ld + j] = v * s;
-    }
-    for (i = 0; i < j; ++i) A[i * ld + j] = 0.0;
-  }
-  return 0;
-}
-
-/* b <- L^-1 b (forward substitution). */
-static void solve_lower(const double *L, int n, int ld, double *b) {
-  int i, k;
-  for (i = 0; i < n; ++i) {
-    double v = b[i];
-    for (k = 0; k < i; ++k) v -= L[i * ld + k] * b[k];
-    b[i] = v / L[i * ld + i];
-  }
-}
-
-/* b <- L^-T b (back substitution). */
-static void solve_upper_t(const double *L, int n, int ld, double *b) {
-  int i, k;
-  for (i = n - 1; i >= 0; --i) {
-    double v = b[i];
-    for (k = i + 1; k < n; ++k) v -= L[k * ld + i] * b[k];
-    b[i] = v / L[i * ld + i];
-  }
-}
-
-/* L L^T + v v^T = L+ L+^T in O(n^2) (a stable update; v is overwritten). */
-static void chol_update(double *L, int n, int ld, double *v) {
-  int i, k;
-  for (k = 0; k < n; ++k) {
-    double lkk = L[k * ld + k];
-    double r = sqrt(lkk * lkk + v[k] * v[k]);
-    double c = r / lkk, s = v[k] / lkk, ci = lkk / r;
-    L[k * ld + k] = r;
-    for (i = k + 1; i < n; ++i) {
-      L[i * ld + k] = (L[i * ld + k] + s * v[i]) * ci;
-      v[i] = c * v[i] - s * L[i * ld + k];
-    }
-  }
-}
-
-/* Smallest and largest eigenvalue of the symmetric n x n matrix A (row-major, n <= CLGP_NW)
- * by cyclic Jacobi rotations: accurate to a few ulp of ||A||, as LAPACK's dsyevd. */
-void clgp_sym_eig_extremes(const double *A, int n, double *lo, double *hi) {
-  double a[NW * NW];
-  int i, j, k, sweep;
-  memcpy(a, A, sizeof(double) * (size_t)(n * n));
-  for (sweep = 0; sweep < 60; ++sweep) {
-    double off = 0.0, diag = 0.0;
-    for (i = 0; i < n; ++i) {
-      diag += a[i * n + i] * a[i * n + i];
-      for (j = i + 1; j < n; ++j) off += a[i * n + j] * a[i * n + j];
-    }
-    if (off <= 1e-36 * diag || off == 0.0) break;
-    for (i = 0; i < n; ++i) {
-      for (j = i + 1; j < n; ++j) {
-        double apq = a[i * n + j], app, aqq, theta, t, c, s;
-        if (apq == 0.0) continue;
-        app = a[i * n + i];
-        aqq = a[j * n + j];
-        theta = (aqq - app) / (2.0 * apq);
-        t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-        c = 1.0 / sqrt(t * t + 1.0);
-        s = t * c;
-        for (k = 0; k < n; ++k) { /* columns i, j */
-          double aki = a[k * n + i], akj = a[k * n + j];
-          a[k * n + i] = c * aki - s * akj;
-          a[k * n + j] = s * aki + c * akj;
-        }
-        for (k = 0; k < n; ++k) { /* rows i, j */
-          double aik = a[i * n + k], ajk = a[j * n + k];
-          a[i * n + k] = c * aik - s * ajk;
-          a[j * n + k] = s * aik + c * ajk;
-        }
-        a[i * n + j] = a[j * n + i] = 0.0;
-      }
-    }
-  }
-  *lo = *hi = a[0];
-  for (i = 1; i < n; ++i) {
-    if (a[i * n + i] < *lo) *lo = a[i * n + i];
-    if (a[i * n + i] > *hi) *hi = a[i * n + i];
-  }
-}
-
-double clgp_sym_eig_min(const double *A, int n) {
-  double lo, hi;
-  clgp_sym_eig_extremes(A, n, &lo, &hi);
-  return lo;
-}
-
-/* ---- history stack (docs/theory.md, "History stack") ------------------------------------- */
-
-void clgp_stack_init(clgp_stack *s) { memset(s, 0, sizeof(*s)); }
-
-/* ||phi - phi_last||^2 / ||phi|| (HUGE_VAL before the first point, 0 for phi = 0). */
-double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
-  double nrm = 0.0, d2 = 0.0;
-  int i;
-  if (!s->has_last) return HUGE_VAL;
-  for (i = 0; i < NW; ++i) nrm += phi[i] * phi[i];
-  nrm = sqrt(nrm);
-  if (nrm == 0.0) return 0.0;
-  for (i = 0; i < NW; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
-  return d2 / nrm;
-}
-
-static void stack_eigen(clgp_stack *s) {
-  if (!s->lam_valid) {
-    double lo = 0.0, hi = 0.0;
-    if (s->size > 0) clgp_sym_eig_extremes(s->ZtZ, NW, &lo, &hi);
-    s->lam_min = lo > 0.0 ? lo : 0.0;
-    s->lam_max = hi > 0.0 ? hi : 0.0;
-    s->lam_valid = 1;
-  }
-}
-
-/* lambda_min(Z^T Z) (0 for an empty stack; clipped at 0). */
-double clgp_stack_lambda_min(clgp_stack *s) {
-  stack_eigen(s);
-  return s->lam_min;
-}
-
-/* lambda_max(Z^T Z) (0 for an empty stack). */
-double clgp_stack_lambda_max(clgp_stack *s) {
-  stack_eigen(s);
-  return s->lam_max;
-}
-
-/* The stored point whose replacement by phi most raises lambda_min, or -1. The exact
- * pre-test first: replacing z_j can beat tau = lambda_min(Z^T Z) only if M = B - tau I > 0
- * (B = Z^T Z + phi phi^T) and z_j^T M^-1 z_j < 1 (Schur complement). */
-static int best_replacement(clgp_stack *s, const double *phi) {
-  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW];
-  double tau = clgp_stack_lambda_min(s) * (1.0 + 1e-12), qmin = HUGE_VAL, best = -HUGE_VAL;
-  int i, j, r, jbest = -1;
-  for (i = 0; i < NW; ++i)
-    for (j = 0; j < NW; ++j) {
-      B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
-      M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
-    }
-  if (chol(M, NW, NW) != 0) return -1;
-  for (r = 0; r < NSTACK; ++r) {
-    double q = 0.0;
-    memcpy(v, s->Z + r * NW, sizeof(v));
-    solve_lower(M, NW, NW, v);
-    for (i = 0; i < NW; ++i) q += v[i] * v[i];
-    if (q < qmin) qmin = q;
-  }
-  if (qmin >= 1.0 + 1e-9) return -1;
-  for (r = 0; r < NSTACK; ++r) {
-    const double *z = s->Z + r * NW;
-    double lam;
-    for (i = 0; i < NW; ++i)
-      for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
-    lam = clgp_sym_eig_min(cand, NW);
-    if (lam > best) {
-      best = lam;
-      jbest = r;
-    }
-  }
-  return best > tau ? jbest : -1;
-}
-
-/* Record (phi, y) if novel and useful; 1 if the stack changed. */
-int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec) {
-  int i, j, r;
-  if (clgp_stack_novelty(s, phi) < eps_rec) return 0;
-  if (s->size < NSTACK) {
-    memcpy(s->Z + s->size * NW, phi, sizeof(double) * NW);
-    s->y[s->size] = y;
-    s->size += 1;
-  } else {
-    r = best_replacement(s, phi);
-    if (r < 0) return 0;
-    memcpy(s->Z + r * NW, phi, sizeof(double) * NW);
-    s->y[r] = y;
-    s->replaced += 1;
-  }
-  memcpy(s->phi_last, phi, sizeof(double) * NW);
-  s->has_last = 1;
-  s->recorded += 1;
-  for (i = 0; i < NW; ++i) {
-    double b = 0.0;
-    for (j = 0; j < NW; ++j) {
-      double a = 0.0;
-      for (r = 0; r < s->size; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
-      s->ZtZ[i * NW + j] = a;
-    }
-    for (r = 0; r < s->size; ++r) b += s->Z[r * NW + i] * s->y[r];
-    s->Zty[i] = b;
-  }
-  s->lam_valid = 0;
-  return 1;
-}
 
 /* ---- GP window (docs/theory.md, "Online GP") ------------------------------------------- */
 
@@ -274,7 +61,7 @@ static int cholesky_with_jitter(const double *K, int n, double noise, double *L,
   for (;;) {
     for (a = 0; a < n; ++a)
       for (b = 0; b < n; ++b) L[a * NGP + b] = K[a * NGP + b] + (a == b ? noise + j : 0.0);
-    if (chol(L, n, NGP) == 0) {
+    if (clgp_chol(L, n, NGP) == 0) {
       *jitter = j;
       return 0;
     }
@@ -307,7 +94,7 @@ static void drop_oldest(clgp_window *g) {
       for (j = 0; j <= i; ++j) g->L[i * NGP + j] = g->L[(i + 1) * NGP + j + 1];
     for (i = 0; i < n; ++i) g->L[i * NGP + n] = 0.0;
     for (j = 0; j <= n; ++j) g->L[n * NGP + j] = 0.0;
-    chol_update(g->L, n, NGP, v);
+    clgp_chol_update(g->L, n, NGP, v);
   }
   memmove(g->X, g->X + NX, sizeof(double) * (size_t)(n * NX));
   memmove(g->y, g->y + 1, sizeof(double) * (size_t)n);
@@ -327,7 +114,7 @@ int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double
     } else {
       double l[NGP];
       for (i = 0; i < n; ++i) l[i] = kernel(g->X + i * NX, x, g->ell, g->sf2);
-      solve_lower(g->L, n, NGP, l);
+      clgp_solve_lower(g->L, n, NGP, l);
       d2 = kss + noise;
       for (i = 0; i < n; ++i) d2 -= l[i] * l[i];
       if (!(d2 >= 0.5 * noise)) { /* accuracy lost: refactor */
@@ -347,8 +134,8 @@ int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double
 /* alpha = (K + (sn2 + jitter) I)^-1 y by two triangular solves. */
 void clgp_window_alpha(clgp_window *g) {
   memcpy(g->alpha, g->y, sizeof(double) * (size_t)g->size);
-  solve_lower(g->L, g->size, NGP, g->alpha);
-  solve_upper_t(g->L, g->size, NGP, g->alpha);
+  clgp_solve_lower(g->L, g->size, NGP, g->alpha);
+  clgp_solve_upper_t(g->L, g->size, NGP, g->alpha);
 }
 
 /* log p(y | X, theta) and its gradient (gp.regression.GaussianProcess._evaluate):
@@ -377,11 +164,11 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
     }
   for (a = 0; a < N; ++a)
     for (b = 0; b < N; ++b) wk->A[a * NGP + b] = wk->K[a * NGP + b] + (a == b ? sn2 + jitter : 0.0);
-  if (chol(wk->A, N, NGP) != 0 && cholesky_with_jitter(wk->K, N, sn2, wk->A, &jitter) != 0)
+  if (clgp_chol(wk->A, N, NGP) != 0 && cholesky_with_jitter(wk->K, N, sn2, wk->A, &jitter) != 0)
     return -HUGE_VAL;
   memcpy(wk->alpha, g->y, sizeof(double) * (size_t)N);
-  solve_lower(wk->A, N, NGP, wk->alpha);
-  solve_upper_t(wk->A, N, NGP, wk->alpha);
+  clgp_solve_lower(wk->A, N, NGP, wk->alpha);
+  clgp_solve_upper_t(wk->A, N, NGP, wk->alpha);
   lml = -0.5 * (double)N * log(2.0 * 3.14159265358979323846);
   for (a = 0; a < N; ++a) lml += -0.5 * g->y[a] * wk->alpha[a] - log(wk->A[a * NGP + a]);
   if (!grad) return lml;
@@ -872,7 +659,6 @@ int clgp_learn(clgp_controller *c) {
 }
 
 unsigned long clgp_sizeof_controller(void) { return (unsigned long)sizeof(clgp_controller); }
-unsigned long clgp_sizeof_stack(void) { return (unsigned long)sizeof(clgp_stack); }
 unsigned long clgp_sizeof_window(void) { return (unsigned long)sizeof(clgp_window); }
 unsigned long clgp_sizeof_work(void) { return (unsigned long)sizeof(clgp_refit_work); }
 unsigned long clgp_sizeof_config(void) { return (unsigned long)sizeof(clgp_config); }

@@ -54,6 +54,7 @@
 #include <signal.h>
 
 #include "clgp_learner_config.h"
+#include "clgp_stack.h"
 
 #ifndef CLGP_PUBLISH_FENCE
 #define CLGP_PUBLISH_FENCE() ((void)0)
@@ -141,20 +142,6 @@ typedef struct {
   int n_gp; /* 0: no GP compensation yet (before the first fit) */
 } clgp_params;
 
-/* History stack: p = CLGP_NSTACK points. */
-typedef struct {
-  double Z[CLGP_NSTACK * CLGP_NW]; /* row j = phi_j */
-  double y[CLGP_NSTACK];
-  int size;
-  double ZtZ[CLGP_NW * CLGP_NW];
-  double Zty[CLGP_NW];
-  double phi_last[CLGP_NW];
-  int has_last;
-  double lam_min, lam_max;
-  int lam_valid;
-  long recorded, replaced;
-} clgp_stack;
-
 /* GP window: the last CLGP_NGP points, oldest first, and the lower Cholesky factor of
  * K + (sn2 + jitter) I (row-major, leading dimension CLGP_NGP). */
 typedef struct {
@@ -233,11 +220,6 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
 int clgp_learn(clgp_controller *c);
 
 /* The pieces, also usable alone. */
-void clgp_stack_init(clgp_stack *s);
-double clgp_stack_novelty(const clgp_stack *s, const double *phi);
-int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec);
-double clgp_stack_lambda_min(clgp_stack *s);
-double clgp_stack_lambda_max(clgp_stack *s);
 void clgp_window_init(clgp_window *g);
 int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y);
 int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
@@ -247,8 +229,6 @@ double clgp_window_mean(const double *X, const double *alpha, int n, const doubl
                         const double *x);
 double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk,
                    double jitter);
-void clgp_sym_eig_extremes(const double *A, int n, double *lo, double *hi);
-double clgp_sym_eig_min(const double *A, int n);
 
 /* A compensator in the u_GP slot (NULL: the online window). */
 void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx);
@@ -260,7 +240,6 @@ void clgp_summary(const clgp_controller *c, double *out);
 /* Sizes of the structs, for a binding to check its layout against. */
 unsigned long clgp_sizeof_controller(void);
 unsigned long clgp_sizeof_config(void);
-unsigned long clgp_sizeof_stack(void);
 unsigned long clgp_sizeof_window(void);
 unsigned long clgp_sizeof_work(void);
 

@@ -10,36 +10,80 @@ The structs are mirrored field by field; their sizes are checked against the lib
 from __future__ import annotations
 
 import ctypes
+import threading
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.jit import compile_sources, default_cache_dir
+from clgp_casadi.runtime import runtime_source
 from clgp_casadi.runtime.binding import RuntimeLibrary
 
 _P = ctypes.POINTER
 _D, _I = ctypes.c_double, ctypes.c_int
 
 
-def _check(lib: RuntimeLibrary, name: str, struct: type[ctypes.Structure]) -> None:
-    f = getattr(lib.lib, f"clgp_sizeof_{name}")
+def _check(lib: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> None:
+    f = getattr(lib, f"clgp_sizeof_{name}")
     f.restype = ctypes.c_ulong
     if f() != ctypes.sizeof(struct):
-        raise ClgpError("runtime", f"clgp_{name} of {lib.path.name} does not match its mirror")
+        raise ClgpError("runtime", f"clgp_{name} of {lib._name} does not match its mirror")
+
+
+_STACK_LIBS: dict[Path, ctypes.CDLL] = {}
+_STACK_LOCK = threading.Lock()
+
+
+def stack_library(m: int, p: int, directory: Path | None = None) -> ctypes.CDLL:
+    """The history stack alone (``clgp_stack.c``, ``clgp_linalg.c``) for m weights and p points.
+
+    Plant-independent: only the sizes are compiled in (a config header of two macros), so
+    one small library per (m, p) serves every plant; cached by content like the runtime.
+
+    Parameters
+    ----------
+    m : int
+        Regressor length.
+    p : int
+        Stack capacity.
+    directory : Path, optional
+        Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+
+    Returns
+    -------
+    ctypes.CDLL
+        The loaded library.
+    """
+    config = (f"/* the history stack's sizes */\n#ifndef CLGP_LEARNER_CONFIG_H\n#define CLGP_LEARNER_CONFIG_H\n"
+              f"#define CLGP_NW {int(m)}\n#define CLGP_NSTACK {int(p)}\n#endif\n")
+    files = {"clgp_learner_config.h": config.encode()}
+    for name in ("clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c"):
+        files[name] = runtime_source(name).encode()
+    path = compile_sources(files, ["clgp_linalg.c", "clgp_stack.c"], f"clgp_stack_{int(m)}_{int(p)}",
+                           directory or default_cache_dir() / "runtime")
+    with _STACK_LOCK:
+        if path not in _STACK_LIBS:
+            _STACK_LIBS[path] = ctypes.CDLL(str(path))
+        return _STACK_LIBS[path]
 
 
 class CStack:
-    """A ``clgp_stack`` (p points of m regressors) and its routines."""
+    """A ``clgp_stack`` (p points of m regressors) and its routines.
 
-    def __init__(self, lib: RuntimeLibrary) -> None:
-        st = lib.structure
-        m, p = st.m, st.stack_capacity
+    ``CStack(m, p)`` uses :func:`stack_library`; ``CStack(m, p, lib)`` a loaded runtime
+    library of those sizes.
+    """
+
+    def __init__(self, m: int, p: int, lib: ctypes.CDLL | None = None) -> None:
         fields = [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)), ("Zty", _D * m),
                   ("phi_last", _D * m), ("has_last", _I), ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I),
                   ("recorded", ctypes.c_long), ("replaced", ctypes.c_long)]
         self._T = type("clgp_stack", (ctypes.Structure,), {"_fields_": fields})
-        _check(lib, "stack", self._T)
-        self.lib, self.m, self.p = lib.lib, m, p
+        self.lib = lib if lib is not None else stack_library(m, p)
+        _check(self.lib, "stack", self._T)
+        self.m, self.p = m, p
         self.s = self._T()
         self.lib.clgp_stack_init(ctypes.byref(self.s))
         for f in ("clgp_stack_lambda_min", "clgp_stack_lambda_max", "clgp_stack_novelty"):
@@ -97,8 +141,8 @@ class CWindow:
         kfields = [("K", _D * (N * N)), ("A", _D * (N * N)), ("alpha", _D * N), ("tmp", _D * N)]
         self._W = type("clgp_window", (ctypes.Structure,), {"_fields_": wfields})
         self._K = type("clgp_refit_work", (ctypes.Structure,), {"_fields_": kfields})
-        _check(lib, "window", self._W)
-        _check(lib, "work", self._K)
+        _check(lib.lib, "window", self._W)
+        _check(lib.lib, "work", self._K)
         self.rt, self.lib, self.n, self.N = lib, lib.lib, n, N
         self.g, self.wk = self._W(), self._K()
         self.lib.clgp_window_init(ctypes.byref(self.g))

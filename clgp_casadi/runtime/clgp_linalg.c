@@ -1,0 +1,104 @@
+/* clgp_linalg.c: see clgp_linalg.h. Part of the clgp_casadi runtime; ISO C99, libm only. */
+#include <math.h>
+
+#include "clgp_linalg.h"
+
+/* A = L L^T in place (lower; the strict upper triangle is zeroed). 0 on success, else the
+ * (1-based) index of the first pivot that is not positive (LAPACK dpotrf's criterion). */
+int clgp_chol(double *A, int n, int ld) {
+  int i, j, k;
+  for (j = 0; j < n; ++j) {
+    double s = A[j * ld + j];
+    for (k = 0; k < j; ++k) s -= A[j * ld + k] * A[j * ld + k];
+    if (!(s > 0.0)) return j + 1;
+    s = sqrt(s);
+    A[j * ld + j] = s;
+    s = 1.0 / s;
+    for (i = j + 1; i < n; ++i) {
+      double v = A[i * ld + j];
+      for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
+      A[i * ld + j] = v * s;
+    }
+    for (i = 0; i < j; ++i) A[i * ld + j] = 0.0;
+  }
+  return 0;
+}
+
+/* b <- L^-1 b (forward substitution). */
+void clgp_solve_lower(const double *L, int n, int ld, double *b) {
+  int i, k;
+  for (i = 0; i < n; ++i) {
+    double v = b[i];
+    for (k = 0; k < i; ++k) v -= L[i * ld + k] * b[k];
+    b[i] = v / L[i * ld + i];
+  }
+}
+
+/* b <- L^-T b (back substitution). */
+void clgp_solve_upper_t(const double *L, int n, int ld, double *b) {
+  int i, k;
+  for (i = n - 1; i >= 0; --i) {
+    double v = b[i];
+    for (k = i + 1; k < n; ++k) v -= L[k * ld + i] * b[k];
+    b[i] = v / L[i * ld + i];
+  }
+}
+
+/* L L^T + v v^T = L+ L+^T in O(n^2) (a stable update; v is overwritten). */
+void clgp_chol_update(double *L, int n, int ld, double *v) {
+  int i, k;
+  for (k = 0; k < n; ++k) {
+    double lkk = L[k * ld + k];
+    double r = sqrt(lkk * lkk + v[k] * v[k]);
+    double c = r / lkk, s = v[k] / lkk, ci = lkk / r;
+    L[k * ld + k] = r;
+    for (i = k + 1; i < n; ++i) {
+      L[i * ld + k] = (L[i * ld + k] + s * v[i]) * ci;
+      v[i] = c * v[i] - s * L[i * ld + k];
+    }
+  }
+}
+
+/* Smallest and largest eigenvalue of the symmetric n x n matrix a (row-major), which is
+ * overwritten, by cyclic Jacobi rotations: accurate to a few ulp of ||a||, as LAPACK's dsyevd. */
+void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
+  int i, j, k, sweep;
+  for (sweep = 0; sweep < 60; ++sweep) {
+    double off = 0.0, diag = 0.0;
+    for (i = 0; i < n; ++i) {
+      diag += a[i * n + i] * a[i * n + i];
+      for (j = i + 1; j < n; ++j) off += a[i * n + j] * a[i * n + j];
+    }
+    if (off <= 1e-36 * diag || off == 0.0) break;
+    for (i = 0; i < n; ++i) {
+      for (j = i + 1; j < n; ++j) {
+        double apq = a[i * n + j], app, aqq, theta, t, c, s;
+        if (apq == 0.0) continue;
+        app = a[i * n + i];
+        aqq = a[j * n + j];
+        theta = (aqq - app) / (2.0 * apq);
+        t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+        c = 1.0 / sqrt(t * t + 1.0);
+        s = t * c;
+        for (k = 0; k < n; ++k) { /* columns i, j */
+          double aki = a[k * n + i], akj = a[k * n + j];
+          a[k * n + i] = c * aki - s * akj;
+          a[k * n + j] = s * aki + c * akj;
+        }
+        for (k = 0; k < n; ++k) { /* rows i, j */
+          double aik = a[i * n + k], ajk = a[j * n + k];
+          a[i * n + k] = c * aik - s * ajk;
+          a[j * n + k] = s * aik + c * ajk;
+        }
+        a[i * n + j] = a[j * n + i] = 0.0;
+      }
+    }
+  }
+  *lo = *hi = a[0];
+  for (i = 1; i < n; ++i) {
+    if (a[i * n + i] < *lo) *lo = a[i * n + i];
+    if (a[i * n + i] > *hi) *hi = a[i * n + i];
+  }
+}
+
+

@@ -1,0 +1,124 @@
+/* clgp_stack.c: see clgp_stack.h. Part of the clgp_casadi runtime; ISO C99, libm only. */
+#include <math.h>
+#include <string.h>
+
+#include "clgp_linalg.h"
+#include "clgp_stack.h"
+
+#define NW CLGP_NW
+#define NSTACK CLGP_NSTACK
+
+/* ---- history stack (docs/theory.md, "History stack") ------------------------------------- */
+
+void clgp_stack_init(clgp_stack *s) { memset(s, 0, sizeof(*s)); }
+
+/* ||phi - phi_last||^2 / ||phi|| (HUGE_VAL before the first point, 0 for phi = 0). */
+double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
+  double nrm = 0.0, d2 = 0.0;
+  int i;
+  if (!s->has_last) return HUGE_VAL;
+  for (i = 0; i < NW; ++i) nrm += phi[i] * phi[i];
+  nrm = sqrt(nrm);
+  if (nrm == 0.0) return 0.0;
+  for (i = 0; i < NW; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
+  return d2 / nrm;
+}
+
+static void stack_eigen(clgp_stack *s) {
+  if (!s->lam_valid) {
+    double lo = 0.0, hi = 0.0;
+    if (s->size > 0) {
+      double a[NW * NW];
+      memcpy(a, s->ZtZ, sizeof(a));
+      clgp_sym_eig_extremes(a, NW, &lo, &hi);
+    }
+    s->lam_min = lo > 0.0 ? lo : 0.0;
+    s->lam_max = hi > 0.0 ? hi : 0.0;
+    s->lam_valid = 1;
+  }
+}
+
+/* lambda_min(Z^T Z) (0 for an empty stack; clipped at 0). */
+double clgp_stack_lambda_min(clgp_stack *s) {
+  stack_eigen(s);
+  return s->lam_min;
+}
+
+/* lambda_max(Z^T Z) (0 for an empty stack). */
+double clgp_stack_lambda_max(clgp_stack *s) {
+  stack_eigen(s);
+  return s->lam_max;
+}
+
+/* The stored point whose replacement by phi most raises lambda_min, or -1. The exact
+ * pre-test first: replacing z_j can beat tau = lambda_min(Z^T Z) only if M = B - tau I > 0
+ * (B = Z^T Z + phi phi^T) and z_j^T M^-1 z_j < 1 (Schur complement). */
+static int best_replacement(clgp_stack *s, const double *phi) {
+  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW];
+  double tau = clgp_stack_lambda_min(s) * (1.0 + 1e-12), qmin = HUGE_VAL, best = -HUGE_VAL;
+  int i, j, r, jbest = -1;
+  for (i = 0; i < NW; ++i)
+    for (j = 0; j < NW; ++j) {
+      B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
+      M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
+    }
+  if (clgp_chol(M, NW, NW) != 0) return -1;
+  for (r = 0; r < NSTACK; ++r) {
+    double q = 0.0;
+    memcpy(v, s->Z + r * NW, sizeof(v));
+    clgp_solve_lower(M, NW, NW, v);
+    for (i = 0; i < NW; ++i) q += v[i] * v[i];
+    if (q < qmin) qmin = q;
+  }
+  if (qmin >= 1.0 + 1e-9) return -1;
+  for (r = 0; r < NSTACK; ++r) {
+    const double *z = s->Z + r * NW;
+    double lam;
+    for (i = 0; i < NW; ++i)
+      for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
+    {
+      double hi;
+      clgp_sym_eig_extremes(cand, NW, &lam, &hi);
+    }
+    if (lam > best) {
+      best = lam;
+      jbest = r;
+    }
+  }
+  return best > tau ? jbest : -1;
+}
+
+/* Record (phi, y) if novel and useful; 1 if the stack changed. */
+int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec) {
+  int i, j, r;
+  if (clgp_stack_novelty(s, phi) < eps_rec) return 0;
+  if (s->size < NSTACK) {
+    memcpy(s->Z + s->size * NW, phi, sizeof(double) * NW);
+    s->y[s->size] = y;
+    s->size += 1;
+  } else {
+    r = best_replacement(s, phi);
+    if (r < 0) return 0;
+    memcpy(s->Z + r * NW, phi, sizeof(double) * NW);
+    s->y[r] = y;
+    s->replaced += 1;
+  }
+  memcpy(s->phi_last, phi, sizeof(double) * NW);
+  s->has_last = 1;
+  s->recorded += 1;
+  for (i = 0; i < NW; ++i) {
+    double b = 0.0;
+    for (j = 0; j < NW; ++j) {
+      double a = 0.0;
+      for (r = 0; r < s->size; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
+      s->ZtZ[i * NW + j] = a;
+    }
+    for (r = 0; r < s->size; ++r) b += s->Z[r * NW + i] * s->y[r];
+    s->Zty[i] = b;
+  }
+  s->lam_valid = 0;
+  return 1;
+}
+
+
+unsigned long clgp_sizeof_stack(void) { return (unsigned long)sizeof(clgp_stack); }

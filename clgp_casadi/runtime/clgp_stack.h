@@ -1,0 +1,35 @@
+/* clgp_stack.h: the history stack of concurrent learning (docs/theory.md section 4).
+ *
+ * Part of the clgp_casadi runtime; needs only CLGP_NW (regressor length m) and CLGP_NSTACK
+ * (capacity p) from clgp_learner_config.h. A point (phi, y) is a candidate when its novelty
+ * ||phi - phi_last||^2 / ||phi|| reaches eps_rec; it is appended while there is room, and when
+ * the stack is full it replaces the stored point whose replacement most raises
+ * lambda_min(Z^T Z), if any does.
+ */
+#ifndef CLGP_STACK_H
+#define CLGP_STACK_H
+
+#include "clgp_learner_config.h"
+
+/* History stack: p = CLGP_NSTACK points. */
+typedef struct {
+  double Z[CLGP_NSTACK * CLGP_NW]; /* row j = phi_j */
+  double y[CLGP_NSTACK];
+  int size;
+  double ZtZ[CLGP_NW * CLGP_NW];
+  double Zty[CLGP_NW];
+  double phi_last[CLGP_NW];
+  int has_last;
+  double lam_min, lam_max;
+  int lam_valid;
+  long recorded, replaced;
+} clgp_stack;
+
+void clgp_stack_init(clgp_stack *s);
+double clgp_stack_novelty(const clgp_stack *s, const double *phi);
+int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec);
+double clgp_stack_lambda_min(clgp_stack *s);
+double clgp_stack_lambda_max(clgp_stack *s);
+unsigned long clgp_sizeof_stack(void);
+
+#endif /* CLGP_STACK_H */
