@@ -1,4 +1,5 @@
-"""Online sliding window of GP training points with an O(N^2) Cholesky factor update.
+"""Oracle (tests only; the package runs ``clgp_learner.c``): the online sliding window of GP
+training points with an O(N^2) Cholesky factor update.
 
 Between hyperparameter refits the window keeps the lower Cholesky factor ``L`` of
 

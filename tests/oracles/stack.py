@@ -1,0 +1,178 @@
+"""Oracle: the history stack in numpy, an independent twin of the runtime's ``clgp_stack.c``.
+
+Kept in the tests only (the package runs the C stack); the same rule -- novelty test,
+append, the replacement that most raises lambda_min(Z^T Z) with the exact Schur pre-test --
+written with numpy/scipy, so each C routine is checked against it.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from clgp_casadi.concurrent_learning import StackSettings
+
+
+class HistoryStack:
+    """Recorded (phi_j, y_j) pairs, kept to maximize lambda_min(Z^T Z).
+
+    A point is a candidate when ``||phi - phi_last||^2 / ||phi|| >= eps_rec`` (phi_last:
+    the last recorded point).  While there is room it is appended; when full it replaces
+    the stored point whose replacement most increases lambda_min(sum_j phi_j phi_j^T),
+    if any does.  ``ZtZ`` and ``Zty`` are kept current for :func:`cl_update`.
+    """
+
+    def __init__(self, m: int, settings: StackSettings = StackSettings()) -> None:
+        self.settings = settings
+        self.m = m
+        self.Z = np.zeros((settings.capacity, m))
+        self.y = np.zeros(settings.capacity)
+        self.size = 0
+        self.ZtZ = np.zeros((m, m))
+        self.Zty = np.zeros(m)
+        self.phi_last: np.ndarray | None = None
+        self.recorded = 0
+        self.replaced = 0
+        self._eig_cache: tuple[float, float] | None = None
+
+    def novelty(self, phi: np.ndarray) -> float:
+        """||phi - phi_last||^2 / ||phi|| (inf for the first point).
+
+        Parameters
+        ----------
+        phi : ndarray
+            The candidate regressor phi(x), shape (m,).
+
+        Returns
+        -------
+        float
+            ``||phi - phi_last||^2 / ||phi||``; ``inf`` when nothing has been recorded yet and
+            ``0.0`` when ``||phi|| = 0``.
+        """
+        if self.phi_last is None:
+            return float("inf")
+        norm = float(np.linalg.norm(phi))
+        if norm == 0.0:
+            return 0.0
+        d = phi - self.phi_last
+        return float(d @ d) / norm
+
+    def consider(self, phi: np.ndarray, y: float) -> bool:
+        """Record (phi, y) if novel and useful; return whether the stack changed.
+
+        The point is a candidate when :meth:`novelty` >= ``eps_rec``; it is appended while the
+        stack has room, otherwise it replaces the stored point whose replacement most increases
+        lambda_min(Z^T Z) (none if no replacement does).  ``ZtZ``, ``Zty`` and the counters are
+        updated when it is recorded.
+
+        Parameters
+        ----------
+        phi : ndarray
+            The regressor phi(x_j), shape (m,).
+        y : float
+            Its target y_j = x_n'(t_j) - u(t_j), the recorded free acceleration.
+
+        Returns
+        -------
+        bool
+            True if (phi, y) was appended or replaced a stored point.
+        """
+        if self.novelty(phi) < self.settings.eps_rec:
+            return False
+        p = self.settings.capacity
+        if self.size < p:
+            self.Z[self.size] = phi
+            self.y[self.size] = y
+            self.size += 1
+        else:
+            j = self._best_replacement(phi)
+            if j is None:
+                return False
+            self.Z[j] = phi
+            self.y[j] = y
+            self.replaced += 1
+        self.phi_last = np.array(phi, dtype=float)
+        self.recorded += 1
+        Z = self.Z[: self.size]
+        self.ZtZ = Z.T @ Z
+        self.Zty = Z.T @ self.y[: self.size]
+        self._eig_cache = None
+        return True
+
+    def _best_replacement(self, phi: np.ndarray) -> int | None:
+        """Index j whose replacement by phi most increases lambda_min, or None.
+
+        Exact pre-test (most candidates fail it): with B = Z^T Z + phi phi^T and the
+        current tau = lambda_min(Z^T Z), replacing z_j can beat tau only if
+        ``B - z_j z_j^T - tau I > 0``, i.e. (Schur complement) ``M = B - tau I > 0`` and
+        ``z_j^T M^-1 z_j < 1``. That costs one m x m Cholesky factor and one triangular
+        solve; only when some j passes are all p candidates ranked by a batched eigvalsh.
+        """
+        base = self.ZtZ + np.outer(phi, phi)
+        tau = self._lambda_min_cached() * (1 + 1e-12)
+        L, info = sla.lapack.dpotrf(base - tau * np.eye(self.m), lower=1)
+        if info != 0:
+            return None  # M is not positive definite: no replacement can raise lambda_min
+        V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
+        if np.min(np.einsum("ij,ij->j", V, V)) >= 1.0 + 1e-9:  # margin: let eigvalsh decide ties
+            return None
+        cand = base[None, :, :] - self.Z[:, :, None] * self.Z[:, None, :]
+        lam = np.linalg.eigvalsh(cand)[:, 0]
+        j = int(np.argmax(lam))
+        return j if lam[j] > tau else None
+
+    def _lambda_min_cached(self) -> float:
+        return self.eigen_extremes()[0]
+
+    def eigen_extremes(self) -> tuple[float, float]:
+        """(lambda_min, lambda_max) of Z^T Z, cached until the stack changes."""
+        if self._eig_cache is None:
+            if self.size == 0:
+                self._eig_cache = (0.0, 0.0)
+            else:
+                lam = np.linalg.eigvalsh(self.ZtZ)
+                self._eig_cache = (float(max(lam[0], 0.0)), float(lam[-1]))
+        return self._eig_cache
+
+    def lambda_min(self) -> float:
+        """lambda_min(Z^T Z) (0 while rank-deficient)."""
+        return self.eigen_extremes()[0]
+
+    def rank(self) -> int:
+        """Numerical rank of Z (the rank condition needs rank = m)."""
+        if self.size == 0:
+            return 0
+        return int(np.linalg.matrix_rank(self.Z[: self.size]))
+
+    def time_constant(self, gamma: float) -> float:
+        """Expected parameter time constant 1 / (Gamma_W lambda_min) in seconds (inf if rank-deficient).
+
+        Parameters
+        ----------
+        gamma : float
+            The CL gain Gamma_W (Gamma = gamma I).
+
+        Returns
+        -------
+        float
+            ``1 / (gamma * lambda_min(Z^T Z))`` [s], or ``inf`` while lambda_min <= 0.
+        """
+        lam = self.lambda_min()
+        return float("inf") if lam <= 0 else 1.0 / (gamma * lam)
+
+    def summary(self, gamma: float) -> dict[str, float | int]:
+        """Size, rank, lambda_min(Z^T Z), expected time constant, recordings and replacements.
+
+        Parameters
+        ----------
+        gamma : float
+            The CL gain used for the time constant (see :meth:`time_constant`).
+
+        Returns
+        -------
+        dict of str to float or int
+            Keys ``size``, ``rank``, ``lambda_min``, ``time_constant_s``, ``recorded`` and
+            ``replaced``.
+        """
+        return {"size": self.size, "rank": self.rank(), "lambda_min": self.lambda_min(),
+                "time_constant_s": self.time_constant(gamma), "recorded": self.recorded,
+                "replaced": self.replaced}
