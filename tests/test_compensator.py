@@ -6,6 +6,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from oracles.window import GPWindow
 
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.compensator import (
@@ -16,7 +17,6 @@ from clgp_casadi.gp.compensator import (
     PredictorCallback,
 )
 from clgp_casadi.gp.regression import GaussianProcess
-from clgp_casadi.gp.window import GPWindow
 from clgp_casadi.jit import CompileError, build_library, find_compiler, generate_source, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")

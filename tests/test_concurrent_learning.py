@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles.stack import HistoryStack
 
 from clgp_casadi import ClgpError, StackSettings
-from clgp_casadi.concurrent_learning import HistoryStack
 
 
 def test_fill_then_replace_increases_lambda_min() -> None:

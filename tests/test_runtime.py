@@ -1,0 +1,159 @@
+"""The C runtime routine by routine, through the binding, against independent references.
+
+History stack vs the numpy oracle (tests/oracles) and brute-force lambda_min; the GP window's
+append/downdate vs numpy's Cholesky of the window's kernel matrix; the LML and its gradient
+vs scikit-learn and central finite differences; the refit's LML vs scikit-learn's with
+restarts; the fault path of ``clgp_step`` (a NaN never reaches u).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from oracles.stack import HistoryStack
+
+from clgp_casadi import ClgpError, StackSettings, load_plant, simulate
+from clgp_casadi.cases import get_case
+from clgp_casadi.control_law import ControlLaw, LawSettings
+from clgp_casadi.design import Design
+from clgp_casadi.errors import SimulationDiverged
+from clgp_casadi.gp.regression import se_kernel_matrix
+from clgp_casadi.jit import find_compiler
+from clgp_casadi.reference import as_reference
+from clgp_casadi.runtime.binding import runtime_library
+from clgp_casadi.runtime.config import Schedule, config_values
+from clgp_casadi.runtime.routines import CStack, CWindow
+from clgp_casadi.simulation import SimulationSettings, structure_of
+
+pytestmark = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
+
+
+@pytest.fixture(scope="module")
+def paper_runtime():  # type: ignore[no-untyped-def]
+    plant = load_plant("chowdhary2010")
+    cl = ControlLaw(plant, Design.for_plant(plant), as_reference(None), LawSettings())
+    return plant, runtime_library(structure_of(cl, SimulationSettings()))
+
+
+def test_stack_matches_the_numpy_oracle_decision_by_decision() -> None:
+    rng = np.random.default_rng(3)
+    m, p = 4, 12
+    c, o = CStack(m, p), HistoryStack(m, StackSettings(capacity=p, eps_rec=1e-3))
+    for _ in range(400):
+        phi = rng.standard_normal(m) * rng.uniform(0.1, 3.0)
+        y = float(rng.standard_normal())
+        assert c.consider(phi, y, 1e-3) == o.consider(phi, y)
+    # the same points in the same slots: every decision agreed, so Z and y are bit-copies
+    np.testing.assert_array_equal(c.Z, o.Z[: o.size])
+    np.testing.assert_array_equal(c.y, o.y[: o.size])
+    # Jacobi vs LAPACK's eigvalsh on a 4 x 4 Gram matrix: a few ulp of lambda_max
+    lam = np.linalg.eigvalsh(c.Z.T @ c.Z)
+    assert abs(c.lambda_min() - lam[0]) < 1e-12 * lam[-1]
+    assert abs(c.lambda_max() - lam[-1]) < 1e-12 * lam[-1]
+
+
+def test_stack_replacement_is_the_brute_force_best() -> None:
+    rng = np.random.default_rng(4)
+    m, p = 3, 8
+    c = CStack(m, p)
+    for _ in range(p):
+        c.consider(rng.standard_normal(m), 0.0, 0.0)
+    for _ in range(60):
+        Z = c.Z.copy()
+        phi = rng.standard_normal(m) * 2.0
+        tau = np.linalg.eigvalsh(Z.T @ Z)[0]
+        gains = [np.linalg.eigvalsh(np.delete(Z, j, 0).T @ np.delete(Z, j, 0) + np.outer(phi, phi))[0]
+                 for j in range(p)]
+        changed = c.consider(phi, 0.0, 0.0)
+        best = int(np.argmax(gains))
+        # a replacement happens exactly when one beats tau by more than round-off, and it is
+        # the brute-force argmax (margins below 1e-9 relative are ties decided by round-off)
+        if max(gains) > tau * (1 + 1e-9) + 1e-12:
+            assert changed
+            np.testing.assert_array_equal(c.Z[best], phi)
+        elif max(gains) < tau * (1 - 1e-9):
+            assert not changed
+            np.testing.assert_array_equal(c.Z, Z)
+
+
+def test_window_append_and_downdate_match_numpy_cholesky(paper_runtime) -> None:  # type: ignore[no-untyped-def]
+    _, lib = paper_runtime
+    w = CWindow(lib)
+    rng = np.random.default_rng(5)
+    cfg = config_values(get_case("e"), SimulationSettings(), 2)
+    cfg.update(fixed_hyper=1, fixed_ell=[0.9, 1.3], fixed_sf2=1.5, fixed_sn2=1e-3)
+    for _ in range(10):
+        x = rng.uniform(-1, 1, 2)
+        w.add(x, float(np.sin(x[0]) + x[1]))
+    w.refit(cfg)  # factor with fixed hyperparameters, then O(N^2) updates
+    worst = 0.0
+    for step in range(250):  # fills N = 100, then 150 drop-oldest + append steps
+        x = rng.uniform(-1, 1, 2)
+        w.add(x, float(np.sin(x[0]) + x[1]))
+        if step % 25 == 24:
+            ell, sf2, sn2, jitter = w.hyperparameters
+            Ky = se_kernel_matrix(w.X, w.X, ell, sf2) + (sn2 + jitter) * np.eye(w.size)
+            worst = max(worst, float(np.max(np.abs(w.L - np.linalg.cholesky(Ky)))))
+    assert w.size == 100
+    # cond(Ky) <= 1 + N sf2 / sn2 = 1.5e5: eps * cond ~ 3e-11 per factor entry (|L| <= 1.3);
+    # 1e-9 bounds what 150 stable updates accumulate, an unstable downdate drifts far past it
+    assert worst < 1e-9
+
+
+def test_lml_and_gradient_match_sklearn_and_finite_differences(paper_runtime) -> None:  # type: ignore[no-untyped-def]
+    sk_k = pytest.importorskip("sklearn.gaussian_process.kernels")
+    sk_gp = pytest.importorskip("sklearn.gaussian_process")
+    _, lib = paper_runtime
+    w = CWindow(lib)
+    rng = np.random.default_rng(6)
+    X = rng.uniform(-1, 1, (40, 2))
+    y = np.sin(2 * X[:, 0]) * X[:, 1] + 0.05 * rng.standard_normal(40)
+    for xi, yi in zip(X, y):
+        w.add(xi, float(yi))
+    theta = np.log([0.7, 1.4, 0.8, 2e-3])  # log ell_1, log ell_2, log sf2, log sn2
+    lml, grad = w.lml(theta, jitter=0.0)
+    kern = sk_k.ConstantKernel(0.8) * sk_k.RBF([0.7, 1.4]) + sk_k.WhiteKernel(2e-3)
+    ref = sk_gp.GaussianProcessRegressor(kern, alpha=0.0, optimizer=None).fit(X, y)
+    sk_lml = ref.log_marginal_likelihood(ref.kernel_.theta)
+    # cond(Ky) ~ 1e4: both LMLs agree to ~1e-12 relative of their ~40-term sums
+    assert abs(lml - sk_lml) < 1e-9 * max(1.0, abs(sk_lml))
+    fd = np.array([(w.lml(theta + h, 0.0)[0] - w.lml(theta - h, 0.0)[0]) / 2e-6 for h in np.eye(4) * 1e-6])
+    # central differences with step 1e-6: truncation ~1e-12 |f'''|, round-off ~1e-16 |f| / 1e-6 ~ 1e-9
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_refit_reaches_sklearn_likelihood_with_restarts(paper_runtime) -> None:  # type: ignore[no-untyped-def]
+    sk_k = pytest.importorskip("sklearn.gaussian_process.kernels")
+    sk_gp = pytest.importorskip("sklearn.gaussian_process")
+    plant, lib = paper_runtime
+    res = simulate(plant, "e", settings=SimulationSettings(T=20.0))
+    sched = Schedule.of(get_case("e"), SimulationSettings(T=20.0))
+    ks = [k for k in range(sched.K) if k >= sched.k_gp_data and (k - sched.k_gp_data) % sched.gp_every == 0]
+    X, y = res.x[ks], res.terms["gp_target"][ks]  # the first in-loop refit's window (t = 20 s)
+    w = CWindow(lib)
+    for xi, yi in zip(X, y):
+        w.add(xi, float(yi))
+    w.refit(config_values(get_case("e"), SimulationSettings(), 2, warm_start=False))
+    ell, sf2, sn2, _ = w.hyperparameters
+    kern = (sk_k.ConstantKernel(1.0, (1e-5, 1e5)) * sk_k.RBF([1.0, 1.0], (1e-5, 1e5))
+            + sk_k.WhiteKernel(1e-5, (1e-14, 1e5)))
+    ref = sk_gp.GaussianProcessRegressor(kern, alpha=1e-10, n_restarts_optimizer=5, random_state=0).fit(X, y)
+    # judged by scikit-learn's own LML (the noise-free window has cond(Ky) ~ 1e12, where two
+    # implementations' LML at the same theta differ by ~0.02 of round-off), our optimum is at
+    # least scikit-learn's optimum with 5 restarts, less 1e-3 (~1e-6 relative)
+    ours = ref.log_marginal_likelihood(np.log(np.r_[sf2, ell, sn2]))
+    assert ours >= ref.log_marginal_likelihood_value_ - 1e-3
+
+
+def test_a_nan_never_drives_the_actuator() -> None:
+    plant = load_plant("chowdhary2010")
+    s = replace(SimulationSettings(T=2.0), actuator=replace(SimulationSettings().actuator, u_max=1.0))
+    # sqrt(1 - t) is NaN from t = 1 s: the step faults, the run stops naming the quantity
+    with pytest.raises(SimulationDiverged, match="non-finite"):
+        simulate(plant, "b", settings=s, reference="0.5*sin(t) + sqrt(1 - t)")
+
+
+def test_the_casadi_backend_is_refused() -> None:
+    with pytest.raises(ClgpError, match="backend"):
+        simulate(load_plant("speed_drag"), "a", backend="casadi")  # type: ignore[arg-type]
