@@ -6,7 +6,9 @@ CasADi VM, numpy; achieved GFLOP/s), ``scaling`` (wall time vs T, n, m, N), ``me
 (peak RSS), ``learning`` (implicit vs explicit CL step, cost of ``--reference auto``),
 ``process`` (start-up of ``clgp --help``/``clgp models`` vs ``import casadi``, and
 ``clgp reproduce`` vs the baseline as whole processes),
-``interface`` (cost of noise, ``--accel estimated`` and the actuator options).
+``interface`` (cost of noise, ``--accel estimated`` and the actuator options),
+``loop`` (``simulate`` per sample, compiled runtime vs the Python loop of git ref 22a63bb, and
+the first-run compile overhead).
 Every figure is a ratio against a baseline measured in the same run; nothing
 asserts a wall time. With ``--only``, the other sections of an existing results.json are
 kept, so a section can be rerun when the machine is quieter.
@@ -27,7 +29,8 @@ from benchmarks.common import format_target, load, machine
 SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step": "benchmarks.step_bench",
             "scaling": "benchmarks.scaling", "memory": "benchmarks.memory", "learning": "benchmarks.learning_bench",
             "process": "benchmarks.process_bench",
-            "codegen": "benchmarks.codegen_bench", "interface": "benchmarks.interface_bench"}
+            "codegen": "benchmarks.codegen_bench", "interface": "benchmarks.interface_bench",
+            "loop": "benchmarks.loop_bench"}
 RESULTS = Path(__file__).with_name("results.json")
 
 

@@ -1,10 +1,10 @@
 """Section ``interface``: the wall-time cost of each real-interface option, against the ideal
 loop measured in the same run.
 
-(a) per sample: the VM instruction count (deterministic) and the time of the simulator's
-    fused step (controller + GP mean over N = 100 points + actuator + sensing + RK4 plant)
-    built with each option, called through
-    ``Function.buffer()`` as ``simulate`` does; ratio to the ideal step;
+(a) per sample: the VM instruction count (deterministic) of the runtime's generated
+    functions for each option (``{p}_step_record`` + the observer/integral-CL ``{p}_sense`` +
+    the actuator ``{p}_actuator``/``{p}_gate`` + the RK4 ``{p}_plant_step``) and the time of
+    ``step_record`` through ``Function.buffer()``; ratio to the ideal step;
 (b) per run: ``simulate(plant, "e")`` with each option (medians of interleaved repeats),
     ratio to the ideal run (includes the GP refits, which dominate a case-e run).
 
@@ -22,7 +22,7 @@ from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
 from clgp_casadi.reference import Reference
 from clgp_casadi.sensing import SensorSettings
-from clgp_casadi.simulation import build_simulation_step
+from clgp_casadi.simulation import structure_of
 
 THIRD_ORDER = str(Path(__file__).resolve().parent.parent / "tests" / "plants" / "third_order.py")
 
@@ -41,8 +41,12 @@ OPTIONS: dict[str, SimulationSettings] = {
 def _step_ns(plant_name: str, settings: SimulationSettings) -> tuple[float, int]:
     plant = load_plant(plant_name)
     law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings())
-    f = build_simulation_step(law, settings.dt, 1, 100, settings.sensors, settings.actuator)
-    return buffered_call_ns(f), int(f.n_instructions())
+    st = structure_of(law, settings)
+    fns = [*st.functions.values(), st.sim_functions["plant_step"]]
+    skip = ("cl_matrix", "gp_kernel", "gp_kernel_grad", "sense_init")  # called on events, not per sample
+    per_sample = [f for k, f in st.functions.items() if k not in skip] + [st.sim_functions["plant_step"]]
+    del fns
+    return buffered_call_ns(st.functions["step_record"]), sum(int(f.n_instructions()) for f in per_sample)
 
 
 def run(quick: bool = False) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
 from clgp_casadi.reference import Reference
-from clgp_casadi.simulation import build_simulation_step
+from clgp_casadi.simulation import SimulationSettings, structure_of
 
 STEP_TARGET = 1.3
 
@@ -33,7 +33,7 @@ STEP_TARGET = 1.3
 def _step_function(plant_name: str, method: str) -> Any:
     plant = load_plant(plant_name)
     law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings(cl_step=method))  # type: ignore[arg-type]
-    return build_simulation_step(law, 1e-3, 1, 1)
+    return structure_of(law, SimulationSettings(), with_plant=False).functions["step_record"]
 
 
 def _step_ns(plant_name: str, rounds: int) -> dict[str, float]:
