@@ -157,3 +157,19 @@ def test_a_nan_never_drives_the_actuator() -> None:
 def test_the_casadi_backend_is_refused() -> None:
     with pytest.raises(ClgpError, match="backend"):
         simulate(load_plant("speed_drag"), "a", backend="casadi")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("name", ["cart_pole", "chowdhary2010", "dc_motor_pendulum", "flexible_joint",
+                                  "speed_drag", "wing_rock"])
+def test_the_stack_rule_is_deterministic_under_round_off(name: str) -> None:
+    # w(0) moved by 1e-13 perturbs the trajectory at round-off level; with the stack's floor
+    # delta = 64 m eps lambda_max on its eigenvalue comparisons no replacement decision may
+    # flip (before the rule, rank-deficient stacks were decided by round-off: dc_motor_pendulum
+    # and flexible_joint moved w_final by 1e-3 relative). 1e-9 is the bound; the runs
+    # agree to ~1e-13, the amplification of 1e-13 through 10 s of learning.
+    plant = load_plant(name)
+    s = SimulationSettings(T=10.0)
+    a = simulate(plant, "b", settings=s)
+    b = simulate(plant, "b", settings=s, w0=np.full(plant.m, 1e-13))
+    wa, wb = np.asarray(a.metrics["w_final"]), np.asarray(b.metrics["w_final"])
+    assert np.max(np.abs(wa - wb)) <= 1e-9 * np.max(np.abs(wa))

@@ -59,9 +59,9 @@ void clgp_chol_update(double *L, int n, int ld, double *v) {
   }
 }
 
-/* Smallest and largest eigenvalue of the symmetric n x n matrix a (row-major), which is
- * overwritten, by cyclic Jacobi rotations: accurate to a few ulp of ||a||, as LAPACK's dsyevd. */
-void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
+/* Cyclic Jacobi rotations: the symmetric n x n a (row-major) becomes diagonal, its diagonal
+ * the eigenvalues, accurate to a few ulp of ||a|| (as LAPACK's dsyevd). */
+void clgp_sym_jacobi(double *a, int n) {
   int i, j, k, sweep;
   for (sweep = 0; sweep < 60; ++sweep) {
     double off = 0.0, diag = 0.0;
@@ -90,10 +90,17 @@ void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
           a[i * n + k] = c * aik - s * ajk;
           a[j * n + k] = s * aik + c * ajk;
         }
-        a[i * n + j] = a[j * n + i] = 0.0;
+        a[i * n + j] = 0.0;
+        a[j * n + i] = 0.0;
       }
     }
   }
+}
+
+/* Smallest and largest eigenvalue of the symmetric n x n matrix a (overwritten). */
+void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
+  int i;
+  clgp_sym_jacobi(a, n);
   *lo = *hi = a[0];
   for (i = 1; i < n; ++i) {
     if (a[i * n + i] < *lo) *lo = a[i * n + i];

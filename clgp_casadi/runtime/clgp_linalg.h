@@ -12,6 +12,8 @@ void clgp_solve_lower(const double *L, int n, int ld, double *b);
 void clgp_solve_upper_t(const double *L, int n, int ld, double *b);
 /* L L^T + v v^T = L+ L+^T in O(n^2) (v is overwritten). */
 void clgp_chol_update(double *L, int n, int ld, double *v);
+/* Cyclic Jacobi: a (symmetric n x n, row-major) becomes diagonal; its diagonal the eigenvalues. */
+void clgp_sym_jacobi(double *a, int n);
 /* lambda_min and lambda_max of the symmetric n x n matrix a (overwritten), cyclic Jacobi. */
 void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi);
 

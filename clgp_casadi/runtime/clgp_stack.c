@@ -1,4 +1,5 @@
 /* clgp_stack.c: see clgp_stack.h. Part of the clgp_casadi runtime; ISO C99, libm only. */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -50,42 +51,74 @@ double clgp_stack_lambda_max(clgp_stack *s) {
   return s->lam_max;
 }
 
-/* The stored point whose replacement by phi most raises lambda_min, or -1. The exact
- * pre-test first: replacing z_j can beat tau = lambda_min(Z^T Z) only if M = B - tau I > 0
- * (B = Z^T Z + phi phi^T) and z_j^T M^-1 z_j < 1 (Schur complement). */
-static int best_replacement(clgp_stack *s, const double *phi) {
-  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW];
-  double tau = clgp_stack_lambda_min(s) * (1.0 + 1e-12), qmin = HUGE_VAL, best = -HUGE_VAL;
-  int i, j, r, jbest = -1;
-  for (i = 0; i < NW; ++i)
-    for (j = 0; j < NW; ++j) {
-      B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
-      M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
+/* The replacement rule, deterministic and explicit about rank deficiency (docs/theory.md,
+ * "History stack"). Eigenvalues below the floor delta = 64 m eps lambda_max(B), B = Z^T Z +
+ * phi phi^T (every candidate's Gram matrix is below B), are round-off: numerically zero. A
+ * Gram matrix scores (r, l): its numerical rank r and its smallest eigenvalue above delta (0
+ * at rank 0); while the stack is rank-deficient, this maximizes the rank first, then the
+ * smallest nonzero eigenvalue, instead of comparing eigenvalues that are all round-off. A
+ * score beats another if its rank is higher, or the rank is equal and l is larger by more
+ * than delta; ties (within delta) keep the lower index. */
+static void score(double *a, double floor_, int *rank, double *lam) {
+  int i;
+  clgp_sym_jacobi(a, NW);
+  *rank = 0;
+  *lam = 0.0;
+  for (i = 0; i < NW; ++i) {
+    double d = a[i * NW + i];
+    if (d > floor_) {
+      if (*rank == 0 || d < *lam) *lam = d;
+      *rank += 1;
     }
-  if (clgp_chol(M, NW, NW) != 0) return -1;
-  for (r = 0; r < NSTACK; ++r) {
-    double q = 0.0;
-    memcpy(v, s->Z + r * NW, sizeof(v));
-    clgp_solve_lower(M, NW, NW, v);
-    for (i = 0; i < NW; ++i) q += v[i] * v[i];
-    if (q < qmin) qmin = q;
   }
-  if (qmin >= 1.0 + 1e-9) return -1;
+}
+
+static int beats(int r1, double l1, int r0, double l0, double floor_) {
+  return r1 > r0 || (r1 == r0 && l1 > l0 + floor_);
+}
+
+/* The stored point whose replacement by phi beats the current stack's score the most, or -1.
+ * At full numerical rank the exact pre-test comes first: replacing z_j can exceed tau =
+ * lambda_min(Z^T Z) + delta only if M = B - tau I > 0 and z_j^T M^-1 z_j < 1 (Schur
+ * complement), one m x m Cholesky factor and p triangular solves. */
+static int best_replacement(clgp_stack *s, const double *phi) {
+  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW], lo, hi, floor_, l0, lbest = 0.0;
+  int i, j, r, r0, rbest = -1, jbest = -1;
+  for (i = 0; i < NW; ++i)
+    for (j = 0; j < NW; ++j) B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
+  memcpy(M, B, sizeof(M));
+  clgp_sym_eig_extremes(M, NW, &lo, &hi);
+  floor_ = 64.0 * NW * DBL_EPSILON * (hi > 0.0 ? hi : 0.0);
+  memcpy(M, s->ZtZ, sizeof(M));
+  score(M, floor_, &r0, &l0);
+  if (r0 == NW) {
+    double tau = l0 + floor_, qmin = HUGE_VAL;
+    for (i = 0; i < NW; ++i)
+      for (j = 0; j < NW; ++j) M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
+    if (clgp_chol(M, NW, NW) != 0) return -1;
+    for (r = 0; r < NSTACK; ++r) {
+      double q = 0.0;
+      memcpy(v, s->Z + r * NW, sizeof(v));
+      clgp_solve_lower(M, NW, NW, v);
+      for (i = 0; i < NW; ++i) q += v[i] * v[i];
+      if (q < qmin) qmin = q;
+    }
+    if (qmin >= 1.0 + 1e-9) return -1; /* the margin leaves near-ties to the full comparison */
+  }
   for (r = 0; r < NSTACK; ++r) {
     const double *z = s->Z + r * NW;
-    double lam;
+    double l;
+    int rk;
     for (i = 0; i < NW; ++i)
       for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
-    {
-      double hi;
-      clgp_sym_eig_extremes(cand, NW, &lam, &hi);
-    }
-    if (lam > best) {
-      best = lam;
+    score(cand, floor_, &rk, &l);
+    if (jbest < 0 || beats(rk, l, rbest, lbest, floor_)) {
+      rbest = rk;
+      lbest = l;
       jbest = r;
     }
   }
-  return best > tau ? jbest : -1;
+  return beats(rbest, lbest, r0, l0, floor_) ? jbest : -1;
 }
 
 /* Record (phi, y) if novel and useful; 1 if the stack changed. */

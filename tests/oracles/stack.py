@@ -99,26 +99,42 @@ class HistoryStack:
         return True
 
     def _best_replacement(self, phi: np.ndarray) -> int | None:
-        """Index j whose replacement by phi most increases lambda_min, or None.
+        """Index j whose replacement by phi beats the current stack's score the most, or None.
 
-        Exact pre-test (most candidates fail it): with B = Z^T Z + phi phi^T and the
-        current tau = lambda_min(Z^T Z), replacing z_j can beat tau only if
-        ``B - z_j z_j^T - tau I > 0``, i.e. (Schur complement) ``M = B - tau I > 0`` and
-        ``z_j^T M^-1 z_j < 1``. That costs one m x m Cholesky factor and one triangular
-        solve; only when some j passes are all p candidates ranked by a batched eigvalsh.
+        The runtime's rule (``clgp_stack.c``): with B = Z^T Z + phi phi^T and the floor
+        delta = 64 m eps lambda_max(B), a Gram matrix scores (numerical rank r, smallest
+        eigenvalue above delta); a score beats another by a higher rank, or at equal rank by
+        more than delta; ties keep the lower index. At full rank the exact Schur pre-test
+        (``M = B - (lambda_min + delta) I > 0`` and ``z_j^T M^-1 z_j < 1``) comes first.
         """
+        m = self.m
         base = self.ZtZ + np.outer(phi, phi)
-        tau = self._lambda_min_cached() * (1 + 1e-12)
-        L, info = sla.lapack.dpotrf(base - tau * np.eye(self.m), lower=1)
-        if info != 0:
-            return None  # M is not positive definite: no replacement can raise lambda_min
-        V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
-        if np.min(np.einsum("ij,ij->j", V, V)) >= 1.0 + 1e-9:  # margin: let eigvalsh decide ties
-            return None
-        cand = base[None, :, :] - self.Z[:, :, None] * self.Z[:, None, :]
-        lam = np.linalg.eigvalsh(cand)[:, 0]
-        j = int(np.argmax(lam))
-        return j if lam[j] > tau else None
+        floor = 64.0 * m * np.finfo(float).eps * max(float(np.linalg.eigvalsh(base)[-1]), 0.0)
+
+        def score(G: np.ndarray) -> tuple[int, float]:
+            ev = np.linalg.eigvalsh(G)
+            above = ev[ev > floor]
+            return int(above.size), float(above[0]) if above.size else 0.0
+
+        def beats(a: tuple[int, float], b: tuple[int, float]) -> bool:
+            return a[0] > b[0] or (a[0] == b[0] and a[1] > b[1] + floor)
+
+        current = score(self.ZtZ)
+        if current[0] == m:
+            tau = current[1] + floor
+            L, info = sla.lapack.dpotrf(base - tau * np.eye(m), lower=1)
+            if info != 0:
+                return None  # M is not positive definite: no replacement can beat tau
+            V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
+            if np.min(np.einsum("ij,ij->j", V, V)) >= 1.0 + 1e-9:
+                return None
+        best: tuple[int, float] | None = None
+        jbest = -1
+        for j in range(self.settings.capacity):
+            s = score(base - np.outer(self.Z[j], self.Z[j]))
+            if best is None or beats(s, best):
+                best, jbest = s, j
+        return jbest if best is not None and beats(best, current) else None
 
     def _lambda_min_cached(self) -> float:
         return self.eigen_extremes()[0]
