@@ -59,15 +59,38 @@ class LearningMonitor:
             self.t_unstable, self.lam_max_cross = t, lam_max
 
     def finish(self, t_end: float) -> float:
-        """int_0^t_end lambda_min dt (lambda_min piecewise constant between stack changes)."""
+        """int_0^t_end lambda_min dt (lambda_min piecewise constant between stack changes).
+
+        Parameters
+        ----------
+        t_end : float
+            End of the learning phase [s].
+
+        Returns
+        -------
+        float
+            The integral [s].
+        """
         return self.integral + self.lam_min * max(t_end - self.t_last, 0.0)
 
     def explicit_unstable(self) -> bool:
+        """True if the explicit CL step passed dt Gamma lambda_max >= 2 during learning."""
         return self.law.cl_step == "explicit" and self.t_unstable is not None
 
     def explicit_message(self, diverged: bool = False) -> str:
-        """The stability bound that was passed and the remedies (after divergence, lambda_max of
-        the points recorded while diverging is meaningless: quote the one at the crossing)."""
+        """The stability bound dt Gamma lambda_max < 2 that was passed, and the remedies.
+
+        Parameters
+        ----------
+        diverged : bool, optional
+            The run diverged: quote lambda_max at the crossing (the points recorded while
+            diverging are meaningless).
+
+        Returns
+        -------
+        str
+            One sentence.
+        """
         lam = self.lam_max_cross if diverged else self.lam_max
         g_max = EXPLICIT_STABILITY_BOUND / (self.dt * lam)
         dt_max = EXPLICIT_STABILITY_BOUND / (self.law.gamma * lam)
@@ -78,14 +101,37 @@ class LearningMonitor:
         fix = (f"a gamma and dt with dt*gamma*lambda_max < {EXPLICIT_STABILITY_BOUND:g} for lambda_max >= {lam:.4g}"
                if diverged else f"gamma < {g_max:.3g} or dt < {dt_max:.3g} s")
         return (f"explicit CL step outside its stability bound: dt*gamma*lambda_max(Z^T Z) {reached}; "
-                f"use the implicit step (cl_step='implicit', --cl-step implicit), or {fix} "
+                f"use the implicit step (`cl_step='implicit'`), or {fix} "
                 "(lambda_max grows with the stack and the signal amplitude)")
-
 
 
 def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, law: LawSettings,
                           settings: SimulationSettings, K: int, m: int, log: WarningLog) -> dict[str, Any]:
-    """The predicted parameter error, and the rank / convergence / explicit-step warnings."""
+    """The predicted parameter error 100 exp(-Gamma int lambda_min dt), and the rank /
+    convergence / explicit-step warnings.
+
+    Parameters
+    ----------
+    stack_info : dict
+        The stack summary at the end of learning (``stack_summary``).
+    monitor : LearningMonitor
+        The stack's lambda_min history.
+    law : LawSettings
+        gamma and the CL step.
+    settings : SimulationSettings
+        dt and learning_end.
+    K : int
+        Samples of the run.
+    m : int
+        Number of weights.
+    log : WarningLog
+        Where the warnings go.
+
+    Returns
+    -------
+    dict
+        ``stack_info`` with ``predicted_param_error_pct``.
+    """
     dt = settings.dt
     t_learn = min(settings.index(settings.learning_end), K) * dt
     predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn))
@@ -104,12 +150,25 @@ def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, l
     return stack_info
 
 
-
 def gain_sign_note(plant: Plant, X: np.ndarray, dt: float) -> str:
     """A warning if the known input gain g(x) changed sign along the run ("" otherwise).
 
     Where g changes sign it passes through zero: there u = v / g(x) is unbounded and the
     input acts the wrong way round, so the loop has left the region where the law is defined.
+
+    Parameters
+    ----------
+    plant : Plant
+        Its input gain g(x).
+    X : numpy.ndarray
+        The true states, (K + 1) x n.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    str
+        The warning, or "".
     """
     if not plant.has_input_gain:
         return ""
@@ -132,6 +191,18 @@ def saturation_note(LOG: np.ndarray, dt: float) -> str:
     It also says so when the actuator is saturated in more than half of the last second: then
     the loop is not holding the reference (the state may be drifting off without yet
     reaching the divergence bound).
+
+    Parameters
+    ----------
+    LOG : numpy.ndarray
+        The per-sample log (K x len(LOG_FIELDS)).
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    str
+        The warning, or "".
     """
     saturated = LOG[:, LOG_FIELDS.index("saturated")]
     if not saturated.any():
@@ -141,5 +212,6 @@ def saturation_note(LOG: np.ndarray, dt: float) -> str:
     last = saturated[-max(int(round(1.0 / dt)), 1):]
     if last.mean() > HELD_LIMIT:
         msg += (f", and in {100 * float(last.mean()):.0f} % of the last second: the actuator is not holding "
-                "the loop (raise --u-max / --rate-max or ask less of the reference)")
+                "the loop (raise `ActuatorSettings.u_max` / `ActuatorSettings.rate_max` or ask less of the "
+                "reference)")
     return msg

@@ -4,7 +4,7 @@
 |---|---|
 | :mod:`~clgp_casadi.gp.kernel` | the one SE kernel and the GP posterior-mean expression (CasADi) |
 | :mod:`~clgp_casadi.gp.regression` | :class:`GaussianProcess`: fit (max. LML), predict, LML |
-| :mod:`~clgp_casadi.gp.schedule` | :class:`GPSchedule`: the paper's online schedule inside a run (run by the C runtime) |
+| :mod:`~clgp_casadi.gp.schedule` | :class:`GPSchedule`: the online schedule of a run (the C runtime runs it) |
 | :mod:`~clgp_casadi.gp.compensator` | the u_GP slot: CasADi mean, ``ca.Callback``, compiled external |
 
 The online window itself (O(N^2) Cholesky updates, refits) is the runtime's C
