@@ -179,6 +179,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     w_init = case.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
     noise = settings.sensors.noise_samples(sched.K, n) if settings.sensors.noisy else None
     config = config_values(case, settings, n)
+    _check_first_fit(case, compensator, sched)
     callback = None
     if compensator is not None:
         config["gp_on"] = 0  # the slot is the caller's: no online window
@@ -218,6 +219,17 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
         X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, stack=stack_info, gp=gp, wall_s=wall,
         warnings=log.messages,
     )
+
+
+def _check_first_fit(case: Case, compensator: ca.Function | None, sched: Schedule) -> None:
+    """Refuse a GP schedule whose first refit (within the run) would see fewer than 2 points."""
+    if not case.gp or compensator is not None or not 0 < sched.k_gp_comp <= sched.K:
+        return
+    last = sched.k_gp_comp - 1  # the refit follows sample k_comp - 1
+    count = (last - sched.k_gp_data) // sched.gp_every + 1 if last >= sched.k_gp_data else 0
+    if count < 2:
+        raise ClgpError("gp window", f"has {count} points at t = {sched.k_gp_comp * sched.dt:g} s; the fit needs "
+                        ">= 2 (is data_start before compensate_start?)")
 
 
 def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noise: np.ndarray | None, dt: float,

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from clgp_casadi import ClgpError, bundled_models, design, load_plant, simulate
+from clgp_casadi import ClgpError, SimulationSettings, bundled_models, design, load_plant, simulate
 from clgp_casadi.cli.codegen import add_codegen_parser
 from clgp_casadi.codegen.controller import COMPONENTS, JACOBIAN_COMPONENTS, generate_controller
 from clgp_casadi.jit import CompileError, build_library, compile_library, find_compiler, load_external
@@ -273,22 +273,18 @@ def test_compile_errors_name_the_compiler(tmp_path) -> None:
 
 @needs_gcc
 @pytest.mark.parametrize("name,case", [("chowdhary2010", "e"), ("speed_drag", "d")])
-def test_compiled_simulation_backend_reproduces_casadi(tmp_path, monkeypatch, name: str, case: str) -> None:
+def test_simulate_compiles_its_runtime_once_per_law(tmp_path, monkeypatch, name: str, case: str) -> None:
+    # the library is keyed by content: the second run of the same law (and a run of another
+    # case of it) reuses the one .so, and the runs are bit-identical (no hidden state)
     monkeypatch.setenv("CLGP_CACHE_DIR", str(tmp_path / "cache"))
     plant = load_plant(name)
     ref = simulate(plant, case)
-    got = simulate(plant, case, backend="compiled")
-    assert len(list((tmp_path / "cache").glob("sim_step_*.so"))) == 1
-    m_ref, m_got = ref.metrics, got.metrics
-    for key in ("avg_tracking_error_pct", "param_error_pct_end_of_learning", "mean_abs_u_gp_last_phase",
-                "mean_abs_u_rob_last_phase"):
-        # same double operations in C and in the VM; 1e-9 leaves room for libm-level differences
-        # amplified over 30 000 steps of the sign-switched loop
-        assert m_got[key] == pytest.approx(m_ref[key], rel=1e-9, abs=1e-12), key
-    for k, v in m_ref["phase_tracking_error_pct"].items():
-        assert m_got["phase_tracking_error_pct"][k] == pytest.approx(v, rel=1e-9)
-    np.testing.assert_allclose(m_got["w_final"], m_ref["w_final"], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=1e-9)
+    got = simulate(plant, case)
+    simulate(plant, "a", settings=SimulationSettings(T=0.5))
+    assert len(list((tmp_path / "cache" / "runtime").glob("clgp_rt_*.so"))) == 1
+    np.testing.assert_array_equal(got.x, ref.x)
+    np.testing.assert_array_equal(got.w, ref.w)
+    assert got.metrics["avg_tracking_error_pct"] == ref.metrics["avg_tracking_error_pct"]
 
 
 @needs_gcc

@@ -80,7 +80,7 @@ def test_cli_reference_formula_is_compiled_in(tmp_path: Path) -> None:
                               "--reference", "0.3*sin(2*t)", "--case", "b"])
     assert args.func(args) == 0
     assert "0.3*sin(2*t)" in (tmp_path / "README.md").read_text().replace(" ", "")
-    assert "case b" in (tmp_path / "speed_drag_sim.c").read_text()
+    assert "#define CLGP_SIM_CASE \"b\"" in (tmp_path / "clgp_learner_config.h").read_text()
     bad = parser.parse_args(["codegen", "speed_drag", "--out", str(tmp_path / "x"), "--reference", "sin(x)"])
     with pytest.raises(ClgpError):
         bad.func(bad)

@@ -20,6 +20,7 @@ from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.jit import find_compiler
+from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 
@@ -60,39 +61,45 @@ def sims(tmp_path_factory):  # type: ignore[no-untyped-def]
     def build(name: str) -> dict:
         r = res[name]
         subprocess.run(["make", "-s", "-C", str(r.directory), "sim"], check=True, capture_output=True)
-        out = subprocess.run([str(r.sim)], check=True, capture_output=True, text=True).stdout
-        return json.loads(out)
+        run = r.directory / "run"
+        run.mkdir()
+        out = subprocess.run([str(r.sim), "--run", str(run)], check=True, capture_output=True, text=True).stdout
+        return {"json": json.loads(out), **{k: np.load(run / f"{k}.npy") for k in ("X", "W", "LOG", "PHI")}}
 
     with ThreadPoolExecutor(2) as pool:
         got = dict(zip(PLANTS, pool.map(build, PLANTS)))
     return {name: (plants[name], res[name], got[name]) for name in PLANTS}
 
 
+def _metric_tolerance(K: int) -> float:
+    """The C sim sums |e_1| sequentially, numpy's mean pairwise: their results may differ by
+    the sequential sum's error bound K eps (relative); everything else is the same arithmetic."""
+    return K * np.finfo(float).eps
+
+
 @pytest.mark.parametrize("name", PLANTS)
-def test_c_simulation_matches_python(sims, name: str) -> None:
+def test_c_simulation_is_simulate(sims, name: str) -> None:
     plant, _, c = sims[name]
-    py = simulate(plant, "e", settings=SHORT).metrics
-    # The loop's own conditioning, measured: w(0) moved by -1e-13 and by 1e-12. On some plants
-    # (the order-3 and order-4 ones) the history stack's discrete replace/keep decisions
-    # amplify that to 1e-3..1e-1 in w_final and ~1 % in the tracking error; no two
-    # floating-point implementations can agree better than that there, so the tolerance is
-    # the larger of the target (1e-6 in w, 1 % relative in the error) and 10x the spread.
-    w_spread = e_spread = 0.0
-    for dw in (-1e-13, 1e-12):
-        pert = simulate(plant, "e", settings=SHORT, w0=np.full(plant.m, dw)).metrics
-        w_spread = max(w_spread, float(np.max(np.abs(np.subtract(pert["w_final"], py["w_final"])))))
-        e_spread = max(e_spread, abs(pert["avg_tracking_error_pct"] / py["avg_tracking_error_pct"] - 1.0))
-    # the refit optimizers differ (projected BFGS in C, L-BFGS-B in Python) but stop at the
-    # same optimum up to their tolerances, which moves u_GP, and the error, far below 1 %
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=max(1e-2, 10 * e_spread))
-    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=max(1e-6, 10 * w_spread))
-    if name in ("chowdhary2010", "speed_drag", "wing_rock"):  # well conditioned: the targets hold
-        assert w_spread < 1e-9
-    assert set(c["phase_tracking_error_pct"]) == set(py["phase_tracking_error_pct"])
-    assert c["stack"]["size"] == py["stack"]["size"]
-    assert c["gp"]["fits"] == py["gp"]["fits"] > 0
-    assert c["gp"]["window_updates"] == py["gp"]["window_updates"]
-    assert c["dropped_samples"] == 0
+    py = simulate(plant, "e", settings=SHORT)
+    # one loop (clgp_sim_run), the same generated functions and runtime files: the recorded
+    # runs are bit-identical (gcc -O2 in the Makefile, -O3 in simulate's cache: no fast-math,
+    # no contraction, so the same IEEE operations)
+    np.testing.assert_array_equal(c["X"], py.x)
+    np.testing.assert_array_equal(c["W"], py.w)
+    np.testing.assert_array_equal(c["PHI"], py.phi)
+    for i, key in enumerate(LOG_FIELDS):
+        np.testing.assert_array_equal(c["LOG"][:, i], py.terms[key], err_msg=key)
+    js, m = c["json"], py.metrics
+    tol = _metric_tolerance(len(py.t))
+    assert js["avg_tracking_error_pct"] == pytest.approx(m["avg_tracking_error_pct"], rel=tol)
+    for k, v in m["phase_tracking_error_pct"].items():
+        assert js["phase_tracking_error_pct"][k] == pytest.approx(v, rel=tol), k
+    assert js["w_final"] == m["w_final"]
+    assert js["stack"]["size"] == m["stack"]["size"]
+    assert js["gp"]["fits"] == m["gp"]["fits"] > 0
+    assert js["gp"]["window_updates"] == m["gp"]["window_updates"]
+    assert js["gp"]["likelihood_evaluations"] == m["gp"]["likelihood_evaluations"]
+    assert js["dropped_samples"] == 0 and js["faults"] == 0
 
 
 def test_paper_case_e_full_length(tmp_path: Path) -> None:
@@ -101,8 +108,8 @@ def test_paper_case_e_full_length(tmp_path: Path) -> None:
     subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
     py = simulate(load_plant("chowdhary2010"), "e").metrics
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
-    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=_metric_tolerance(30001))
+    assert c["w_final"] == py["w_final"]
     assert set(c["phase_tracking_error_pct"]) == {"0-10", "10-20", "20-30"}
     # --T shortens the run; a bad value is one error line and exit status 2
     short = json.loads(subprocess.run([str(res.sim), "--T", "12"], check=True, capture_output=True,
@@ -123,7 +130,7 @@ def test_sim_is_valgrind_clean(sims) -> None:
 
 def test_fixed_hyperparameters_match_python(tmp_path: Path) -> None:
     """The budgeted GP, GPSettings(optimize=False): no optimizer in C, each refit only
-    refactors the window with the given values -- as Python's window does."""
+    refactors the window with the given values, in make sim as in simulate."""
     fit = GPSettings(optimize=False, ell=(1.0, 2.0), sf2=0.5, sn2=1e-4)
     s = replace(SHORT, T=6.0, gp=replace(SHORT.gp, fit=fit))
     res = generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s)
@@ -131,11 +138,11 @@ def test_fixed_hyperparameters_match_python(tmp_path: Path) -> None:
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
     py = simulate(load_plant("chowdhary2010"), "e", settings=s).metrics
     assert c["gp"]["fits"] == py["gp"]["fits"] > 0 and c["gp"]["likelihood_evaluations"] == 0
-    # no optimizer on either side: the same window arithmetic, round-off only (the loop is
-    # well conditioned on this plant, see test_c_simulation_matches_python)
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-6)
+    # no optimizer: each refit is one factorization with the given values; the same loop
+    tol = _metric_tolerance(6001)
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=tol)
     for k, v in py["phase_tracking_error_pct"].items():
-        assert c["phase_tracking_error_pct"][k] == pytest.approx(v, rel=1e-6, abs=1e-12), k
+        assert c["phase_tracking_error_pct"][k] == pytest.approx(v, rel=tol, abs=1e-15), k
 
 
 def test_runtime_reference_option(tmp_path: Path) -> None:
@@ -149,9 +156,11 @@ def test_runtime_reference_option(tmp_path: Path) -> None:
     subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
     py = simulate(load_plant("chowdhary2010"), "e", settings=s).metrics
-    # well-conditioned plant (see test_c_simulation_matches_python): the targets hold
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
-    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    # r_ref from the generated reference instead of r(t) inside the step: the same values up
+    # to round-off of a differently ordered expression graph, which the deterministic loop
+    # carries along without amplifying it past 1e-9
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-9)
+    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["chowdhary2010", "speed_drag"])
@@ -165,8 +174,9 @@ def test_estimated_acceleration_path(tmp_path: Path, name: str) -> None:
     c = json.loads(subprocess.run([str(res.sim)], check=True, capture_output=True, text=True).stdout)
     py = simulate(load_plant(name), "e", settings=s).metrics
     assert c["stack"]["size"] == py["stack"]["size"]
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
-    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    # the same loop and functions: only the metric's summation order differs
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=_metric_tolerance(6001))
+    assert c["w_final"] == py["w_final"]
 
 
 @pytest.mark.parametrize(("delay", "accel"), [(0, "measured"), (2, "measured"), (2, "estimated")])
@@ -189,9 +199,9 @@ def test_actuator_limits_match_python(tmp_path: Path, delay: int, accel: str) ->
     # value, so it matches exactly while the two loops agree to round-off
     assert py["saturated_fraction"] > 0.01
     assert c["saturated_fraction"] == py["saturated_fraction"]
-    # well-conditioned plant (see test_c_simulation_matches_python): the targets hold
-    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=1e-2)
-    np.testing.assert_allclose(c["w_final"], py["w_final"], rtol=0, atol=1e-6)
+    # the same loop and functions: only the metric's summation order differs
+    assert c["avg_tracking_error_pct"] == pytest.approx(py["avg_tracking_error_pct"], rel=_metric_tolerance(6001))
+    assert c["w_final"] == py["w_final"]
     assert c["stack"]["size"] == py["stack"]["size"]
 
 
