@@ -15,6 +15,8 @@ the predicted end-of-learning error, computed without knowing w*.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import warnings
 
 import numpy as np
@@ -56,6 +58,9 @@ class WarningLog:
     def warn(self, category: type[ClgpWarning], message: str, stacklevel: int = 1) -> None:
         """Issue ``message`` (``warnings.warn``) and keep it for the JSON.
 
+        The warning is attributed to the user's call: the first frame outside the package
+        (:func:`user_stacklevel`), e.g. the script line that called ``simulate``.
+
         Parameters
         ----------
         category : type[ClgpWarning]
@@ -63,10 +68,35 @@ class WarningLog:
         message : str
             The text, appended to ``messages``.
         stacklevel : int, optional
-            Frames above the caller to attribute the warning to (default 1: the caller's caller).
+            Not used: the attribution above is found, not counted (the argument is accepted so
+            that existing calls stay valid).
         """
+        del stacklevel
         self.messages.append(message)
-        warnings.warn(message, category, stacklevel=stacklevel + 2)
+        warnings.warn(message, category, stacklevel=user_stacklevel())
+
+
+#: Directory of the package: frames with files under it are the toolkit's, not the user's.
+PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def user_stacklevel() -> int:
+    """The ``stacklevel`` that attributes a warning to the first frame outside clgp_casadi.
+
+    Counted from the function that calls this and then ``warnings.warn`` (level 1); if every
+    frame is the package's (``python -m clgp_casadi.cli``), the outermost one.  Python
+    3.12's ``skip_file_prefixes`` does the same; this also runs on 3.11.
+
+    Returns
+    -------
+    int
+        The level to pass as ``warnings.warn(..., stacklevel=level)``.
+    """
+    frame = sys._getframe(1)  # the function that will call warnings.warn: level 1
+    level = 1
+    while frame.f_back is not None and frame.f_code.co_filename.startswith(PACKAGE_DIR):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def per_weight_error_pct(w: np.ndarray, w_star: np.ndarray) -> list[float]:
@@ -142,6 +172,6 @@ def convergence_remedy(predicted_pct: float, gamma: float, lambda_min: float, wi
              f" (the explicit step needs gamma < 2/(dt lambda_max) = {gamma_max:.3g})")
     return (f"predicted parameter error at the end of learning {predicted_pct:.3g} % > "
             f"{PREDICTED_ERROR_LIMIT_PCT:g} % (stack lambda_min {lambda_min:.3g}, time constant "
-            f"{tau:.3g} s, learning window {window_s:g} s): lengthen the learning window by about "
-            f"{more_s:.3g} s, or use `--reference auto` (design_reference) for more excitation, or "
-            f"raise gamma{bound}")
+            f"{tau:.3g} s, learning window {window_s:g} s): lengthen the learning window "
+            f"(`SimulationSettings.learning_end`) by about {more_s:.3g} s, or excite the stack more with a "
+            f"designed reference (`design_reference`), or raise `LawSettings.gamma`{bound}")

@@ -106,7 +106,9 @@ def test_slow_learning_warns_with_remedy_and_reports_it() -> None:
     prediction (an upper bound from int lambda_min dt) is not below the measured error."""
     with pytest.warns(UserWarning, match="predicted parameter error") as rec:
         m = simulate(load_plant("wing_rock"), "b", settings=SimulationSettings(T=10.0)).metrics
-    assert any("--reference auto" in str(w.message) and "learning window" in str(w.message) for w in rec)
+    # worded for the API (no CLI flag), attributed to this call (not to a package frame or sys:1)
+    assert any("`design_reference`" in str(w.message) and "learning window" in str(w.message)
+               and "--" not in str(w.message) and w.filename == __file__ for w in rec)
     assert m["warnings"] and m["warnings"][0].startswith("predicted parameter error")
     assert m["stack"]["predicted_param_error_pct"] >= m["param_error_pct_end_of_learning"]
     assert max(m["param_error_per_weight_pct"]) > 100.0  # the small weight 0.0095 is far off: the norm hides it
