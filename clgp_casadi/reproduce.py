@@ -17,12 +17,30 @@ from clgp_casadi.control_law import LawSettings
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.result import SimulationResult
-from clgp_casadi.simulation import simulate
+from clgp_casadi.simulation import SimulationSettings, simulate
 
 PAPER_PLANT = "chowdhary2010"
 #: The paper's law: Gamma_W = 3 and its explicit Euler CL step (dt Gamma lambda_max reaches 0.34
 #: on this preset, inside the bound 2; the implicit default changes the table by < 1e-3 %).
 PAPER_LAW = LawSettings(cl_step="explicit")
+
+
+def preset_settings() -> dict[str, Any]:
+    """The settings every reproduced case runs with, as JSON (the ``"settings"`` of ``clgp reproduce --json``).
+
+    Returns
+    -------
+    dict[str, Any]
+        ``plant``, ``T``, ``dt``, ``seed``, ``reference``, and the whole :data:`PAPER_LAW`
+        (``law``) and default :class:`~clgp_casadi.simulation.SimulationSettings`
+        (``simulation``).
+    """
+    from clgp_casadi.reference import as_reference
+    from clgp_casadi.versions import plain_json
+
+    s = SimulationSettings()
+    return {"plant": PAPER_PLANT, "T": s.T, "dt": s.dt, "seed": s.sensors.seed, "reference": as_reference(None).label,
+            "law": plain_json(PAPER_LAW), "simulation": plain_json(s)}
 
 
 def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], None] | None = None,

@@ -55,8 +55,11 @@ class SimulationResult:
         return self.terms["V"]
 
     def to_json(self) -> dict[str, Any]:
-        """The simulate JSON (docs/reference/json.md) (plain Python types only)."""
-        return copy.deepcopy(self.metrics)
+        """The simulate JSON (docs/reference/json.md) (plain Python types only): the metrics and
+        ``"versions"`` (:func:`clgp_casadi.versions.versions`)."""
+        from clgp_casadi.versions import versions
+
+        return {**copy.deepcopy(self.metrics), "versions": versions()}
 
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,

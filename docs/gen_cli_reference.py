@@ -22,8 +22,11 @@ def render() -> str:
            "Generated from the `clgp` argument parser when the site is built.", "",
            "Exit status: 0 success; 1 a verification that failed (violations, or a sampled-loop bound over "
            "its tolerance) or a failed campaign run; 2 bad arguments or an invalid plant (one line on stderr "
-           "naming the option or field); 3 a diverged simulation (time and state); 130 interrupted (Ctrl-C; "
-           "a campaign keeps its finished runs).", "",
+           "naming the option or field), or no subcommand (the usage on stderr); 3 a diverged simulation (time "
+           "and state); 130 interrupted (Ctrl-C; a campaign keeps its finished runs); 141 stdout closed early "
+           "(`clgp models | head -1`: no traceback, and the files asked for are still written).", "",
+           "`clgp --version` prints the clgp_casadi, CasADi and python-control versions. `verify`, `codegen` "
+           "and `campaign` show their progress on stderr when it is a terminal, never in a log or a pipe.", "",
            "Checked before anything is computed: every output path (`--json`, `--plot` with a known suffix, "
            "`--out`: writable, not a directory where a file is needed or a file where a directory is), the "
            "run size (T / dt samples at most 1e8 and their time series within half the physical memory; "

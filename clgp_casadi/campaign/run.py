@@ -9,10 +9,10 @@ receives each row as it finishes (``clgp campaign`` appends it to ``results.json
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
-import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -26,8 +26,11 @@ import numpy as np
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.campaign.config import CampaignConfig, RunSpec
+from clgp_casadi.campaign.summary import run_settings, summary_json, table_cell
 from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
+from clgp_casadi.progress import Progress
+from clgp_casadi.versions import plain_json, versions
 
 
 class LargeCampaignWarning(UserWarning):
@@ -65,13 +68,15 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.verification.sampled_loop import sampled_loop_check
 
     row: dict[str, Any] = {
-        "run_id": spec.run_id, "plant": spec.plant, "case": spec.case,
+        "run_id": spec.run_id, "plant": Path(spec.plant).stem, "plant_source": spec.plant, "case": spec.case,
         "gains": ";".join(f"{v:.10g}" for v in spec.gains), "gamma": spec.law.gamma, "rho": spec.law.robust.rho,
         "robust_mode": spec.law.robust.mode, "disturbance_scale": spec.settings.disturbance_scale,
         "amplitude": spec.amplitude, "omega": spec.omega, "seed": spec.seed, "status": "ok", "message": "",
     }
+    x0 = None
     try:
         plant = load_plant(spec.plant)
+        row["plant"] = plant.name  # by name; a plant file's path is plant_source
         des = design(plant, gains=list(spec.gains))
         rng = np.random.default_rng(spec.seed)
         x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.order)) if spec.x0_spread > 0 else None
@@ -99,6 +104,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
         row.update(status="diverged", message=str(exc), passed=False)
     except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crashed campaign
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
+    row.update(settings=run_settings(spec, x0), versions=versions())
     return row
 
 
@@ -115,24 +121,6 @@ def _metric_columns(m: dict[str, Any]) -> dict[str, Any]:
 
 
 # -- execution ------------------------------------------------------------------------
-class _Progress:
-    """A plain-text progress bar on stderr."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled, self.done, self.t0 = total, enabled, 0, time.perf_counter()
-
-    def step(self) -> None:
-        self.done += 1
-        if self.enabled:
-            frac = self.done / max(self.total, 1)
-            bar = "#" * int(30 * frac)
-            el = time.perf_counter() - self.t0
-            sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} runs, {el:.1f} s")
-            if self.done == self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def dask_available() -> bool:
     """True when dask.distributed is importable (the ``distributed`` extra)."""
     try:
@@ -261,7 +249,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress,
+def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: Progress,
               rows: list[dict[str, Any]], sink: RowSink | None, timeout: float) -> None:
     from distributed import Client, LocalCluster
     from distributed import as_completed as dask_completed
@@ -286,14 +274,14 @@ def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar:
             cluster.close()
 
 
-def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: _Progress) -> None:
+def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: Progress) -> None:
     rows.append(row)
     if sink is not None:
         sink(row)
-    bar.step()
+    bar.advance()
 
 
-def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: list[dict[str, Any]],
+def _run_process(runs: Sequence[RunSpec], workers: int, bar: Progress, rows: list[dict[str, Any]],
                  sink: RowSink | None) -> None:
     import multiprocessing
 
@@ -403,7 +391,7 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     scheduler : str, optional
         Address of a running dask scheduler (dask executor only).
     progress : bool, optional
-        Show a progress bar on stderr (default True).
+        Show a progress bar on stderr when it is a terminal (default True; never in a log).
     sink : callable, optional
         ``sink(row)`` for each finished run.
     scheduler_timeout : float, optional
@@ -444,10 +432,11 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     message = large_campaign_message(config, 1 if chosen == "serial" else n_workers)
     if message is not None:
         warnings.warn(message, LargeCampaignWarning, stacklevel=2)
-    bar = _Progress(len(config.runs), progress)
+    bar = Progress("campaign", total=len(config.runs), unit="runs", enabled=progress, keep=True)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    try:
+    # Ctrl-C stops the campaign: the finished rows are kept (CampaignResult.interrupted tells it)
+    with bar, contextlib.suppress(KeyboardInterrupt):
         if chosen == "serial":
             for r in config.runs:
                 _collect(execute_run(r), rows, sink, bar)
@@ -455,9 +444,6 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
             _run_process(config.runs, n_workers, bar, rows, sink)
         else:
             _run_dask(config.runs, n_workers, scheduler, bar, rows, sink, timeout)
-    except KeyboardInterrupt:
-        if progress:
-            sys.stderr.write("\n")
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["run_id"])
     return CampaignResult(name=config.name, rows=tuple(rows), executor=chosen,
@@ -472,7 +458,7 @@ def _columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
 
 
 def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool = False) -> list[Path]:
-    """Write results.csv (all rows, by run id; floats at full precision) and summary.md.
+    """Write results.csv (all rows, by run id; floats at full precision), summary.md and summary.json.
 
     Parameters
     ----------
@@ -505,13 +491,15 @@ def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool 
         writer = csv.DictWriter(fh, fieldnames=list(result.columns))
         writer.writeheader()
         for r in result.rows:
-            writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k])
-                             for k in result.columns})
+            writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float)
+                                 else table_cell(r[k])) for k in result.columns})
     md = out / "summary.md"
     md.write_text(result.summary_text(top=len(result.rows)) + "\n")
-    paths = [csv_path, md]
+    js = out / "summary.json"
+    js.write_text(json.dumps(plain_json(summary_json(result, top=len(result.rows))), indent=2, allow_nan=False) + "\n")
+    paths = [csv_path, md, js]
     if not parquet:
         return paths
-    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in result.columns} for r in result.rows]),
+    pq.write_table(pa.Table.from_pylist([{k: table_cell(r.get(k)) for k in result.columns} for r in result.rows]),
                    out / "results.parquet")
     return paths + [out / "results.parquet"]

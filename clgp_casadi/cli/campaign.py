@@ -101,7 +101,8 @@ def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="seconds to wait for the scheduler to answer (default 10)")
     p.add_argument("--workers", type=int, default=None, help="local workers (default: number of cores)")
     p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is shown on stderr only when that is a terminal)")
     p.add_argument("--parquet", action="store_true", help="also write results.parquet (needs the parquet extra)")
     p.set_defaults(func=cmd_campaign)
     return p

@@ -19,6 +19,7 @@ from clgp_casadi.cli.args import Default, add_design_options, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.progress import Progress
 
 #: Largest GP window the generated C may embed, and the size above which codegen warns.
 #: Measured: ~1.9 KB of C per window point at order 2 (218 KB at N = 100, 1.9 MB at 1000),
@@ -97,10 +98,13 @@ def cmd_codegen(args: argparse.Namespace) -> int:
 
         opts = argparse.Namespace(reference=args.reference, state_limit=None, amplitude=None, omega=None)
         reference = chosen_reference(opts, plant, des, law, settings)
+    work = "generating and compiling C (gcc -O3), loading and checking it" if args.compile else "generating C"
     try:
-        res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=args.dt,
-                                  gp_points=args.gp_points, compile=args.compile, force=args.force,
-                                  case=args.case, settings=settings)
+        with Progress("codegen") as bar:
+            bar.stage(work)
+            res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=args.dt,
+                                      gp_points=args.gp_points, compile=args.compile, force=args.force,
+                                      case=args.case, settings=settings)
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_COMPILE_FAILED

@@ -1,17 +1,20 @@
 """Shared pieces of the ``clgp`` subcommands: the one-line-error parser, exit codes, JSON output,
-and the check of every output path before anything is computed."""
+the check of every output path before anything is computed, the stdout guard for a closed
+pipe, and the CLI wording of the API's warnings."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import re
 import sys
 import tempfile
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from clgp_casadi.errors import ClgpError
 
@@ -22,6 +25,9 @@ EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+#: 128 + SIGPIPE: stdout was closed early (``clgp models | head -1``), as a Unix tool killed
+#: by SIGPIPE reports; the files asked for (``--json``, ``--plot``, ...) are still written.
+EXIT_CLOSED_PIPE = 141
 #: Formats ``--plot`` writes (matplotlib picks the format from the suffix).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
 #: A value that argparse would read as an option but is a number (list): -2,-3 / -1+2j / -.5 / -inf.
@@ -222,3 +228,109 @@ def check_output_dir(option: str, path: str | None) -> None:
             raise ClgpError(option, f"cannot write into {path} ({exc.strerror})") from None
         return
     _check_can_create_under(option, p)
+
+
+class ClosedPipeGuard:
+    """A stdout that survives its reader leaving (``clgp models | head -1``).
+
+    The first ``BrokenPipeError`` points the file descriptor at ``os.devnull`` (so neither a
+    later print nor the interpreter's final flush raises again) and sets :attr:`closed_pipe`;
+    the command runs to its end, writing its files, and ``main`` exits with
+    :data:`EXIT_CLOSED_PIPE`, without a traceback.
+
+    Parameters
+    ----------
+    stream : TextIO
+        The stdout to guard.
+    """
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream, self.closed_pipe = stream, False
+
+    def write(self, text: str) -> int:
+        """``stream.write(text)``; after the pipe closed, nothing (the length is returned).
+
+        Parameters
+        ----------
+        text : str
+            The text.
+
+        Returns
+        -------
+        int
+            ``len(text)``.
+        """
+        if not self.closed_pipe:
+            try:
+                self.stream.write(text)
+            except BrokenPipeError:
+                self._reader_left()
+        return len(text)
+
+    def flush(self) -> None:
+        """``stream.flush()``; a closed pipe is noted, not raised."""
+        if not self.closed_pipe:
+            try:
+                self.stream.flush()
+            except BrokenPipeError:
+                self._reader_left()
+
+    def _reader_left(self) -> None:
+        self.closed_pipe = True
+        with contextlib.suppress(OSError, ValueError, AttributeError):  # not a real file: nothing to redirect
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self.stream.fileno())
+            os.close(null)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
+#: API words of the warnings (always in backticks) -> the option of ``clgp`` that sets the same.
+CLI_WORDS = {
+    "`design_reference`": "`--reference auto`",
+    "`LawSettings.gamma`": "`--gamma`",
+    "`cl_step='implicit'`": "`--cl-step implicit`",
+    "`ActuatorSettings.u_max`": "`--u-max`",
+    "`ActuatorSettings.rate_max`": "`--rate-max`",
+}
+
+
+def cli_wording(message: str) -> str:
+    """A warning of the API in the command line's words: each :data:`CLI_WORDS` term replaced.
+
+    The API words its warnings for Python callers (``LawSettings.gamma``, ``design_reference``);
+    the command line shows the flag that sets the same (``--gamma``, ``--reference auto``).
+
+    Parameters
+    ----------
+    message : str
+        The warning as the API issues it.
+
+    Returns
+    -------
+    str
+        The message with every API term that has a ``clgp`` option replaced by the option.
+    """
+    for api, flag in CLI_WORDS.items():
+        message = message.replace(api, flag)
+    return message
+
+
+def shown_warnings(caught: Iterable[warnings.WarningMessage]) -> list[str]:
+    """Print each caught warning once, in order, as ``clgp: warning: ...`` on stderr (CLI words).
+
+    Parameters
+    ----------
+    caught : Iterable[warnings.WarningMessage]
+        From ``warnings.catch_warnings(record=True)``.
+
+    Returns
+    -------
+    list[str]
+        The texts printed (:func:`cli_wording`), for the ``"warnings"`` key of the JSON.
+    """
+    shown = list(dict.fromkeys(cli_wording(str(w.message)) for w in caught))
+    for text in shown:
+        print(f"clgp: warning: {text}", file=sys.stderr)
+    return shown

@@ -28,13 +28,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     ClgpError
         For an unwritable ``--out`` or ``--json``.
     """
-    from clgp_casadi.reproduce import format_table, reproduce
+    from clgp_casadi.reproduce import format_table, preset_settings, reproduce
+    from clgp_casadi.versions import versions
 
     check_output_dir("--out", args.out)
     check_output_file("--json", args.json)
     def report(results: dict[str, SimulationResult]) -> None:  # before the figures: kept on an interrupt
         print(format_table(results), flush=True)
-        write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
+        write_json(args.json, {"cases": {c: r.to_json() for c, r in results.items()}, "settings": preset_settings(),
+                               "versions": versions()})
 
     reproduce(args.out, on_results=report)
     return 0
@@ -57,6 +59,7 @@ def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
                        description="Run cases a-e on the paper preset, print the table and write the six "
                        "panels of the paper's Figure 3 as PNG. Example: clgp reproduce --out figures --json r.json")
     p.add_argument("--out", default="figures", help="directory for the PNG panels (default: figures)")
-    p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}} here")
+    p.add_argument("--json", help="write {\"cases\": {\"a\": <simulate json>, ...}, \"settings\": ..., "
+                   "\"versions\": ...} here")
     p.set_defaults(func=cmd_reproduce)
     return p

@@ -2,13 +2,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from typing import Any
 
 from clgp_casadi.choices import Ablation, AccelMode, GPTarget
 from clgp_casadi.cli.args import Default, add_design_options, add_run_options, choices, float_list, resolve_defaults
-from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
@@ -151,11 +150,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
-    m = res.metrics
-    shown = list(dict.fromkeys(str(w.message) for w in caught))  # every warning shown, once, in order
-    for text in shown:
-        print(f"clgp: warning: {text}", file=sys.stderr)
-    m["warnings"] = shown
+    m = res.to_json()
+    m["warnings"] = shown_warnings(caught)  # every warning shown, once, in order, in the CLI's words
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
@@ -257,7 +253,8 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     from clgp_casadi.cases import CASES
 
-    p.add_argument("--case", required=True, choices=list(CASES))
+    p.add_argument("--case", required=True, choices=list(CASES),
+                   help="the paper's case: " + "; ".join(f"{k}: {c.description}" for k, c in CASES.items()))
     p.add_argument("--ablation", choices=choices(Ablation), default=Default("clgp_casadi.cases:get_case", "ablation"),
                    help="gp-only: GP without robust term; robust-only: robust term without GP (default %(default)s)")
     p.add_argument("--json", help="write the metrics JSON here")

@@ -9,12 +9,12 @@ User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one lin
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from typing import Any
 
 from clgp_casadi.cli.args import Default, add_design_options, add_run_options, float_list, resolve_defaults
-from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
+from clgp_casadi.progress import Progress
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -54,16 +54,16 @@ def cmd_verify(args: argparse.Namespace) -> int:
     reference = chosen_reference(args, plant, des, law, sim_settings)
     box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
                           u_gp=tuple(args.box_u_gp))
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, Progress("verify") as bar:
         warnings.simplefilter("always")
         report = verify(plant, des, samples=args.samples, box=box, law=law, seed=args.seed,
                         trajectories=not args.no_trajectories, cases=tuple(args.cases.split(",")),
                         settings=sim_settings, reference=reference, floor_factor=args.floor_factor,
-                        sampled_tolerance=args.sampled_tolerance)
-    for w in caught:
-        print(f"clgp: warning: {w.message}", file=sys.stderr)
-    print(format_report(report.to_json()))
-    write_json(args.json, report.to_json())
+                        sampled_tolerance=args.sampled_tolerance, progress=bar.stage)
+    j = report.to_json()
+    j["warnings"] = shown_warnings(caught)  # what was printed, in the CLI's words
+    print(format_report(j))
+    write_json(args.json, j)
     if args.plot:
         from clgp_casadi.verification.plots import plot_verification
 

@@ -35,7 +35,7 @@ nothing there.  Steps count only when ``||e_k|| > floor_factor * dt * (1 + |u_ro
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,10 +49,11 @@ from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design, integrator_chain
 from clgp_casadi.errors import ClgpError, check_types, finite_vector, positive_scalar
 from clgp_casadi.plant import Plant
-from clgp_casadi.reference import FreeReference, ReferenceSpec
+from clgp_casadi.reference import FreeReference, ReferenceSpec, as_reference
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.simulation import SimulationSettings, simulate
 from clgp_casadi.verification.sampled_loop import DEFAULT_BOUND_TOLERANCE, SampledLoopCheck, sampled_loop_check
+from clgp_casadi.versions import plain_json, versions
 
 #: Noise floor of the trajectory check, in units of dt (1 + |u_rob,k|): a step counts when
 #: ||e_k|| exceeds one sample's worth of the switched term (m dt) plus dt (the ZOH error of
@@ -609,7 +610,8 @@ def trajectory_checks(plant: Plant, design: Design, *, cases: Sequence[str] = ("
 
 def simulate_cases(plant: Plant, design: Design, *, cases: Sequence[str] = ("b", "d", "e"),
                    law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
-                   reference: ReferenceSpec = None) -> tuple[SimulationResult, ...]:
+                   reference: ReferenceSpec = None,
+                   progress: Callable[[str], None] | None = None) -> tuple[SimulationResult, ...]:
     """The simulated runs the trajectory and sampled-loop checks read, one per case.
 
     Parameters
@@ -627,13 +629,20 @@ def simulate_cases(plant: Plant, design: Design, *, cases: Sequence[str] = ("b",
     reference : ReferenceSpec, optional
         The reference r(t), as :func:`~clgp_casadi.simulation.simulate` takes it (None: its
         default).
+    progress : callable, optional
+        Called with ``"simulating case c (i/N)"`` before each run.
 
     Returns
     -------
     tuple of SimulationResult
         One per case, in order.
     """
-    return tuple(simulate(plant, c, design=design, reference=reference, law=law, settings=settings) for c in cases)
+    out = []
+    for i, c in enumerate(cases, 1):
+        if progress is not None:
+            progress(f"simulating case {c} ({i}/{len(cases)})")
+        out.append(simulate(plant, c, design=design, reference=reference, law=law, settings=settings))
+    return tuple(out)
 
 
 # -- the report -----------------------------------------------------------------------
@@ -652,6 +661,10 @@ class VerificationReport:
     wall_s: float
     #: The loop as deployed, on the simulated runs (None when no run was simulated).
     sampled_loop: SampledLoopCheck | None = None
+    #: Every setting of the verification as JSON: seed, samples, T, dt, cases, law, box, simulation, ...
+    settings: dict[str, Any] = field(default_factory=dict)
+    #: The warnings of the simulated runs, once each, in order.
+    warnings: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -690,7 +703,8 @@ class VerificationReport:
         return min(vals) if vals else None
 
     def to_json(self) -> dict[str, Any]:
-        """Plain-Python dictionary (the ``clgp verify --json`` output)."""
+        """Plain-Python dictionary (the ``clgp verify --json`` output), with its ``settings``,
+        ``warnings`` and ``versions`` (:func:`clgp_casadi.versions.versions`)."""
         return {
             "plant": self.plant, "order": self.order, "gains": list(self.gains),
             "gamma": self.law.gamma, "rho": self.law.robust.rho, "robust_mode": self.law.robust.mode,
@@ -703,7 +717,8 @@ class VerificationReport:
             "static": self.static.to_json(), "pointwise": self.pointwise.to_json(), "box": self.box.to_json(),
             "trajectories": {tc.case: tc.to_json() for tc in self.trajectories},
             "sampled_loop": self.sampled_loop.to_json() if self.sampled_loop is not None else None,
-            "wall_s": self.wall_s,
+            "wall_s": self.wall_s, "warnings": list(self.warnings), "settings": self.settings,
+            "versions": versions(),
         }
 
 
@@ -721,6 +736,7 @@ def verify(
     reference: ReferenceSpec = None,
     floor_factor: float = DEFAULT_FLOOR_FACTOR,
     sampled_tolerance: float = DEFAULT_BOUND_TOLERANCE,
+    progress: Callable[[str], None] | None = None,
 ) -> VerificationReport:
     """Verify the Lyapunov decrease for ``plant`` with ``design`` (default: :func:`design`).
 
@@ -744,6 +760,9 @@ def verify(
         Also simulate ``cases`` (with ``settings`` and ``reference``).
     cases, settings, reference, floor_factor, sampled_tolerance
         Of the trajectory and sampled-loop checks.
+    progress : callable, optional
+        Called with the name of each stage before it runs (``"pointwise check, N samples"``,
+        ``"simulating case b (1/3)"``, ...); ``clgp verify`` shows it on a terminal.
 
     Returns
     -------
@@ -770,18 +789,29 @@ def verify(
         raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
     if trajectories:
         settings.check_size(plant.order, plant.m)
+    note = progress if progress is not None else (lambda _: None)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
         raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.order}")
+    note("static checks")
     static = static_checks(des)
+    note(f"pointwise check, {samples} samples")
     point = pointwise_check(verification_loop(plant, des, law), samples=samples, box=box, seed=seed)
     trajs: tuple[TrajectoryCheck, ...] = ()
-    sampled = None
+    sampled, shown = None, ()
     if trajectories:
-        results = simulate_cases(plant, des, cases=cases, law=law, settings=settings, reference=reference)
+        results = simulate_cases(plant, des, cases=cases, law=law, settings=settings, reference=reference,
+                                 progress=note)
+        note("trajectory and sampled-loop checks")
         trajs = tuple(trajectory_check(r, law.gamma, settings.learning_end, floor_factor) for r in results)
         sampled = sampled_loop_check(results, sampled_tolerance)
+        shown = tuple(dict.fromkeys(w for r in results for w in r.metrics["warnings"]))
+    used = {"seed": seed, "samples": int(samples), "T": settings.T, "dt": settings.dt, "trajectories": trajectories,
+            "cases": list(cases) if trajectories else [], "floor_factor": floor_factor,
+            "sampled_tolerance": sampled_tolerance, "gains": des.k.tolist(),
+            "reference": as_reference(reference).label if trajectories else None,
+            "law": plain_json(law), "box": box.to_json(), "simulation": plain_json(settings)}
     return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
-                              wall_s=time.perf_counter() - t0, sampled_loop=sampled)
+                              wall_s=time.perf_counter() - t0, sampled_loop=sampled, settings=used, warnings=shown)
