@@ -127,12 +127,13 @@ dt = 1e-3
 """
 
 
-def test_campaign_rows_and_summary(tmp_path: Path) -> None:
+def test_campaign_rows_and_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     plant_file = ROOT / "tests" / "plants" / "third_order.py"
     cfg = tmp_path / "c.toml"
     cfg.write_text(CAMPAIGN.replace("PLANT_FILE", str(plant_file)))
     out = tmp_path / "out"
     assert main(["campaign", str(cfg), "--out", str(out), "--executor", "serial"]) in (0, 1)
+    assert "\r" not in capsys.readouterr().err  # the progress bar stays off stderr that is not a terminal
     rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert len(rows) == 4
     for r in rows:
