@@ -12,6 +12,7 @@ from clgp_casadi.design import Design
 from clgp_casadi.diagnostics import per_weight_error_pct
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
+from clgp_casadi.versions import plain_json
 
 #: Per-sample quantities logged by the simulation step, in this order.
 LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next",
@@ -157,7 +158,9 @@ class SimulationResult:
                          "gp_target": settings.gp.target, "x0": None if settings.x0 is None else list(settings.x0),
                          "meas_noise": list(settings.sensors.meas_noise), "seed": settings.sensors.seed,
                          "accel": settings.sensors.accel, "u_max": settings.actuator.u_max,
-                         "rate_max": settings.actuator.rate_max, "delay": settings.actuator.delay},
+                         "rate_max": settings.actuator.rate_max, "delay": settings.actuator.delay,
+                         # complete: every field of the law and run settings (nested dataclasses)
+                         "law": plain_json(law), "simulation": plain_json(settings)},
             "gp": gp,
             # fraction of samples where the actuator applied something else than the (delayed) command
             "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
