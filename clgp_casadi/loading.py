@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib.util
 import pkgutil
+import weakref
 from pathlib import Path
 
 from clgp_casadi.errors import ClgpError
@@ -86,10 +87,42 @@ def load_plant(name_or_path: str | Path) -> Plant:
     path = Path(text)
     if text in bundled_models():
         module = _import_file(models_directory() / f"{text}.py", f"{_MODELS_PACKAGE}.{text}")
-        return _plant_from_module(module, f"model {text!r}")
+        return _remember(_plant_from_module(module, f"model {text!r}"), text)
     if path.suffix == ".py" or path.exists():
         if not path.is_file():
             raise ClgpError("plant", f"no such plant file: {text}")
-        return _plant_from_module(_import_file(path, f"clgp_user_plant_{path.stem}"), text)
+        return _remember(_plant_from_module(_import_file(path, f"clgp_user_plant_{path.stem}"), text),
+                         str(path.resolve()))
     raise ClgpError("plant", f"unknown model {text!r}; bundled: {', '.join(bundled_models())}, "
                     "or give a path to a .py file")
+
+
+#: The source each loaded Plant came from (weakly held: a Plant is a value, the record follows it).
+_SOURCES: dict[int, tuple[weakref.ref[Plant], str]] = {}
+
+
+def _remember(plant: Plant, source: str) -> Plant:
+    key = id(plant)
+
+    def forget(_ref: weakref.ref[Plant]) -> None:
+        _SOURCES.pop(key, None)
+
+    _SOURCES[key] = (weakref.ref(plant, forget), source)
+    return plant
+
+
+def plant_source(plant: Plant) -> str | None:
+    """Where :func:`load_plant` loaded ``plant`` from: a bundled name or a file's absolute path.
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant.
+
+    Returns
+    -------
+    str or None
+        The source, or None for a Plant built in the caller's code.
+    """
+    entry = _SOURCES.get(id(plant))
+    return entry[1] if entry is not None and entry[0]() is plant else None

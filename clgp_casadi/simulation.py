@@ -19,17 +19,16 @@ import numpy as np
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.cases import Ablation, Case, get_case
 from clgp_casadi.choices import Backend
-from clgp_casadi.concurrent_learning import stack_summary
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design
-from clgp_casadi.diagnostics import InputGainWarning, RankConditionWarning, SaturationWarning, WarningLog
-from clgp_casadi.errors import ClgpError, SimulationDiverged, check_types, finite_vector
+from clgp_casadi.diagnostics import RankConditionWarning, SaturationWarning
+from clgp_casadi.errors import ClgpError, check_types, finite_vector
 from clgp_casadi.gp.compensator import Compensator, compensator_function
+from clgp_casadi.metrics import result_of_run
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import SimulationResult
-from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
-from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays, runtime_library
+from clgp_casadi.runtime.binding import runtime_library
 from clgp_casadi.runtime.config import Schedule, Structure, config_values
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions, samples
 from clgp_casadi.settings import (
@@ -172,7 +171,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
-    n, m, dt = plant.order, plant.m, settings.dt
+    n, m = plant.order, plant.m
     sched = Schedule.of(case, settings)
     wall0 = time.perf_counter()
     x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
@@ -190,35 +189,8 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     run = lib.run(config, K=sched.K, x0=x0, w0=w_init, d_scale=float(settings.disturbance_scale),
                   k_dist=sched.k_dist, bound=float(settings.divergence_bound), noise=noise, compensator=callback)
     wall = time.perf_counter() - wall0
-    monitor = LearningMonitor(law, dt)
-    for k, (lo, hi) in zip(run.events_k, run.events_lambda):
-        monitor.stack_changed(k * dt, float(lo), float(hi))
-    if run.status != 0:
-        _raise_stopped(run, monitor, noise, dt, settings)
-    size, recorded, replaced = run.stack_end
-    stack_info = stack_summary(run.Z_end[:size], recorded, replaced, law.gamma)
-    log = WarningLog()
-    if case.learning:
-        stack_info = learning_diagnostics(stack_info, monitor, law, settings, sched.K, m, log)
-    msg = saturation_note(run.LOG, dt)
-    if msg:
-        log.warn(SaturationWarning, msg, stacklevel=3)
-    msg = gain_sign_note(plant, run.X, dt)
-    if msg:
-        log.warn(InputGainWarning, msg, stacklevel=3)
-    gp = None
-    if case.gp and compensator is None:
-        s = run.summary
-        gp = {"fits": s["fits"], "window_updates": s["window_updates"], "fit_time_s": run.refit_seconds,
-              "update_time_s": run.update_seconds, "window_size": s["window_size"],
-              "likelihood_evaluations": s["likelihood_evaluations"],
-              "hyperparameters": None if not s["fits"] else
-              {"ell": list(s["ell"]), "sf2": float(s["sf2"]), "sn2": float(s["sn2"])}}  # type: ignore[arg-type]
-    return SimulationResult.build(
-        plant=plant, case=case, design=des, reference=ref, settings=settings, law=law,
-        X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, stack=stack_info, gp=gp, wall_s=wall,
-        warnings=log.messages,
-    )
+    return result_of_run(plant, case, design=des, reference=ref, law=law, settings=settings, run=run,
+                         wall_s=wall, online_gp=compensator is None, noisy=noise is not None)
 
 
 def _check_first_fit(case: Case, compensator: ca.Function | None, sched: Schedule) -> None:
@@ -230,20 +202,3 @@ def _check_first_fit(case: Case, compensator: ca.Function | None, sched: Schedul
     if count < 2:
         raise ClgpError("gp window", f"has {count} points at t = {sched.k_gp_comp * sched.dt:g} s; the fit needs "
                         ">= 2 (is data_start before compensate_start?)")
-
-
-def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noise: np.ndarray | None, dt: float,
-                   settings: SimulationSettings) -> None:
-    """The one error of a run that stopped early: divergence, a fault or the learner's failure."""
-    k = run.k_stop
-    if run.status == RUN_LEARNER:
-        raise ClgpError("gp window", f"the online GP refit failed at t = {k * dt:g} s "
-                        "(fewer than 2 window points, or a kernel matrix that is not finite)")
-    notes = [saturation_note(run.LOG[:k], dt)]
-    if run.status == RUN_FAULT:
-        cause = "the plant or the reference" if noise is None else "the measurement noise, the plant or the reference"
-        notes.insert(0, f"{run.fault} became non-finite at sample {k} (likely cause: {cause})")
-    if monitor.explicit_unstable():
-        notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
-    raise SimulationDiverged(k * dt, run.X[k] if run.status == RUN_DIVERGED else run.X[min(k, len(run.X) - 1)],
-                             settings.divergence_bound, "; ".join(nt for nt in notes if nt))

@@ -100,3 +100,37 @@ def plain_json(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def from_plain(cls: type, data: Any) -> Any:
+    """The inverse of :func:`plain_json` for a settings dataclass: ``cls(**data)``, recursively.
+
+    Nested dataclass fields are rebuilt from their dicts, lists become tuples where the field
+    is a tuple, and every value is validated by the dataclass itself (its ``__post_init__``).
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass, e.g. ``SimulationSettings``.
+    data : Any
+        Its :func:`plain_json` form.
+
+    Returns
+    -------
+    Any
+        The instance.
+    """
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        v, hint = data[f.name], hints.get(f.name)
+        if dataclasses.is_dataclass(hint) and isinstance(v, dict):
+            v = from_plain(hint, v)  # type: ignore[arg-type]
+        elif isinstance(v, list) and "tuple" in str(hint).lower():
+            v = tuple(tuple(e) if isinstance(e, list) else e for e in v)
+        kwargs[f.name] = v
+    return cls(**kwargs)

@@ -24,6 +24,7 @@ from clgp_casadi.cli.common import (
     Parser,
 )
 from clgp_casadi.cli.models import add_models_parser
+from clgp_casadi.cli.report import add_report_parser
 from clgp_casadi.cli.reproduce import add_reproduce_parser
 from clgp_casadi.cli.simulate import add_simulate_parser
 from clgp_casadi.cli.verify import add_verify_parser
@@ -41,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", title="subcommands", metavar="COMMAND", parser_class=Parser,
                                 help="`clgp COMMAND --help` for its options")
     for add in (add_models_parser, add_simulate_parser, add_reproduce_parser, add_codegen_parser,
-                add_verify_parser, add_campaign_parser):
+                add_verify_parser, add_campaign_parser, add_report_parser):
         add(sub)
     return parser
 

@@ -8,6 +8,7 @@ Compilation and loading live in :mod:`clgp_casadi.jit`.
 """
 from __future__ import annotations
 
+import json
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -38,6 +39,7 @@ from clgp_casadi.jit import (
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
+from clgp_casadi.run_spec import SPEC_FILE, run_spec
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions, sense_functions
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.settings import SimulationSettings
@@ -301,6 +303,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     CompileError
         ``compile=True`` and gcc fails or the loaded step disagrees with CasADi.
     """
+    source = _plant_source(plant)
     if not isinstance(plant, Plant):
         plant = load_plant(plant)
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
@@ -353,7 +356,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                                             *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
-        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES)
+        spec = run_spec(source, plant, case_obj, des, ref, law, sim_settings)
+        texts[SPEC_FILE] = json.dumps(spec, indent=1, allow_nan=False) + "\n"
+        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES,
+                 SPEC_FILE)
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
     c_file = out / f"{name}.c"
     result = CodegenResult(
@@ -370,6 +376,17 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if compile:
         _check_loaded(result.load("step"), step, inputs)
     return result
+
+
+def _plant_source(plant: Plant | str | Path) -> str | None:
+    """What ``clgp report`` loads the plant from: a bundled name, a file's absolute path, or None."""
+    from clgp_casadi.loading import bundled_models, plant_source
+
+    if isinstance(plant, Plant):
+        return plant_source(plant)
+    if isinstance(plant, str) and plant in bundled_models():
+        return plant
+    return str(Path(plant).resolve())
 
 
 def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:

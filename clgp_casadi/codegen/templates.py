@@ -339,11 +339,16 @@ sim: $(SIM)
 run: $(EXAMPLE)
 \t./$(EXAMPLE) < example_input.txt
 
+# the run as the simulate JSON (needs clgp_casadi: CLGP = clgp, or python3 -m clgp_casadi.cli)
+CLGP = clgp
+report: $(SIM)
+\tmkdir -p run && ./$(SIM) --run run > /dev/null && $(CLGP) report .
+
 clean:
 \trm -f $(EXAMPLE) $(SIM) main.o {p}_controller.o {p}_plant.o $(RUNTIME_O) clgp_sim.o clgp_sim_main.o \\
 \t  lib{p}_controller.so
 
-.PHONY: all lib run sim clean
+.PHONY: all lib run sim report clean
 """
 
 

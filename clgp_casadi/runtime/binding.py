@@ -86,6 +86,7 @@ class RunArrays:
     status: int
     k_stop: int
     fault: str
+    wall_s: float = 0.0
 
 
 class RuntimeLibrary:

@@ -9,7 +9,9 @@
  * stdout: one JSON object: avg_tracking_error_pct, phase_tracking_error_pct, w_final, the
  * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
  * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI: row k =
- * sample k, float64 little-endian), which `clgp report` turns into the simulate JSON.
+ * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
+ * learning; float64 little-endian) and run.json (the counters), which `clgp report DIR`
+ * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
  * Exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 the loop diverged, 4 a fault
  * (a non-finite input or output of clgp_step; never printed as a number).
  */
@@ -17,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "clgp_sim.h"
 
@@ -25,7 +28,7 @@
 static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
 static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW];
 static long ev_k[K_MAX];
-static double ev_lam[2 * K_MAX];
+static double ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
 static const double x0[CLGP_NX] = CLGP_SIM_X0;
 static const double w0[CLGP_NW] = CLGP_SIM_W0;
 static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
@@ -65,6 +68,33 @@ static int write_npy(const char *dir, const char *name, const double *a, long ro
   return fclose(f) == 0 ? 0 : -1;
 }
 
+/* The recorded run: the arrays as .npy, the counters as run.json. 0 on success. */
+static int write_run(const char *dir, const clgp_run *run, const double *summary, double wall) {
+  char path[4096];
+  FILE *f;
+  long i, n_ev = run->ev_count < run->ev_capacity ? run->ev_count : run->ev_capacity;
+  for (i = 0; i < n_ev; ++i) {
+    ev_rows[3 * i] = (double)ev_k[i];
+    ev_rows[3 * i + 1] = ev_lam[2 * i];
+    ev_rows[3 * i + 2] = ev_lam[2 * i + 1];
+  }
+  if (write_npy(dir, "X", X, run->K + 1, CLGP_NX) || write_npy(dir, "W", W, run->K + 1, CLGP_NW) ||
+      write_npy(dir, "LOG", LOG, run->K, CLGP_NLOG) || write_npy(dir, "PHI", PHI, run->K, CLGP_NW) ||
+      write_npy(dir, "EV", ev_rows, n_ev, 3) || write_npy(dir, "Z", Z_end, CLGP_NSTACK, CLGP_NW) ||
+      write_npy(dir, "Y", y_end, CLGP_NSTACK, 1))
+    return -1;
+  if (snprintf(path, sizeof(path), "%s/run.json", dir) >= (int)sizeof(path)) return -1;
+  f = fopen(path, "w");
+  if (!f) return -1;
+  fprintf(f, "{\"K\": %ld, \"status\": %d, \"k_stop\": %ld, \"stack_end\": [%ld, %ld, %ld],\n", run->K,
+          run->status, run->k_stop, run->stack_end[0], run->stack_end[1], run->stack_end[2]);
+  fprintf(f, " \"refit_seconds\": %.17g, \"update_seconds\": %.17g, \"wall_s\": %.17g,\n \"summary\": [",
+          run->refit_seconds, run->update_seconds, wall);
+  for (i = 0; i < CLGP_NSUMMARY; ++i) fprintf(f, "%s%.17g", i ? ", " : "", summary[i]);
+  fprintf(f, "]}\n");
+  return fclose(f) == 0 ? 0 : -1;
+}
+
 static void print_number(double v) {
   if (fabs(v) <= HUGE_VAL)
     printf("%.17g", v);
@@ -75,7 +105,8 @@ static void print_number(double v) {
 int main(int argc, char **argv) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
-  double r[CLGP_NX + 1], t_end, summary[CLGP_NSUMMARY];
+  double r[CLGP_NX + 1], t_end, summary[CLGP_NSUMMARY], wall;
+  clock_t c0;
   const char *run_dir = 0;
   long k, n_ph[3] = {0, 0, 0};
   int i, ph, status;
@@ -116,7 +147,11 @@ int main(int argc, char **argv) {
   run.ev_k = ev_k;
   run.ev_lam = ev_lam;
   run.ev_capacity = K_MAX;
+  run.Z_end = Z_end;
+  run.y_end = y_end;
+  c0 = clock();
   status = clgp_sim_run(&ctl, &cfg, &run);
+  wall = (double)(clock() - c0) / CLOCKS_PER_SEC;
   if (status == CLGP_RUN_FAULT) {
     fprintf(stderr, "%s: error: clgp_step fault at t = %g s (a non-finite %s)\n", argv[0], (double)run.k_stop * dt,
             ctl.fault_what == 1 ? "state" : ctl.fault_what == 2 ? "free acceleration" : ctl.fault_what == 3 ? "u" : "w");
@@ -134,8 +169,8 @@ int main(int argc, char **argv) {
             (double)run.k_stop * dt);
     return 1;
   }
-  if (run_dir && (write_npy(run_dir, "X", X, run.K + 1, CLGP_NX) || write_npy(run_dir, "W", W, run.K + 1, CLGP_NW) ||
-                  write_npy(run_dir, "LOG", LOG, run.K, CLGP_NLOG) || write_npy(run_dir, "PHI", PHI, run.K, CLGP_NW))) {
+  clgp_summary(&ctl, summary);
+  if (run_dir && write_run(run_dir, &run, summary, wall) != 0) {
     fprintf(stderr, "%s: error: cannot write the run into %s\n", argv[0], run_dir);
     return 2;
   }
@@ -153,7 +188,6 @@ int main(int argc, char **argv) {
       }
   }
   if (amp == 0.0) amp = 1.0;
-  clgp_summary(&ctl, summary);
   printf("{\"plant\": \"%s\", \"case\": \"%s\", \"T\": ", CLGP_SIM_PLANT, CLGP_SIM_CASE);
   print_number(t_end);
   printf(",\n \"avg_tracking_error_pct\": ");

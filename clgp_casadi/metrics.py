@@ -1,0 +1,145 @@
+"""Metrics once: a recorded run of the runtime becomes the one :class:`~clgp_casadi.result.SimulationResult`.
+
+:func:`result_of_run` is what ``simulate`` does after its one call of the runtime, and what
+``clgp report`` does with the run a generated project's ``make sim`` wrote
+(:func:`load_run`): the stack summary at the end of learning, the learning monitor from the
+stack events, the warnings, the GP summary and the metrics of :meth:`SimulationResult.build`.
+A run that stopped early raises the one error naming why (divergence, a fault, the learner).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from clgp_casadi.cases import Case
+from clgp_casadi.concurrent_learning import stack_summary
+from clgp_casadi.control_law import LawSettings
+from clgp_casadi.design import Design
+from clgp_casadi.diagnostics import InputGainWarning, SaturationWarning, WarningLog
+from clgp_casadi.errors import ClgpError, SimulationDiverged
+from clgp_casadi.plant import Plant
+from clgp_casadi.reference import Reference
+from clgp_casadi.result import SimulationResult
+from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
+from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays
+from clgp_casadi.runtime.config import Schedule
+from clgp_casadi.settings import SimulationSettings
+
+
+def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Reference, law: LawSettings,
+                  settings: SimulationSettings, run: RunArrays, wall_s: float, online_gp: bool = True,
+                  noisy: bool = False) -> SimulationResult:
+    """The result of one recorded run (``simulate``'s and ``clgp report``'s).
+
+    Parameters
+    ----------
+    plant, case, design, reference, law, settings
+        What made the run.
+    run : RunArrays
+        The recorded run.
+    wall_s : float
+        Its wall time [s].
+    online_gp : bool, optional
+        The online window ran in the u_GP slot (False: a compensator of the caller's).
+    noisy : bool, optional
+        The run had measurement noise (for the cause named on a fault).
+
+    Returns
+    -------
+    SimulationResult
+        The time series and the metrics (the simulate JSON).
+
+    Raises
+    ------
+    SimulationDiverged
+        If the run stopped at a divergence or a fault (naming the non-finite quantity).
+    ClgpError
+        If the learner failed (a refit).
+    """
+    dt, m = settings.dt, plant.m
+    monitor = LearningMonitor(law, dt)
+    for k, (lo, hi) in zip(run.events_k, run.events_lambda):
+        monitor.stack_changed(k * dt, float(lo), float(hi))
+    if run.status != 0:
+        _raise_stopped(run, monitor, noisy, dt, settings)
+    size, recorded, replaced = run.stack_end
+    stack_info = stack_summary(run.Z_end[:size], recorded, replaced, law.gamma)
+    log = WarningLog()
+    if case.learning:
+        stack_info = learning_diagnostics(stack_info, monitor, law, settings, Schedule.of(case, settings).K, m, log)
+    msg = saturation_note(run.LOG, dt)
+    if msg:
+        log.warn(SaturationWarning, msg, stacklevel=3)
+    msg = gain_sign_note(plant, run.X, dt)
+    if msg:
+        log.warn(InputGainWarning, msg, stacklevel=3)
+    gp = None
+    if case.gp and online_gp:
+        s = run.summary
+        gp = {"fits": s["fits"], "window_updates": s["window_updates"], "fit_time_s": run.refit_seconds,
+              "update_time_s": run.update_seconds, "window_size": s["window_size"],
+              "likelihood_evaluations": s["likelihood_evaluations"],
+              "hyperparameters": None if not s["fits"] else
+              {"ell": list(s["ell"]), "sf2": float(s["sf2"]), "sn2": float(s["sn2"])}}  # type: ignore[arg-type]
+    return SimulationResult.build(
+        plant=plant, case=case, design=design, reference=reference, settings=settings, law=law,
+        X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, stack=stack_info, gp=gp, wall_s=wall_s,
+        warnings=log.messages,
+    )
+
+
+def load_run(directory: Path) -> RunArrays:
+    """The run a generated project's ``<plant>_sim --run DIR`` wrote (.npy arrays and run.json).
+
+    Parameters
+    ----------
+    directory : Path
+        The ``--run`` directory.
+
+    Returns
+    -------
+    RunArrays
+        As :meth:`~clgp_casadi.runtime.binding.RuntimeLibrary.run` returns it.
+
+    Raises
+    ------
+    ClgpError
+        If a file is missing or unreadable, naming it.
+    """
+    d = Path(directory)
+    try:
+        a = {k: np.load(d / f"{k}.npy") for k in ("X", "W", "LOG", "PHI", "EV", "Z", "Y")}
+        meta = json.loads((d / "run.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise ClgpError("run", f"cannot read the run in {d}: {exc}") from None
+    s = meta["summary"]
+    n = a["X"].shape[1]
+    summary = {"fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
+               "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
+               "saturated": int(s[8]), "faults": int(s[9]), "ell": list(s[11:11 + n])}
+    ev = a["EV"].reshape(-1, 3)
+    return RunArrays(X=a["X"], W=a["W"], LOG=a["LOG"], PHI=a["PHI"], events_k=ev[:, 0].astype(int),
+                     events_lambda=ev[:, 1:], Z_end=a["Z"], y_end=a["Y"].ravel(),
+                     stack_end=tuple(int(v) for v in meta["stack_end"]),  # type: ignore[arg-type]
+                     summary=summary, refit_seconds=float(meta["refit_seconds"]),
+                     update_seconds=float(meta["update_seconds"]), status=int(meta["status"]),
+                     k_stop=int(meta["k_stop"]), fault="", wall_s=float(meta.get("wall_s", 0.0)))
+
+
+def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noisy: bool, dt: float,
+                   settings: SimulationSettings) -> None:
+    """The one error of a run that stopped early: divergence, a fault or the learner's failure."""
+    k = run.k_stop
+    if run.status == RUN_LEARNER:
+        raise ClgpError("gp window", f"the online GP refit failed at t = {k * dt:g} s "
+                        "(fewer than 2 window points, or a kernel matrix that is not finite)")
+    notes = [saturation_note(run.LOG[:k], dt)]
+    if run.status == RUN_FAULT:
+        cause = "the plant or the reference" if not noisy else "the measurement noise, the plant or the reference"
+        notes.insert(0, f"{run.fault} became non-finite at sample {k} (likely cause: {cause})")
+    if monitor.explicit_unstable():
+        notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
+    raise SimulationDiverged(k * dt, run.X[k] if run.status == RUN_DIVERGED else run.X[min(k, len(run.X) - 1)],
+                             settings.divergence_bound, "; ".join(nt for nt in notes if nt))
