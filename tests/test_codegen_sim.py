@@ -210,3 +210,23 @@ def test_measurement_noise_is_refused(tmp_path: Path) -> None:
     s = replace(SHORT, sensors=SensorSettings(meas_noise=1e-3))
     with pytest.raises(ClgpError, match="meas-noise.*sensors supply the real noise"):
         generate_controller("chowdhary2010", tmp_path, gp_points=20, settings=s)
+
+
+@pytest.mark.parametrize("name", ["chowdhary2010", "user_file"])
+def test_report_of_the_c_run_is_the_simulate_json(sims, name: str, capsys) -> None:  # type: ignore[no-untyped-def]
+    # clgp report turns the run make sim wrote into the result by the function simulate uses:
+    # the same keys and the same values; only the timings are the C run's own
+    from clgp_casadi.cli import main
+
+    plant, res, _ = sims[name]
+    assert main(["report", str(res.directory)]) == 0
+    got = json.loads(capsys.readouterr().out)
+    want = simulate(plant, "e", settings=SHORT).to_json()
+    timings = {"wall_s"}
+    assert set(got) == set(want)
+    for key in set(want) - timings:
+        if key == "gp":
+            for k in set(want["gp"]) - {"fit_time_s", "update_time_s"}:
+                assert got["gp"][k] == want["gp"][k], k
+        else:
+            assert got[key] == want[key], key
