@@ -89,12 +89,16 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
 #endif
     call4(CLGP_PLANT_STEP, x, &u, &t, &ds, 0, xn);
     memcpy(x, xn, sizeof(x));
-    c0 = clock();
-    status = clgp_learn(c);
-    if (c->fits != fits)
-      run->refit_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
-    else
-      run->update_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+    if (c->tail != c->head) { /* something queued: time the learner (clock() only then) */
+      c0 = clock();
+      status = clgp_learn(c);
+      if (c->fits != fits)
+        run->refit_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+      else
+        run->update_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+    } else {
+      status = clgp_learn(c);
+    }
     if (run->X) memcpy(run->X + (k + 1) * CLGP_NX, x, sizeof(x));
     if (run->W) memcpy(run->W + (k + 1) * CLGP_NW, c->w, sizeof(c->w));
     if (run->LOG) memcpy(run->LOG + k * CLGP_NLOG, c->log, sizeof(c->log));
