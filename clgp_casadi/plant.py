@@ -106,7 +106,15 @@ def check_name(name: object) -> str:
     if not _NAME.fullmatch(name):
         raise ClgpError("name", "must start with a letter and hold only letters, digits and single "
                         f"underscores between them (no leading, trailing or doubled _), got {name!r}")
+    if name.lower() in RESERVED_NAMES or name.lower().startswith(tuple(f"{r}_" for r in RESERVED_NAMES)):
+        raise ClgpError("name", f"{name!r} collides with the generated C's own symbols ({', '.join(RESERVED_NAMES)} "
+                        "and their _ prefixes belong to the runtime and CasADi: clgp_step, casadi_sq, ...); "
+                        "choose another name")
     return name
+
+
+#: Plant names (and ``name_`` prefixes) that would collide with the runtime's and CasADi's C symbols.
+RESERVED_NAMES: tuple[str, ...] = ("clgp", "casadi", "jac")
 
 
 def _check_finite_on_box(field_name: str, expr: ca.SX, x: ca.SX, t: ca.SX, n: int) -> None:

@@ -29,7 +29,8 @@ class SimulationResult:
 
     ``t`` (K+1), ``x``, ``x_ref``, ``e`` (K+1 x n), ``w`` (K+1 x m); per sample (K):
     ``u`` and its terms ``terms[name]``, ``V``, ``s = b^T P e``, ``phi``.
-    ``metrics`` is the JSON dictionary of docs/reference/json.md.
+    ``metrics`` is the JSON dictionary of docs/reference/json.md; ``law``, ``settings`` and
+    ``reference`` are what made the run.
     """
 
     plant: Plant
@@ -44,6 +45,10 @@ class SimulationResult:
     phi: np.ndarray
     phases: tuple[tuple[float, float], ...]
     metrics: dict[str, Any]
+    #: What made the run: the law settings, the run settings and r(t) (so callers need not re-thread them).
+    law: Any = None
+    settings: Any = None
+    reference: Reference | None = None
 
     @property
     def u(self) -> np.ndarray:
@@ -166,7 +171,7 @@ class SimulationResult:
             "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
         }
         return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
-                   phi=PHI, phases=phases, metrics=metrics)
+                   phi=PHI, phases=phases, metrics=metrics, law=law, settings=settings, reference=reference)
 
 
 def _finite_or_none(v: float) -> float | None:

@@ -7,6 +7,7 @@ restarts; the fault path of ``clgp_step`` (a NaN never reaches u).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -173,3 +174,45 @@ def test_the_stack_rule_is_deterministic_under_round_off(name: str) -> None:
     b = simulate(plant, "b", settings=s, w0=np.full(plant.m, 1e-13))
     wa, wb = np.asarray(a.metrics["w_final"]), np.asarray(b.metrics["w_final"])
     assert np.max(np.abs(wa - wb)) <= 1e-9 * np.max(np.abs(wa))
+
+
+def test_reserved_plant_names_are_refused() -> None:
+    import casadi as ca
+
+    from clgp_casadi import Plant
+
+    # {name}_step of a plant named clgp would be the runtime's clgp_step
+    for name in ("clgp", "clgp_x", "casadi", "jac"):
+        with pytest.raises(ClgpError, match="collides"):
+            Plant(name=name, order=1, regressor=lambda x: [ca.sin(x[0])], w_true=[1.0])
+
+
+@pytest.mark.parametrize("gp_points", [2, 3])
+def test_generated_project_is_sanitizer_clean_at_small_windows(tmp_path, gp_points: int) -> None:
+    import shutil
+    import subprocess
+
+    from clgp_casadi.codegen.controller import generate_controller
+
+    if shutil.which("make") is None:
+        pytest.skip("make not available")
+    s = SimulationSettings(T=8.0, learning_end=4.0, disturbance_start=4.0)
+    s = replace(s, gp=replace(s.gp, data_start=4.0, sample_period=0.05, compensate_start=5.0, window=gp_points,
+                              refit_period=0.4))
+    res = generate_controller("speed_drag", tmp_path, gp_points=gp_points, settings=s)
+    flags = "-O1 -g -fsanitize=undefined,address -fno-sanitize-recover=all"
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "all", "sim", f"CFLAGS={flags}",
+                    "LDLIBS=-lm -fsanitize=undefined,address"], check=True, capture_output=True)
+    proc = subprocess.run([str(res.sim)], capture_output=True, text=True)
+    # -Werror build at the smallest windows, then no undefined behaviour or memory error in a
+    # run with refits (a sanitizer report aborts with a non-zero status)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["gp"]["fits"] > 0
+
+
+def test_gp_points_1_is_refused_for_a_gp_case(tmp_path) -> None:
+    from clgp_casadi.codegen.controller import generate_controller
+
+    with pytest.raises(ClgpError, match="gp_points"):
+        generate_controller("speed_drag", tmp_path, gp_points=1, case="e")
+    generate_controller("speed_drag", tmp_path / "b", gp_points=1, case="b")  # no GP: 1 is fine

@@ -406,6 +406,9 @@ def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | No
                       runtime_reference: bool = False) -> LearnerSettings:
     """Validate the case, settings and GP options of the generated learner and simulation."""
     case_obj = case if isinstance(case, Case) else get_case(case)
+    if case_obj.gp and gp_points < 2:
+        raise ClgpError("gp_points", f"must be >= 2 for case {case_obj.name}, whose online GP fits its window "
+                        f"(a fit needs 2 points), got {gp_points}")
     sim_settings = settings if settings is not None else SimulationSettings()
     # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
     # GP case stops at its first refit with that error, as Python's would)
