@@ -216,3 +216,43 @@ def test_gp_points_1_is_refused_for_a_gp_case(tmp_path) -> None:
     with pytest.raises(ClgpError, match="gp_points"):
         generate_controller("speed_drag", tmp_path, gp_points=1, case="e")
     generate_controller("speed_drag", tmp_path / "b", gp_points=1, case="b")  # no GP: 1 is fine
+
+
+@pytest.mark.parametrize("safe", [0, 1])
+def test_clgp_step_fault_path(paper_runtime, safe: int) -> None:  # type: ignore[no-untyped-def]
+    import ctypes
+
+    plant, rt = paper_runtime
+    lib = rt.lib
+    D = ctypes.c_double
+    lib.clgp_step.argtypes = [ctypes.c_void_p, D, ctypes.POINTER(D), D, ctypes.POINTER(D)]
+    cfg = rt.Config()
+    for name, v in config_values(get_case("e"), SimulationSettings(), 2, safe_command=safe).items():
+        if isinstance(v, list):
+            getattr(cfg, name)[:] = v
+        else:
+            setattr(cfg, name, v)
+    ctrl = (D * rt._controller_doubles)()
+    zeros = (D * 3)()
+    lib.clgp_init_config(ctrl, ctypes.byref(cfg), zeros, zeros)
+    u = D()
+
+    def step(t: float, x: tuple[float, float], a: float) -> int:
+        return int(lib.clgp_step(ctrl, t, (D * 2)(*x), a, ctypes.byref(u)))
+
+    assert step(0.0, (0.01, 0.02), 0.1) == 0
+    good = u.value
+    assert np.isfinite(good)
+    summary = (D * 13)()
+    # a NaN state, an infinite acceleration (inputs), and finite inputs whose command overflows
+    # (1e308: the law's terms are inf; an output fault): each is a fault with the safe command
+    for t, x, a, status in ((0.001, (np.nan, 0.0), 0.0, 1), (0.002, (0.0, 0.0), np.inf, 1),
+                            (0.003, (1e308, 1e308), 0.0, 2)):
+        assert step(t, x, a) == status
+        assert u.value == (good if safe == 0 else 0.0)  # held or zero: never NaN/inf
+    lib.clgp_summary(ctrl, summary)
+    assert summary[9] == 3  # faults counted
+    assert step(0.004, (0.01, 0.02), 0.1) == 0  # the loop goes on ...
+    assert np.isfinite(u.value)
+    lib.clgp_summary(ctrl, summary)
+    assert summary[1] == 0 and summary[0] == 0  # ... with learning frozen (nothing queued)

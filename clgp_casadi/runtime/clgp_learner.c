@@ -55,7 +55,7 @@ static int cholesky_with_jitter(const double *K, int n, double noise, double *L,
   double scale = 1e-300, j = *jitter > 0.0 ? *jitter : 0.0;
   int a, b;
   for (a = 0; a < n; ++a) {
-    if (!(fabs(K[a * NGP + a]) <= HUGE_VAL)) return -1;
+    if (!(fabs(K[a * NGP + a]) < HUGE_VAL)) return -1;
     if (fabs(K[a * NGP + a]) > scale) scale = fabs(K[a * NGP + a]);
   }
   for (;;) {
@@ -425,7 +425,7 @@ void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *
 static int all_finite(const double *v, int n) {
   int i;
   for (i = 0; i < n; ++i)
-    if (!(fabs(v[i]) <= HUGE_VAL)) return 0;
+    if (!(fabs(v[i]) < HUGE_VAL)) return 0;
   return 1;
 }
 
@@ -457,7 +457,7 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   double sense_next[CLGP_NSENSE], stack_phi[NW];
 #endif
   if (!all_finite(x, NX)) return fault(c, CLGP_FAULT_INPUT, 1, u);
-  if (!(fabs(a_meas) <= HUGE_VAL)) return fault(c, CLGP_FAULT_INPUT, 2, u);
+  if (!(fabs(a_meas) < HUGE_VAL)) return fault(c, CLGP_FAULT_INPUT, 2, u);
 #if CLGP_ACCEL_ESTIMATED
   { /* no x_n' sensor: a from the observer, the stack pair from integral CL (a_meas unused) */
     const casadi_real *sarg[CLGP_SZ_ARG];
@@ -470,7 +470,8 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
     sres[1] = &a_meas;
     sres[2] = stack_phi;
     sres[3] = &zy;
-    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 2, u);
+    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0) || !(fabs(a_meas) < HUGE_VAL))
+      return fault(c, CLGP_FAULT_OUTPUT, 2, u);
     zphi = stack_phi;
   }
 #else
@@ -509,7 +510,7 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   res[10] = &u_sfb;
   res[11] = &u_ref;
   if (CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
-  if (!(fabs(cmd) <= HUGE_VAL)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+  if (!(fabs(cmd) < HUGE_VAL)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
   if (!all_finite(w_next, NW)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
   *u = cmd;
 #if CLGP_ACTUATED

@@ -96,7 +96,7 @@ static int write_run(const char *dir, const clgp_run *run, const double *summary
 }
 
 static void print_number(double v) {
-  if (fabs(v) <= HUGE_VAL)
+  if (fabs(v) < HUGE_VAL)
     printf("%.17g", v);
   else
     printf("null");
