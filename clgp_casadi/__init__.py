@@ -42,7 +42,7 @@ __all__ = ["bundled_models", "CallbackCompensator", "CasadiMeanCompensator", "Cl
     "SimulationDiverged", "SimulationResult", "SimulationSettings", "StackSettings", "VerificationReport",
     "verify"]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
-__version__ = "0.1.0"
+from clgp_casadi.versions import __version__ as __version__  # noqa: E402  (written once, in versions)
 
 if TYPE_CHECKING:  # what static checkers and IDEs see; at run time the names load lazily
     from clgp_casadi.codegen.controller import generate_controller

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from importlib import metadata
 from typing import Any
+
+#: This source tree's version (``clgp_casadi.__version__``; the installed metadata's when installed).
+__version__ = "0.1.0"
 
 #: Distribution names on PyPI of the packages :func:`versions` reports, by JSON key.
 DISTRIBUTIONS = {"clgp_casadi": "clgp-casadi", "casadi": "casadi", "python_control": "control"}
@@ -31,6 +33,8 @@ def distribution_version(distribution: str) -> str | None:
         ``importlib.metadata.version(distribution)``; None when no such distribution is
         installed (nothing is imported either way).
     """
+    from importlib import metadata  # lazily: `import clgp_casadi` stays light
+
     try:
         return metadata.version(distribution)
     except metadata.PackageNotFoundError:
@@ -50,8 +54,6 @@ def versions() -> dict[str, str | None]:
     """
     out = {key: distribution_version(dist) for key, dist in DISTRIBUTIONS.items()}
     if out["clgp_casadi"] is None:
-        from clgp_casadi import __version__
-
         out["clgp_casadi"] = __version__
     return out
 
