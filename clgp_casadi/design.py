@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, SupportsInt
+from typing import TYPE_CHECKING, Any, SupportsInt
 
 import casadi as ca
 import numpy as np
@@ -18,6 +18,9 @@ import scipy.linalg
 
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant import Plant
+
+if TYPE_CHECKING:
+    import control as ct
 
 #: Default closed-loop pole for orders other than 2 (all n poles there), in rad/s.
 DEFAULT_POLE = -3.0
@@ -145,6 +148,20 @@ def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) 
     return np.asarray(K, dtype=float).ravel()
 
 
+def _gain_row(gains: object, n: int) -> np.ndarray:
+    """k from a length-n sequence or a (1, n) array (what ``ct.place`` and ``ct.lqr`` return)."""
+    try:
+        arr = np.asarray(gains, dtype=float)
+    except (TypeError, ValueError):
+        raise ClgpError("gains", f"must be a list of numbers, got {gains!r}") from None
+    if arr.ndim == 2 and arr.shape[0] == 1:
+        arr = arr[0]
+    elif arr.ndim > 1:
+        raise ClgpError("gains", f"must be k = [k_1..k_n] of shape ({n},) or (1, {n}) (as ct.place and "
+                        f"ct.lqr return it), got shape {arr.shape}")
+    return finite_vector("gains", arr, length=n)
+
+
 def _positive_definite(name: str, M: object, n: int) -> np.ndarray:
     arr = np.atleast_2d(np.asarray(M, dtype=float))
     if arr.shape != (n, n):
@@ -222,10 +239,41 @@ class Design:
         """||A_cl^T P + P A_cl + S||_F."""
         return float(np.linalg.norm(self.A_cl.T @ self.P + self.P @ self.A_cl + self.S))
 
+    def to_statespace(self) -> ct.StateSpace:
+        """The error dynamics ``e' = A_cl e + b v``, ``y = e``, as a ``control.StateSpace``.
+
+        The input ``v = w~^T phi(x) - d(x, t) + u_GP + u_rob`` is the acceleration the law
+        leaves uncancelled (docs/theory.md section 2); the outputs are the whole error
+        e = x_ref - x (C = I), so ``ct.step_response(sys)`` and ``ct.bode_plot(sys[0, 0])``
+        show how a residual moves the tracking error e[0].  For gain and phase margins use
+        :meth:`loop_transfer` (the loop broken at the plant input).
+
+        Returns
+        -------
+        control.StateSpace
+            Input ``v``, states and outputs ``e[0]..e[n-1]`` (python-control is imported here).
+        """
+        from clgp_casadi.python_control import error_statespace
+        return error_statespace(self)
+
+    def loop_transfer(self) -> ct.StateSpace:
+        """The loop gain ``L(s) = k (sI - A)^-1 b`` at the plant input, as a ``control.StateSpace``.
+
+        ``ct.feedback(L-chain, k)`` closes it into :meth:`to_statespace`; ``ct.margin(L)`` gives
+        the gain and phase margins of the state-feedback loop.
+
+        Returns
+        -------
+        control.StateSpace
+            Input ``v``, output ``u_sfb`` (= k e), states ``e[0]..e[n-1]``.
+        """
+        from clgp_casadi.python_control import loop_statespace
+        return loop_statespace(self)
+
 
 def design(
     plant_or_order: Plant | SupportsInt,
-    gains: Sequence[float] | None = None,
+    gains: Sequence[float] | np.ndarray | None = None,
     *,
     poles: Sequence[complex] | None = None,
     lqr: tuple[np.ndarray | None, float] | None = None,
@@ -249,8 +297,10 @@ def design(
     ----------
     plant_or_order : Plant or int
         The plant (its order n is used) or n itself.
-    gains : sequence of float, optional
+    gains : sequence of float or (1, n) array, optional
         k = [k_1..k_n] of ``u_SFB = k e``; ``s^n + k_n s^(n-1) + ... + k_1`` must be Hurwitz.
+        A (1, n) row, as ``ct.place(A, b, poles)`` and ``ct.lqr(A, b, Q, R)[0]`` return it for
+        the chain of :func:`integrator_chain`, is accepted; any other 2-D shape is refused.
     poles : sequence of complex, optional
         Closed-loop poles, eig(A - b k) (:func:`gains_from_poles`).
     lqr : (Q_lqr, R_lqr), optional
@@ -286,7 +336,7 @@ def design(
     if len(chosen) > 1:
         raise ClgpError("gains", f"give only one of gains, poles, lqr (got {', '.join(chosen)})")
     if gains is not None:
-        k = finite_vector("gains", gains, length=n)
+        k = _gain_row(gains, n)
     elif poles is not None:
         k = gains_from_poles(n, poles)
     elif lqr is not None:

@@ -22,6 +22,9 @@ import numpy as np
 
 from clgp_casadi.errors import ClgpError, finite_vector
 
+if TYPE_CHECKING:
+    import control as ct
+
 RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]]
 DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
 GainSpec = Union[Callable[[ca.SX], ca.SX], ca.SX, float, None]
@@ -367,6 +370,30 @@ class Plant:
             x', length n (known to the simulator only: it contains w* and d).
         """
         return self.chain_rhs(x, u, self.free_acceleration(t, x, d_scale))
+
+    def to_nlsys(self, dt: float | None = None) -> ct.NonlinearIOSystem:
+        """The true plant ``x' = A x + b (w*^T phi(x) + g(x) u + s(t) d(x, t))`` as a python-control system.
+
+        Input ``u``, states and outputs ``x[0]..x[n-1]`` (y = x).  The disturbance switch
+        ``s(t)`` is ``disturbance_scale`` from ``t >= disturbance_start`` on, else 0: two
+        system parameters (defaults 1.0 and 0.0, the disturbance acting from the start;
+        ``params={"disturbance_scale": 0.0}`` in ``ct.input_output_response`` removes it).
+        With ``dt``, the zero-order-hold sampled plant in discrete time (the flow over each
+        sample under the held input, integrated by CVODES).  See
+        :func:`clgp_casadi.python_control.plant_nlsys`.
+
+        Parameters
+        ----------
+        dt : float, optional
+            Sample time in s; None (default) for the continuous-time plant.
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+            Named after the plant (python-control is imported here, not with the package).
+        """
+        from clgp_casadi.python_control import plant_nlsys
+        return plant_nlsys(self, dt)
 
     def input_gain_function(self) -> ca.Function:
         """``input_gain(x) -> g(x)`` as a CasADi Function (constant 1 without ``input_gain``)."""
