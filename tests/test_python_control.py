@@ -114,8 +114,8 @@ def test_nlsys_loop_matches_simulate_case_a(name: str) -> None:
     Both hold u_k over [t_k, t_k + dt] and evaluate the law at t_k; the only difference is
     the integrator: RK4's global error (O(dt^4); the regressors' |x| terms are not smooth)
     plus CVODES' (1e-12 per sample).  Measured gap 1.2e-8 (chowdhary2010), 5.8e-9
-    (dc_motor_pendulum) at dt = 2e-3 over 2 s; 1e-6 leaves room for the RK4 error on other
-    platforms without admitting a different law (a wrong weight or gain moves x by > 1e-3)."""
+    (dc_motor_pendulum) at dt = 2e-3 over 2 s; 1e-6, the issue's bound, is two orders above
+    it and three below the state's scale."""
     plant = load_plant(name)
     dt, T = 2e-3, 2.0
     X = _sampled_loop(plant, dt, T, {"disturbance_scale": 0.0})
