@@ -169,3 +169,58 @@ def test_nlsys_bad_arguments() -> None:
         law_nlsys(plant, w=[1.0, 2.0])
     with pytest.raises(ClgpError, match="^design: is for order 3"):
         law_nlsys(plant, design=design(3))
+
+
+def _lqr_k(n: int, Q_diag: list[float], R: float) -> np.ndarray:
+    A, b = integrator_chain(n)
+    return np.ravel(ct.lqr(A, b, np.diag(Q_diag), R)[0])
+
+
+def test_cli_lqr_gives_the_python_control_gains(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from clgp_casadi.cli import build_parser, main
+    from clgp_casadi.cli.simulate import simulation_inputs
+
+    want = _lqr_k(2, [1.0, 2.0], 0.5)
+    args = build_parser().parse_args(["simulate", "chowdhary2010", "--case", "a", "--lqr", "1,2,0.5"])
+    np.testing.assert_array_equal(simulation_inputs(args)["design"].k, want)  # the same ct.lqr call
+    out = tmp_path / "v.json"
+    assert main(["verify", "chowdhary2010", "--samples", "50", "--no-trajectories", "--lqr", "1,2,0.5",
+                 "--json", str(out)]) == 0
+    import json
+    np.testing.assert_array_equal(json.loads(out.read_text())["gains"], want)
+    assert main(["codegen", "chowdhary2010", "--out", str(tmp_path / "c"), "--lqr", "1,2,0.5"]) == 0
+    assert f"gains {want.tolist()}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", [["simulate", "chowdhary2010", "--case", "a"], ["verify", "chowdhary2010"],
+                                     ["codegen", "chowdhary2010", "--out", "OUT"]])
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--gains", "20,20", "--lqr", "1,1,1"], "argument --lqr: not allowed with argument --gains"),
+    (["--lqr", "1,1,1", "--poles", "-1,-2"], "argument --poles: not allowed with argument --lqr"),
+    (["--lqr", "1,1"], "lqr: needs n + 1 = 3 numbers Q1,..,Q2,R for order 2, got 2"),
+    (["--lqr", "1,0,1"], "lqr: Q1..Qn and R must be positive and finite"),
+])
+def test_cli_lqr_errors_are_one_line(command: list[str], extra: list[str], needle: str, tmp_path,  # type: ignore[no-untyped-def]
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    from clgp_casadi.cli import main
+
+    try:
+        status = main([str(tmp_path / "c") if a == "OUT" else a for a in [*command, *extra]])
+    except SystemExit as exc:  # argparse's own usage error
+        status = int(exc.code)  # type: ignore[arg-type]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and needle in err[0], err
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["models"]])
+def test_cli_paths_without_design_do_not_import_python_control(argv: list[str]) -> None:
+    """``-X importtime`` lists every module imported: python-control (``control``) is not among them."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "clgp_casadi.cli", *argv],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    modules = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
+    assert "clgp_casadi.cli" in modules  # the listing was read (the check below can fail)
+    assert not {m for m in modules if m == "control" or m.startswith("control.")}, "python-control was imported"

@@ -133,7 +133,7 @@ def complex_list(text: str) -> list[complex]:
 
 
 def add_design_options(p: argparse.ArgumentParser) -> None:
-    """--gains | --poles, --gamma, --cl-step, --rho, --robust-mode.
+    """--gains | --poles | --lqr, --gamma, --cl-step, --rho, --robust-mode.
 
     Parameters
     ----------
@@ -145,6 +145,9 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
                    help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
     g.add_argument("--poles", type=complex_list, default=None,
                    help="closed-loop poles, e.g. --poles -2,-3,-4 or -1+2j,-1-2j (complex ones in conjugate pairs)")
+    g.add_argument("--lqr", type=float_list("lqr"), default=None, metavar="Q1,..,Qn,R",
+                   help="gains from python-control's lqr on the integrator chain: Q = diag(Q1..Qn), R "
+                   "(n + 1 positive numbers)")
     law = "clgp_casadi.control_law:LawSettings"
     robust = "clgp_casadi.robustness:RobustSettings"
     p.add_argument("--gamma", type=float, default=Default(law, "gamma"),
@@ -182,3 +185,43 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    "or auto: a sum of sines designed to excite the history stack (see --state-limit)")
     p.add_argument("--state-limit", type=float_list("state-limit"), default=None, metavar="L1[,L2..]",
                    help="with --reference auto: bounds on |r|, |r'|, ... (default 1 on |r| only)")
+
+
+def design_from_args(plant: Any, args: argparse.Namespace) -> Any:
+    """The design of ``--gains`` | ``--poles`` | ``--lqr Q1,..,Qn,R`` (default gains without any).
+
+    ``--lqr`` gives k = R^-1 b^T X of ``ct.lqr(A, b, diag(Q1..Qn), R)`` on the chain
+    (:func:`clgp_casadi.design.gains_from_lqr`); python-control is imported only then.
+
+    Parameters
+    ----------
+    plant : Plant
+        The loaded plant (its order n).
+    args : argparse.Namespace
+        Parsed options with ``gains``, ``poles`` and ``lqr`` (None when not given).
+
+    Returns
+    -------
+    Design
+        ``design(plant, gains=..., poles=..., lqr=...)``.
+
+    Raises
+    ------
+    ClgpError
+        ``lqr`` without n + 1 numbers or with one that is not positive; or as ``design``.
+    """
+    import numpy as np
+
+    from clgp_casadi.design import design
+    from clgp_casadi.errors import ClgpError
+
+    lqr = getattr(args, "lqr", None)
+    weights = None
+    if lqr is not None:
+        n = plant.order
+        if len(lqr) != n + 1:
+            raise ClgpError("lqr", f"needs n + 1 = {n + 1} numbers Q1,..,Q{n},R for order {n}, got {len(lqr)}")
+        if not all(0 < v < np.inf for v in lqr):
+            raise ClgpError("lqr", f"Q1..Qn and R must be positive and finite, got {lqr}")
+        weights = (np.diag(lqr[:n]), lqr[n])
+    return design(plant, gains=args.gains, poles=args.poles, lqr=weights)

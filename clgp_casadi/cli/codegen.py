@@ -15,7 +15,7 @@ import argparse
 import sys
 from typing import Any
 
-from clgp_casadi.cli.args import Default, add_design_options, resolve_defaults
+from clgp_casadi.cli.args import Default, add_design_options, design_from_args, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -76,7 +76,6 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     from clgp_casadi.codegen.controller import generate_controller
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.jit import CompileError
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
@@ -84,7 +83,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     check_output_dir("--out", args.out)
     check_gp_points(args.gp_points)
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
     from clgp_casadi.actuator import ActuatorSettings

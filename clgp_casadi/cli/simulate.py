@@ -6,7 +6,15 @@ import warnings
 from typing import Any
 
 from clgp_casadi.choices import Ablation, AccelMode, GPTarget
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, choices, float_list, resolve_defaults
+from clgp_casadi.cli.args import (
+    Default,
+    add_design_options,
+    add_run_options,
+    choices,
+    design_from_args,
+    float_list,
+    resolve_defaults,
+)
 from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
 
 
@@ -35,7 +43,6 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.gp.schedule import GPSchedule
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
@@ -43,7 +50,7 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.simulation import SimulationSettings
 
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
                                                               delta=_delta(args.delta, des, sensors)),

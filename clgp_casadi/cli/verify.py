@@ -12,7 +12,14 @@ import argparse
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, float_list, resolve_defaults
+from clgp_casadi.cli.args import (
+    Default,
+    add_design_options,
+    add_run_options,
+    design_from_args,
+    float_list,
+    resolve_defaults,
+)
 from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
 from clgp_casadi.progress import Progress
 
@@ -38,7 +45,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import chosen_reference
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings
@@ -47,7 +53,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json)
     check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
     sim_settings = SimulationSettings(T=args.T, dt=args.dt)
