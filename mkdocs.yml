@@ -39,6 +39,7 @@ nav:
       - Verify a design: verification.md
       - Run a campaign on Dask: tutorials/campaign-on-dask.md
       - From pip install to C in ten minutes: tutorials/newcomer.md
+      - "Margins and interconnection with python-control": tutorials/python-control.md
   - Reference:
       - Python API: reference/api.md
       - Command line: reference/cli.md

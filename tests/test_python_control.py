@@ -224,3 +224,18 @@ def test_cli_paths_without_design_do_not_import_python_control(argv: list[str]) 
     modules = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
     assert "clgp_casadi.cli" in modules  # the listing was read (the check below can fail)
     assert not {m for m in modules if m == "control" or m.startswith("control.")}, "python-control was imported"
+
+
+def test_tutorial_code_runs_and_prints_what_it_shows(capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/tutorials/python-control.md: each python block, run in order in one namespace, prints
+    exactly the text block that follows it (rounded numbers: no tolerance is needed)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "tutorials" / "python-control.md").read_text()
+    blocks = re.findall(r"```(python|text)\n(.*?)```", text, flags=re.S)
+    assert [kind for kind, _ in blocks] == ["python", "text"] * 3
+    namespace: dict[str, object] = {}
+    for (_, code), (_, shown) in zip(blocks[::2], blocks[1::2]):
+        exec(compile(code, "python-control.md", "exec"), namespace)
+        assert capsys.readouterr().out == shown

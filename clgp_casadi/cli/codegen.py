@@ -1,7 +1,7 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
     clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--dt 0.001]
-                 [--gains k1,... | --poles p1,...] [--gamma G] [--rho R] [--robust-mode M] [--case e]
+                 [--gains k1,... | --poles p1,... | --lqr Q1,..,Qn,R] [--gamma G] [--rho R] [--robust-mode M] [--case e]
                  [--reference EXPR|auto]
 
 The handler returns the exit status: 0 written (and, with ``--compile``, built, loaded

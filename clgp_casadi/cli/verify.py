@@ -1,6 +1,6 @@
 """``clgp verify``: numerical Lyapunov verification of one plant and design.
 
-    clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ...]
+    clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ... | --poles ... | --lqr ...]
 
 The handler returns the exit status: 0 verified, 1 a check failed (violations,
 non-Hurwitz gains, ...).

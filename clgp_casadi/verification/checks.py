@@ -61,7 +61,7 @@ from clgp_casadi.versions import plain_json, versions
 #: robust term is ~0.02 of this, the sign-chattering band in the disturbance phase ~0.4.
 DEFAULT_FLOOR_FACTOR = 1.0
 #: Relative Lyapunov residual ||A_cl^T P + P A_cl + S||_F / ||S||_F accepted as solved
-#: (python-control's Bartels-Stewart solve reaches ~1e-15; 1e-9 leaves room for
+#: (scipy's Bartels-Stewart solve reaches ~1e-15; 1e-9 leaves room for
 #: ill-conditioned high-order designs without accepting a wrong P).
 LYAP_RTOL = 1e-9
 
