@@ -1,4 +1,15 @@
-"""Shared fixtures: every plant-related test runs over all bundled models."""
+"""Shared fixtures (every plant-related test runs over all bundled models), the ``slow``
+marker and the warnings a test provokes without testing them.
+
+``pytest -m "not slow"`` is the quick subset for development (about a minute on 2 cores);
+the README's command and CI run everything.  A test is slow by the lists below (node-id
+prefixes), not by a decorator in each file, so the split is in one place and can be
+re-balanced from one ``--durations`` run.
+
+Warnings: pyproject.toml turns every toolkit warning (``ClgpWarning``) into an error, so a
+test either asserts the warning it provokes (``pytest.warns``) or names it in
+:data:`NOT_THE_SUBJECT` with the reason; a full run's summary shows no warnings.
+"""
 from __future__ import annotations
 
 import sys
@@ -12,6 +23,103 @@ sys.path.insert(0, str(Path(__file__).parent))
 from clgp_casadi import bundled_models, load_plant
 
 MODELS = bundled_models()
+
+CONVERGENCE = "ignore::clgp_casadi.diagnostics.ConvergenceWarning"
+SATURATION = "ignore::clgp_casadi.diagnostics.SaturationWarning"
+# scikit-learn's ConvergenceWarning (a UserWarning), matched by its message so the filter needs no
+# sklearn import: its L-BFGS stops with ABNORMAL_TERMINATION_IN_LNSRCH on some restarts.
+SKLEARN_LBFGS = "ignore:lbfgs failed to converge:UserWarning"
+
+#: Warnings that are not the subject of the test that provokes them: node-id prefix -> filters.
+NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
+    # 0.2 s stand-in runs of cases a-e cannot learn; the test is about Ctrl-C while drawing
+    "tests/test_cli.py::test_reproduce_interrupted_while_drawing_keeps_table_and_json": (CONVERGENCE,),
+    # the first GP window of 20 s runs of every model: the LML reached is compared, not how
+    # well the weights were learned nor how scikit-learn's optimizer stopped in its restarts
+    "tests/test_gp_windows.py::test_default_fit_reaches_sklearn_default_with_restarts": (CONVERGENCE, SKLEARN_LBFGS),
+    # |F| <= 3 N is what lets the pole fall past horizontal; saturation reports are
+    # test_real_interface's subject
+    "tests/test_input_gain.py::test_a_run_that_leaves_the_gain_region_says_so": (SATURATION,),
+}
+
+#: Files whose tests are all slow (C builds, the paper's 30 s runs, verification, campaigns,
+#: examples), except the cheap ones in :data:`QUICK_IN_SLOW_FILES`.
+SLOW_FILES = (
+    "tests/test_campaign.py", "tests/test_codegen.py", "tests/test_codegen_sim.py", "tests/test_codegen_standalone.py",
+    "tests/test_examples.py", "tests/test_parallel_reproduce.py", "tests/test_reproduction.py",
+    "tests/test_sampled_loop.py", "tests/test_verification.py",
+)
+#: Validation, symbolic and pure-function tests of those files (no build, no long run).
+QUICK_IN_SLOW_FILES = (
+    "tests/test_campaign.py::test_bad_config_names_the_key",
+    "tests/test_campaign.py::test_missing_and_invalid_files",
+    "tests/test_campaign.py::test_sweep_expansion_counts_and_poles",
+    "tests/test_codegen.py::test_lyapunov_dot_is_the_error_dynamics_derivative",
+    "tests/test_codegen.py::test_cli_handler_user_errors_propagate",
+    "tests/test_codegen_sim.py::test_measurement_noise_is_refused",
+    "tests/test_examples.py::test_campaign_config_is_valid",
+    "tests/test_parallel_reproduce.py::test_envelope_keeps_every_buckets_extremes",
+    "tests/test_sampled_loop.py::test_bound_is_the_definition",
+    "tests/test_sampled_loop.py::test_nan_is_never_a_pass",
+    "tests/test_sampled_loop.py::test_only_cases_with_the_robust_term_decide",
+    "tests/test_verification.py::test_box_validation_names_the_field",
+    "tests/test_verification.py::test_same_seed_same_samples",
+)
+#: Slow tests in the other files: about a second or more each (measured with --durations on
+#: the 2-core development machine), or sharing a module fixture that is.
+SLOW_TESTS = (
+    "tests/test_bad_inputs.py::test_bad_input[scheduler not a url]",
+    "tests/test_cl_step.py::test_diverging_user_plants_run_case_e_with_the_implicit_step",
+    "tests/test_cl_step.py::test_slow_learning_warns_with_remedy_and_reports_it",
+    "tests/test_cli.py::test_simulate_json",
+    "tests/test_cli.py::test_plant_file_without_make_plant",
+    "tests/test_compensator_slot.py::test_three_compensators_run_case_e",
+    "tests/test_concurrent_learning.py::test_fill_then_replace_increases_lambda_min",
+    "tests/test_concurrent_learning.py::test_replacement_pretest_matches_brute_force",
+    "tests/test_defaults.py::test_random_plant_case_b_at_defaults",
+    "tests/test_defaults.py::test_bundled_model_case_b_at_defaults[cart_pole]",
+    "tests/test_defaults.py::test_bundled_model_case_b_at_defaults[dc_motor_pendulum]",
+    "tests/test_defaults.py::test_bundled_model_case_b_at_defaults[flexible_joint]",
+    "tests/test_defaults.py::test_bundled_model_case_b_at_defaults[wing_rock]",
+    "tests/test_excitation.py::test_auto_reference_makes_every_weight_converge",
+    "tests/test_excitation.py::test_cli_reference_formula_and_bad_formula",
+    "tests/test_gp.py::test_fitted_lml_at_least_sklearns",
+    "tests/test_gp_windows.py::test_default_fit_reaches_sklearn_default_with_restarts",
+    "tests/test_input_gain.py::test_learning_with_a_gain_converges",
+    "tests/test_input_gain.py::test_law_divides_by_the_gain_in_simulation",
+    "tests/test_input_properties.py::test_float_and_complex_lists_parse_or_raise_argparse_error",
+    "tests/test_integral_cl.py::test_estimated_accel_without_noise_matches_measured_learning",
+    "tests/test_integral_cl.py::test_third_order_noisy_estimated_learns_and_compensates",
+    "tests/test_python_control.py::test_continuous_nlsys_loop_matches_an_independent_rhs",
+    "tests/test_python_control.py::test_nlsys_disturbance_switch_matches_simulate",
+    "tests/test_python_control.py::test_nlsys_loop_matches_simulate_case_a",
+    "tests/test_python_control.py::test_tutorial_code_runs_and_prints_what_it_shows",
+    "tests/test_real_interface.py::test_u_max_above_the_peak_costs_little_and_below_reports",
+    "tests/test_real_interface.py::test_an_actuator_that_cannot_hold_the_loop_says_so",
+    "tests/test_real_interface.py::test_real_loop_example_draws_and_tabulates",
+    "tests/test_simulation.py::test_case_b_learns_and_beats_a",  # these two share the paper_abc fixture
+    "tests/test_simulation.py::test_result_series_are_consistent",
+    "tests/test_simulation.py::test_case_a_matches_python_control",
+    "tests/test_simulation.py::test_gp_window_too_small_at_first_fit",
+    "tests/test_simulation.py::test_user_third_order_plant_converges",
+)
+
+
+def _matches(nodeid: str, prefixes: tuple[str, ...] | list[str]) -> bool:
+    """``nodeid`` is a prefix itself, or continues it with a parameter ``[`` or a ``::`` part."""
+    return any(nodeid == p or nodeid.startswith((p + "[", p + "::")) for p in prefixes)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark the slow tests and add the filters of :data:`NOT_THE_SUBJECT`."""
+    for item in items:
+        nodeid = item.nodeid
+        if _matches(nodeid, SLOW_TESTS) or (_matches(nodeid, SLOW_FILES) and not _matches(nodeid, QUICK_IN_SLOW_FILES)):
+            item.add_marker(pytest.mark.slow)
+        for prefix, filters in NOT_THE_SUBJECT.items():
+            if _matches(nodeid, [prefix]):
+                for f in filters:
+                    item.add_marker(pytest.mark.filterwarnings(f))
 
 
 @pytest.fixture(params=MODELS)
