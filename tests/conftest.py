@@ -40,6 +40,11 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
     # |F| <= 3 N is what lets the pole fall past horizontal; saturation reports are
     # test_real_interface's subject
     "tests/test_input_gain.py::test_a_run_that_leaves_the_gain_region_says_so": (SATURATION,),
+    # u_max at half the peak on purpose: C and Python are compared on saturated_fraction itself
+    "tests/test_codegen_sim.py::test_actuator_limits_match_python": (SATURATION,),
+    # the example's 10 s of learning leave 1.8 % predicted error; the test checks the dominant
+    # weight to 1 % and the tracking error, not the whole parameter vector
+    "tests/test_examples.py::test_simulate_user_plant": (CONVERGENCE,),
 }
 
 #: Files whose tests are all slow (C builds, the paper's 30 s runs, verification, campaigns,
