@@ -29,6 +29,7 @@ SATURATION = "ignore::clgp_casadi.diagnostics.SaturationWarning"
 # scikit-learn's ConvergenceWarning (a UserWarning), matched by its message so the filter needs no
 # sklearn import: its L-BFGS stops with ABNORMAL_TERMINATION_IN_LNSRCH on some restarts.
 SKLEARN_LBFGS = "ignore:lbfgs failed to converge:UserWarning"
+SKLEARN_BOUND = "ignore:The optimal value found for dimension:UserWarning"  # a hyperparameter at its bound
 
 #: Warnings that are not the subject of the test that provokes them: node-id prefix -> filters.
 NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
@@ -40,6 +41,9 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
     # |F| <= 3 N is what lets the pole fall past horizontal; saturation reports are
     # test_real_interface's subject
     "tests/test_input_gain.py::test_a_run_that_leaves_the_gain_region_says_so": (SATURATION,),
+    # scikit-learn is the oracle whose LML the runtime's refit must reach; how its own L-BFGS
+    # restarts stop, and that its noise level sits at the lower bound, is not under test
+    "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts": (SKLEARN_LBFGS, SKLEARN_BOUND),
     # u_max at half the peak on purpose: C and Python are compared on saturated_fraction itself
     "tests/test_codegen_sim.py::test_actuator_limits_match_python": (SATURATION,),
     # the example's 10 s of learning leave 1.8 % predicted error; the test checks the dominant
@@ -74,6 +78,8 @@ QUICK_IN_SLOW_FILES = (
 #: the 2-core development machine), or sharing a module fixture that is.
 SLOW_TESTS = (
     "tests/test_bad_inputs.py::test_bad_input[scheduler not a url]",
+    "tests/test_bad_inputs.py::test_bad_input[poles documented form]",
+    "tests/test_bad_inputs.py::test_bad_input[poles documented form order 3]",
     "tests/test_cl_step.py::test_diverging_user_plants_run_case_e_with_the_implicit_step",
     "tests/test_cl_step.py::test_slow_learning_warns_with_remedy_and_reports_it",
     "tests/test_cli.py::test_simulate_json",
@@ -107,6 +113,7 @@ SLOW_TESTS = (
     "tests/test_simulation.py::test_case_a_matches_python_control",
     "tests/test_simulation.py::test_gp_window_too_small_at_first_fit",
     "tests/test_simulation.py::test_user_third_order_plant_converges",
+    "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts",
 )
 
 
