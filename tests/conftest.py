@@ -44,6 +44,8 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
     # scikit-learn is the oracle whose LML the runtime's refit must reach; how its own L-BFGS
     # restarts stop, and that its noise level sits at the lower bound, is not under test
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts": (SKLEARN_LBFGS, SKLEARN_BOUND),
+    # 10 s of case b on every model: the test compares two runs' w_final, not how far they learned
+    "tests/test_runtime.py::test_the_stack_rule_is_deterministic_under_round_off": (CONVERGENCE,),
     # u_max at half the peak on purpose: C and Python are compared on saturated_fraction itself
     "tests/test_codegen_sim.py::test_actuator_limits_match_python": (SATURATION,),
     # the example's 10 s of learning leave 1.8 % predicted error; the test checks the dominant
@@ -114,6 +116,8 @@ SLOW_TESTS = (
     "tests/test_simulation.py::test_gp_window_too_small_at_first_fit",
     "tests/test_simulation.py::test_user_third_order_plant_converges",
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts",
+    *(f"tests/test_runtime.py::test_the_stack_rule_is_deterministic_under_round_off[{name}]"
+      for name in MODELS if name != "chowdhary2010"),  # two 10 s runs each; the paper plant's stays quick
 )
 
 
