@@ -85,6 +85,9 @@ SLOW_TESTS = (
     "tests/test_cl_step.py::test_diverging_user_plants_run_case_e_with_the_implicit_step",
     "tests/test_cl_step.py::test_slow_learning_warns_with_remedy_and_reports_it",
     "tests/test_cli.py::test_simulate_json",
+    "tests/test_cli_conventions.py::test_warning_is_in_api_words_at_the_users_line_and_in_cli_words_on_the_cli",
+    "tests/test_cli_conventions.py::test_readme_example_runs_without_a_warning",
+    "tests/test_cli_conventions.py::test_verify_reports_its_stages_and_its_runs_warnings",
     "tests/test_cli.py::test_plant_file_without_make_plant",
     "tests/test_compensator_slot.py::test_three_compensators_run_case_e",
     "tests/test_concurrent_learning.py::test_fill_then_replace_increases_lambda_min",
@@ -116,6 +119,7 @@ SLOW_TESTS = (
     "tests/test_simulation.py::test_gp_window_too_small_at_first_fit",
     "tests/test_simulation.py::test_user_third_order_plant_converges",
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts",
+    "tests/test_runtime.py::test_stack_matches_the_numpy_oracle_decision_by_decision",
     *(f"tests/test_runtime.py::test_the_stack_rule_is_deterministic_under_round_off[{name}]"
       for name in MODELS if name != "chowdhary2010"),  # two 10 s runs each; the paper plant's stays quick
 )
