@@ -17,8 +17,8 @@ from clgp_casadi.jit import find_compiler
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,
                                 reason="gcc or make not available")
-#: (plant, GP window N): the paper's N = 100, another order, and the smallest window.
-BUILDS = [("chowdhary2010", 100), ("flexible_joint", 20), ("speed_drag", 1)]
+#: (plant, GP window N): the paper's N = 100, another order, and the smallest window a GP case fits.
+BUILDS = [("chowdhary2010", 100), ("flexible_joint", 20), ("speed_drag", 2)]
 STRICT = "-std=c99 -Wall -Wextra -Werror -pedantic -Wno-unused-parameter"
 ALLOCATORS = {"malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign"}
 
