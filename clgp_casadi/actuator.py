@@ -5,7 +5,10 @@ The law computes the command c_k; the actuator applies, held over [t_k, t_k + dt
     v_k = c_(k-K)                                           (K samples of input delay)
     u_k = sat_U( u_(k-1) + sat_(R dt)(v_k - u_(k-1)) )      (rate limit R, then |u| <= U)
 
-with sat_L(z) = min(L, max(-L, z)).  The actuator state ``[u_(k-1), c_(k-K), ..., c_(k-1)]``
+with sat_L(z) = min(L, max(-L, z)) for a number z and sat_L(NaN) = NaN: CasADi's fmin/fmax
+return the other argument for a NaN (IEEE 754 minNum), which would turn a NaN command into
+full actuation -L; the limits pass a NaN on instead, so the run's finiteness check sees it.
+The actuator state ``[u_(k-1), c_(k-K), ..., c_(k-1)]``
 (length K + 1) is carried by the fused simulation step, so the whole chain is one CasADi
 expression (and C).  A sample is *saturated* when the applied u_k differs from the
 delayed command v_k (by the magnitude or by the rate limit).
@@ -56,8 +59,27 @@ class ActuatorSettings:
         return int(self.delay) + 1
 
 
-def _sat(z: ca.SX, limit: ca.SX | float) -> ca.SX:
-    return ca.fmin(limit, ca.fmax(-limit, z))
+def nan_safe_sat(z: ca.SX, limit: ca.SX | float) -> ca.SX:
+    """``sat_L(z) = min(L, max(-L, z))``, and NaN for a NaN ``z`` (never +-L).
+
+    ``fmin``/``fmax`` drop a NaN argument, so the plain clamp maps NaN to -L.  Here
+    ``|z| <= L ? z : L sign(z)``: a NaN fails the comparison and ``sign(NaN) = NaN``
+    (CasADi's sign returns its argument when it is neither < 0 nor > 0), so the NaN
+    passes; +-inf gives +-L as the clamp does.
+
+    Parameters
+    ----------
+    z : casadi.SX
+        The value to limit.
+    limit : casadi.SX or float
+        L > 0.
+
+    Returns
+    -------
+    casadi.SX
+        The clamped value, NaN where ``z`` is NaN.
+    """
+    return ca.if_else(ca.fabs(z) <= limit, z, limit * ca.sign(z))
 
 
 def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: float
@@ -95,9 +117,10 @@ def actuator_step(command: ca.SX, state: ca.SX, settings: ActuatorSettings, dt: 
     u = v
     if settings.rate_max is not None:
         step = float(settings.rate_max) * dt  # v itself when within reach (no rounding of u_prev + (v - u_prev))
+        # a NaN v fails the comparison and sign(NaN) = NaN: u = u_prev + step * NaN = NaN
         u = ca.if_else(ca.fabs(v - u_prev) <= step, v, u_prev + step * ca.sign(v - u_prev))
     if settings.u_max is not None:
-        u = _sat(u, float(settings.u_max))
+        u = nan_safe_sat(u, float(settings.u_max))
     queue = [state[i] for i in range(2, K + 1)] + ([command] if K > 0 else [])
     saturated = ca.if_else(u != v, 1, 0)
     return u, ca.vertcat(u, *queue), saturated
