@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from clgp_casadi.safe_output import atomic_write
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -163,9 +165,7 @@ def _plot_simulation(res: SimulationResult, out: Path) -> Path:
         ax.legend(loc="upper right", ncol=3)
     fig.suptitle(f"{res.plant.name}, case {res.case.name}: average tracking error "
                  f"{res.metrics['avg_tracking_error_pct']:.3f} %")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return atomic_write(out, fig.savefig, "--plot")  # a failed write keeps the old figure
 
 
 def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -> None:
@@ -194,8 +194,7 @@ def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path)
-    return path
+    return atomic_write(path, fig.savefig, "--out")
 
 
 def _panel_a(results: dict[str, SimulationResult], out: Path) -> Path:

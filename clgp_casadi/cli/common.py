@@ -14,6 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.safe_output import atomic_write_text, check_distinct, check_writable_target
+
+__all__ = ["EXIT_DIVERGED", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_USAGE", "PLOT_SUFFIXES", "Parser",
+           "check_distinct", "check_output_dir", "check_output_file", "json_safe", "write_json"]
 
 #: Exit status of ``clgp``: 0 success; 1 a verification that failed, a campaign run that failed
 #: or a compiler error; 2 bad arguments or an invalid plant; 3 a simulation that diverged;
@@ -125,7 +129,9 @@ def json_safe(value: Any) -> Any:
 
 
 def write_json(path: str | None, data: dict[str, Any]) -> None:
-    """Write ``data`` as JSON (non-finite numbers as null) to ``path`` if given.
+    """Write ``data`` as JSON (non-finite numbers as null) to ``path`` if given, atomically.
+
+    :func:`~clgp_casadi.safe_output.atomic_write_text`: a failed write keeps the old file.
 
     Parameters
     ----------
@@ -133,10 +139,14 @@ def write_json(path: str | None, data: dict[str, Any]) -> None:
         Output file; its parent directories are created. ``None`` or ``""`` writes nothing.
     data : dict[str, Any]
         The JSON object (indented by 2, newline-terminated).
+
+    Raises
+    ------
+    ClgpError
+        Naming ``--json``, if the file cannot be written (the old one is kept).
     """
     if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+        atomic_write_text(path, json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n", "--json")
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -158,11 +168,14 @@ def _check_can_create_under(option: str, target: Path) -> None:
         raise ClgpError(option, f"cannot write {target}: {anc} is not writable ({exc.strerror})") from None
 
 
-def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | None = None) -> None:
+def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | None = None,
+                      inputs: Iterable[str | None] = ()) -> None:
     """Raise a :class:`ClgpError` naming ``option`` unless ``path`` can be written as a file.
 
     Checked before anything is computed, so a bad path never loses a result: not an existing
-    directory, a known suffix (``--plot``), and a writable location.
+    directory, a known suffix (``--plot``), a writable location, and nothing that must not be
+    overwritten (:func:`~clgp_casadi.safe_output.check_writable_target`: an input of the
+    command, the installed package, a dangling link or a link loop).
 
     Parameters
     ----------
@@ -172,19 +185,25 @@ def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | N
         The output file; ``None`` or ``""`` is not checked.
     suffixes : Sequence[str] or None, optional
         Allowed lower-case suffixes (e.g. ``PLOT_SUFFIXES``); ``None`` allows any.
+    inputs : Iterable[str or None], optional
+        Files the command reads (the plant file): never overwritten.
 
     Raises
     ------
     ClgpError
         If ``path`` is a directory (or ends in a separator), has a suffix not in ``suffixes``,
-        exists without write permission, or cannot be created under its nearest existing
-        ancestor.
+        exists without write permission, cannot be created under its nearest existing
+        ancestor, or is refused by :func:`~clgp_casadi.safe_output.check_writable_target`.
     """
-    if not path:
+    if path is None:
         return
-    p = Path(path)
+    if not path.strip():
+        raise ClgpError(option, "must be a file name, got an empty string")
+    p = check_writable_target(option, path, inputs)
     if p.is_dir() or path.endswith(os.sep):
         raise ClgpError(option, f"{path} is a directory; give a file name")
+    if p.exists() and not p.is_file():
+        raise ClgpError(option, f"{path} is not a regular file (a device or a pipe); give a file name")
     if suffixes is not None and p.suffix.lower() not in suffixes:
         raise ClgpError(option, f"{path} must end in one of {', '.join(suffixes)}")
     if p.exists():
@@ -194,25 +213,33 @@ def check_output_file(option: str, path: str | None, suffixes: Sequence[str] | N
     _check_can_create_under(option, p)
 
 
-def check_output_dir(option: str, path: str | None) -> None:
+def check_output_dir(option: str, path: str | None, inputs: Iterable[str | None] = ()) -> None:
     """Raise a :class:`ClgpError` naming ``option`` unless ``path`` is (or can be made) a writable directory.
+
+    Nothing is written into the installed package, through a dangling link or a link loop, or
+    over an input of the command (:func:`~clgp_casadi.safe_output.check_writable_target`).
 
     Parameters
     ----------
     option : str
         The option name, for the error message (``"--out"``).
     path : str or None
-        The output directory; ``None`` or ``""`` is not checked.
+        The output directory; ``None`` is not checked.
+    inputs : Iterable[str or None], optional
+        Files the command reads.
 
     Raises
     ------
     ClgpError
-        If ``path`` is an existing file, an existing directory that cannot be written, or cannot
-        be created under its nearest existing ancestor.
+        If ``path`` is empty, an existing file, an existing directory that cannot be written,
+        cannot be created under its nearest existing ancestor, or is refused by
+        :func:`~clgp_casadi.safe_output.check_writable_target`.
     """
-    if not path:
+    if path is None:
         return
-    p = Path(path)
+    if not path.strip():
+        raise ClgpError(option, "must be a directory name, got an empty string (use . for the current directory)")
+    p = check_writable_target(option, path, inputs)
     if p.exists() and not p.is_dir():
         raise ClgpError(option, f"{path} is a file, not a directory")
     if p.is_dir():

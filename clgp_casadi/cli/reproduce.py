@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import fnmatch
+import os
 from typing import TYPE_CHECKING, Any
 
 from clgp_casadi.cli.common import check_output_dir, check_output_file, write_json
@@ -32,12 +34,24 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     check_output_dir("--out", args.out)
     check_output_file("--json", args.json)
+    _check_json_is_no_panel(args.json, args.out)
     def report(results: dict[str, SimulationResult]) -> None:  # before the figures: kept on an interrupt
         print(format_table(results), flush=True)
         write_json(args.json, {"cases": {c: r.metrics for c, r in results.items()}})
 
     reproduce(args.out, on_results=report)
     return 0
+
+
+def _check_json_is_no_panel(json_path: str | None, out: str) -> None:
+    """``--json`` must not be one of the Figure 3 panels (``fig3*.png``) that go into ``--out``."""
+    from pathlib import Path
+
+    from clgp_casadi.errors import ClgpError
+
+    if json_path and Path(os.path.realpath(json_path)).parent == Path(os.path.realpath(out)) \
+            and fnmatch.fnmatch(Path(json_path).name, "fig3*.png"):
+        raise ClgpError("--json", f"{json_path} is a Figure 3 panel that --out {out} receives; give another file")
 
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
