@@ -57,6 +57,7 @@ def parse_expression(text: str, t: ca.SX, field: str = "reference") -> ca.SX:
         raise ClgpError(field, f"is longer than {MAX_LENGTH} characters")
     try:
         tree = ast.parse(text.strip(), mode="eval")
+        _check_literals(tree, text.strip(), field)
         return ca.SX(_translate(tree.body, t, field))
     except ClgpError:
         raise
@@ -66,6 +67,24 @@ def parse_expression(text: str, t: ca.SX, field: str = "reference") -> ca.SX:
         raise ClgpError(field, "is nested too deeply") from None
     except (OverflowError, ZeroDivisionError, ValueError) as exc:  # constant sub-expressions: 1/0, 10.0**400
         raise ClgpError(field, f"has an invalid constant sub-expression ({exc}): {text!r}") from None
+
+
+def _check_literals(tree: ast.AST, text: str, field: str) -> None:
+    """Every number literal is a finite double that is 0 only when written as 0 (``1e309`` is inf and
+    ``1e-400`` is 0 in floating point: a formula written with them is not the one computed)."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+                and not isinstance(node.value, bool):
+            literal = ast.get_source_segment(text, node) or repr(node.value)
+            try:
+                value = float(node.value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise ClgpError(field, f"the number {literal} overflows to {value} in double precision: {text!r}")
+            mantissa = literal.lower().split("e")[0]
+            if value == 0 and any(c in "123456789" for c in mantissa):
+                raise ClgpError(field, f"the number {literal} underflows to 0 in double precision: {text!r}")
 
 
 def _translate(node: ast.AST, t: ca.SX, field: str) -> ca.SX | float:

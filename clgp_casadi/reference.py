@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import ast
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,6 +24,10 @@ _NONSMOOTH_OPS = {
                  "OP_COPYSIGN", "OP_REMAINDER")
     if hasattr(ca, name)
 }
+
+
+#: Samples per evaluation of :meth:`Reference.check_over` (bounds its memory: (n + 1) x 65536 doubles).
+CHECK_CHUNK = 65536
 
 
 def _nonsmooth_ops(expr: ca.SX, t: ca.SX) -> list[str]:
@@ -99,13 +104,18 @@ class Reference:
         Raises
         ------
         ClgpError
-            ``reference``, for a formula :func:`~clgp_casadi.expression.parse_expression` rejects
-            or one that is not finite at t = 0.
+            ``reference``, for a formula :func:`~clgp_casadi.expression.parse_expression` rejects,
+            one that is not finite at t = 0, or one written in t that is identically 0 in double
+            precision (``sin(t)*1e-300*1e-300``).
         """
         from clgp_casadi.expression import parse_expression
 
         t = ca.SX.sym("t")
         ref = cls(parse_expression(text, t), t, label=" ".join(text.split()))
+        if ref.expr.is_zero() and "t" in {n.id for n in ast.walk(ast.parse(text.strip(), mode="eval"))
+                                          if isinstance(n, ast.Name)}:
+            raise ClgpError("reference", f"{text!r} is written in t but is identically 0 in double precision (a "
+                            "factor underflows, or its terms cancel); write 0 if a zero reference is meant")
         r0 = float(ca.Function("r0", [t], [ref.expr])(0.0))
         if not math.isfinite(r0):
             raise ClgpError("reference", f"is not finite at t = 0 (r(0) = {r0}): {text!r}")
@@ -145,6 +155,54 @@ class Reference:
             raise ClgpError("reference", f"its derivative of order {j} is not finite at t = 0 "
                             f"(r^({j})(0) = {at_zero[j]}); runs start at t = 0")
         return out
+
+    def check_over(self, T: float, dt: float, order: int) -> None:
+        """Raise unless r, r', ..., r^(order) are finite at every sample t_k = k dt of [0, T].
+
+        A run evaluates x_ref = [r .. r^(n-1)] and u_ref = r^(n) at each t_k, k = 0 .. K,
+        K = round(T / dt); all of them are computed at once by a CasADi ``map`` of the
+        derivative Function over the grid (in chunks of :data:`CHECK_CHUNK` samples).  A
+        reference that is 0 at every sample although it is not the constant 0 (a factor that
+        underflows or overflows) is refused too.
+
+        Parameters
+        ----------
+        T : float
+            Duration of the run in s.
+        dt : float
+            Sample time in s.
+        order : int
+            The plant order n: r^(0..n) are checked.
+
+        Raises
+        ------
+        ClgpError
+            ``reference``: a derivative that is not smooth enough (:meth:`derivatives`), the first
+            sample time where some r^(j) is not finite (with j and the value), or a reference
+            that is identically 0 on the grid without being the constant 0; ``T``/``dt`` for a
+            non-positive or non-finite value.
+        """
+        T, dt = positive_scalar("T", T), positive_scalar("dt", dt)
+        ders = self.derivatives(order)
+        K = int(round(T / dt))
+        chunk = min(K + 1, CHECK_CHUNK)
+        grid = ca.Function("reference_derivatives", [self.t], [ca.vertcat(*ders)]).map(chunk)
+        nonzero = False
+        for start in range(0, K + 1, chunk):
+            tk = np.minimum(np.arange(start, start + chunk), K) * dt  # the last chunk repeats t_K
+            vals = np.asarray(grid(tk.reshape(1, -1)), dtype=float)
+            bad = ~np.isfinite(vals)
+            if bad.any():
+                col = int(np.argmax(bad.any(axis=0)))
+                j = int(np.argmax(bad[:, col]))
+                name = "r" if j == 0 else f"its derivative of order {j}"
+                raise ClgpError("reference", f"{name} is not finite at t = {tk[col]:.6g} s (r^({j}) = {vals[j, col]}) "
+                                f"of {self.label!r}; a run samples r .. r^({order}) at every t_k = k dt of "
+                                f"[0, {T:g}] s")
+            nonzero = nonzero or bool(np.any(vals[0] != 0))
+        if not nonzero and not self.expr.is_zero():
+            raise ClgpError("reference", f"{self.label!r} is 0 at every sample of [0, {T:g}] s but is not the "
+                            "constant 0: a factor underflows or overflows (write 0 if a zero reference is meant)")
 
     def time_derivative(self, expr: ca.SX) -> ca.SX:
         """The partial derivative of ``expr`` in ``t`` (the reference's own time dependence).
