@@ -33,6 +33,42 @@ class SimulationDiverged(RuntimeError):
         )
 
 
+def _not_a_number(value: object) -> bool:
+    """True for a bool, a string or bytes, or a numpy array of booleans/strings: values that
+    ``float()`` would read as numbers although the user did not write one."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return True
+    return isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"
+
+
+def real_number(field: str, value: object) -> float:
+    """Return ``value`` as a float if it is a real number (not a bool, not a string), else raise.
+
+    Parameters
+    ----------
+    field : str
+        Name of the input, for the error message.
+    value : object
+        An int, float or numpy number (a 0-d numeric array is accepted).
+
+    Returns
+    -------
+    float
+        ``float(value)`` (it may be non-finite; callers check that).
+
+    Raises
+    ------
+    ClgpError
+        If ``value`` is a bool (``True`` is not 1.0 here), a string, or not a number at all.
+    """
+    if _not_a_number(value):
+        raise ClgpError(field, f"must be a number, got {type(value).__name__} {value!r}")
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ClgpError(field, f"must be a number, got {type(value).__name__} {value!r:.60}") from None
+
+
 def finite_vector(field: str, values: object, length: int | None = None) -> np.ndarray:
     """Return ``values`` as a finite 1-D float array, or raise a :class:`ClgpError`.
 
@@ -53,8 +89,12 @@ def finite_vector(field: str, values: object, length: int | None = None) -> np.n
     Raises
     ------
     ClgpError
-        If ``values`` is not numeric, not 1-D, of the wrong length or not finite.
+        If ``values`` is not numeric (a bool or a string is not a number), not 1-D, of the
+        wrong length or not finite.
     """
+    entries = values if isinstance(values, (list, tuple)) else [values]
+    if any(_not_a_number(v) for v in entries):
+        raise ClgpError(field, f"must be a list of numbers, got {values!r:.80}")
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -78,7 +118,7 @@ def positive_scalar(field: str, value: object, allow_zero: bool = False) -> floa
     field : str
         Name of the input, for the error message.
     value : object
-        Anything ``float()`` accepts.
+        A real number (:func:`real_number`: a bool or a string is refused).
     allow_zero : bool, optional
         Accept 0 (default False).
 
@@ -90,12 +130,10 @@ def positive_scalar(field: str, value: object, allow_zero: bool = False) -> floa
     Raises
     ------
     ClgpError
-        If ``value`` is not a number, not finite, negative, or 0 without ``allow_zero``.
+        If ``value`` is not a number (a bool or a string included), not finite, negative, or 0
+        without ``allow_zero``.
     """
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ClgpError(field, f"must be a number, got {value!r}") from None
+    v = real_number(field, value)
     if not np.isfinite(v):
         raise ClgpError(field, f"must be finite, got {v}")
     if v < 0 or (v == 0 and not allow_zero):

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from clgp_casadi.choices import RobustMode, check_choice
-from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.errors import ClgpError, positive_scalar, real_number
 
 
 @dataclass(frozen=True)
@@ -37,10 +37,7 @@ class RobustSettings:
     delta: float = 0.01
 
     def __post_init__(self) -> None:
-        try:
-            rho = float(self.rho)
-        except (TypeError, ValueError):
-            raise ClgpError("rho", f"must be a number, got {self.rho!r}") from None
+        rho = real_number("rho", self.rho)
         if rho != rho or abs(rho) == float("inf"):
             raise ClgpError("rho", f"must be finite, got {rho}")
         if rho <= -1:

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from clgp_casadi.choices import AccelMode, check_choice
-from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.errors import ClgpError, positive_scalar, real_number
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,10 @@ class SensorSettings:
 
     def __post_init__(self) -> None:
         try:
-            noise = tuple(float(v) for v in np.atleast_1d(np.asarray(self.meas_noise, dtype=float)))
+            entries = np.atleast_1d(np.asarray(self.meas_noise, dtype=object))
+            if entries.ndim != 1:
+                raise ValueError
+            noise = tuple(real_number("meas-noise", v) for v in entries)  # a bool or a string is no deviation
         except (TypeError, ValueError):
             raise ClgpError("meas-noise", f"must be numbers, got {self.meas_noise!r}") from None
         if not noise:
