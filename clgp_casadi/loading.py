@@ -1,8 +1,11 @@
 """Find plants: bundled models by name, or a user's plant file defining ``make_plant()``."""
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import os
 import pkgutil
+from collections.abc import Iterator
 from pathlib import Path
 
 from clgp_casadi.errors import ClgpError
@@ -28,16 +31,41 @@ def bundled_models() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules([str(models_directory())]) if not m.name.startswith("_"))
 
 
+class _ExitCalled(BaseException):
+    """Raised in place of ``os._exit(code)`` while a plant file runs (it would end the process silently)."""
+
+    def __init__(self, code: object) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+@contextlib.contextmanager
+def _no_hard_exit() -> Iterator[None]:
+    """``os._exit`` (also as ``posix._exit``) raises :class:`_ExitCalled` while user code runs."""
+    import posix
+
+    def refuse(code: object = 0) -> None:
+        raise _ExitCalled(code)
+
+    real = os._exit
+    os._exit = posix._exit = refuse  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        os._exit = posix._exit = real
+
+
 def _import_file(path: Path, module_name: str) -> object:
     spec = importlib.util.spec_from_file_location(module_name, path)
     if spec is None or spec.loader is None:
         raise ClgpError("plant file", f"cannot import {path}")
     module = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(module)
-    except ClgpError:
+        with _no_hard_exit():
+            spec.loader.exec_module(module)
+    except (ClgpError, KeyboardInterrupt):  # Ctrl-C stays an interrupt (exit 130)
         raise
-    except (Exception, SystemExit) as exc:  # SystemExit: a file that calls sys.exit() at import
+    except BaseException as exc:  # noqa: BLE001 - SystemExit, os._exit, BaseException: one line, not a traceback
         raise ClgpError("plant file", f"{path} failed to import: {_describe(exc)}") from None
     return module
 
@@ -45,7 +73,9 @@ def _import_file(path: Path, module_name: str) -> object:
 def _describe(exc: BaseException) -> str:
     if isinstance(exc, SystemExit):
         return f"it called sys.exit({exc.code!r})"
-    return f"{type(exc).__name__}: {exc}"
+    if isinstance(exc, _ExitCalled):
+        return f"it called os._exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 def _plant_from_module(module: object, where: str) -> Plant:
@@ -53,10 +83,11 @@ def _plant_from_module(module: object, where: str) -> Plant:
     if factory is None or not callable(factory):
         raise ClgpError("plant file", f"{where} does not define make_plant()")
     try:
-        plant = factory()
-    except ClgpError:
+        with _no_hard_exit():
+            plant = factory()
+    except (ClgpError, KeyboardInterrupt):
         raise
-    except (Exception, SystemExit) as exc:  # SystemExit: make_plant() called sys.exit()
+    except BaseException as exc:  # noqa: BLE001 - as at import
         raise ClgpError("plant file", f"make_plant() in {where} failed: {_describe(exc)}") from None
     if not isinstance(plant, Plant):
         raise ClgpError("plant file", f"make_plant() in {where} returned {type(plant).__name__}, not clgp_casadi.Plant")

@@ -24,11 +24,13 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
+from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.control_law import LawSettings
-from clgp_casadi.errors import ClgpError
+from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.robustness import RobustSettings
+from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 from clgp_casadi.verification.checks import DEFAULT_FLOOR_FACTOR, VerificationBox, check_samples_memory
 
@@ -245,15 +247,18 @@ def _campaign_options(camp: dict[str, Any], plants: list[tuple[str, Plant]]) -> 
     traj = camp.get("verify_trajectories", True)
     if not isinstance(traj, bool):
         raise ClgpError("campaign.verify_trajectories", f"must be true or false, got {traj!r}")
-    floor_factor = _numbers("campaign.floor_factor", [camp.get("floor_factor", DEFAULT_FLOOR_FACTOR)])[0]
+    floor_factor = _wrap("campaign.floor_factor", positive_scalar, "floor_factor",  # as --floor-factor
+                         _numbers("campaign.floor_factor", [camp.get("floor_factor", DEFAULT_FLOOR_FACTOR)])[0],
+                         allow_zero=True)
     return {"cases": cases, "seeds": seeds, "x0_spread": x0_spread, "verify_samples": n_verify,
             "plant_size": plant_size, "verify_trajectories": traj, "floor_factor": floor_factor}
 
 
 def _simulation_and_box(data: dict[str, Any]) -> tuple[SimulationSettings, VerificationBox]:
-    """``[simulation]`` (with its stack and gp sub-tables) and ``[box]`` as settings values."""
+    """``[simulation]`` (with its stack, gp, sensors and actuator sub-tables) and ``[box]`` as settings values."""
     sim = dict(data.get("simulation", {}))
-    sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {}))}
+    sub = {"stack": (StackSettings, sim.pop("stack", {})), "gp": (GPSchedule, sim.pop("gp", {})),
+           "sensors": (SensorSettings, sim.pop("sensors", {})), "actuator": (ActuatorSettings, sim.pop("actuator", {}))}
     nested = {k: _dataclass_from(f"simulation.{k}", cls, d) for k, (cls, d) in sub.items()}
     if "x0" in sim or "disturbance_scale" in sim:
         raise ClgpError("simulation", "x0 and disturbance_scale are set by campaign.x0_spread and "
@@ -337,15 +342,21 @@ def load_config(path: str | Path) -> CampaignConfig:
     Raises
     ------
     ClgpError
-        If the file does not exist, is not valid TOML, or its contents are invalid.
+        If the file does not exist, cannot be read, is not UTF-8, is not valid TOML, or its
+        contents are invalid.
     """
     p = Path(path)
     if not p.is_file():
         raise ClgpError("config", f"no such file: {p}")
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ClgpError("config", f"{p} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 by definition
+        raise ClgpError("config", f"{p} is not UTF-8 text (byte {exc.start}: {exc.reason}); TOML files are "
+                        "UTF-8") from None
+    except OSError as exc:
+        raise ClgpError("config", f"cannot read {p}: {exc.strerror or exc}") from None
     return parse_config(data, base=p.parent)
 
 
