@@ -9,7 +9,7 @@ receives each row as it finishes (``clgp campaign`` appends it to ``results.json
 """
 from __future__ import annotations
 
-import csv
+import contextlib
 import json
 import os
 import sys
@@ -18,16 +18,22 @@ import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.campaign.config import CampaignConfig, RunSpec
+from clgp_casadi.campaign.interrupt import CampaignInterrupt, raise_if_interrupted, sigint_blocked, sigint_ignored
+from clgp_casadi.campaign.outputs import RESULT_FILES, CampaignResult, check_parquet, table_columns, write_outputs
+from clgp_casadi.campaign.scheduler import DEFAULT_SCHEDULER_TIMEOUT, check_scheduler
 from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
+
+__all__ = ["DEFAULT_SCHEDULER_TIMEOUT", "LARGE_CAMPAIGN_RUNS", "RESULT_FILES", "CampaignResult", "LargeCampaignWarning",
+           "check_parquet", "check_scheduler", "estimate_seconds", "execute_run", "large_campaign_message",
+           "run_campaign", "write_outputs"]
 
 
 class LargeCampaignWarning(UserWarning):
@@ -96,9 +102,12 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
                                       "max_vdot_over_e2", "trajectory_decrease_fraction")})
         row["verify_wall_s"] = rep.wall_s
     except SimulationDiverged as exc:
+        raise_if_interrupted()
         row.update(status="diverged", message=str(exc), passed=False)
     except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crashed campaign
+        raise_if_interrupted()  # a Ctrl-C that CasADi turned into another error is still a Ctrl-C
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
+    raise_if_interrupted()  # one that CasADi dropped: the run's result may be incomplete
     return row
 
 
@@ -142,8 +151,6 @@ def dask_available() -> bool:
     return True
 
 
-#: Seconds ``--scheduler`` waits for the scheduler to answer (``--scheduler-timeout``).
-DEFAULT_SCHEDULER_TIMEOUT = 10.0
 #: Campaigns with more runs than this print a warning with the estimated time first.
 LARGE_CAMPAIGN_RUNS = 10_000
 #: Estimate of the cost of a run: seconds per simulated sample (paper preset: ~1 s for
@@ -152,53 +159,6 @@ SECONDS_PER_STEP = 3.3e-5
 SECONDS_PER_VERIFY_SAMPLE = 1e-6
 #: Called with each row as its run finishes (``write_outputs`` of a partial table, a log).
 RowSink = Callable[[dict[str, Any]], None]
-
-
-def check_scheduler(address: str, timeout: float) -> str:
-    """Return ``address`` as ``scheme://host:port`` after checking, within ``timeout`` seconds,
-    that the host resolves and something accepts TCP connections on the port; else a
-    :class:`ClgpError` naming ``scheduler``.
-
-    Parameters
-    ----------
-    address : str
-        ``tcp://HOST:PORT``, ``tls://HOST:PORT`` or ``HOST:PORT`` (then ``tcp://`` is added).
-    timeout : float
-        Connection timeout [s].
-
-    Returns
-    -------
-    str
-        The address with its scheme.
-
-    Raises
-    ------
-    ClgpError
-        If the address is malformed, the host does not resolve, or no connection is
-        accepted within ``timeout``.
-    """
-    import socket
-    from urllib.parse import urlsplit
-
-    text = address.strip() if "://" in address else f"tcp://{address.strip()}"
-    try:
-        url = urlsplit(text)
-        port = url.port
-    except ValueError:
-        port, url = None, None
-    if url is None or url.scheme not in ("tcp", "tls") or not url.hostname or port is None or " " in text:
-        raise ClgpError("scheduler", f"must be an address tcp://HOST:PORT (or HOST:PORT), got {address!r}")
-    try:
-        socket.getaddrinfo(url.hostname, port, type=socket.SOCK_STREAM)
-    except socket.gaierror as exc:
-        raise ClgpError("scheduler", f"cannot resolve host {url.hostname!r} of {address}: {exc.strerror}") from None
-    try:
-        socket.create_connection((url.hostname, port), timeout=timeout).close()
-    except OSError as exc:
-        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
-        raise ClgpError("scheduler", f"no dask scheduler reachable at {address} within {timeout:g} s "
-                        f"({reason})") from None
-    return text
 
 
 def estimate_seconds(runs: Sequence[RunSpec], workers: int) -> float:
@@ -268,7 +228,8 @@ def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar:
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        with sigint_ignored():  # the workers never see Ctrl-C: the parent stops them
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
     else:
         try:
@@ -280,10 +241,14 @@ def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar:
         futures = client.map(execute_run, list(runs), pure=False)
         for fut in dask_completed(futures):
             _collect(fut.result(), rows, sink, bar)
-    finally:
-        client.close()
+    except KeyboardInterrupt:
         if cluster is not None:
-            cluster.close()
+            _kill_local_workers(cluster)  # their runs are dropped now, not finished before closing
+        raise
+    finally:
+        client.close(timeout=2)
+        if cluster is not None:
+            cluster.close(timeout=2)
 
 
 def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: _Progress) -> None:
@@ -300,9 +265,14 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: li
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_ignore_sigint)
     try:
-        for fut in as_completed([pool.submit(execute_run, r) for r in runs]):
+        with sigint_blocked():  # the workers are spawned here and inherit the blocked SIGINT
+            futures = [pool.submit(execute_run, r) for r in runs]
+        for fut in as_completed(futures):
             _collect(fut.result(), rows, sink, bar)
         pool.shutdown(wait=True)
+    except KeyboardInterrupt:
+        _terminate_workers(pool)  # their current runs are dropped now, not waited for at exit
+        raise
     except BrokenProcessPool:
         raise ClgpError("executor", "a worker process died; spawned workers re-import the main module, so a "
                         "script must guard its entry point with `if __name__ == '__main__':` "
@@ -311,74 +281,22 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: li
         pool.shutdown(wait=False, cancel_futures=True)  # on Ctrl-C: drop the queued runs, keep the rows
 
 
-@dataclass(frozen=True)
-class CampaignResult:
-    """The table (rows sorted by run id) and how it was produced."""
+def _kill_local_workers(cluster: Any) -> None:
+    """SIGKILL the worker processes of a LocalCluster (nanny -> worker process -> pid, read defensively)."""
+    import signal
 
-    name: str
-    rows: tuple[dict[str, Any], ...]
-    executor: str
-    workers: int
-    wall_s: float
-    columns: tuple[str, ...] = field(default=())
-    #: Runs in the configuration; more than ``len(rows)`` when the campaign was interrupted.
-    planned: int = -1
-
-    @property
-    def interrupted(self) -> bool:
-        """True when the campaign stopped before every planned run finished (e.g. Ctrl-C)."""
-        return 0 <= self.planned != len(self.rows)
-
-    @property
-    def all_passed(self) -> bool:
-        """True when every run finished without error and passed its verification."""
-        return all(r.get("status") == "ok" and r.get("passed") for r in self.rows)
-
-    @property
-    def runs_per_minute(self) -> float:
-        """Throughput, 60 * runs / wall_s (NaN before any wall time was measured)."""
-        return 60.0 * len(self.rows) / self.wall_s if self.wall_s > 0 else float("nan")
-
-    def worst_first(self) -> list[dict[str, Any]]:
-        """Failed runs first, then most violations, lowest trajectory fraction, largest error."""
-        def key(r: dict[str, Any]) -> tuple[Any, ...]:
-            frac = r.get("trajectory_decrease_fraction")
-            return (r.get("status") == "ok", bool(r.get("passed")), -(r.get("violations") or 0),
-                    1.0 if frac is None else frac, -(r.get("avg_tracking_error_pct") or 0.0), r["run_id"])
-        return sorted(self.rows, key=key)
-
-    def summary_text(self, top: int = 10) -> str:
-        """The summary: a head line (runs, failures, executor, workers, wall time, runs/min)
-        and a Markdown table of the worst runs (:meth:`worst_first`).
-
-        Parameters
-        ----------
-        top : int, optional
-            Rows in the table (default 10).
-
-        Returns
-        -------
-        str
-            The text.
-        """
-        n_fail = sum(1 for r in self.rows if not (r.get("status") == "ok" and r.get("passed")))
-        done = f" (interrupted: {len(self.rows)} of {self.planned} runs)" if self.interrupted else ""
-        head = (f"campaign {self.name}{done}: {len(self.rows)} runs, {n_fail} failed or unverified; "
-                f"{self.executor} executor, {self.workers} workers, {self.wall_s:.1f} s "
-                f"({self.runs_per_minute:.1f} runs/min)")
-        cols = ["run_id", "plant", "case", "gains", "gamma", "rho", "disturbance_scale", "amplitude", "omega",
-                "seed", "status", "violations", "max_vdot_over_e2", "trajectory_decrease_fraction",
-                "avg_tracking_error_pct"]
-        lines = [head, "", "worst runs first:", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-        for r in self.worst_first()[:top]:
-            lines.append("| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |")
-        return "\n".join(lines)
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        if isinstance(pid, int):
+            with contextlib.suppress(OSError):  # already gone
+                os.kill(pid, signal.SIGKILL)
 
 
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return "" if v is None else str(v)
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM every worker process of ``pool`` (a private attribute, read defensively)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError):  # already gone: nothing to stop
+            proc.terminate()
 
 
 def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, workers: int | None = None,
@@ -447,71 +365,21 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     bar = _Progress(len(config.runs), progress)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    try:
-        if chosen == "serial":
-            for r in config.runs:
-                _collect(execute_run(r), rows, sink, bar)
-        elif chosen == "process":
-            _run_process(config.runs, n_workers, bar, rows, sink)
-        else:
-            _run_dask(config.runs, n_workers, scheduler, bar, rows, sink, timeout)
-    except KeyboardInterrupt:
-        if progress:
-            sys.stderr.write("\n")
+    with CampaignInterrupt() as stop:
+        try:
+            if chosen == "serial":
+                for r in config.runs:
+                    _collect(execute_run(r), rows, sink, bar)
+            elif chosen == "process":
+                _run_process(config.runs, n_workers, bar, rows, sink)
+            else:
+                _run_dask(config.runs, n_workers, scheduler, bar, rows, sink, timeout)
+        except KeyboardInterrupt:
+            stop.acknowledge()
+            if progress:
+                sys.stderr.write("\n")
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["run_id"])
     return CampaignResult(name=config.name, rows=tuple(rows), executor=chosen,
-                          workers=1 if chosen == "serial" else n_workers, wall_s=wall, columns=_columns(rows),
+                          workers=1 if chosen == "serial" else n_workers, wall_s=wall, columns=table_columns(rows),
                           planned=len(config.runs))
-
-
-def _columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
-    first = list(rows[0]) if rows else []
-    rest = sorted({k for r in rows for k in r} - set(first))
-    return tuple(first + rest)
-
-
-def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool = False) -> list[Path]:
-    """Write results.csv (all rows, by run id; floats at full precision) and summary.md.
-
-    Parameters
-    ----------
-    result : CampaignResult
-    out_dir : str or Path
-        Created if missing.
-    parquet : bool
-        Also write results.parquet (needs the ``parquet`` extra, pyarrow).
-
-    Returns
-    -------
-    list of Path
-        The files written.
-
-    Raises
-    ------
-    ClgpError
-        ``parquet`` requested without pyarrow installed.
-    """
-    if parquet:
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise ClgpError("parquet", "needs pyarrow: pip install 'clgp-casadi[parquet]'") from None
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path = out / "results.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(result.columns))
-        writer.writeheader()
-        for r in result.rows:
-            writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k])
-                             for k in result.columns})
-    md = out / "summary.md"
-    md.write_text(result.summary_text(top=len(result.rows)) + "\n")
-    paths = [csv_path, md]
-    if not parquet:
-        return paths
-    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in result.columns} for r in result.rows]),
-                   out / "results.parquet")
-    return paths + [out / "results.parquet"]

@@ -40,9 +40,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         For an unwritable ``--out`` or an invalid configuration file.
     """
     from clgp_casadi.campaign.config import load_config
-    from clgp_casadi.campaign.run import LargeCampaignWarning, large_campaign_message, run_campaign, write_outputs
+    from clgp_casadi.campaign.run import (
+        LargeCampaignWarning,
+        check_parquet,
+        large_campaign_message,
+        run_campaign,
+        write_outputs,
+    )
 
-    check_output_dir("--out", args.out)
+    check_output_dir("--out", args.out, inputs=[args.config])
+    check_result_set(args.out, args.config, args.force)
+    if args.parquet:
+        check_parquet()  # before any run, not after the last
     config = load_config(args.config)
     if args.verify_samples is not None:
         config = config.with_verify_samples(args.verify_samples)
@@ -70,6 +79,38 @@ def cmd_campaign(args: argparse.Namespace) -> int:
               f"{args.out}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0 if result.all_passed else EXIT_FAILED
+
+
+def check_result_set(out: str, config: str, force: bool) -> None:
+    """Refuse an ``--out`` that already holds a campaign result set, unless ``--force``.
+
+    Parameters
+    ----------
+    out : str
+        The output directory.
+    config : str
+        The campaign file (never overwritten, even with ``--force``).
+    force : bool
+        Replace an existing result set.
+
+    Raises
+    ------
+    ClgpError
+        Naming ``--out``, if ``out`` holds one of ``RESULT_FILES`` and ``force`` is False, or
+        one of them is the campaign file itself.
+    """
+    from clgp_casadi.campaign.run import RESULT_FILES
+    from clgp_casadi.errors import ClgpError
+    from clgp_casadi.safe_output import check_writable_target
+
+    found = []
+    for name in RESULT_FILES:
+        check_writable_target("--out", Path(out) / name, inputs=[config])
+        if (Path(out) / name).exists():
+            found.append(name)
+    if found and not force:
+        raise ClgpError("--out", f"{out} already holds a campaign result set ({', '.join(found)}); give --force "
+                        "to replace it, or another --out")
 
 
 def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -103,5 +144,7 @@ def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--verify-samples", type=int, default=None, help="override verify samples per run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--parquet", action="store_true", help="also write results.parquet (needs the parquet extra)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the result set (results.csv, summary.md, ...) already in --out (default: refuse)")
     p.set_defaults(func=cmd_campaign)
     return p
