@@ -215,7 +215,8 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
     Raises
     ------
     ClgpError
-        ``learning_end`` when the learning window is empty; as
+        ``learning_end`` when the learning window is empty; ``state_limit`` with more values
+        than the plant order; as
         :func:`~clgp_casadi.simulation.simulate` for the confirming run.
     """
     with single_threaded_blas():  # small matrices: threads only cost (see blas_threads)
@@ -234,6 +235,10 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
         raise ClgpError("learning_end", "must be > 0 to design an exciting reference")
     ex = excitation
     q, n = ex.sines, plant.order
+    if len(ex.state_limit) > n:
+        raise ClgpError("state_limit", f"has {len(ex.state_limit)} values but plant {plant.name} has order {n}: "
+                        f"at most {n} (bounds on |r|{', ' if n > 1 else ''}"
+                        f"{', '.join(f'|r^({j})|' for j in range(1, n))})")
     proxy = _Proxy(plant, q, t_end, max(ex.proxy_dt, sim.dt), law.gamma, sim.stack)
     rng = np.random.default_rng(ex.seed)
     lo, hi = math.log(ex.omega_min), math.log(ex.omega_max)

@@ -46,6 +46,33 @@ class Default:
         return ",".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
 
 
+class RecordGiven(argparse.Action):
+    """Store the value like ``store`` and note that the option was given (``given(args, dest)``)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}__given", True)
+
+
+def given(args: argparse.Namespace, dest: str) -> bool:
+    """True when the option of ``dest`` (added with ``action=RecordGiven``) was on the command line.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    dest : str
+        The option's destination (``"delta"``).
+
+    Returns
+    -------
+    bool
+        Whether the user gave it (its default does not count).
+    """
+    return bool(getattr(args, f"{dest}__given", False))
+
+
 def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
     """Replace every :class:`Default` left in ``args`` (an option not given) by its value.
 
@@ -98,9 +125,13 @@ def float_list(field: str, count: int | None = None) -> Any:
     """
     def parse(text: str) -> list[float]:
         try:
-            vals = [float(v) for v in text.split(",") if v.strip()]
+            parts = text.split(",")
+            if any(not v.strip() for v in parts):  # "1,,2" is not [1, 2]: a value is missing
+                raise ValueError
+            vals = [float(v) for v in parts]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"{field} must be comma-separated numbers (none empty), "
+                                             f"got {text!r}") from None
         if count is not None and len(vals) != count:
             raise argparse.ArgumentTypeError(f"{field} needs {count} numbers, got {text!r}")
         return vals

@@ -80,7 +80,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
 
-    check_output_dir("--out", args.out)
+    check_output_dir("--out", args.out, inputs=[args.plant])  # empty, a link loop, a dangling link, the package
     check_gp_points(args.gp_points)
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)

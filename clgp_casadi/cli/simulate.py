@@ -7,8 +7,17 @@ import warnings
 from typing import Any
 
 from clgp_casadi.choices import Ablation, AccelMode, GPTarget
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, choices, float_list, resolve_defaults
-from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.args import (
+    Default,
+    RecordGiven,
+    add_design_options,
+    add_run_options,
+    choices,
+    float_list,
+    given,
+    resolve_defaults,
+)
+from clgp_casadi.cli.common import PLOT_SUFFIXES, check_distinct, check_output_file, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
@@ -46,6 +55,8 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
+    sensors.noise_std(plant.order)  # the count is checked even when every value is 0 (then nothing is drawn)
+    check_delta_mode(args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
                                                               delta=_delta(args.delta, des, sensors)),
                       cl_step=args.cl_step)
@@ -58,6 +69,27 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     )
     return {"plant": plant, "design": des, "law": law, "settings": settings,
             "reference": chosen_reference(args, plant, des, law, settings)}
+
+
+def check_delta_mode(args: argparse.Namespace) -> None:
+    """``--delta`` acts only with ``--robust-mode boundary_layer``: refuse it with ``sign``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Reads whether ``--delta`` was given (:func:`~clgp_casadi.cli.args.given`) and
+        ``robust_mode``.
+
+    Raises
+    ------
+    ClgpError
+        Naming ``delta``, if it was given with ``--robust-mode sign``.
+    """
+    from clgp_casadi.errors import ClgpError
+
+    if given(args, "delta") and args.robust_mode != "boundary_layer":
+        raise ClgpError("delta", f"acts only with --robust-mode boundary_layer, got --robust-mode {args.robust_mode} "
+                        "(sgn(b^T P e) has no width)")
 
 
 def _delta(text: str, des: Any, sensors: Any) -> float:
@@ -100,7 +132,8 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
     Raises
     ------
     ClgpError
-        If ``--state-limit`` is given without ``--reference auto``, or the formula is invalid.
+        If ``--state-limit`` is given without ``--reference auto``, the formula is invalid, or
+        the reference is not finite somewhere on the run's grid (:func:`checked`).
     """
     from clgp_casadi.reference import Reference
 
@@ -109,9 +142,14 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
             from clgp_casadi.errors import ClgpError
 
             raise ClgpError("state-limit", "applies only with --reference auto")
-        return Reference.sinusoid(args.amplitude, args.omega)
+        return checked(Reference.sinusoid(args.amplitude, args.omega), plant, settings)
     if args.reference.strip() != "auto":
-        return Reference.parse(args.reference)
+        if args.state_limit is not None:
+            from clgp_casadi.errors import ClgpError
+
+            raise ClgpError("state-limit", "applies only with --reference auto (a formula reference is used as "
+                            "written)")
+        return checked(Reference.parse(args.reference), plant, settings)
     from clgp_casadi.excitation import ExcitationSettings, design_reference
 
     ex = ExcitationSettings() if args.state_limit is None else ExcitationSettings(state_limit=tuple(args.state_limit))
@@ -119,7 +157,34 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
     pr = chosen.proxy
     print(f"designed reference r(t) = {chosen.expression} (proxy stack lambda_min {pr['lambda_min']:.3g}, "
           f"default 0.5*sin(t): {pr['default_lambda_min']:.3g}; search {pr['wall_s']:.2f} s)")
-    return chosen.reference
+    return checked(chosen.reference, plant, settings)
+
+
+def checked(reference: Any, plant: Any, settings: Any) -> Any:
+    """``reference`` after :meth:`~clgp_casadi.reference.Reference.check_over` on the run's grid.
+
+    Parameters
+    ----------
+    reference : Reference
+        r(t).
+    plant : Plant
+        Its order n: r .. r^(n) are checked.
+    settings : SimulationSettings
+        T and dt of the run.
+
+    Returns
+    -------
+    Reference
+        ``reference`` itself.
+
+    Raises
+    ------
+    ClgpError
+        ``reference``, at the first sample of [0, T] where some r^(j) is not finite, or for a
+        reference identically 0 by underflow.
+    """
+    reference.check_over(settings.T, settings.dt, plant.order)
+    return reference
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -145,8 +210,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from clgp_casadi.simulation import simulate
 
     resolve_defaults(args)
-    check_output_file("--json", args.json)
-    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
+    check_output_file("--json", args.json, inputs=[args.plant])
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES, inputs=[args.plant])
+    check_distinct({"--json": args.json, "--plot": args.plot})
     inputs = simulation_inputs(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -218,7 +284,8 @@ def add_interface_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--accel", choices=choices(AccelMode), default=Default(sensors, "accel"),
                    help="measured: x_n' is measured (the paper); estimated: integral concurrent learning "
                    "and an observer's estimate of x_n' (default %(default)s)")
-    p.add_argument("--delta", default=Default("clgp_casadi.robustness:RobustSettings", "delta"), metavar="D|auto",
+    p.add_argument("--delta", action=RecordGiven, default=Default("clgp_casadi.robustness:RobustSettings", "delta"),
+                   metavar="D|auto",
                    help="boundary-layer width of --robust-mode boundary_layer; auto: 3 sigma_s, sigma_s the "
                    "noise of b^T P e from --meas-noise (default %(default)s)")
     add_actuator_options(p)

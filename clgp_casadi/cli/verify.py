@@ -13,8 +13,16 @@ import sys
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, float_list, resolve_defaults
-from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.args import (
+    Default,
+    RecordGiven,
+    add_design_options,
+    add_run_options,
+    float_list,
+    given,
+    resolve_defaults,
+)
+from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_distinct, check_output_file, write_json
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -37,6 +45,12 @@ def cmd_verify(args: argparse.Namespace) -> int:
     """
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import chosen_reference
+    from clgp_casadi.errors import ClgpError, positive_scalar
+
+    positive_scalar("sampled_loop tolerance", args.sampled_tolerance)  # a bad value first, then the conflict
+    if args.no_trajectories and given(args, "sampled_tolerance"):
+        raise ClgpError("sampled-tolerance", "judges the simulated runs, and --no-trajectories simulates none; "
+                        "drop one of the two")
     from clgp_casadi.control_law import LawSettings
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
@@ -44,8 +58,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from clgp_casadi.simulation import SimulationSettings
     from clgp_casadi.verification.checks import VerificationBox, verify
 
-    check_output_file("--json", args.json)
-    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
+    check_output_file("--json", args.json, inputs=[args.plant])
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES, inputs=[args.plant])
+    check_distinct({"--json": args.json, "--plot": args.plot})
     plant = load_plant(args.plant)
     des = design(plant, gains=args.gains, poles=args.poles)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
@@ -170,7 +185,8 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--floor-factor", type=float, default=Default(ver, "floor_factor"),
                    help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default %(default)s)")
-    p.add_argument("--sampled-tolerance", type=float, default=Default(ver, "sampled_tolerance"), metavar="F",
+    p.add_argument("--sampled-tolerance", type=float, action=RecordGiven, default=Default(ver, "sampled_tolerance"),
+                   metavar="F",
                    help="the sampled loop passes when its ultimate bound on ||e|| is <= F max ||x_ref|| "
                    "(default %(default)s)")
     p.set_defaults(func=cmd_verify)
