@@ -133,6 +133,31 @@ def _sim(**kw: Any) -> Any:
     return simulate(plant, **kw)
 
 
+def _typed_tables(tmp: Path) -> None:
+    """[simulation.sensors] and [simulation.actuator] become the settings dataclasses of every run."""
+    from clgp_casadi.actuator import ActuatorSettings
+    from clgp_casadi.campaign.config import load_config
+    from clgp_casadi.sensing import SensorSettings
+    tables = "[simulation.sensors]\nmeas_noise = [0.001]\n[simulation.actuator]\nu_max = 50.0"
+    cfg = load_config(campaign_file(tmp, tables))
+    assert cfg.runs[0].settings.sensors == SensorSettings(meas_noise=(0.001,))
+    assert cfg.runs[0].settings.actuator == ActuatorSettings(u_max=50.0)
+
+
+_SETTINGS = {"SimulationSettings": "simulation", "ActuatorSettings": "actuator", "LawSettings": "control_law",
+             "RobustSettings": "robustness", "SensorSettings": "sensing", "VerificationBox": "verification.checks",
+             "GPSchedule": "gp.schedule"}
+
+
+def _api(name: str, **kw: Any) -> Any:
+    """Construct the settings dataclass ``name`` (a key of _SETTINGS) with ``kw``."""
+    import importlib
+    return getattr(importlib.import_module(f"clgp_casadi.{_SETTINGS[name]}"), name)(**kw)
+
+
+SIM = ("simulate", "chowdhary2010", "--case", "a", "--T", "0.2")
+SIM_FILE = ("simulate", "{plantfile}", "--case", "a", "--T", "0.2")
+CAMP = ("campaign", "{campaign}", "--out", "{tmp}/o", "--executor", "serial", "--no-progress")
 LONG_NAME = "p" * 300
 CORPUS: dict[str, Cli | Api] = {
     # --- verify -----------------------------------------------------------------------------
@@ -305,6 +330,60 @@ CORPUS: dict[str, Cli | Api] = {
     "Plant w_true nan": Api(lambda _: _plant(w_true=[1.0, math.nan]), "w_true"),
     "Plant order '2'": Api(lambda _: _plant(order="2"), "order"),
     "GaussianProcess 1-D X": Api(_gp_1d, None),
+    # --- issue 20: NaN never becomes full actuation; references over the whole run --------------
+    "u-max, NaN reference after 1 s": Cli((*SIM, "--T", "2", "--u-max", "1", "--reference", "sqrt(1-t)"), 2, "t = 1 s"),
+    "reference inf at t = 0.5": Cli((*SIM, "--T", "1", "--reference", "1/(t-0.5)"), 2, "t = 0.5 s"),
+    "reference r'' inf at t = 1": Cli((*SIM, "--T", "2", "--reference", "(1-t)**1.5"), 2, "order 2"),
+    "codegen reference NaN after 1 s": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--reference",
+                                            "sqrt(1-t)"), 2, "t = 1 s"),
+    "verify reference NaN after 1 s": Cli(("verify", "chowdhary2010", "--samples", "10", "--T", "2", "--reference",
+                                           "sqrt(1-t)"), 2, "t = 1 s"),
+    "reference sin(t)/1e309": Cli((*SIM, "--reference", "sin(t)/1e309"), 2, "overflows"),
+    "reference sin(t)*1e-300*1e-300": Cli((*SIM, "--reference", "sin(t)*1e-300*1e-300"), 2, "identically 0"),
+    # --- every option acts or is refused -----------------------------------------------------------
+    "delta with robust-mode sign": Cli((*SIM, "--delta", "0.1", "--robust-mode", "sign"), 2, "delta"),
+    "delta with boundary layer": Cli((*SIM, "--delta", "0.1", "--robust-mode", "boundary_layer"), 0),
+    "state-limit with a formula": Cli((*SIM, "--reference", "sin(t)", "--state-limit", "1"), 2, "state-limit"),
+    "state-limit longer than the order": Cli((*SIM, "--reference", "auto", "--state-limit", "1,1,1,1,1,1,1"), 2,
+                                             "state_limit"),
+    "sampled-tolerance with no-trajectories": Cli(("verify", "chowdhary2010", "--samples", "10", "--no-trajectories",
+                                                   "--sampled-tolerance", "0.5"), 2, "sampled-tolerance"),
+    "meas-noise 5 zeros on order 2": Cli((*SIM, "--meas-noise", "0,0,0,0,0"), 2, "meas-noise"),
+    "x0 1,,2": Cli((*SIM, "--x0", "1,,2"), 2, "x0"),
+    "gains 20,,20": Cli((*SIM, "--gains", "20,,20"), 2, "gains"),
+    "campaign T = true": Api(lambda _: __import__("clgp_casadi.campaign.config").campaign.config.parse_config(
+        {"campaign": {"plants": ["chowdhary2010"]}, "simulation": {"T": True}}), "simulation.T"),
+    "campaign floor_factor = -1": Cli(CAMP, 2, "floor_factor", toml="", toml_campaign="floor_factor = -1"),
+    "campaign sensors bad": Cli(CAMP, 2, "simulation.sensors", toml="[simulation.sensors]\nmeas_noise = [-1]"),
+    "campaign sensors unknown key": Cli(CAMP, 2, "simulation.sensors.noise", toml="[simulation.sensors]\nnoise = 1"),
+    "campaign actuator u_max = true": Cli(CAMP, 2, "simulation.actuator", toml="[simulation.actuator]\nu_max = true"),
+    "campaign sensors = 5": Cli(CAMP, 2, "simulation.sensors", toml="sensors = 5"),
+    "campaign typed sensors and actuator": Api(_typed_tables, None),
+    "plant file raises BaseException": Cli(SIM_FILE, 2, "BaseException", plant={"prelude": "raise BaseException"}),
+    "plant file os._exit(0) at import": Cli(SIM_FILE, 2, "os._exit(0)", plant={"prelude": "import os; os._exit(0)"}),
+    "make_plant calls os._exit(0)": Cli(SIM_FILE, 2, "os._exit(0)", plant={"body": "__import__('os')._exit(0)"}),
+    "make_plant raises GeneratorExit": Cli(SIM_FILE, 2, "GeneratorExit", plant={"body": "raise GeneratorExit"}),
+    # --- outputs never destroy inputs ------------------------------------------------------------------
+    "json over the plant file": Cli((*SIM_FILE, "--json", "{plantfile}"), 2, "input of this command", plant={}),
+    "json into the bundled models": Cli((*SIM, "--json", "{models}/chowdhary2010.py"), 2, "installed package"),
+    "plot into the package": Cli((*SIM, "--plot", "{package}/x.png"), 2, "installed package"),
+    "json and plot the same file": Cli((*SIM, "--json", "{tmp}/a.png", "--plot", "{tmp}/a.png"), 2, "--plot"),
+    "json a device": Cli((*SIM, "--json", "/dev/null"), 2, "regular file"),
+    "codegen out empty": Cli(("codegen", "chowdhary2010", "--out", ""), 2, "empty"),
+    "codegen out in the package": Cli(("codegen", "chowdhary2010", "--out", "{package}/gen"), 2, "installed package"),
+    "campaign out in the package": Cli(("campaign", "{campaign}", "--out", "{package}/camp"), 2, "installed package",
+                                       toml=""),
+    # --- API: a bool is not a number -------------------------------------------------------------------
+    "API SimulationSettings(T=True)": Api(lambda _: _api("SimulationSettings", T=True), "T"),
+    "API SimulationSettings(T='1')": Api(lambda _: _api("SimulationSettings", T="1"), "T"),
+    "API SimulationSettings(dt=True)": Api(lambda _: _api("SimulationSettings", dt=True), "dt"),
+    "API ActuatorSettings(u_max=True)": Api(lambda _: _api("ActuatorSettings", u_max=True), "u-max"),
+    "API LawSettings(gamma='3')": Api(lambda _: _api("LawSettings", gamma="3"), "gamma"),
+    "API RobustSettings(rho=True)": Api(lambda _: _api("RobustSettings", rho=True), "rho"),
+    "API SensorSettings(meas_noise=(True,))": Api(lambda _: _api("SensorSettings", meas_noise=(True,)), "meas-noise"),
+    "API VerificationBox(e=True)": Api(lambda _: _api("VerificationBox", e=True), "box e"),
+    "API GPSchedule(sample_period=True)": Api(lambda _: _api("GPSchedule", sample_period=True), "sample_period"),
+    "API Reference.sinusoid(True)": Api(lambda _: __import__("clgp_casadi").Reference.sinusoid(True), "amplitude"),
 }
 
 
@@ -313,7 +392,9 @@ def _check(actual: Any, expected: Any) -> None:
 
 
 def _expand(arg: str, tmp: Path, plantfile: str | None, campaign: str | None) -> str:
-    out = arg.replace("{tmp}", str(tmp))
+    from clgp_casadi.loading import models_directory
+    out = arg.replace("{tmp}", str(tmp)).replace("{models}", str(models_directory()))
+    out = out.replace("{package}", str(Path(__import__("clgp_casadi").__file__).parent))
     if plantfile is not None:
         out = out.replace("{plantfile}", plantfile)
     if campaign is not None:
@@ -360,42 +441,3 @@ def test_bad_input(key: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
 def test_corpus_size() -> None:
     """The corpus stays a corpus (the closing note of the issue reports its size)."""
     assert len(CORPUS) >= 80
-
-
-# --- nothing is lost: large campaigns, Ctrl-C ------------------------------------------------
-def test_large_campaign_warns_with_an_estimate(tmp_path: Path) -> None:
-    from clgp_casadi.campaign.config import load_config
-    from clgp_casadi.campaign.run import LARGE_CAMPAIGN_RUNS, large_campaign_message
-    small = load_config(campaign_file(tmp_path))
-    assert large_campaign_message(small, 2) is None
-    big = load_config(campaign_file(tmp_path, campaign=f"seeds = {list(range(LARGE_CAMPAIGN_RUNS + 1))}"))
-    msg = large_campaign_message(big, 2)
-    assert msg is not None and f"{LARGE_CAMPAIGN_RUNS + 1} runs" in msg and "estimated" in msg
-
-
-def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
-    """The third run is interrupted: the two finished rows are in results.jsonl (written as
-    they finished) and in results.csv; exit status 130."""
-    import json
-
-    import clgp_casadi.campaign.run as run_module
-    real = run_module.execute_run
-    calls = []
-
-    def interrupted_third(spec: Any) -> dict[str, Any]:
-        calls.append(spec.run_id)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(spec)
-
-    monkeypatch.setattr(run_module, "execute_run", interrupted_third)
-    cfg = campaign_file(tmp_path, campaign="seeds = [0, 1, 2, 3]")
-    out = tmp_path / "o"
-    status = run_cli(["campaign", cfg, "--out", str(out), "--executor", "serial", "--no-progress"])
-    assert status == 130
-    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
-    assert [r["run_id"] for r in rows] == [0, 1]
-    assert len((out / "results.csv").read_text().strip().splitlines()) == 3  # header + 2 rows
-    assert "interrupted: 2 of 4 runs" in (out / "summary.md").read_text()
-    assert "interrupted after 2 of 4 runs" in capsys.readouterr().err

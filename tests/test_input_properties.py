@@ -131,3 +131,84 @@ def test_conjugate_pairs_accepted_unpaired_rejected(a: float, b: float, r: float
     with pytest.raises(ClgpError) as info:
         design(2, poles=[complex(a, b), r])
     assert info.value.field == "poles"
+
+
+# --- issue 20: NaN-safe limits, whole-run references, options that act or are refused -------------
+@FAST
+@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(min_value=1e-3, max_value=1e3))
+def test_saturation_is_a_clamp_that_passes_nan(z: float, limit: float) -> None:
+    """sat_L(z) equals numpy's clip for every number (+-inf included) and is NaN for NaN (never -L)."""
+    from clgp_casadi.actuator import nan_safe_sat
+    sym = ca.SX.sym("z")
+    out = float(ca.Function("sat", [sym], [nan_safe_sat(sym, limit)])(z))
+    if np.isnan(z):
+        assert np.isnan(out)
+    else:
+        assert out == float(np.clip(z, -limit, limit))  # exact: both return z or +-L
+
+
+@FAST
+@given(st.lists(st.sampled_from(["1", "-2.5", "", " ", "x", "1e3", "nan"]), min_size=1, max_size=5))
+def test_float_list_refuses_empty_entries(parts: list[str]) -> None:
+    text = ",".join(parts)
+    ok = all(p.strip() and p.strip() != "x" for p in parts)
+    try:
+        vals = float_list("x0")(text)
+    except argparse.ArgumentTypeError:
+        assert not ok
+    else:
+        assert ok and len(vals) == len(parts)
+
+
+@FAST
+@given(st.floats(min_value=0.05, max_value=2.0), st.floats(min_value=0.1, max_value=3.0))
+def test_reference_checked_at_the_first_bad_sample(c: float, a: float) -> None:
+    """r = a sqrt(c - t) over [0, 1] with dt = 0.01: refused iff some t_k >= c (r' = -inf at t = c,
+    r = NaN beyond), naming the first such t_k (numpy on the same grid is the reference)."""
+    from clgp_casadi.reference import Reference
+    t = ca.SX.sym("t")
+    ref = Reference(a * ca.sqrt(c - t), t)
+    grid = np.arange(101) * 0.01
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bad = ~np.isfinite(a / np.sqrt(c - grid))  # r' and r'' are finite exactly where 1 / sqrt(c - t) is
+    if not bad.any():
+        ref.check_over(1.0, 0.01, 2)
+        return
+    with pytest.raises(ClgpError) as info:
+        ref.check_over(1.0, 0.01, 2)
+    reported = float(re.search(r"t = (\S+) s", info.value.problem).group(1))  # type: ignore[union-attr]
+    assert abs(reported - grid[bad][0]) < 1e-5  # printed with 6 significant digits
+
+
+@FAST
+@given(st.one_of(st.booleans(), st.text(max_size=4), st.floats(allow_nan=True, allow_infinity=True),
+                 st.integers(-5, 5)))
+def test_positive_scalar_refuses_bools_and_strings(value: object) -> None:
+    from clgp_casadi.errors import positive_scalar
+    ok = not isinstance(value, (bool, str)) and np.isfinite(value) and value > 0  # type: ignore[operator]
+    try:
+        assert positive_scalar("T", value) == float(value)  # type: ignore[arg-type]
+    except ClgpError as exc:
+        assert exc.field == "T" and not ok
+    else:
+        assert ok
+
+
+@FAST
+@given(st.booleans(), st.sampled_from(["sign", "boundary_layer"]), st.booleans())
+def test_delta_acts_or_is_refused(give_delta: bool, mode: str, zero_noise_wrong_count: bool) -> None:
+    """--delta is refused exactly with --robust-mode sign; --meas-noise of a wrong count is refused even at 0."""
+    from clgp_casadi.cli.simulate import simulation_inputs
+    from clgp_casadi.robustness import RobustSettings
+    argv = ["simulate", "chowdhary2010", "--case", "a", "--T", "0.1", "--robust-mode", mode]
+    argv += ["--delta", "0.05"] if give_delta else []
+    argv += ["--meas-noise", "0,0,0,0"] if zero_noise_wrong_count else []
+    args = build_parser().parse_args(argv)
+    try:
+        inputs = simulation_inputs(args)
+    except ClgpError as exc:
+        assert (give_delta and mode == "sign") or zero_noise_wrong_count
+        assert exc.field in ("delta", "meas-noise")
+    else:
+        assert not (give_delta and mode == "sign") and not zero_noise_wrong_count
+        assert inputs["law"].robust.delta == (0.05 if give_delta else RobustSettings().delta)  # the given width acts
