@@ -20,9 +20,62 @@ import pytest
 from clgp_casadi.campaign.interrupt import CampaignInterrupt, interrupt_pending
 from clgp_casadi.campaign.scheduler import check_scheduler
 from clgp_casadi.errors import ClgpError
-from tests.test_bad_inputs import campaign_file, run_cli
 
-'''"$(cat /tmp/moved.txt)"'''
+
+def run_cli(argv: list[str]) -> int:
+    """``clgp ARGV``; argparse's own usage errors exit via SystemExit."""
+    from clgp_casadi.cli import main
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else 1
+
+
+def campaign_file(tmp: Path, campaign: str = "") -> str:
+    """A small campaign (case a, T = 0.2 s, 200 verification samples)."""
+    path = tmp / "sweep.toml"
+    path.write_text(f'[campaign]\nplants = ["chowdhary2010"]\ncases = ["a"]\nverify_samples = 200\n{campaign}\n'
+                    "[simulation]\nT = 0.2\n")
+    return str(path)
+
+
+# --- nothing is lost: large campaigns, Ctrl-C ------------------------------------------------
+def test_large_campaign_warns_with_an_estimate(tmp_path: Path) -> None:
+    from clgp_casadi.campaign.config import load_config
+    from clgp_casadi.campaign.run import LARGE_CAMPAIGN_RUNS, large_campaign_message
+    small = load_config(campaign_file(tmp_path))
+    assert large_campaign_message(small, 2) is None
+    big = load_config(campaign_file(tmp_path, campaign=f"seeds = {list(range(LARGE_CAMPAIGN_RUNS + 1))}"))
+    msg = large_campaign_message(big, 2)
+    assert msg is not None and f"{LARGE_CAMPAIGN_RUNS + 1} runs" in msg and "estimated" in msg
+
+
+def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """The third run is interrupted: the two finished rows are in results.jsonl (written as
+    they finished) and in results.csv; exit status 130."""
+    import json
+
+    import clgp_casadi.campaign.run as run_module
+    real = run_module.execute_run
+    calls = []
+
+    def interrupted_third(spec: Any) -> dict[str, Any]:
+        calls.append(spec.run_id)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(spec)
+
+    monkeypatch.setattr(run_module, "execute_run", interrupted_third)
+    cfg = campaign_file(tmp_path, campaign="seeds = [0, 1, 2, 3]")
+    out = tmp_path / "o"
+    status = run_cli(["campaign", cfg, "--out", str(out), "--executor", "serial", "--no-progress"])
+    assert status == 130
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert [r["run_id"] for r in rows] == [0, 1]
+    assert len((out / "results.csv").read_text().strip().splitlines()) == 3  # header + 2 rows
+    assert "interrupted: 2 of 4 runs" in (out / "summary.md").read_text()
+    assert "interrupted after 2 of 4 runs" in capsys.readouterr().err
 
 
 # --- a Ctrl-C that CasADi swallows is raised again --------------------------------------------

@@ -14,7 +14,24 @@ import pytest
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.loading import models_directory
 from clgp_casadi.safe_output import atomic_write, atomic_write_text, check_distinct, check_writable_target
-from tests.test_bad_inputs import plant_file, run_cli
+
+
+def run_cli(argv: list[str]) -> int:
+    """``clgp ARGV``; argparse's own usage errors exit via SystemExit."""
+    from clgp_casadi.cli import main
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else 1
+
+
+def plant_file(tmp: Path) -> str:
+    """A valid order-2 plant file."""
+    path = tmp / "plant_file.py"
+    path.write_text("import casadi as ca\nfrom clgp_casadi import Plant\n\n\ndef make_plant():\n"
+                    "    return Plant(name='user_plant', order=2, regressor=lambda x: [ca.sin(x[0]), x[1]],\n"
+                    "                 w_true=[1.0, -1.0])\n")
+    return str(path)
 
 
 def _disk_full(tmp: Path) -> None:
