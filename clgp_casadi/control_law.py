@@ -18,7 +18,7 @@ import casadi as ca
 
 from clgp_casadi.concurrent_learning import CL_STEPS, CLStep, cl_update
 from clgp_casadi.design import Design
-from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.errors import ClgpError, check_types, positive_scalar
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.robustness import RobustSettings, robust_term
@@ -40,6 +40,7 @@ class LawSettings:
 
     def __post_init__(self) -> None:
         positive_scalar("gamma", self.gamma)
+        check_types(robust=(self.robust, RobustSettings))
         if self.cl_step not in CL_STEPS:
             raise ClgpError("cl_step", f"must be one of {', '.join(CL_STEPS)}, got {self.cl_step!r}")
 

@@ -83,6 +83,8 @@ class ExcitationSettings:
             raise ClgpError("omega_max", f"[omega_min, omega_max] cannot hold {self.sines} frequencies "
                             f"a factor {self.min_ratio} apart")
         positive_scalar("proxy_dt", self.proxy_dt)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ClgpError("seed", f"must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass(frozen=True)

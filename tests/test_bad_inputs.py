@@ -383,6 +383,7 @@ CORPUS: dict[str, Cli | Api] = {
     "API SensorSettings(meas_noise=(True,))": Api(lambda _: _api("SensorSettings", meas_noise=(True,)), "meas-noise"),
     "API VerificationBox(e=True)": Api(lambda _: _api("VerificationBox", e=True), "box e"),
     "API GPSchedule(sample_period=True)": Api(lambda _: _api("GPSchedule", sample_period=True), "sample_period"),
+    "API LawSettings(robust=True)": Api(lambda _: _api("LawSettings", robust=True), "robust"),
     "API Reference.sinusoid(True)": Api(lambda _: __import__("clgp_casadi").Reference.sinusoid(True), "amplitude"),
 }
 
