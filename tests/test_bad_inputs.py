@@ -383,6 +383,9 @@ CORPUS: dict[str, Cli | Api] = {
     "API SensorSettings(meas_noise=(True,))": Api(lambda _: _api("SensorSettings", meas_noise=(True,)), "meas-noise"),
     "API VerificationBox(e=True)": Api(lambda _: _api("VerificationBox", e=True), "box e"),
     "API GPSchedule(sample_period=True)": Api(lambda _: _api("GPSchedule", sample_period=True), "sample_period"),
+    "verify(reference NaN after 1 s)": Api(lambda _: __import__("clgp_casadi").verify(
+        _paper(), samples=10, cases=("a",), reference="sqrt(1-t)",
+        settings=__import__("clgp_casadi.simulation").simulation.SimulationSettings(T=2.0)), "reference"),
     "API LawSettings(robust=True)": Api(lambda _: _api("LawSettings", robust=True), "robust"),
     "API Reference.sinusoid(True)": Api(lambda _: __import__("clgp_casadi").Reference.sinusoid(True), "amplitude"),
 }

@@ -770,6 +770,9 @@ def verify(
         raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
     if trajectories:
         settings.check_size(plant.order, plant.m)
+        if reference is not None:  # every sample of the runs, before any work (Reference.check_over)
+            from clgp_casadi.reference import as_reference
+            as_reference(reference).check_over(settings.T, settings.dt, plant.order)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.n != plant.order:
