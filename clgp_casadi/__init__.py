@@ -7,7 +7,7 @@ line starts without python-control or matplotlib::
     from clgp_casadi import Plant, load_plant, design, simulate, verify, generate_controller
 
 Plumbing (``build_library``, ``PredictorCallback``, ``lyapunov_function_of_gains``, ...)
-is imported from its module (``clgp_casadi.codegen.build``, ``clgp_casadi.gp.compensator``,
+is imported from its module (``clgp_casadi.jit``, ``clgp_casadi.gp.compensator``,
 ``clgp_casadi.design``, ...).
 """
 from __future__ import annotations
@@ -42,7 +42,7 @@ __all__ = ["bundled_models", "CallbackCompensator", "CasadiMeanCompensator", "Cl
     "SimulationDiverged", "SimulationResult", "SimulationSettings", "StackSettings", "VerificationReport",
     "verify"]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
-__version__ = "0.1.0"
+from clgp_casadi.versions import __version__ as __version__  # noqa: E402  (written once, in versions)
 
 if TYPE_CHECKING:  # what static checkers and IDEs see; at run time the names load lazily
     from clgp_casadi.codegen.controller import generate_controller

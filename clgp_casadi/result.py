@@ -12,6 +12,7 @@ from clgp_casadi.design import Design
 from clgp_casadi.diagnostics import per_weight_error_pct
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
+from clgp_casadi.versions import plain_json
 
 #: Per-sample quantities logged by the simulation step, in this order.
 LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next",
@@ -28,7 +29,8 @@ class SimulationResult:
 
     ``t`` (K+1), ``x``, ``x_ref``, ``e`` (K+1 x n), ``w`` (K+1 x m); per sample (K):
     ``u`` and its terms ``terms[name]``, ``V``, ``s = b^T P e``, ``phi``.
-    ``metrics`` is the JSON dictionary of docs/reference/json.md.
+    ``metrics`` is the JSON dictionary of docs/reference/json.md; ``law``, ``settings`` and
+    ``reference`` are what made the run.
     """
 
     plant: Plant
@@ -43,6 +45,10 @@ class SimulationResult:
     phi: np.ndarray
     phases: tuple[tuple[float, float], ...]
     metrics: dict[str, Any]
+    #: What made the run: the law settings, the run settings and r(t) (so callers need not re-thread them).
+    law: Any = None
+    settings: Any = None
+    reference: Reference | None = None
 
     @property
     def u(self) -> np.ndarray:
@@ -55,8 +61,11 @@ class SimulationResult:
         return self.terms["V"]
 
     def to_json(self) -> dict[str, Any]:
-        """The simulate JSON (docs/reference/json.md) (plain Python types only)."""
-        return copy.deepcopy(self.metrics)
+        """The simulate JSON (docs/reference/json.md) (plain Python types only): the metrics and
+        ``"versions"`` (:func:`clgp_casadi.versions.versions`)."""
+        from clgp_casadi.versions import versions
+
+        return {**copy.deepcopy(self.metrics), "versions": versions()}
 
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
@@ -154,13 +163,15 @@ class SimulationResult:
                          "gp_target": settings.gp.target, "x0": None if settings.x0 is None else list(settings.x0),
                          "meas_noise": list(settings.sensors.meas_noise), "seed": settings.sensors.seed,
                          "accel": settings.sensors.accel, "u_max": settings.actuator.u_max,
-                         "rate_max": settings.actuator.rate_max, "delay": settings.actuator.delay},
+                         "rate_max": settings.actuator.rate_max, "delay": settings.actuator.delay,
+                         # complete: every field of the law and run settings (nested dataclasses)
+                         "law": plain_json(law), "simulation": plain_json(settings)},
             "gp": gp,
             # fraction of samples where the actuator applied something else than the (delayed) command
             "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
         }
         return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
-                   phi=PHI, phases=phases, metrics=metrics)
+                   phi=PHI, phases=phases, metrics=metrics, law=law, settings=settings, reference=reference)
 
 
 def _finite_or_none(v: float) -> float | None:

@@ -104,7 +104,7 @@ def table_columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
 
 
 #: The files of a campaign's result set in its output directory.
-RESULT_FILES = ("results.csv", "summary.md", "results.jsonl", "results.parquet")
+RESULT_FILES = ("results.csv", "summary.md", "summary.json", "results.jsonl", "results.parquet")
 
 
 def check_parquet() -> None:
@@ -123,7 +123,7 @@ def check_parquet() -> None:
 
 
 def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool = False) -> list[Path]:
-    """Write results.csv (all rows, by run id; floats at full precision) and summary.md, atomically.
+    """Write results.csv (all rows, by run id; floats at full precision), summary.md and summary.json, atomically.
 
     Each file is written to a temporary file and renamed over the old one
     (:func:`~clgp_casadi.safe_output.atomic_write`): a failed write keeps the old file.
@@ -147,8 +147,11 @@ def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool 
         ``parquet`` requested without pyarrow installed, or a file that cannot be written.
     """
     import io
+    import json
 
+    from clgp_casadi.campaign.summary import summary_json, table_cell
     from clgp_casadi.safe_output import atomic_write, atomic_write_text
+    from clgp_casadi.versions import plain_json
 
     if parquet:
         check_parquet()
@@ -158,14 +161,16 @@ def write_outputs(result: CampaignResult, out_dir: str | Path, *, parquet: bool 
     writer = csv.DictWriter(buf, fieldnames=list(result.columns))
     writer.writeheader()
     for r in result.rows:
-        writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float) else r[k])
-                         for k in result.columns})
+        writer.writerow({k: ("" if r.get(k) is None else repr(r[k]) if isinstance(r.get(k), float)
+                             else table_cell(r[k])) for k in result.columns})
+    summary = json.dumps(plain_json(summary_json(result, top=len(result.rows))), indent=2, allow_nan=False) + "\n"
     paths = [atomic_write_text(out / "results.csv", buf.getvalue(), "--out"),
-             atomic_write_text(out / "summary.md", result.summary_text(top=len(result.rows)) + "\n", "--out")]
+             atomic_write_text(out / "summary.md", result.summary_text(top=len(result.rows)) + "\n", "--out"),
+             atomic_write_text(out / "summary.json", summary, "--out")]
     if not parquet:
         return paths
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pylist([{k: r.get(k) for k in result.columns} for r in result.rows])
+    table = pa.Table.from_pylist([{k: table_cell(r.get(k)) for k in result.columns} for r in result.rows])
     return paths + [atomic_write(out / "results.parquet", lambda tmp: pq.write_table(table, tmp), "--out")]

@@ -12,13 +12,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,8 +28,11 @@ from clgp_casadi.campaign.config import CampaignConfig, RunSpec
 from clgp_casadi.campaign.interrupt import CampaignInterrupt, raise_if_interrupted, sigint_blocked, sigint_ignored
 from clgp_casadi.campaign.outputs import RESULT_FILES, CampaignResult, check_parquet, table_columns, write_outputs
 from clgp_casadi.campaign.scheduler import DEFAULT_SCHEDULER_TIMEOUT, check_scheduler
+from clgp_casadi.campaign.summary import run_settings
 from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
+from clgp_casadi.progress import Progress
+from clgp_casadi.versions import versions
 
 __all__ = ["DEFAULT_SCHEDULER_TIMEOUT", "LARGE_CAMPAIGN_RUNS", "RESULT_FILES", "CampaignResult", "LargeCampaignWarning",
            "check_parquet", "check_scheduler", "estimate_seconds", "execute_run", "large_campaign_message",
@@ -71,13 +74,15 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.verification.sampled_loop import sampled_loop_check
 
     row: dict[str, Any] = {
-        "run_id": spec.run_id, "plant": spec.plant, "case": spec.case,
+        "run_id": spec.run_id, "plant": Path(spec.plant).stem, "plant_source": spec.plant, "case": spec.case,
         "gains": ";".join(f"{v:.10g}" for v in spec.gains), "gamma": spec.law.gamma, "rho": spec.law.robust.rho,
         "robust_mode": spec.law.robust.mode, "disturbance_scale": spec.settings.disturbance_scale,
         "amplitude": spec.amplitude, "omega": spec.omega, "seed": spec.seed, "status": "ok", "message": "",
     }
+    x0 = None
     try:
         plant = load_plant(spec.plant)
+        row["plant"] = plant.name  # by name; a plant file's path is plant_source
         des = design(plant, gains=list(spec.gains))
         rng = np.random.default_rng(spec.seed)
         x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.order)) if spec.x0_spread > 0 else None
@@ -107,6 +112,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crashed campaign
         raise_if_interrupted()  # a Ctrl-C that CasADi turned into another error is still a Ctrl-C
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
+    row.update(settings=run_settings(spec, x0), versions=versions())
     raise_if_interrupted()  # one that CasADi dropped: the run's result may be incomplete
     return row
 
@@ -124,24 +130,6 @@ def _metric_columns(m: dict[str, Any]) -> dict[str, Any]:
 
 
 # -- execution ------------------------------------------------------------------------
-class _Progress:
-    """A plain-text progress bar on stderr."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled, self.done, self.t0 = total, enabled, 0, time.perf_counter()
-
-    def step(self) -> None:
-        self.done += 1
-        if self.enabled:
-            frac = self.done / max(self.total, 1)
-            bar = "#" * int(30 * frac)
-            el = time.perf_counter() - self.t0
-            sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} runs, {el:.1f} s")
-            if self.done == self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def dask_available() -> bool:
     """True when dask.distributed is importable (the ``distributed`` extra)."""
     try:
@@ -221,7 +209,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: _Progress,
+def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: Progress,
               rows: list[dict[str, Any]], sink: RowSink | None, timeout: float) -> None:
     from distributed import Client, LocalCluster
     from distributed import as_completed as dask_completed
@@ -251,14 +239,14 @@ def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar:
             cluster.close(timeout=2)
 
 
-def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: _Progress) -> None:
+def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | None, bar: Progress) -> None:
     rows.append(row)
     if sink is not None:
         sink(row)
-    bar.step()
+    bar.advance()
 
 
-def _run_process(runs: Sequence[RunSpec], workers: int, bar: _Progress, rows: list[dict[str, Any]],
+def _run_process(runs: Sequence[RunSpec], workers: int, bar: Progress, rows: list[dict[str, Any]],
                  sink: RowSink | None) -> None:
     import multiprocessing
 
@@ -321,7 +309,7 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     scheduler : str, optional
         Address of a running dask scheduler (dask executor only).
     progress : bool, optional
-        Show a progress bar on stderr (default True).
+        Show a progress bar on stderr when it is a terminal (default True; never in a log).
     sink : callable, optional
         ``sink(row)`` for each finished run.
     scheduler_timeout : float, optional
@@ -362,10 +350,10 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
     message = large_campaign_message(config, 1 if chosen == "serial" else n_workers)
     if message is not None:
         warnings.warn(message, LargeCampaignWarning, stacklevel=2)
-    bar = _Progress(len(config.runs), progress)
+    bar = Progress("campaign", total=len(config.runs), unit="runs", enabled=progress, keep=True)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    with CampaignInterrupt() as stop:
+    with bar, CampaignInterrupt() as stop:  # Ctrl-C stops the campaign: the finished rows are kept
         try:
             if chosen == "serial":
                 for r in config.runs:
@@ -375,9 +363,7 @@ def run_campaign(config: CampaignConfig, *, executor: Executor | None = None, wo
             else:
                 _run_dask(config.runs, n_workers, scheduler, bar, rows, sink, timeout)
         except KeyboardInterrupt:
-            stop.acknowledge()
-            if progress:
-                sys.stderr.write("\n")
+            stop.acknowledge()  # CampaignResult.interrupted tells it
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["run_id"])
     return CampaignResult(name=config.name, rows=tuple(rows), executor=chosen,

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from typing import Any
 
@@ -13,11 +12,12 @@ from clgp_casadi.cli.args import (
     add_design_options,
     add_run_options,
     choices,
+    design_from_args,
     float_list,
     given,
     resolve_defaults,
 )
-from clgp_casadi.cli.common import PLOT_SUFFIXES, check_distinct, check_output_file, write_json
+from clgp_casadi.cli.common import PLOT_SUFFIXES, check_distinct, check_output_file, shown_warnings, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
@@ -45,7 +45,6 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.gp.schedule import GPSchedule
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
@@ -53,7 +52,7 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.simulation import SimulationSettings
 
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
     sensors.noise_std(plant.order)  # the count is checked even when every value is 0 (then nothing is drawn)
     check_delta_mode(args)
@@ -217,11 +216,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
-    m = res.metrics
-    shown = list(dict.fromkeys(str(w.message) for w in caught))  # every warning shown, once, in order
-    for text in shown:
-        print(f"clgp: warning: {text}", file=sys.stderr)
-    m["warnings"] = shown
+    m = res.to_json()
+    m["warnings"] = shown_warnings(caught)  # every warning shown, once, in order, in the CLI's words
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
@@ -324,7 +320,8 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     from clgp_casadi.cases import CASES
 
-    p.add_argument("--case", required=True, choices=list(CASES))
+    p.add_argument("--case", required=True, choices=list(CASES),
+                   help="the paper's case: " + "; ".join(f"{k}: {c.description}" for k, c in CASES.items()))
     p.add_argument("--ablation", choices=choices(Ablation), default=Default("clgp_casadi.cases:get_case", "ablation"),
                    help="gp-only: GP without robust term; robust-only: robust term without GP (default %(default)s)")
     p.add_argument("--json", help="write the metrics JSON here")

@@ -4,10 +4,11 @@ In two steps as in acados: first *collect* the Functions (:func:`controller_func
 every one derived from the one symbolic :class:`~clgp_casadi.control_law.ControlLaw`),
 then *emit* them into ONE C file plus its header with predictable names
 ``{plant}_{component}`` (:func:`generate_controller`), with ``casadi_real = double``.
-Compilation and loading live in :mod:`clgp_casadi.codegen.build`.
+Compilation and loading live in :mod:`clgp_casadi.jit`.
 """
 from __future__ import annotations
 
+import json
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -17,23 +18,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.actuator import actuator_functions
+from clgp_casadi.actuator import ActuatorSettings, actuator_functions
 from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
-from clgp_casadi.codegen.build import (
-    CompileError,
-    compile_library,
-    generate_source,
-    load_external,
-)
-from clgp_casadi.codegen.learner import (
-    LearnerSettings,
-    learner_functions,
-    learner_texts,
-    plant_functions,
-    sense_functions,
-)
+from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts
 from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -41,10 +30,19 @@ from clgp_casadi.design import Design
 from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.gp.compensator import compensator_function
 from clgp_casadi.gp.kernel import gp_mean_function
+from clgp_casadi.jit import (
+    CompileError,
+    compile_library,
+    generate_source,
+    load_external,
+)
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
-from clgp_casadi.simulation import SimulationSettings
+from clgp_casadi.run_spec import SPEC_FILE, run_spec
+from clgp_casadi.runtime.functions import plant_functions, runtime_functions, sense_functions
+from clgp_casadi.sensing import SensorSettings
+from clgp_casadi.settings import SimulationSettings
 
 #: Exported components, in the order they are emitted: ``{plant}_{component}``.
 COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
@@ -134,7 +132,8 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
     if compensator is None:
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
-        out.update(learner_functions(law, dt, gp_points, runtime_reference))
+        rt = runtime_functions(law, dt, SensorSettings(), ActuatorSettings(), runtime_reference)
+        out.update({k: rt[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad")})
         step, gain = _cse(ctrl.step_function(f"{p}_step")), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)
@@ -304,6 +303,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     CompileError
         ``compile=True`` and gcc fails or the loaded step disagrees with CasADi.
     """
+    source = _plant_source(plant)
     if not isinstance(plant, Plant):
         plant = load_plant(plant)
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
@@ -335,12 +335,12 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
                               law=law, casadi_version=ca.CasadiMeta.version())
     with_learner = comp_fn is None  # the learner runs the online GP window
-    plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else []
+    plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else {}
     with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
         c_private = generate_source(emitted, name, Path(private))
         files = {c_private.name: c_private.read_bytes(), f"{name}.h": c_private.with_suffix(".h").read_bytes()}
         if with_learner:
-            c_plant = generate_source(plant_fns, f"{plant.name}_plant", Path(private))
+            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private))
             files.update({c_plant.name: c_plant.read_bytes(),
                           f"{plant.name}_plant.h": c_plant.with_suffix(".h").read_bytes()})
     texts = {
@@ -352,12 +352,14 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     }
     extra: tuple[str, ...] = ()
     if with_learner:
-        called = [functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix")]
-        called += [functions[k] for k in (*SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions]
+        called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix",
+                                            *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
-        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", "clgp_learner.h",
-                 "clgp_learner.c", f"{plant.name}_sim.c")
+        spec = run_spec(source, plant, case_obj, des, ref, law, sim_settings)
+        texts[SPEC_FILE] = json.dumps(spec, indent=1, allow_nan=False) + "\n"
+        extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES,
+                 SPEC_FILE)
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
     c_file = out / f"{name}.c"
     result = CodegenResult(
@@ -374,6 +376,17 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if compile:
         _check_loaded(result.load("step"), step, inputs)
     return result
+
+
+def _plant_source(plant: Plant | str | Path) -> str | None:
+    """What ``clgp report`` loads the plant from: a bundled name, a file's absolute path, or None."""
+    from clgp_casadi.loading import bundled_models, plant_source
+
+    if isinstance(plant, Plant):
+        return plant_source(plant)
+    if isinstance(plant, str) and plant in bundled_models():
+        return plant
+    return str(Path(plant).resolve())
 
 
 def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
@@ -393,6 +406,9 @@ def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | No
                       runtime_reference: bool = False) -> LearnerSettings:
     """Validate the case, settings and GP options of the generated learner and simulation."""
     case_obj = case if isinstance(case, Case) else get_case(case)
+    if case_obj.gp and gp_points < 2:
+        raise ClgpError("gp_points", f"must be >= 2 for case {case_obj.name}, whose online GP fits its window "
+                        f"(a fit needs 2 points), got {gp_points}")
     sim_settings = settings if settings is not None else SimulationSettings()
     # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
     # GP case stops at its first refit with that error, as Python's would)
