@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.concurrent_learning import StackSettings
-from clgp_casadi.errors import ClgpError, finite_vector, positive_scalar
+from clgp_casadi.errors import ClgpError, check_types, finite_vector, positive_scalar
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.sensing import SensorSettings
@@ -99,8 +99,12 @@ class SimulationSettings:
         positive_scalar("dt", self.dt)
         if self.dt > self.T:
             raise ClgpError("dt", f"must be <= T = {self.T}, got {self.dt}")
-        if not isinstance(self.substeps, int) or self.substeps < 1:
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
             raise ClgpError("substeps", f"must be an integer >= 1, got {self.substeps!r}")
+        check_types(stack=(self.stack, StackSettings), gp=(self.gp, GPSchedule), sensors=(self.sensors, SensorSettings),
+                    actuator=(self.actuator, ActuatorSettings))
+        if self.x0 is not None:  # its length is checked against the plant by simulate
+            finite_vector("x0", self.x0)
         positive_scalar("learning_end", self.learning_end, allow_zero=True)
         positive_scalar("disturbance_start", self.disturbance_start, allow_zero=True)
         finite_vector("disturbance_scale", self.disturbance_scale, length=1)

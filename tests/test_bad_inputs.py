@@ -386,6 +386,8 @@ CORPUS: dict[str, Cli | Api] = {
     "verify(reference NaN after 1 s)": Api(lambda _: __import__("clgp_casadi").verify(
         _paper(), samples=10, cases=("a",), reference="sqrt(1-t)",
         settings=__import__("clgp_casadi.simulation").simulation.SimulationSettings(T=2.0)), "reference"),
+    "API SimulationSettings(substeps=True)": Api(lambda _: _api("SimulationSettings", substeps=True), "substeps"),
+    "API SimulationSettings(sensors='1')": Api(lambda _: _api("SimulationSettings", sensors="1"), "sensors"),
     "API LawSettings(robust=True)": Api(lambda _: _api("LawSettings", robust=True), "robust"),
     "API Reference.sinusoid(True)": Api(lambda _: __import__("clgp_casadi").Reference.sinusoid(True), "amplitude"),
 }
