@@ -82,6 +82,8 @@ class ExcitationSettings:
             raise ClgpError("omega_max", f"[omega_min, omega_max] cannot hold {self.sines} frequencies "
                             f"a factor {self.min_ratio} apart")
         positive_scalar("proxy_dt", self.proxy_dt)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ClgpError("seed", f"must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,8 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
     Raises
     ------
     ClgpError
-        ``learning_end`` when the learning window is empty; as
+        ``learning_end`` when the learning window is empty; ``state_limit`` with more values
+        than the plant order; as
         :func:`~clgp_casadi.simulation.simulate` for the confirming run.
     """
     with single_threaded_blas():  # small matrices: threads only cost (see blas_threads)
@@ -236,6 +239,10 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
         raise ClgpError("learning_end", "must be > 0 to design an exciting reference")
     ex = excitation
     q, n = ex.sines, plant.order
+    if len(ex.state_limit) > n:
+        raise ClgpError("state_limit", f"has {len(ex.state_limit)} values but plant {plant.name} has order {n}: "
+                        f"at most {n} (bounds on |r|{', ' if n > 1 else ''}"
+                        f"{', '.join(f'|r^({j})|' for j in range(1, n))})")
     proxy = _Proxy(plant, q, t_end, max(ex.proxy_dt, sim.dt), law.gamma, sim.stack)
     rng = np.random.default_rng(ex.seed)
     lo, hi = math.log(ex.omega_min), math.log(ex.omega_max)
