@@ -45,6 +45,10 @@ class ExplicitStepWarning(ClgpWarning):
     """The explicit CL step left its stability bound dt Gamma lambda_max(Z^T Z) < 2."""
 
 
+class GPBoundWarning(ClgpWarning):
+    """A fitted GP hyperparameter sits on its bound (the data's scale lies outside the box)."""
+
+
 class ConvergenceWarning(ClgpWarning):
     """The weights are predicted not to converge within the learning window."""
 

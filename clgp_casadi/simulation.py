@@ -170,6 +170,8 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
               compensator: ca.Function | None) -> SimulationResult:
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
+    ref.check_over(settings.T, settings.dt, plant.order)  # every sample of [0, T], the law's derivatives
+    settings.sensors.noise_std(plant.order)  # a noise list of the wrong count is refused, even all zeros
     cl = ControlLaw(plant, des, ref, law)
     n, m = plant.order, plant.m
     sched = Schedule.of(case, settings)

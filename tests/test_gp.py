@@ -177,3 +177,14 @@ def test_numpy_program_rejects_unknown_operations() -> None:
     x = ca.SX.sym("x")
     with pytest.raises(ValueError, match="no numpy counterpart"):
         numpy_program(ca.Function("f", [x], [ca.atan(x)]))
+
+
+def test_fit_refuses_strings_and_warns_on_a_bound() -> None:
+    from clgp_casadi.diagnostics import GPBoundWarning
+
+    with pytest.raises(ClgpError, match="X: must be an array of numbers"):
+        GaussianProcess().fit([["1", "2"], ["3", "4"]], [1.0, 2.0])
+    # X ~ 1e-9, y ~ 1e12: far outside the default bounds of ell and sf2 (1e-5 .. 1e5)
+    X = np.linspace(0.0, 1e-9, 30)[:, None]
+    with pytest.warns(GPBoundWarning, match="bound"):
+        GaussianProcess().fit(X, 1e12 * np.sin(X[:, 0] * 1e9))

@@ -89,6 +89,9 @@ def test_mean_parameters_are_padded_for_fixed_size_function():
     np.testing.assert_allclose(got, w.predict(xs), atol=1e-12)
 
 
+# y = x1 + x2 on three points is linear: its length scales run to their upper bound, which
+# the fit rightly warns about; this test is about reading test points
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.GPBoundWarning")
 def test_window_reads_test_points_as_gaussian_process_does():
     """One reading of X for every predict: a 1-D X is M points when n = 1, one point when n > 1."""
     w1 = GPWindow(capacity=10)

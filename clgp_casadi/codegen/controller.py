@@ -38,7 +38,7 @@ from clgp_casadi.jit import (
 )
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
-from clgp_casadi.reference import ReferenceSpec, as_reference
+from clgp_casadi.reference import Reference, ReferenceSpec, as_reference
 from clgp_casadi.run_spec import SPEC_FILE, run_spec
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions, sense_functions
 from clgp_casadi.sensing import SensorSettings
@@ -319,6 +319,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     learner = _learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
                                 bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
+    if isinstance(ref, Reference):  # a compiled-in r(t): finite with its derivatives over the whole run
+        ref.check_over(sim_settings.T, sim_settings.dt, plant.order)
     functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
     if comp_fn is None and sim_settings.sensors.accel == "estimated":  # no x_n' sensor
         functions.update(sense_functions(cl, sim_settings.sensors, dt))

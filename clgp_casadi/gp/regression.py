@@ -311,8 +311,35 @@ class GPSettings:
             raise ClgpError("ell", "must be one value when isotropic=True")
 
 
+#: A fitted log-hyperparameter this close to a bound sits on it (the optimum lies outside the box).
+BOUND_TOLERANCE = 1e-3
+
+
+def _warn_on_bounds(theta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Warn (:class:`~clgp_casadi.diagnostics.GPBoundWarning`) if a length scale or sf2 ends on
+    its bound: the data's scale is outside the box (standardize X and y, or widen the bounds).
+    sn2 at its lower bound is not warned about: noise-free data puts it there by design."""
+    from clgp_casadi.diagnostics import GPBoundWarning
+
+    on = [(i, "low" if theta[i] - lo[i] < BOUND_TOLERANCE else "high") for i in range(theta.size - 1)
+          if theta[i] - lo[i] < BOUND_TOLERANCE or hi[i] - theta[i] < BOUND_TOLERANCE]
+    if theta[-1] > hi[-1] - BOUND_TOLERANCE:
+        on.append((theta.size - 1, "high"))
+    if on:
+        names = ["ell" if i < theta.size - 2 else ("sf2" if i == theta.size - 2 else "sn2") for i, _ in on]
+        import warnings
+
+        warnings.warn(f"GP fit: {', '.join(f'{n} at its {b} bound' for n, (_, b) in zip(names, on))}: the data's "
+                      "scale lies outside GPSettings' bounds; standardize X and y or widen the bounds",
+                      GPBoundWarning, stacklevel=3)
+
+
 def _as_training_data(X: object, y: object) -> tuple[np.ndarray, np.ndarray]:
     """Validate training inputs: X (N x n) and y (N,), finite, N >= 2."""
+    for name, v in (("X", X), ("y", y)):
+        kind = np.asarray(v).dtype.kind
+        if kind not in "biuf" or kind == "b":  # strings, objects, bools: not numbers
+            raise ClgpError(name, f"must be an array of numbers, got dtype {np.asarray(v).dtype}")
     try:
         Xa, ya = np.asarray(X, dtype=float), np.asarray(y, dtype=float)
     except (TypeError, ValueError):
@@ -511,6 +538,7 @@ class GaussianProcess:
                 raise ClgpError("y", "gives a non-finite log marginal likelihood from every start; "
                                 "are the targets too large?")
             theta0 = np.clip(best.x, lo, hi)
+            _warn_on_bounds(theta0, lo, hi)
         self._set_theta(theta0, n)
         return self
 
