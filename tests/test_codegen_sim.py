@@ -217,11 +217,13 @@ def test_report_of_the_c_run_is_the_simulate_json(sims, name: str, capsys) -> No
     # clgp report turns the run make sim wrote into the result by the function simulate uses:
     # the same keys and the same values; only the timings are the C run's own
     from clgp_casadi.cli import main
+    from clgp_casadi.cli.common import cli_wording
 
     plant, res, _ = sims[name]
     assert main(["report", str(res.directory)]) == 0
     got = json.loads(capsys.readouterr().out)
     want = simulate(plant, "e", settings=SHORT).to_json()
+    want["warnings"] = [cli_wording(w) for w in want["warnings"]]  # the CLI states them in its words
     timings = {"wall_s"}
     assert set(got) == set(want)
     for key in set(want) - timings:
@@ -230,3 +232,28 @@ def test_report_of_the_c_run_is_the_simulate_json(sims, name: str, capsys) -> No
                 assert got["gp"][k] == want["gp"][k], k
         else:
             assert got[key] == want[key], key
+
+
+def test_every_simulate_option_has_its_codegen_twin(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    # the options simulate and codegen share are read by one builder (cli.simulate.settings_from_args):
+    # make sim of `clgp codegen OPTS` reports the JSON of `clgp simulate OPTS`
+    from clgp_casadi.cli import main
+
+    opts = ["--T", "6", "--dt", "0.002", "--gamma", "2", "--stack-size", "40", "--eps-rec", "1e-3",
+            "--gp-target", "paper", "--disturbance-scale", "0.5", "--x0", "0.1,0", "--accel", "estimated",
+            "--robust-mode", "boundary_layer", "--delta", "0.01", "--u-max", "20", "--reference", "0.4*sin(1.3*t)"]
+    assert main(["codegen", "chowdhary2010", "--out", str(tmp_path), "--gp-points", "20", "--case", "c", *opts]) == 0
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], check=True, capture_output=True)
+    (tmp_path / "run").mkdir()
+    subprocess.run([str(tmp_path / "chowdhary2010_sim"), "--run", str(tmp_path / "run")], check=True,
+                   capture_output=True)
+    capsys.readouterr()
+    assert main(["report", str(tmp_path)]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "chowdhary2010", "--case", "c", "--json", str(tmp_path / "sim.json"), *opts]) == 0
+    want = json.loads((tmp_path / "sim.json").read_text())
+    for key in set(want) - {"wall_s", "settings"}:
+        assert got[key] == want[key], key
+    # the settings agree but for the GP window the generated project was built with (--gp-points)
+    assert got["settings"]["law"] == want["settings"]["law"]
+    assert got["settings"]["T"] == want["settings"]["T"] == 6.0

@@ -198,14 +198,14 @@ def test_positive_scalar_refuses_bools_and_strings(value: object) -> None:
 @given(st.booleans(), st.sampled_from(["sign", "boundary_layer"]), st.booleans())
 def test_delta_acts_or_is_refused(give_delta: bool, mode: str, zero_noise_wrong_count: bool) -> None:
     """--delta is refused exactly with --robust-mode sign; --meas-noise of a wrong count is refused even at 0."""
-    from clgp_casadi.cli.simulate import simulation_inputs
+    from clgp_casadi.cli.simulate import settings_from_args
     from clgp_casadi.robustness import RobustSettings
     argv = ["simulate", "chowdhary2010", "--case", "a", "--T", "0.1", "--robust-mode", mode]
     argv += ["--delta", "0.05"] if give_delta else []
     argv += ["--meas-noise", "0,0,0,0"] if zero_noise_wrong_count else []
     args = build_parser().parse_args(argv)
     try:
-        inputs = simulation_inputs(args)
+        inputs = settings_from_args(args)
     except ClgpError as exc:
         assert (give_delta and mode == "sign") or zero_noise_wrong_count
         assert exc.field in ("delta", "meas-noise")

@@ -178,11 +178,11 @@ def _lqr_k(n: int, Q_diag: list[float], R: float) -> np.ndarray:
 
 def test_cli_lqr_gives_the_python_control_gains(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     from clgp_casadi.cli import build_parser, main
-    from clgp_casadi.cli.simulate import simulation_inputs
+    from clgp_casadi.cli.simulate import settings_from_args
 
     want = _lqr_k(2, [1.0, 2.0], 0.5)
     args = build_parser().parse_args(["simulate", "chowdhary2010", "--case", "a", "--lqr", "1,2,0.5"])
-    np.testing.assert_array_equal(simulation_inputs(args)["design"].k, want)  # the same ct.lqr call
+    np.testing.assert_array_equal(settings_from_args(args)["design"].k, want)  # the same ct.lqr call
     out = tmp_path / "v.json"
     assert main(["verify", "chowdhary2010", "--samples", "50", "--no-trajectories", "--lqr", "1,2,0.5",
                  "--json", str(out)]) == 0

@@ -1,8 +1,9 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
-    clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--dt 0.001]
-                 [--gains k1,... | --poles p1,... | --lqr Q1,..,Qn,R] [--gamma G] [--rho R] [--robust-mode M] [--case e]
-                 [--reference EXPR|auto]
+    clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--case e]
+                 [every option of clgp simulate: --T --dt --reference --gains/--poles/--lqr --gamma --rho
+                  --robust-mode --stack-size --eps-rec --gp-target --disturbance-scale --x0 --accel --delta
+                  --u-max --rate-max --delay ...]
 
 The handler returns the exit status: 0 written (and, with ``--compile``, built, loaded
 with ``ca.external`` and checked against CasADi); 1 the C compiler failed (its message on
@@ -15,7 +16,7 @@ import argparse
 import sys
 from typing import Any
 
-from clgp_casadi.cli.args import Default, add_design_options, design_from_args, resolve_defaults
+from clgp_casadi.cli.args import Default, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -74,34 +75,23 @@ def cmd_codegen(args: argparse.Namespace) -> int:
         options.
     """
     resolve_defaults(args)
+    from clgp_casadi.cli.simulate import settings_from_args
     from clgp_casadi.codegen.controller import generate_controller
-    from clgp_casadi.control_law import LawSettings
     from clgp_casadi.jit import CompileError
-    from clgp_casadi.loading import load_plant
-    from clgp_casadi.robustness import RobustSettings
 
     check_output_dir("--out", args.out, inputs=[args.plant])  # empty, a link loop, a dangling link, the package
     check_gp_points(args.gp_points)
-    plant = load_plant(args.plant)
-    des = design_from_args(plant, args)
-    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
-                      cl_step=args.cl_step)
-    from clgp_casadi.actuator import ActuatorSettings
-    from clgp_casadi.simulation import SimulationSettings
-
-    settings = SimulationSettings(dt=args.dt, actuator=ActuatorSettings(u_max=args.u_max, rate_max=args.rate_max,
-                                                                       delay=args.delay))
-    reference = None
-    if args.reference is not None:  # the formula (or `auto`) as `clgp simulate` reads it
-        from clgp_casadi.cli.simulate import chosen_reference
-
-        opts = argparse.Namespace(reference=args.reference, state_limit=None, amplitude=None, omega=None)
-        reference = chosen_reference(opts, plant, des, law, settings)
+    if any(float(v) != 0.0 for v in args.meas_noise):
+        raise ClgpError("meas-noise", "measurement noise is not generated into C: on the device the sensors supply "
+                        "the real noise (study its effect with clgp simulate --meas-noise)")
+    # the same settings as `clgp simulate` with these options (one builder for every subcommand)
+    inputs = settings_from_args(args)
+    plant, des, law, settings, reference = (inputs[k] for k in ("plant", "design", "law", "settings", "reference"))
     work = "generating and compiling C (gcc -O3), loading and checking it" if args.compile else "generating C"
     try:
         with Progress("codegen") as bar:
             bar.stage(work)
-            res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=args.dt,
+            res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=settings.dt,
                                       gp_points=args.gp_points, compile=args.compile, force=args.force,
                                       case=args.case, settings=settings)
     except CompileError as exc:
@@ -147,20 +137,17 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     gen = "clgp_casadi.codegen.controller:generate_controller"
     p.add_argument("--gp-points", type=int, default=Default(gen, "gp_points"), metavar="N",
                    help="fixed GP window size N of the generated GP mean (default %(default)s)")
-    p.add_argument("--dt", type=float, default=Default(gen, "dt"),
-                   help="sample time of the CL update in s (default %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="overwrite files in DIR that codegen did not write (default: refuse)")
-    add_design_options(p)
     from clgp_casadi.cases import CASES
 
-    p.add_argument("--reference", metavar="EXPR|auto", default=None,
-                   help="r(t) compiled into the C, a formula in t as for `clgp simulate --reference` "
-                   "(default 0.5*sin(t)), or auto: the designed exciting reference")
     p.add_argument("--case", choices=list(CASES), default="e",
                    help="the case `make -C DIR sim` simulates in C (default %(default)s)")
-    from clgp_casadi.cli.simulate import add_actuator_options
+    from clgp_casadi.cli.simulate import add_simulation_options
 
-    add_actuator_options(p)  # clgp_step limits u and pauses CL on limited samples; the delay is the device's
+    # every option of `clgp simulate`, with the same meaning: the compiled-in run (--T, --dt, the
+    # reference, stack, GP target, disturbance scale, --x0, --accel, --delta, the actuator) is the
+    # one `clgp simulate` runs with them; --meas-noise is refused (the device's sensors supply it)
+    add_simulation_options(p)
     p.set_defaults(func=cmd_codegen)
     return p

@@ -4,10 +4,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
-from clgp_casadi.cli.common import write_json
+from clgp_casadi.cli.common import shown_warnings, write_json
 from clgp_casadi.errors import ClgpError
 
 
@@ -39,10 +40,12 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise ClgpError("directory", f"has no readable {SPEC_FILE} (generate it with clgp codegen): {exc}") from None
     objs = objects_of_spec(spec, load_plant(args.plant) if args.plant else None)
     run = load_run(Path(args.run) if args.run else directory / "run")
-    res = result_of_run(objs["plant"], objs["case"], design=objs["design"], reference=objs["reference"],
-                        law=objs["law"], settings=objs["settings"], run=run,
-                        wall_s=run.wall_s)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = result_of_run(objs["plant"], objs["case"], design=objs["design"], reference=objs["reference"],
+                            law=objs["law"], settings=objs["settings"], run=run, wall_s=run.wall_s)
     data = res.to_json()
+    data["warnings"] = shown_warnings(caught)  # printed and recorded in the CLI's words, as simulate does
     if args.json:
         write_json(args.json, data)
     else:

@@ -20,7 +20,7 @@ from clgp_casadi.cli.args import (
 from clgp_casadi.cli.common import PLOT_SUFFIXES, check_distinct, check_output_file, shown_warnings, write_json
 
 
-def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
+def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """Plant, design, law, settings and reference from the parsed options.
 
     Parameters
@@ -212,7 +212,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json, inputs=[args.plant])
     check_output_file("--plot", args.plot, PLOT_SUFFIXES, inputs=[args.plant])
     check_distinct({"--json": args.json, "--plot": args.plot})
-    inputs = simulation_inputs(args)
+    inputs = settings_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
