@@ -214,7 +214,7 @@ def _cli(argv: list[str]) -> int:
 
 
 def test_cli_handler_user_errors_propagate(tmp_path) -> None:
-    with pytest.raises(ClgpError, match="gp_points"):
+    with pytest.raises(ClgpError, match="gp.points"):
         _cli(["codegen", "chowdhary2010", "--out", str(tmp_path), "--gp-points", "0"])
     with pytest.raises(ClgpError, match="Hurwitz"):
         _cli(["codegen", "chowdhary2010", "--out", str(tmp_path), "--gains=-1,2"])

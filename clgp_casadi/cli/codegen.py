@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from typing import Any
 
 from clgp_casadi.cli.args import Default, resolve_defaults
@@ -43,8 +44,11 @@ def check_gp_points(n: int) -> None:
     Raises
     ------
     ClgpError
-        If ``n > MAX_GP_POINTS``.
+        If ``n < 2`` or ``n > MAX_GP_POINTS``.
     """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise ClgpError("--gp-points", f"must be an integer >= 2 (the online GP's window; a fit needs 2 points), "
+                        f"got {n!r}")
     size = n * C_BYTES_PER_GP_POINT / 2 ** 20
     if n > MAX_GP_POINTS:
         raise ClgpError("--gp-points", f"{n} points would generate ~{size:.0f} MB of C (~{C_BYTES_PER_GP_POINT} "
@@ -87,12 +91,13 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     # the same settings as `clgp simulate` with these options (one builder for every subcommand)
     inputs = settings_from_args(args)
     plant, des, law, settings, reference = (inputs[k] for k in ("plant", "design", "law", "settings", "reference"))
+    settings = replace(settings, gp=replace(settings.gp, window=args.gp_points))  # the window N compiled in
     work = "generating and compiling C (gcc -O3), loading and checking it" if args.compile else "generating C"
     try:
         with Progress("codegen") as bar:
             bar.stage(work)
-            res = generate_controller(plant, args.out, design=des, law=law, reference=reference, dt=settings.dt,
-                                      gp_points=args.gp_points, compile=args.compile, force=args.force,
+            res = generate_controller(plant, args.out, design=des, law=law, reference=reference,
+                                      compile=args.compile, force=args.force,
                                       case=args.case, settings=settings)
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
@@ -134,8 +139,8 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--compile", action="store_true",
                    help="also build a shared library with gcc -O3, load it with ca.external and check it")
-    gen = "clgp_casadi.codegen.controller:generate_controller"
-    p.add_argument("--gp-points", type=int, default=Default(gen, "gp_points"), metavar="N",
+    window = Default("clgp_casadi.gp.schedule:GPSchedule", "window")
+    p.add_argument("--gp-points", type=int, default=window, metavar="N",
                    help="fixed GP window size N of the generated GP mean (default %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="overwrite files in DIR that codegen did not write (default: refuse)")

@@ -247,7 +247,7 @@ def example_inputs(step: ca.Function) -> list[np.ndarray]:
 
 def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Design | None = None,
                         reference: ReferenceSpec = None, law: LawSettings = LawSettings(),
-                        dt: float = 1e-3, gp_points: int = 100, compile: bool = False,
+                        dt: float | None = None, gp_points: int | None = None, compile: bool = False,
                         compiler: str = "gcc", compensator: ca.Function | None = None,
                         force: bool = False, case: str | Case = "e",
                         settings: SimulationSettings | None = None, refit_maxiter: int = 200,
@@ -271,8 +271,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     plant : Plant, or a bundled model name / plant file path.
     design : gains and P (default :func:`clgp_casadi.design.design` defaults).
     reference : r(t), baked into the code (default 0.5 sin t).
-    dt : sample time of the CL step in ``{plant}_step`` and ``{plant}_cl_matrix`` (s).
-    gp_points : N, the fixed GP window size of ``{plant}_gp_mean`` and ``{plant}_step``.
+    dt : sample time of the CL step in ``{plant}_step`` and ``{plant}_cl_matrix`` (s); default
+        ``settings.dt`` (1e-3 without settings). Give it once: in ``settings`` or here.
+    gp_points : N, the fixed GP window size of ``{plant}_gp_mean`` and ``{plant}_step``; default
+        ``settings.gp.window`` (100 without settings). Give it once, too.
     compensator : casadi.Function, optional
         An external compensator for the u_GP slot (``x[n] -> u_gp``): a generated (SX/MX)
         Function is emitted into the C file as a dependency of ``{plant}_step``; a
@@ -306,6 +308,9 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     source = _plant_source(plant)
     if not isinstance(plant, Plant):
         plant = load_plant(plant)
+    if settings is not None and not isinstance(settings, SimulationSettings):
+        raise ClgpError("settings", f"must be a SimulationSettings, got {type(settings).__name__}")
+    dt, gp_points = _once(settings, dt, gp_points)
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
         raise ClgpError("gp_points", f"must be an integer >= 1, got {gp_points!r}")
     dt = positive_scalar("dt", dt)
@@ -378,6 +383,17 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if compile:
         _check_loaded(result.load("step"), step, inputs)
     return result
+
+
+def _once(settings: SimulationSettings | None, dt: Any, gp_points: Any) -> tuple[Any, Any]:
+    """dt and the GP window N, given once: from ``settings`` (its dt and gp.window) or as the
+    arguments; both given and different is refused (it would silently override the settings)."""
+    if settings is None:
+        return (1e-3 if dt is None else dt), (100 if gp_points is None else gp_points)
+    for name, arg, value in (("dt", dt, settings.dt), ("gp_points", gp_points, settings.gp.window)):
+        if arg is not None and arg != value:
+            raise ClgpError(name, f"given twice: {arg!r} and settings' {value!r} (give it in the settings only)")
+    return settings.dt, settings.gp.window
 
 
 def _plant_source(plant: Plant | str | Path) -> str | None:
