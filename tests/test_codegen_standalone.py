@@ -119,6 +119,10 @@ def test_example_rejects_wrong_input_counts(examples) -> None:
     for bad in ("nan", "inf", "-inf"):  # scanf reads them as numbers; the example must refuse them
         nonfinite = _run(res, " ".join([bad] + numbers[1:]))
         assert nonfinite.returncode == 1 and "not finite" in nonfinite.stderr
+    # finite inputs whose outputs overflow (1e308): a fault, exit 4, and no number printed
+    huge = _run(res, " ".join(["1e308"] * len(numbers)))
+    assert huge.returncode == 4 and "not finite" in huge.stderr
+    assert "inf" not in huge.stdout and "nan" not in huge.stdout
 
 
 def test_no_casadi_runtime_and_no_allocation(examples) -> None:

@@ -256,3 +256,21 @@ def test_clgp_step_fault_path(paper_runtime, safe: int) -> None:  # type: ignore
     assert np.isfinite(u.value)
     lib.clgp_summary(ctrl, summary)
     assert summary[1] == 0 and summary[0] == 0  # ... with learning frozen (nothing queued)
+
+
+def test_make_refuses_hand_edited_generated_files(tmp_path) -> None:
+    import shutil
+    import subprocess
+
+    from clgp_casadi.codegen.controller import generate_controller
+
+    if shutil.which("make") is None or shutil.which("sha256sum") is None:
+        pytest.skip("make and sha256sum needed")
+    generate_controller("speed_drag", tmp_path, settings=replace(SimulationSettings(), gp=replace(
+        SimulationSettings().gp, window=5)))
+    with (tmp_path / "clgp_learner.c").open("a") as f:
+        f.write("/* an edit */\n")
+    proc = subprocess.run(["make", "-s", "-C", str(tmp_path), "sim"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "edited since clgp codegen" in proc.stdout + proc.stderr
+    # an explicit override builds anyway
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "sim", "CHECK="], check=True, capture_output=True)

@@ -24,6 +24,8 @@ from clgp_casadi.errors import ClgpError
 
 MANIFEST = ".clgp-codegen.json"
 LOCK = ".clgp-codegen.lock"
+#: The generated files' sha256 in ``sha256sum -c`` format: ``make`` refuses hand-edited files.
+CHECKSUMS = ".clgp-codegen.sha256"
 
 
 def _sha256(data: bytes) -> str:
@@ -159,3 +161,6 @@ def write_files(directory: Path, files: Mapping[str, bytes], *, force: bool = Fa
         manifest[name] = _sha256(data)
     atomic_write(directory / MANIFEST, (json.dumps({"files": dict(sorted(manifest.items()))},
                                                    indent=1) + "\n").encode())
+    # the same hashes for the build (`make check`, run before every target): sha256sum's format
+    lines = "".join(f"{digest}  {name}\n" for name, digest in sorted(manifest.items()))
+    atomic_write(directory / CHECKSUMS, lines.encode())
