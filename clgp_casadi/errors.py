@@ -18,6 +18,14 @@ class ClgpError(ValueError):
         super().__init__(f"{field}: {problem}")
 
 
+class CompileError(RuntimeError):
+    """The C compiler failed (``stderr`` holds its message) or was not found."""
+
+    def __init__(self, message: str, stderr: str = "") -> None:
+        self.stderr = stderr
+        super().__init__(message + (f"\n{stderr}" if stderr else ""))
+
+
 class SimulationDiverged(RuntimeError):
     """The closed loop left the divergence bound (or produced a non-finite state)."""
 

@@ -27,7 +27,10 @@ from pathlib import Path
 
 import casadi as ca
 
-from clgp_casadi.errors import ClgpError
+from clgp_casadi.errors import ClgpError, CompileError
+
+__all__ = ["BASE_FLAGS", "CompileError", "build_library", "compile_function", "compile_library",
+           "compile_sources", "default_cache_dir", "find_compiler", "generate_source", "load_external"]
 
 #: Flags every build uses: strict ISO C99, all warnings as errors (as CasADi's own tests).
 #: ``-Wno-unused-parameter`` is the one exception, and needed: CasADi's generated
@@ -37,14 +40,6 @@ from clgp_casadi.errors import ClgpError
 BASE_FLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-fno-semantic-interposition", "-shared", "-std=c99",
                                "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wno-unused-parameter")
 _C_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class CompileError(RuntimeError):
-    """The C compiler failed (``stderr`` holds its message) or was not found."""
-
-    def __init__(self, message: str, stderr: str = "") -> None:
-        self.stderr = stderr
-        super().__init__(message + (f"\n{stderr}" if stderr else ""))
 
 
 def find_compiler(compiler: str = "gcc") -> str | None:

@@ -274,3 +274,16 @@ def test_make_refuses_hand_edited_generated_files(tmp_path) -> None:
     assert proc.returncode != 0 and "edited since clgp codegen" in proc.stdout + proc.stderr
     # an explicit override builds anyway
     subprocess.run(["make", "-s", "-C", str(tmp_path), "sim", "CHECK="], check=True, capture_output=True)
+
+
+def test_no_c_compiler_is_one_line(tmp_path, monkeypatch) -> None:
+    import subprocess
+    import sys
+
+    # an empty cache and a compiler that does not exist: simulate cannot build its runtime
+    env = {"PATH": "/usr/bin:/bin", "CC": "no-such-cc", "CLGP_CACHE_DIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-m", "clgp_casadi.cli", "simulate", "speed_drag", "--case", "a",
+                           "--T", "0.5"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]  # one line, no traceback
+    assert "C compiler 'no-such-cc' not found" in proc.stderr

@@ -18,6 +18,7 @@ from clgp_casadi.cli.codegen import add_codegen_parser
 from clgp_casadi.cli.common import (
     EXIT_CLOSED_PIPE,
     EXIT_DIVERGED,
+    EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_USAGE,
     ClosedPipeGuard,
@@ -28,7 +29,7 @@ from clgp_casadi.cli.report import add_report_parser
 from clgp_casadi.cli.reproduce import add_reproduce_parser
 from clgp_casadi.cli.simulate import add_simulate_parser
 from clgp_casadi.cli.verify import add_verify_parser
-from clgp_casadi.errors import ClgpError, SimulationDiverged
+from clgp_casadi.errors import ClgpError, CompileError, SimulationDiverged
 
 __all__ = ["build_parser", "main"]
 
@@ -92,6 +93,9 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     except SimulationDiverged as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
+    except CompileError as exc:  # no C compiler, or it failed: what is missing, in one line
+        print(f"clgp: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("clgp: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

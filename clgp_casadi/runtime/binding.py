@@ -11,6 +11,7 @@ sample (the slow path).
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -242,7 +243,7 @@ def runtime_library(st: Structure, directory: Path | None = None) -> RuntimeLibr
     """
     files = project_files(st)
     path = compile_sources(files, ["clgp_functions.c", *LIBRARY_SOURCES], f"clgp_rt_{st.prefix}",
-                           directory or default_cache_dir() / "runtime")
+                           directory or default_cache_dir() / "runtime", compiler=os.environ.get("CC") or "gcc")
     with _LOADED_LOCK:
         if path not in _LOADED:
             _LOADED[path] = RuntimeLibrary(path, st)
