@@ -14,8 +14,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from clgp_casadi import load_plant, verify
+from clgp_casadi.cases import get_case
 from clgp_casadi.cli import main
-from clgp_casadi.verification.sampled_loop import DEFAULT_BOUND_TOLERANCE, sampled_case, sampled_loop_check
+from clgp_casadi.design import Design
+from clgp_casadi.gp.schedule import GPSchedule
+from clgp_casadi.simulation import SimulationSettings
+from clgp_casadi.verification.sampled_loop import (
+    DEFAULT_BOUND_TOLERANCE,
+    REFIT_SAMPLES,
+    sampled_case,
+    sampled_loop_check,
+    settling_windows,
+    switching_events,
+)
 
 PHASES = ((0.0, 1.0), (1.0, 2.0))
 
@@ -48,6 +59,58 @@ def test_bound_is_the_definition(pairs: list[tuple[float, float]]) -> None:
     assert c.final_phase == "1-2"
     assert c.ultimate_bound_e == _brute_force_bound(V, en, t >= 1.0 - 1e-12)
     assert c.decrease_fraction == np.mean(np.diff(V) < 0)
+
+
+def test_switching_events_of_the_paper_schedule() -> None:
+    """Case e: CL off and disturbance on at 10 s, GP on at 20 s, a refit every 1 s after it
+    up to T = 30 s (excluded: the run ends there); case b has only the CL switch-off."""
+    ev = switching_events(get_case("e"), SimulationSettings())
+    assert ev[:3] == ((10.0, "cl_off"), (10.0, "disturbance_on"), (20.0, "gp_on"))
+    assert [t for t, k in ev if k == "refit"] == pytest.approx([21.0 + j for j in range(9)], abs=1e-12)
+    assert switching_events(get_case("b"), SimulationSettings()) == ((10.0, "cl_off"),)
+    short = SimulationSettings(T=25.0, gp=GPSchedule(refit_period=2.0))
+    assert [t for t, k in switching_events(get_case("d"), short) if k == "refit"] == [22.0, 24.0]
+
+
+def test_settling_windows_from_the_poles() -> None:
+    """ln(100) / |Re p_slow| for the mode switches: the paper gains s^2 + 20 s + 20 have the slow
+    pole -10 + sqrt(80) = -1.0557 (closed form), so 4.362 s; a refit leaves out REFIT_SAMPLES dt."""
+    w = settling_windows(Design.for_plant(2).poles, 1e-3)
+    assert w["gp_on"] == w["cl_off"] == w["disturbance_on"] == pytest.approx(math.log(100) / (10 - math.sqrt(80)))
+    assert w["refit"] == pytest.approx(REFIT_SAMPLES * 1e-3)
+
+
+def _fake_scheduled(V: np.ndarray, e_norm: np.ndarray) -> Any:
+    """A case-e-shaped run at dt = 0.1 s over 0-3 s (phases 0-1, 1-2, 2-3) with the paper gains."""
+    K = V.size
+    return SimpleNamespace(V=V, e=np.c_[e_norm, np.zeros(K)], t=0.1 * np.arange(K + 1),
+                           phases=((0.0, 1.0), (1.0, 2.0), (2.0, 3.0)), case=get_case("e"),
+                           design=Design.for_plant(2), x_ref=np.c_[np.ones(K + 1), np.zeros(K + 1)])
+
+
+@settings(max_examples=40, derandomize=True, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 10), st.floats(0, 5)), min_size=31, max_size=31),
+       st.floats(0.05, 0.6))
+def test_settled_bound_is_the_definition_outside_the_windows(pairs: list[tuple[float, float]],
+                                                              refit_period: float) -> None:
+    """GP on at 2 s, refits every ``refit_period``: the settled bound is the brute-force bound over
+    the final phase's samples outside [t_ev, t_ev + window); the whole-phase figure is kept too."""
+    V = np.array([p[0] for p in pairs])
+    en = np.array([p[1] for p in pairs])
+    sim = SimulationSettings(T=3.0, dt=0.1, learning_end=1.0, disturbance_start=1.0,
+                             gp=GPSchedule(data_start=1.0, compensate_start=2.0, refit_period=refit_period))
+    c = sampled_case(_fake_scheduled(V, en), sim)
+    t = 0.1 * np.arange(V.size - 1)
+    win = settling_windows(Design.for_plant(2).poles, 0.1)
+    final = t >= 2.0 - 1e-12
+    settled = final.copy()
+    for t_ev, kind in switching_events(get_case("e"), sim):
+        settled &= ~((t >= t_ev - 1e-12) & (t < t_ev + win[kind] - 1e-12))
+    assert c.settled_samples == int(settled.sum())
+    assert c.final_phase_ultimate_bound_e == _brute_force_bound(V, en, final)
+    expected = _brute_force_bound(V, en, settled) if settled.any() else c.final_phase_ultimate_bound_e
+    assert c.ultimate_bound_e == expected
+    assert c.ultimate_bound_e <= c.final_phase_ultimate_bound_e
 
 
 def test_nan_is_never_a_pass() -> None:
@@ -110,3 +173,21 @@ def test_fast_disturbance_bound_is_several_times_the_paper_plants(
     # measured: 5.9e-3 against 2.75e-5 (about 200x); "several times" with a wide margin
     assert sl["ultimate_bound_e"] > 5 * paper["ultimate_bound_e"]
     assert "OUTSIDE" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_paper_plant_settled_bound_is_linear_in_dt() -> None:
+    """Over settled samples the bound is the sampled-loop band of the module docstring, linear in
+    dt: at 0.5 / 1 / 2 ms the verdict's bound divided by dt agrees within +-20 % (measured:
+    1.34e-5 / 2.68e-5 / 5.37e-5, i.e. within 0.3 %); before the settling windows it was
+    6.06e-4 / 1.50e-4 / 1.50e-4, set by the GP switch-on and a refit."""
+    paper = load_plant("chowdhary2010")
+    per_dt = {}
+    for dt in (5e-4, 1e-3, 2e-3):
+        rep = verify(paper, samples=100, cases=("d", "e"), settings=SimulationSettings(dt=dt))
+        sl = rep.to_json()["sampled_loop"]
+        assert sl["passed"] is True
+        assert all(c["settled_samples"] > 0 for c in sl["cases"].values())
+        per_dt[dt] = sl["ultimate_bound_e"] / dt
+    ref = per_dt[1e-3]
+    assert all(0.8 <= v / ref <= 1.2 for v in per_dt.values()), per_dt

@@ -86,7 +86,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
                      trajectories=False)
         if spec.verify_trajectories:
             tc = trajectory_check(res, spec.law.gamma, settings.learning_end, spec.floor_factor)
-            sampled = sampled_loop_check((res,))
+            sampled = sampled_loop_check((res,), settings=settings)
             rep = replace(rep, trajectories=(tc,), sampled_loop=sampled)
             row["composite_fraction"] = tc.composite_fraction
             row["ultimate_bound_e"] = sampled.ultimate_bound_e

@@ -22,8 +22,9 @@ Three layers of evidence, none of them a proof:
    e, the fraction of samples where V decreases while ||e|| is above a noise floor, and
    the composite ``V + w~^T Gamma^-1 w~`` during learning.
 4. **The loop as deployed** (:mod:`clgp_casadi.verification.sampled_loop`): on the same
-   runs, ``ultimate_bound_e``, the smallest radius outside which V fell at every sample
-   of the final phase, against a tolerance; the verdict requires it.  Layers 1-2 check
+   runs, ``ultimate_bound_e``, the smallest radius outside which V fell at every settled
+   sample of the final phase (the settling windows after its switching events left out),
+   against a tolerance; the verdict requires it.  Layers 1-2 check
    the continuous-time argument (current measurement, continuous u); layer 4 measures
    the sampled loop it does not cover.
 
@@ -781,7 +782,7 @@ def verify(
     if trajectories:
         results = simulate_cases(plant, des, cases=cases, law=law, settings=settings, reference=reference)
         trajs = tuple(trajectory_check(r, law.gamma, settings.learning_end, floor_factor) for r in results)
-        sampled = sampled_loop_check(results, sampled_tolerance)
+        sampled = sampled_loop_check(results, sampled_tolerance, settings)
     return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
                               wall_s=time.perf_counter() - t0, sampled_loop=sampled)
