@@ -110,9 +110,10 @@ def format_report(j: dict[str, Any]) -> str:
         for case, c in sl["cases"].items():
             fr = ", ".join(f"{k} s {_pct(v)}" for k, v in c["phase_decrease_fraction"].items())
             lines.append(f"  sampled loop, case {case}{'' if c['certified'] else ' (no robust term: reported only)'}: "
-                         f"V falls at every settled step with ||e|| > {_num(c['ultimate_bound_e'])} in {c['final_phase']} s "
-                         f"({c['settled_samples']} settled steps; whole phase {_num(c['final_phase_ultimate_bound_e'])}, "
-                         f"whole run {_num(c['run_ultimate_bound_e'])}); V falls at {fr} of steps")
+                         f"V falls at every settled step with ||e|| > {_num(c['ultimate_bound_e'])} in "
+                         f"{c['final_phase']} s ({c['settled_samples']} settled steps; whole phase "
+                         f"{_num(c['final_phase_ultimate_bound_e'])}, whole run {_num(c['run_ultimate_bound_e'])}); "
+                         f"V falls at {fr} of steps")
         verdict = {True: "within", False: "OUTSIDE", None: "not checked:"}[sl["passed"]]
         lines.append(f"  sampled loop: ultimate_bound_e = {_num(sl['ultimate_bound_e'])}, {verdict} the limit "
                      f"{_num(sl['limit'])} ({sl['tolerance']:g} x max ||x_ref||)"
