@@ -14,8 +14,13 @@ vectorized with ``Function.map``).  Random candidates (distinct frequencies, at 
 factor ``min_ratio`` apart) are ranked by lambda_min of the Gram matrix ``sum_k phi_k phi_k^T``
 (one matrix product each); the best ``finalists`` are then recorded by the same stack rule as
 the simulation and the one with the largest ``int lambda_min dt`` wins.
-The winner is rounded to four significant digits, written as a formula in t, and confirmed
-by one simulation of case b over the learning window.
+The winner is rounded to four significant digits; a sine whose amplitude is below
+``min_amplitude`` times the largest is dropped (it adds nothing the proxy can see: e.g. a
+6.9e-05 sin(1.609 t) next to 0.7 sin(2.2 t)).  The winner is then compared, by the same
+stack-rule score, with the default reference ``a0 sin(t)`` held to the same limits
+(``a0 = min(0.5, L_0, L_1, ...)``, the paper's 0.5 sin t where the limits allow it); the
+better of the two is kept and ``chosen`` says which.  The result is written as a formula in t
+and (``confirm``) checked by one simulation of case b over the learning window.
 """
 from __future__ import annotations
 
@@ -50,6 +55,7 @@ class ExcitationSettings:
     finalists : candidates recorded by the stack rule (default 4).
     min_ratio : distinct frequencies differ by at least this factor (default 1.15).
     proxy_dt : grid of the proxy in s (default 0.02).
+    min_amplitude : a sine below this fraction of the largest amplitude is dropped (default 0.01).
     seed : random seed (the search is deterministic).
     """
 
@@ -61,6 +67,7 @@ class ExcitationSettings:
     finalists: int = 4
     min_ratio: float = 1.15
     proxy_dt: float = 0.02
+    min_amplitude: float = 0.01
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -83,6 +90,8 @@ class ExcitationSettings:
             raise ClgpError("omega_max", f"[omega_min, omega_max] cannot hold {self.sines} frequencies "
                             f"a factor {self.min_ratio} apart")
         positive_scalar("proxy_dt", self.proxy_dt)
+        if not (isinstance(self.min_amplitude, (int, float)) and 0.0 <= self.min_amplitude < 1.0):
+            raise ClgpError("min_amplitude", f"must be a fraction in [0, 1), got {self.min_amplitude!r}")
 
 
 @dataclass(frozen=True)
@@ -91,8 +100,10 @@ class ExcitationDesign:
 
     ``expression``: r(t) as a formula in t (what the simulate JSON reports); ``amplitudes``,
     ``omegas``: its sines; ``proxy``: lambda_min, int lambda_min dt and the predicted error
-    of the proxy stack for the chosen and for the default reference; ``confirmed``: the
-    per-weight errors of the confirming simulation (None with ``confirm=False``).
+    of the proxy stack for the chosen and for the default reference; ``chosen``:
+    ``"designed"`` (the search won) or ``"default"`` (the default reference within the limits
+    scored at least as well and is kept); ``confirmed``: the per-weight errors of the
+    confirming simulation (None with ``confirm=False``).
     """
 
     reference: Reference
@@ -101,6 +112,7 @@ class ExcitationDesign:
     omegas: tuple[float, ...]
     proxy: dict[str, float]
     confirmed: dict[str, Any] | None = field(default=None)
+    chosen: str = "designed"
 
 
 class _Proxy:
@@ -177,7 +189,7 @@ def sine_sum_expression(amplitudes: np.ndarray, omegas: np.ndarray) -> str:
     str
         The formula in t (readable by :meth:`Reference.parse`).
     """
-    return " + ".join(f"{_round(a):g}*sin({_round(w):g}*t)" for a, w in zip(amplitudes, omegas))
+    return " + ".join(f"{_round(a):g}*sin({_round(w):g}*t)" for a, w in zip(amplitudes, omegas) if a != 0)
 
 
 def design_reference(plant: Plant, *, design: Design | None = None, law: LawSettings = LawSettings(),
@@ -186,7 +198,8 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
     """Choose a sum of sines maximizing the stack's int lambda_min dt over the learning window.
 
     The search (module docstring) uses the stack settings, learning window and gamma of
-    ``settings`` / ``law``; ``confirm=True`` runs case b once over the learning window with
+    ``settings`` / ``law``; the designed sum is kept only if its ``int lambda_min dt`` beats
+    the default ``a0 sin(t)``, ``a0 = min(0.5, L_j)``, otherwise the default is returned; ``confirm=True`` runs case b once over the learning window with
     the chosen reference and reports its per-weight errors in ``confirmed``.  The candidate
     r(t) = sum_i a_i sin(omega_i t) keeps sum_i a_i omega_i^j <= L_j for every limited
     derivative j < n.
@@ -202,7 +215,8 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
     settings : SimulationSettings or None, optional
         Learning window (``learning_end``), dt and stack settings (``None``: the defaults).
     excitation : ExcitationSettings, optional
-        Number of sines, frequency band, state limits L_j, candidates, finalists and seed.
+        Number of sines, frequency band, state limits L_j, candidates, finalists, the
+        smallest kept amplitude and seed.
     confirm : bool, optional
         Run case b over the learning window with the chosen reference (default True).
 
@@ -244,20 +258,27 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
             if q == 1 or np.min(om[1:] / om[:-1]) >= ex.min_ratio:
                 break
         om = np.clip([_round(v) for v in om], ex.omega_min, ex.omega_max)
-        a = _amplitudes(rng.dirichlet(np.ones(q)), om, ex.state_limit, n)
-        return np.array([_round_down(v) for v in a]), om
+        a = np.array([_round_down(v) for v in _amplitudes(rng.dirichlet(np.ones(q)), om, ex.state_limit, n)])
+        return np.where(a >= ex.min_amplitude * a.max(), a, 0.0), om
 
     pool = [candidate() for _ in range(ex.candidates)]
     ranked = sorted(pool, key=lambda c: proxy.gram(*c), reverse=True)[: ex.finalists]
     scored = [(proxy.score(a, om), a, om) for a, om in ranked]
     score, a, om = max(scored, key=lambda c: c[0]["integral"])
+    a_default = np.zeros(q)
+    a_default[0] = min(0.5, *ex.state_limit[:n])  # |r^(j)| = a0 for omega = 1
+    om_default = np.ones(q)
+    default = proxy.score(a_default, om_default)
+    chosen = "designed"
+    if default["integral"] >= score["integral"]:
+        score, a, om, chosen = default, a_default, om_default, "default"
     expression = sine_sum_expression(a, om)
     reference = Reference.parse(expression)
-    default = proxy.score(np.array([0.5] + [0.0] * (q - 1)), np.ones(q))
     info = {"lambda_min": score["lambda_min"], "lambda_min_integral": score["integral"],
             "predicted_param_error_pct": score["predicted_pct"],
             "default_lambda_min": default["lambda_min"], "default_predicted_param_error_pct": default["predicted_pct"],
-            "wall_s": time.perf_counter() - wall0}
+            "default_lambda_min_integral": default["integral"],
+            "default_amplitude": float(a_default[0]), "wall_s": time.perf_counter() - wall0}
     confirmed = None
     if confirm:
         from dataclasses import replace
@@ -267,5 +288,6 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
         confirmed = {"param_error_per_weight_pct": m["param_error_per_weight_pct"],
                      "param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
                      "stack": m["stack"], "wall_s": m["wall_s"]}
-    return ExcitationDesign(reference=reference, expression=expression, amplitudes=tuple(a.tolist()),
-                            omegas=tuple(om.tolist()), proxy=info, confirmed=confirmed)
+    keep = a != 0
+    return ExcitationDesign(reference=reference, expression=expression, amplitudes=tuple(a[keep].tolist()),
+                            omegas=tuple(om[keep].tolist()), proxy=info, confirmed=confirmed, chosen=chosen)

@@ -108,3 +108,37 @@ def test_cli_reference_formula_and_bad_formula(tmp_path: Path) -> None:
     assert json.loads(out.read_text())["reference"] == "0.3*sin(2*t) + 0.1*cos(t) - 0.1"
     bad = subprocess.run([*cmd, "--reference", "__import__('os')"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "reference" in bad.stderr
+
+
+@pytest.mark.parametrize("seed", [0, 1, 5])
+def test_auto_never_loses_to_the_default_within_the_same_limits(paper_plant, seed: int) -> None:  # type: ignore[no-untyped-def]
+    """With a single random candidate (candidates = finalists = 1) the search can lose to the
+    default; it then returns the default (held to the limits) and says so. Seed 5's candidate
+    scores below 0.5 sin(t) (measured: the default's int lambda_min dt 2.18 wins), seeds 0 and 1
+    beat it (29.5 and 2.21)."""
+    ex = ExcitationSettings(candidates=1, finalists=1, seed=seed)
+    chosen = design_reference(paper_plant, excitation=ex, confirm=False)
+    pr = chosen.proxy
+    assert pr["lambda_min_integral"] >= pr["default_lambda_min_integral"]
+    if chosen.chosen == "default":
+        assert chosen.expression == "0.5*sin(1*t)" and chosen.amplitudes == (0.5,)
+    assert (chosen.chosen == "default") == (seed == 5)
+
+
+def test_default_is_held_to_the_state_limits(paper_plant) -> None:  # type: ignore[no-untyped-def]
+    """--state-limit 0.3,1: the default compared against is 0.3 sin(t) (|r| <= 0.3), not 0.5 sin(t)."""
+    chosen = design_reference(paper_plant, excitation=ExcitationSettings(state_limit=(0.3, 1.0), candidates=8),
+                              confirm=False)
+    assert chosen.proxy["default_amplitude"] == 0.3
+
+
+def test_terms_below_the_stated_amplitude_are_dropped(paper_plant) -> None:  # type: ignore[no-untyped-def]
+    """Every kept sine has at least min_amplitude (1 %) of the largest amplitude; with a 10 %
+    floor some of the 64 candidates' small terms go, so the winner can have fewer than 3 sines."""
+    for frac in (0.01, 0.1):
+        chosen = design_reference(paper_plant, excitation=ExcitationSettings(min_amplitude=frac), confirm=False)
+        a = np.array(chosen.amplitudes)
+        assert a.size == len(chosen.omegas) == chosen.expression.count("sin(")
+        assert np.all(a >= frac * a.max())
+    with pytest.raises(ClgpError, match="min_amplitude"):
+        ExcitationSettings(min_amplitude=1.0)

@@ -117,8 +117,15 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
     ex = ExcitationSettings() if args.state_limit is None else ExcitationSettings(state_limit=tuple(args.state_limit))
     chosen = design_reference(plant, design=des, law=law, settings=settings, excitation=ex, confirm=False)
     pr = chosen.proxy
-    print(f"designed reference r(t) = {chosen.expression} (proxy stack lambda_min {pr['lambda_min']:.3g}, "
-          f"default 0.5*sin(t): {pr['default_lambda_min']:.3g}; search {pr['wall_s']:.2f} s)")
+    default = f"{pr['default_amplitude']:g}*sin(t)"
+    if chosen.chosen == "default":
+        print(f"reference r(t) = {chosen.expression}: the default within the limits excites the stack at least as "
+              f"well as the best designed sum (proxy stack lambda_min {pr['default_lambda_min']:.3g}); kept it "
+              f"(search {pr['wall_s']:.2f} s)")
+    else:
+        print(f"designed reference r(t) = {chosen.expression} (proxy stack lambda_min {pr['lambda_min']:.3g}, "
+              f"default {default} within the same limits: {pr['default_lambda_min']:.3g}; search "
+              f"{pr['wall_s']:.2f} s)")
     return chosen.reference
 
 
