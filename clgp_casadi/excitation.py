@@ -199,7 +199,8 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
 
     The search (module docstring) uses the stack settings, learning window and gamma of
     ``settings`` / ``law``; the designed sum is kept only if its ``int lambda_min dt`` beats
-    the default ``a0 sin(t)``, ``a0 = min(0.5, L_j)``, otherwise the default is returned; ``confirm=True`` runs case b once over the learning window with
+    the default ``a0 sin(t)``, ``a0 = min(0.5, L_j)``, otherwise the default is returned;
+    ``confirm=True`` runs case b once over the learning window with
     the chosen reference and reports its per-weight errors in ``confirmed``.  The candidate
     r(t) = sum_i a_i sin(omega_i t) keeps sum_i a_i omega_i^j <= L_j for every limited
     derivative j < n.
