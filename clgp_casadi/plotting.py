@@ -108,7 +108,36 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = _COLUMNS) -> tuple[np.
     return t[idx], y[idx]
 
 
-def mark_phases(ax: Axes, res: SimulationResult) -> None:
+def phase_labels(res: SimulationResult) -> list[str]:
+    """What runs in each phase of ``res``, from its case (not from the paper's case e).
+
+    First phase: "CL learns" when the case learns, else "fixed w"; with the disturbance,
+    the second phase is "d on" (", GP learns" with the GP) and the third "GP compensates"
+    (with the GP) or "d on"; without it, "d = 0" throughout.  "+ robust" marks the robust term.
+
+    Parameters
+    ----------
+    res : SimulationResult
+        Supplies ``case`` and ``phases``.
+
+    Returns
+    -------
+    list of str
+        One label per phase of ``res.phases``.
+    """
+    c = res.case
+    first = ("CL learns" if c.learning else "fixed w") + ", d = 0"
+    if c.disturbance:
+        rest = ["d on" + (", GP learns" if c.gp else ""), "GP compensates" if c.gp else "d on"]
+    else:
+        rest = ["d = 0", "d = 0"]
+    labels = [first, *rest] + [rest[-1]] * max(len(res.phases) - 3, 0)
+    if c.robust:
+        labels = [f"{lbl} + robust" for lbl in labels]
+    return labels[: len(res.phases)]
+
+
+def mark_phases(ax: Axes, res: SimulationResult, labels: bool = False) -> None:
     """Dashed lines at the phase boundaries (disturbance on, GP compensating).
 
     Parameters
@@ -117,10 +146,17 @@ def mark_phases(ax: Axes, res: SimulationResult) -> None:
         The panel to draw on.
     res : SimulationResult
         Supplies ``phases`` and ``t``; only boundaries before the end of the run are drawn.
+    labels : bool, optional
+        Also write :func:`phase_labels` above the panel, centred on each phase (default False).
     """
     for a, _ in res.phases[1:]:
         if a < res.t[-1]:
             ax.axvline(a, color="0.4", ls="--", lw=0.8)
+    if labels:
+        for (a, b), txt in zip(res.phases, phase_labels(res)):
+            if a < res.t[-1]:
+                ax.text((a + min(b, res.t[-1])) / 2, 1.02, txt, transform=ax.get_xaxis_transform(), ha="center",
+                        va="bottom", fontsize=7, color="0.3")
 
 
 def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
@@ -141,14 +177,40 @@ def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
 
 
 def _plot_simulation(res: SimulationResult, out: Path) -> Path:
-    fig = new_figure(layout="constrained", figsize=(7, 9))
+    fig = simulation_figure(res)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
+
+
+def simulation_figure(res: SimulationResult) -> Figure:
+    """The figure of :func:`plot_simulation`, not saved (create it inside :func:`styled`).
+
+    Panels: x_1 and r; |e_1| / max|r| in % on a log axis; w against w*; u and its terms.
+    Dashed lines mark the phases, labelled by :func:`phase_labels` above the first panel;
+    the legends sit right of the panels, outside the data.
+
+    Parameters
+    ----------
+    res : SimulationResult
+        The run.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The four-panel figure.
+    """
+    fig = new_figure(layout="constrained", figsize=(8, 9.5))
     axs = fig.subplots(4, 1, sharex=True)
     t, tu = res.t, res.t[:-1]
+    amp = max(float(np.max(np.abs(res.x_ref[:, 0]))), np.finfo(float).tiny)
     axs[0].plot(t, res.x_ref[:, 0], "k--", lw=1, label="reference $r$")
     axs[0].plot(t, res.x[:, 0], lw=1.2, label="output $x_1$")
     axs[0].set_ylabel("$x_1$")
-    axs[1].plot(t, res.e[:, 0], lw=1)
-    axs[1].set_ylabel("error $e_1 = r - x_1$")
+    err = 100 * np.abs(res.e[:, 0]) / amp
+    floor = max(float(np.min(err[err > 0])) if np.any(err > 0) else 1e-6, 1e-8)
+    axs[1].semilogy(*envelope(t, np.maximum(err, floor)), "C3-", lw=0.7)
+    axs[1].set_ylabel(r"$|e_1|$ / max$|r|$ (%)")
     for i in range(res.w.shape[1]):
         line, = axs[2].plot(t, res.w[:, i], lw=1.2, label=f"$w_{i + 1}$")
         axs[2].axhline(res.plant.w_star[i], color=line.get_color(), ls=":", lw=1)
@@ -157,15 +219,13 @@ def _plot_simulation(res: SimulationResult, out: Path) -> Path:
         axs[3].plot(tu, res.terms[name], lw=0.8, label=label)
     axs[3].set_ylabel("input")
     axs[3].set_xlabel("time $t$ (s)")
-    for ax in axs:
-        mark_phases(ax, res)
-    for ax in (axs[0], axs[2], axs[3]):
-        ax.legend(loc="upper right", ncol=3)
+    for i, ax in enumerate(axs):
+        mark_phases(ax, res, labels=i == 0)
+    for ax in (axs[0], axs[2], axs[3]):  # outside the data, right of the panel
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.suptitle(f"{res.plant.name}, case {res.case.name}: average tracking error "
                  f"{res.metrics['avg_tracking_error_pct']:.3f} %")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return fig
 
 
 def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -> None:
@@ -174,12 +234,12 @@ def _tracking_panel(axs: tuple[Axes, Axes], res: SimulationResult, title: str) -
     ax.plot(*envelope(res.t, res.x_ref[:, 0]), "k--", lw=1, label="reference $x_{ref}$")
     ax.plot(*envelope(res.t, res.x[:, 0]), lw=1.2, alpha=0.85, label="output $x_1$")
     ymax = float(np.max(np.abs(res.x_ref[:, 0])))
-    for (a, b), txt in zip(res.phases, ("d = 0 (CL learns)", "d on, GP learns", "GP compensates")):
+    for (a, b), txt in zip(res.phases, phase_labels(res)):
         ax.text((a + min(b, res.t[-1])) / 2, 1.22 * ymax, txt, ha="center", fontsize=7, color="0.3")
     ax.set_ylim(-1.45 * ymax, 1.45 * ymax)
     ax.set_ylabel(r"$\theta$ (rad)")
     ax.set_title(title)
-    ax.legend(loc="lower left", ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.04), ncol=2, borderaxespad=0.0)
     ax_e.semilogy(*envelope(res.t, np.maximum(100 * np.abs(res.e[:, 0]) / ymax, 1e-6)), "C3-", lw=0.7)
     ax_e.set_ylim(1e-4, 50)
     ax_e.set_ylabel(r"$|e_1|$ / A (%)")
@@ -246,7 +306,7 @@ def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
     ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel("weight estimate (dotted: $w^*$)")
     ax.set_title("(d) Parameter estimation")
-    ax.legend(ncol=2, loc="lower right")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3)  # outside the data
     return _save(fig, out / "fig3d_weights.png")
 
 
