@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from clgp_casadi import SimulationSettings, load_plant, plotting, simulate
