@@ -151,7 +151,7 @@ def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def observer_step(z: ca.SX, xn_meas: ca.SX, known: ca.SX, omega: float, dt: float) -> ca.SX:
-    """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_(k-1)]: the ESO over one sample.
+    """z_k = Ad z_(k-1) + Bd [x_n,meas,k; known_k]: the ESO over one sample.
 
     Parameters
     ----------
@@ -160,7 +160,8 @@ def observer_step(z: ca.SX, xn_meas: ca.SX, known: ca.SX, omega: float, dt: floa
     xn_meas : casadi.SX
         Measured x_n at this sample.
     known : casadi.SX
-        ``w^T phi(x_meas) + g(x_meas) u_(k-1)`` of the previous sample.
+        ``w_k^T phi(x_meas,k) + g(x_meas,k) u_(k-1)``: the modelled part of x_n' at this
+        sample's measurement and weights, with the input held over the last interval.
     omega : float
         Observer bandwidth in rad/s.
     dt : float
