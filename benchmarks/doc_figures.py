@@ -210,6 +210,27 @@ def real_loop_estimated() -> list[float]:
             ideal["phase_tracking_error_pct"]["20-30"], noisy["phase_tracking_error_pct"]["20-30"]]
 
 
+@cache
+def _generated_sizes(plant: str) -> tuple[int, int]:
+    """Bytes of ``{plant}_controller.c`` and ``.h`` at N = 100 (generated, not compiled)."""
+    import tempfile
+
+    from clgp_casadi.codegen import generate_controller
+
+    with tempfile.TemporaryDirectory() as tmp:
+        generate_controller(plant, tmp, gp_points=100)
+        return ((Path(tmp) / f"{plant}_controller.c").stat().st_size,
+                (Path(tmp) / f"{plant}_controller.h").stat().st_size)
+
+
+def codegen_paper_sizes() -> list[float]:
+    return [float(v) for v in _generated_sizes("chowdhary2010")]
+
+
+def codegen_other_sizes() -> list[float]:
+    return [_generated_sizes(p)[0] / 1000 for p in ("speed_drag", "dc_motor_pendulum", "flexible_joint")]
+
+
 V = "docs/verification.md"
 T = "docs/theory.md"
 # tolerances: a deterministic simulation reproduces to round-off, but the stack's replacement
@@ -241,6 +262,10 @@ FIGURES = [
                        ("dc_motor_pendulum", "dc_motor_pendulum"), ("flexible_joint", "flexible_joint"),
                        ("speed_drag", "speed_drag"), ("wing_rock", "wing_rock"),
                        ("fast", "chowdhary2010 + 3 sin(500 t) in d")]],
+    Figure("codegen .c/.h bytes", "docs/codegen.md", r"\| `chowdhary2010_controller.c` \| ([0-9 ]+) \|\n"
+           r"\| `chowdhary2010_controller.h` \| ([0-9 ]+) \|", codegen_paper_sizes, 0.05, "codegen"),
+    Figure("codegen other plants", "docs/codegen.md", r"speed_drag .c " + NUM + r" KB, dc_motor_pendulum " + NUM
+           + r" KB, flexible_joint " + NUM + " KB", codegen_other_sizes, 0.05, "codegen"),
     Figure("real-loop ideal", "docs/tutorials/real-loop.md", r"Last-phase \(20-30 s\) tracking error " + NUM
            + r" %, parameter error at 10 s " + NUM + " %", real_loop_ideal, 0.3, "real-loop"),
     Figure("real-loop noise", "docs/tutorials/real-loop.md", r"\(parameter\s+error " + NUM
@@ -257,7 +282,7 @@ def documented(fig: Figure) -> list[float]:
     found = list(re.finditer(fig.pattern, text, re.S))
     if len(found) != 1:
         raise LookupError(f"{fig.name}: the pattern matches {len(found)} times on {fig.page}")
-    return [float(v) for v in found[0].groups()]
+    return [float(v.replace(" ", "")) for v in found[0].groups()]  # "218 301" is one number
 
 
 def drift(fig: Figure) -> tuple[list[float], list[float], bool]:

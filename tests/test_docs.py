@@ -172,7 +172,7 @@ def _compare_output(shown: str, printed: str) -> None:
         if not line.strip():
             continue
         cut = line.rstrip().endswith("...")
-        head = re.split(r"[0-9]", line, maxsplit=1)[0]
+        head = re.split(r"[0-9]", line.rstrip(". ") if cut else line, maxsplit=1)[0]
         match = [p for p in lines if p.startswith(head)]
         assert match, f"no printed line starts with {head!r}:\n{printed}"
         doc = _numbers(line.rstrip(". ") if cut else line)
