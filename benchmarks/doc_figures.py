@@ -154,8 +154,9 @@ def stack_ZtZ(result, settings) -> np.ndarray:  # type: ignore[no-untyped-def]
 
 
 @cache
-def _noise_runs(name: str, accel: str, sigma: float, seeds: int = 8) -> tuple[float, float]:
-    """(RMS over seeds of the actual end-of-learning error, mean prediction) of case b, T = 10 s."""
+def _noise_runs(name: str, accel: str, sigma: float, seeds: int = 8) -> tuple[float, float, float]:
+    """(RMS over seeds of the actual end-of-learning error, mean prediction, mean noise-free
+    prediction) of case b, T = 10 s."""
     import sys
 
     from clgp_casadi import SimulationSettings, load_plant
@@ -166,19 +167,20 @@ def _noise_runs(name: str, accel: str, sigma: float, seeds: int = 8) -> tuple[fl
     import third_order
 
     plant = third_order.make_plant() if name == "third_order" else load_plant(name)
-    act, pred = [], []
+    act, pred, decay = [], [], []
     for seed in range(seeds):
         sens = SensorSettings(meas_noise=(sigma,), seed=seed, accel=accel)
         settings = SimulationSettings(T=10.0, sensors=sens)
         res = _quiet_simulate(plant, "b", settings=settings)
         ne = noise_error_of_run(res, sens, 10.0, ZtZ=stack_ZtZ(res, settings) if accel == "measured" else None)
-        pred.append(math.hypot(res.metrics["stack"]["predicted_param_error_pct"], ne.pct))
+        decay.append(res.metrics["stack"]["predicted_param_error_pct"])
+        pred.append(math.hypot(decay[-1], ne.pct))
         act.append(res.metrics["param_error_pct_end_of_learning"])
-    return float(np.sqrt(np.mean(np.square(act)))), float(np.mean(pred))
+    return float(np.sqrt(np.mean(np.square(act)))), float(np.mean(pred)), float(np.mean(decay))
 
 
 def _pair(name: str, accel: str, sigma: float) -> Callable[[], list[float]]:
-    return lambda: list(_noise_runs(name, accel, sigma))
+    return lambda: list(_noise_runs(name, accel, sigma)[:2])
 
 
 @cache
@@ -251,6 +253,14 @@ FIGURES = [
            _pair("chowdhary2010", "measured", 1e-2), 0.3, "noise"),
     Figure("noise third 1e-3", T, r"\(tests/plants/third_order.py\) " + NUM + r" % against " + NUM + " % at 1e-3",
            _pair("third_order", "measured", 1e-3), 0.3, "noise"),
+    Figure("noise third 1e-2", T, r"and " + NUM + r" % against " + NUM + r" % at 1e-2 \(tests/test_noise_prediction",
+           _pair("third_order", "measured", 1e-2), 0.3, "noise"),
+    Figure("noise paper integral", T, r"RMS " + NUM + r" % over 8 seeds against the predicted " + NUM + " %",
+           _pair("chowdhary2010", "estimated", 1e-3), 0.3, "noise"),
+    Figure("noise third integral", T, r"3rd-order test plant, RMS " + NUM + r" % against " + NUM
+           + r" % \(from lambda_min alone\), where the\s+noise-free\s+prediction said " + NUM + " %",
+           lambda: list(_noise_runs("third_order", "estimated", 1e-3)),
+           (0.3, 0.3, -3.0), "noise"),
     Figure("sampled dt table", V, r"\| 0.5 ms \| " + NUM + r" \| " + NUM + r" \|\n\| 1 ms \| " + NUM + r" \| " + NUM
            + r" \|\n\| 2 ms \| " + NUM + r" \| " + NUM + r" \|", dt_table, 0.2, "sampled"),
     Figure("sampled rate table", V, r"\| ultimate_bound_e \|" + r" \|".join([" " + NUM] * 8) + r" \|",
