@@ -141,8 +141,12 @@ def measured_row(name: str) -> Callable[[], list[float]]:
 def stack_ZtZ(result, settings) -> np.ndarray:  # type: ignore[no-untyped-def]
     """Z^T Z at the end of learning of a measured-x_n' run, rebuilt by the stack rule from the
     logged regressors, targets and novelty (the pairs the run offered its stack)."""
+    import sys
+
     from clgp_casadi.blas_threads import single_threaded_blas
-    from clgp_casadi.concurrent_learning import HistoryStack
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from oracles.stack import HistoryStack  # the numpy oracle of the runtime's stack, decision by decision
 
     stack = HistoryStack(result.plant.m, settings.stack)
     nov, ys = result.terms["novelty"], result.terms["stack_y"]

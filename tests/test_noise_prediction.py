@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles.stack import HistoryStack  # the numpy oracle of the runtime stack (tests/oracles)
 
 from clgp_casadi import Plant, load_plant
 from clgp_casadi.blas_threads import single_threaded_blas
-from clgp_casadi.concurrent_learning import HistoryStack
 from clgp_casadi.diagnostics import (
     PREDICTED_ERROR_LIMIT_PCT,
     convergence_remedy,
