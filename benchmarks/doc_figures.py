@@ -74,6 +74,18 @@ def readme_ratios() -> list[float]:
             m["c"]["avg_tracking_error_pct"] / m["e"]["avg_tracking_error_pct"]]
 
 
+def divergence_time() -> list[float]:
+    """t at which case b of the paper plant diverges with gamma = 1e7 (T = 1 s)."""
+    from clgp_casadi import LawSettings, SimulationDiverged, SimulationSettings, load_plant
+
+    try:
+        _quiet_simulate(load_plant("chowdhary2010"), "b", law=LawSettings(gamma=1e7),
+                        settings=SimulationSettings(T=1.0))
+    except SimulationDiverged as exc:
+        return [exc.t]
+    return [math.inf]
+
+
 def _worst_weight(plant, reference) -> float:  # type: ignore[no-untyped-def]
     from clgp_casadi import SimulationSettings
 
@@ -245,6 +257,10 @@ T = "docs/theory.md"
 FIGURES = [
     Figure("readme ratios", "README.md", r"Concurrent learning \(b\) cuts the fixed-model error \(a\) " + NUM
            + r"x;.*?keep the error " + NUM + r"x below", readme_ratios, 0.1, "paper"),
+    Figure("gamma divergence README", "README.md", r"gamma = 1e7 diverges at t = " + NUM + " s", divergence_time,
+           0.05, "paper"),
+    Figure("gamma divergence theory", T, r"Gamma = 1e7 diverges at t = " + NUM + " s", divergence_time, 0.05,
+           "paper"),
     Figure("auto duffing", T, r"Duffing `examples/duffing.py` " + NUM + r" % ->\s+" + NUM + " %",
            lambda: _auto("duffing"), (0.05, -3.0), "auto"),
     Figure("auto wing_rock", T, r"wing_rock " + NUM + r" % \(its 0.0095 weight\) ->\s+" + NUM + " %",
