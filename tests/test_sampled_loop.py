@@ -170,7 +170,7 @@ def test_fast_disturbance_bound_is_several_times_the_paper_plants(
     assert j["violations"] == 0 and j["static"]["passed"]  # the continuous-time checks pass
     sl, paper = j["sampled_loop"], paper_case_e["sampled_loop"]
     assert sl["passed"] is False and any("sampled loop" in r for r in j["reasons"])
-    # measured: 5.9e-3 against 2.75e-5 (about 200x); "several times" with a wide margin
+    # measured: 6.9e-3 against 2.7e-5 (about 260x, settled bounds); "several times" with a wide margin
     assert sl["ultimate_bound_e"] > 5 * paper["ultimate_bound_e"]
     assert "OUTSIDE" in capsys.readouterr().out
 

@@ -71,7 +71,7 @@ REFIT_SAMPLES = 2
 #: Default tolerance of the verdict: ``ultimate_bound_e <= 0.005 max_k ||x_ref,k||``.
 #: Measured on the bundled plants (paper preset, dt = 1 ms, cases d and e): settled
 #: final-phase bounds of 0.004-0.033 % of the reference (docs/verification.md), so 0.5 %
-#: leaves a margin of >= 15x; a disturbance of 3 sin(500 t) added to the paper plant gives 1.2 %.
+#: leaves a margin of >= 15x; a disturbance of 3 sin(500 t) added to the paper plant gives 1.4 %.
 DEFAULT_BOUND_TOLERANCE = 0.005
 
 
