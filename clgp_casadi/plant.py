@@ -22,6 +22,9 @@ import numpy as np
 
 from clgp_casadi.errors import ClgpError, finite_vector
 
+if TYPE_CHECKING:
+    import control as ct
+
 RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]]
 DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
 GainSpec = Union[Callable[[ca.SX], ca.SX], ca.SX, float, None]
@@ -106,7 +109,15 @@ def check_name(name: object) -> str:
     if not _NAME.fullmatch(name):
         raise ClgpError("name", "must start with a letter and hold only letters, digits and single "
                         f"underscores between them (no leading, trailing or doubled _), got {name!r}")
+    if name.lower() in RESERVED_NAMES or name.lower().startswith(tuple(f"{r}_" for r in RESERVED_NAMES)):
+        raise ClgpError("name", f"{name!r} collides with the generated C's own symbols ({', '.join(RESERVED_NAMES)} "
+                        "and their _ prefixes belong to the runtime and CasADi: clgp_step, casadi_sq, ...); "
+                        "choose another name")
     return name
+
+
+#: Plant names (and ``name_`` prefixes) that would collide with the runtime's and CasADi's C symbols.
+RESERVED_NAMES: tuple[str, ...] = ("clgp", "casadi", "jac")
 
 
 def _check_finite_on_box(field_name: str, expr: ca.SX, x: ca.SX, t: ca.SX, n: int) -> None:
@@ -359,6 +370,30 @@ class Plant:
             x', length n (known to the simulator only: it contains w* and d).
         """
         return self.chain_rhs(x, u, self.free_acceleration(t, x, d_scale))
+
+    def to_nlsys(self, dt: float | None = None) -> ct.NonlinearIOSystem:
+        """The true plant ``x' = A x + b (w*^T phi(x) + g(x) u + s(t) d(x, t))`` as a python-control system.
+
+        Input ``u``, states and outputs ``x[0]..x[n-1]`` (y = x).  The disturbance switch
+        ``s(t)`` is ``disturbance_scale`` from ``t >= disturbance_start`` on, else 0: two
+        system parameters (defaults 1.0 and 0.0, the disturbance acting from the start;
+        ``params={"disturbance_scale": 0.0}`` in ``ct.input_output_response`` removes it).
+        With ``dt``, the zero-order-hold sampled plant in discrete time (the flow over each
+        sample under the held input, integrated by CVODES).  See
+        :func:`clgp_casadi.python_control.plant_nlsys`.
+
+        Parameters
+        ----------
+        dt : float, optional
+            Sample time in s; None (default) for the continuous-time plant.
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+            Named after the plant (python-control is imported here, not with the package).
+        """
+        from clgp_casadi.python_control import plant_nlsys
+        return plant_nlsys(self, dt)
 
     def input_gain_function(self) -> ca.Function:
         """``input_gain(x) -> g(x)`` as a CasADi Function (constant 1 without ``input_gain``)."""

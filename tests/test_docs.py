@@ -45,14 +45,10 @@ SKIPPED = {
 }
 #: Commands whose page documents a failure: the expected exit status.
 EXPECTED_EXIT = {"verify cart_pole": 2, "verify chowdhary2010 --rho -0.5 --no-trajectories": 1}
-#: Commands costly enough for the `slow` marker (a gcc build, 1e5 verification samples).
-SLOW = ("--compile", "--samples 100000")
 #: Relative tolerance of a number in a shown output: the runs are deterministic, so the printed
 #: digits (3-4 significant) agree to their last digit; 2 % absorbs a last-digit change after a
 #: harmless reordering of floating-point sums.
 OUTPUT_RTOL = 0.02
-#: Pages whose Python blocks are slow (a gcc build).
-SLOW_PAGES = {"docs/codegen.md"}
 
 
 @dataclass
@@ -96,8 +92,7 @@ def _python_pages() -> list[pytest.param]:  # type: ignore[valid-type]
     out = []
     for page in PAGES:
         if any(b.lang == "python" for b in blocks(page)):
-            marks = [pytest.mark.slow] if page in SLOW_PAGES else []
-            out.append(pytest.param(page, marks=marks, id=page))
+            out.append(pytest.param(page, id=page))
     return out
 
 
@@ -126,8 +121,6 @@ def _command_params() -> list[pytest.param]:  # type: ignore[valid-type]
             seen.add((page, cmd))
             skip = next((why for pre, why in SKIPPED.items() if cmd.startswith(pre)), None)
             marks = [pytest.mark.skip(reason=skip)] if skip else []
-            if any(s in cmd for s in SLOW):
-                marks.append(pytest.mark.slow)
             out.append(pytest.param(page, cmd, shown, marks=marks, id=f"{page}: clgp {cmd}"))
     return out
 
@@ -200,7 +193,6 @@ def test_the_command_extraction_sees_every_page() -> None:
     assert not any("PLANT" in c for c in cmds)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("fig", doc_figures.FIGURES, ids=[f.name for f in doc_figures.FIGURES])
 def test_documented_figures_match_a_regeneration(fig: doc_figures.Figure) -> None:
     doc, now, ok = doc_figures.drift(fig)

@@ -121,7 +121,6 @@ RUNS = [("third_order", "estimated", 1e-3), ("third_order", "measured", 1e-3),
         ("chowdhary2010", "measured", 1e-2), ("chowdhary2010", "estimated", 1e-3)]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("name", "accel", "sigma"), RUNS)
 def test_prediction_within_a_factor_3_of_the_actual_error_over_seeds(name: str, accel: str, sigma: float) -> None:
     """Case b, T = 10 s, six seeds: the RMS over seeds of the actual end-of-learning error and the

@@ -7,6 +7,7 @@ restarts; the fault path of ``clgp_step`` (a NaN never reaches u).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -173,3 +174,85 @@ def test_the_stack_rule_is_deterministic_under_round_off(name: str) -> None:
     b = simulate(plant, "b", settings=s, w0=np.full(plant.m, 1e-13))
     wa, wb = np.asarray(a.metrics["w_final"]), np.asarray(b.metrics["w_final"])
     assert np.max(np.abs(wa - wb)) <= 1e-9 * np.max(np.abs(wa))
+
+
+def test_reserved_plant_names_are_refused() -> None:
+    import casadi as ca
+
+    from clgp_casadi import Plant
+
+    # {name}_step of a plant named clgp would be the runtime's clgp_step
+    for name in ("clgp", "clgp_x", "casadi", "jac"):
+        with pytest.raises(ClgpError, match="collides"):
+            Plant(name=name, order=1, regressor=lambda x: [ca.sin(x[0])], w_true=[1.0])
+
+
+@pytest.mark.parametrize("gp_points", [2, 3])
+def test_generated_project_is_sanitizer_clean_at_small_windows(tmp_path, gp_points: int) -> None:
+    import shutil
+    import subprocess
+
+    from clgp_casadi.codegen.controller import generate_controller
+
+    if shutil.which("make") is None:
+        pytest.skip("make not available")
+    s = SimulationSettings(T=8.0, learning_end=4.0, disturbance_start=4.0)
+    s = replace(s, gp=replace(s.gp, data_start=4.0, sample_period=0.05, compensate_start=5.0, window=gp_points,
+                              refit_period=0.4))
+    res = generate_controller("speed_drag", tmp_path, gp_points=gp_points, settings=s)
+    flags = "-O1 -g -fsanitize=undefined,address -fno-sanitize-recover=all"
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "all", "sim", f"CFLAGS={flags}",
+                    "LDLIBS=-lm -fsanitize=undefined,address"], check=True, capture_output=True)
+    proc = subprocess.run([str(res.sim)], capture_output=True, text=True)
+    # -Werror build at the smallest windows, then no undefined behaviour or memory error in a
+    # run with refits (a sanitizer report aborts with a non-zero status)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["gp"]["fits"] > 0
+
+
+def test_gp_points_1_is_refused_for_a_gp_case(tmp_path) -> None:
+    from clgp_casadi.codegen.controller import generate_controller
+
+    with pytest.raises(ClgpError, match="gp_points"):
+        generate_controller("speed_drag", tmp_path, gp_points=1, case="e")
+    generate_controller("speed_drag", tmp_path / "b", gp_points=1, case="b")  # no GP: 1 is fine
+
+
+@pytest.mark.parametrize("safe", [0, 1])
+def test_clgp_step_fault_path(paper_runtime, safe: int) -> None:  # type: ignore[no-untyped-def]
+    import ctypes
+
+    plant, rt = paper_runtime
+    lib = rt.lib
+    D = ctypes.c_double
+    lib.clgp_step.argtypes = [ctypes.c_void_p, D, ctypes.POINTER(D), D, ctypes.POINTER(D)]
+    cfg = rt.Config()
+    for name, v in config_values(get_case("e"), SimulationSettings(), 2, safe_command=safe).items():
+        if isinstance(v, list):
+            getattr(cfg, name)[:] = v
+        else:
+            setattr(cfg, name, v)
+    ctrl = (D * rt._controller_doubles)()
+    zeros = (D * 3)()
+    lib.clgp_init_config(ctrl, ctypes.byref(cfg), zeros, zeros)
+    u = D()
+
+    def step(t: float, x: tuple[float, float], a: float) -> int:
+        return int(lib.clgp_step(ctrl, t, (D * 2)(*x), a, ctypes.byref(u)))
+
+    assert step(0.0, (0.01, 0.02), 0.1) == 0
+    good = u.value
+    assert np.isfinite(good)
+    summary = (D * 13)()
+    # a NaN state, an infinite acceleration (inputs), and finite inputs whose command overflows
+    # (1e308: the law's terms are inf; an output fault): each is a fault with the safe command
+    for t, x, a, status in ((0.001, (np.nan, 0.0), 0.0, 1), (0.002, (0.0, 0.0), np.inf, 1),
+                            (0.003, (1e308, 1e308), 0.0, 2)):
+        assert step(t, x, a) == status
+        assert u.value == (good if safe == 0 else 0.0)  # held or zero: never NaN/inf
+    lib.clgp_summary(ctrl, summary)
+    assert summary[9] == 3  # faults counted
+    assert step(0.004, (0.01, 0.02), 0.1) == 0  # the loop goes on ...
+    assert np.isfinite(u.value)
+    lib.clgp_summary(ctrl, summary)
+    assert summary[1] == 0 and summary[0] == 0  # ... with learning frozen (nothing queued)

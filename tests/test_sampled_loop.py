@@ -175,7 +175,6 @@ def test_fast_disturbance_bound_is_several_times_the_paper_plants(
     assert "OUTSIDE" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_paper_plant_settled_bound_is_linear_in_dt() -> None:
     """Over settled samples the bound is the sampled-loop band of the module docstring, linear in
     dt: at 0.5 / 1 / 2 ms the verdict's bound divided by dt agrees within +-20 % (measured:

@@ -2,13 +2,20 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from typing import Any
 
 from clgp_casadi.choices import Ablation, AccelMode, GPTarget
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, choices, float_list, resolve_defaults
-from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.args import (
+    Default,
+    add_design_options,
+    add_run_options,
+    choices,
+    design_from_args,
+    float_list,
+    resolve_defaults,
+)
+from clgp_casadi.cli.common import PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
 
 
 def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
@@ -36,7 +43,6 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.actuator import ActuatorSettings
     from clgp_casadi.concurrent_learning import StackSettings
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.gp.schedule import GPSchedule
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
@@ -44,7 +50,7 @@ def simulation_inputs(args: argparse.Namespace) -> dict[str, Any]:
     from clgp_casadi.simulation import SimulationSettings
 
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
                                                               delta=_delta(args.delta, des, sensors)),
@@ -158,11 +164,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
-    m = res.metrics
-    shown = list(dict.fromkeys(str(w.message) for w in caught))  # every warning shown, once, in order
-    for text in shown:
-        print(f"clgp: warning: {text}", file=sys.stderr)
-    m["warnings"] = shown
+    m = res.to_json()
+    m["warnings"] = shown_warnings(caught)  # every warning shown, once, in order, in the CLI's words
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
@@ -264,7 +267,8 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     from clgp_casadi.cases import CASES
 
-    p.add_argument("--case", required=True, choices=list(CASES))
+    p.add_argument("--case", required=True, choices=list(CASES),
+                   help="the paper's case: " + "; ".join(f"{k}: {c.description}" for k, c in CASES.items()))
     p.add_argument("--ablation", choices=choices(Ablation), default=Default("clgp_casadi.cases:get_case", "ablation"),
                    help="gp-only: GP without robust term; robust-only: robust term without GP (default %(default)s)")
     p.add_argument("--json", help="write the metrics JSON here")

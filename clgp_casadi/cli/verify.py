@@ -1,6 +1,6 @@
 """``clgp verify``: numerical Lyapunov verification of one plant and design.
 
-    clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ...]
+    clgp verify PLANT [--samples N] [--json FILE] [--plot FILE] [--seed S] [--gains ... | --poles ... | --lqr ...]
 
 The handler returns the exit status: 0 verified, 1 a check failed (violations,
 non-Hurwitz gains, ...).
@@ -9,12 +9,19 @@ User errors raise :class:`~clgp_casadi.errors.ClgpError`; the CLI prints one lin
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from typing import Any
 
-from clgp_casadi.cli.args import Default, add_design_options, add_run_options, float_list, resolve_defaults
-from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, write_json
+from clgp_casadi.cli.args import (
+    Default,
+    add_design_options,
+    add_run_options,
+    design_from_args,
+    float_list,
+    resolve_defaults,
+)
+from clgp_casadi.cli.common import EXIT_FAILED, PLOT_SUFFIXES, check_output_file, shown_warnings, write_json
+from clgp_casadi.progress import Progress
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -38,7 +45,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import chosen_reference
     from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings
@@ -47,23 +53,23 @@ def cmd_verify(args: argparse.Namespace) -> int:
     check_output_file("--json", args.json)
     check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     plant = load_plant(args.plant)
-    des = design(plant, gains=args.gains, poles=args.poles)
+    des = design_from_args(plant, args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
                       cl_step=args.cl_step)
     sim_settings = SimulationSettings(T=args.T, dt=args.dt)
     reference = chosen_reference(args, plant, des, law, sim_settings)
     box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
                           u_gp=tuple(args.box_u_gp))
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, Progress("verify") as bar:
         warnings.simplefilter("always")
         report = verify(plant, des, samples=args.samples, box=box, law=law, seed=args.seed,
                         trajectories=not args.no_trajectories, cases=tuple(args.cases.split(",")),
                         settings=sim_settings, reference=reference, floor_factor=args.floor_factor,
-                        sampled_tolerance=args.sampled_tolerance)
-    for w in caught:
-        print(f"clgp: warning: {w.message}", file=sys.stderr)
-    print(format_report(report.to_json()))
-    write_json(args.json, report.to_json())
+                        sampled_tolerance=args.sampled_tolerance, progress=bar.stage)
+    j = report.to_json()
+    j["warnings"] = shown_warnings(caught)  # what was printed, in the CLI's words
+    print(format_report(j))
+    write_json(args.json, j)
     if args.plot:
         from clgp_casadi.verification.plots import plot_verification
 
