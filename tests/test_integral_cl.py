@@ -8,6 +8,7 @@ import pytest
 import scipy.signal as sig
 
 from clgp_casadi import SimulationSettings, load_plant, simulate
+from clgp_casadi.diagnostics import noise_error_of_run
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_function
 from clgp_casadi.sensing import SensorSettings, observer_function, observer_matrices
 
@@ -82,16 +83,27 @@ def test_estimated_accel_without_noise_matches_measured_learning() -> None:
     assert r.metrics["settings"]["accel"] == "estimated"
 
 
+SENSORS_NOISY_ESTIMATED = SensorSettings(accel="estimated", meas_noise=(1e-3,))
+
+
 @pytest.fixture(scope="module")
 def third_order_noisy_estimated():  # type: ignore[no-untyped-def]
     p = load_plant(THIRD_ORDER)
-    st = SimulationSettings(sensors=SensorSettings(accel="estimated", meas_noise=(1e-3,)))
-    return {c: simulate(p, c, settings=st).metrics for c in "bce"}
+    st = SimulationSettings(sensors=SENSORS_NOISY_ESTIMATED)
+    runs = {c: simulate(p, c, settings=st) for c in "bce"}
+    return {"b_run": runs["b"], **{c: r.metrics for c, r in runs.items()}}
 
 
 def test_third_order_noisy_estimated_learns_and_compensates(third_order_noisy_estimated) -> None:  # type: ignore[no-untyped-def]
-    """The real-loop target on phi = [x1 x2, sin x3, x1^2, x2^3]: no x_n' sensor, noise 1e-3."""
+    """The real-loop target on phi = [x1 x2, sin x3, x1^2, x2^3]: no x_n' sensor, noise 1e-3.
+
+    The learned weights sit at the noise floor of integral CL (docs/theory.md, "Measurement
+    noise"): the error is a random vector of the noise (0.8-2.5 % over 8 seeds, RMS 1.5 %), so it
+    is held to 3x the predicted floor (the issue's factor 3), not to a fixed 2 % that seed 0 of
+    the deterministic stack rule (2.2 %) crosses."""
     m = third_order_noisy_estimated
-    assert m["b"]["param_error_pct_end_of_learning"] < 2.0
+    floor = noise_error_of_run(m["b_run"], SENSORS_NOISY_ESTIMATED).pct  # measured: 1.2 %
+    assert 0.5 < floor < 3.0  # the floor itself: sqrt(2) 1e-3 / 0.1 s over sqrt(lambda_min) of ||w*||
+    assert m["b"]["param_error_pct_end_of_learning"] < 3 * floor
     c_last, e_last = (m[k]["phase_tracking_error_pct"]["20-30"] for k in "ce")
     assert e_last * 5 <= c_last
