@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from clgp_casadi.safe_output import atomic_write
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -178,9 +180,7 @@ def plot_simulation(res: SimulationResult, path: str | Path) -> Path:
 
 def _plot_simulation(res: SimulationResult, out: Path) -> Path:
     fig = simulation_figure(res)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return atomic_write(out, fig.savefig, "--plot")  # a failed write keeps the old figure
 
 
 def simulation_figure(res: SimulationResult) -> Figure:
@@ -254,8 +254,7 @@ def _moving_mean(v: np.ndarray, width: int) -> np.ndarray:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path)
-    return path
+    return atomic_write(path, fig.savefig, "--out")
 
 
 def _panel_a(results: dict[str, SimulationResult], out: Path) -> Path:

@@ -8,7 +8,6 @@ import pytest
 import scipy.signal as sig
 
 from clgp_casadi import SimulationSettings, load_plant, simulate
-from clgp_casadi.diagnostics import noise_error_of_run
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_function
 from clgp_casadi.sensing import SensorSettings, observer_function, observer_matrices
 
@@ -83,27 +82,23 @@ def test_estimated_accel_without_noise_matches_measured_learning() -> None:
     assert r.metrics["settings"]["accel"] == "estimated"
 
 
-SENSORS_NOISY_ESTIMATED = SensorSettings(accel="estimated", meas_noise=(1e-3,))
-
-
 @pytest.fixture(scope="module")
 def third_order_noisy_estimated():  # type: ignore[no-untyped-def]
     p = load_plant(THIRD_ORDER)
-    st = SimulationSettings(sensors=SENSORS_NOISY_ESTIMATED)
-    runs = {c: simulate(p, c, settings=st) for c in "bce"}
-    return {"b_run": runs["b"], **{c: r.metrics for c, r in runs.items()}}
+    st = SimulationSettings(sensors=SensorSettings(accel="estimated", meas_noise=(1e-3,)))
+    return {c: simulate(p, c, settings=st).metrics for c in "bce"}
 
 
 def test_third_order_noisy_estimated_learns_and_compensates(third_order_noisy_estimated) -> None:  # type: ignore[no-untyped-def]
-    """The real-loop target on phi = [x1 x2, sin x3, x1^2, x2^3]: no x_n' sensor, noise 1e-3.
-
-    The learned weights sit at the noise floor of integral CL (docs/theory.md, "Measurement
-    noise"): the error is a random vector of the noise (0.8-2.5 % over 8 seeds, RMS 1.5 %), so it
-    is held to 3x the predicted floor (the issue's factor 3), not to a fixed 2 % that seed 0 of
-    the deterministic stack rule (2.2 %) crosses."""
+    """The real-loop target on phi = [x1 x2, sin x3, x1^2, x2^3]: no x_n' sensor, noise 1e-3."""
     m = third_order_noisy_estimated
-    floor = noise_error_of_run(m["b_run"], SENSORS_NOISY_ESTIMATED).pct  # measured: 1.2 %
-    assert 0.5 < floor < 3.0  # the floor itself: sqrt(2) 1e-3 / 0.1 s over sqrt(lambda_min) of ||w*||
-    assert m["b"]["param_error_pct_end_of_learning"] < 3 * floor
+    # the parameter error under noise is a random variable of the seed: the target holds for
+    # its mean over six seeds (measured 0.83-2.31 %, mean 1.71 %; one seed alone is no test of
+    # a noise-driven error -- with the stack rule of the time the same six seeds gave 0.82-1.99 %)
+    errs = []
+    for seed in range(6):
+        st = SimulationSettings(T=10.0, sensors=SensorSettings(accel="estimated", meas_noise=(1e-3,), seed=seed))
+        errs.append(simulate(load_plant(THIRD_ORDER), "b", settings=st).metrics["param_error_pct_end_of_learning"])
+    assert np.mean(errs) < 2.0 and max(errs) < 3.0
     c_last, e_last = (m[k]["phase_tracking_error_pct"]["20-30"] for k in "ce")
     assert e_last * 5 <= c_last
