@@ -59,6 +59,7 @@ SLOW_FILES = (
     "tests/test_campaign.py", "tests/test_codegen.py", "tests/test_codegen_sim.py", "tests/test_codegen_standalone.py",
     "tests/test_examples.py", "tests/test_parallel_reproduce.py", "tests/test_reproduction.py",
     "tests/test_sampled_loop.py", "tests/test_verification.py",
+    "tests/test_docs.py",  # the pages' commands and blocks (30 s runs, builds) and the figures' regeneration
 )
 #: Validation, symbolic and pure-function tests of those files (no build, no long run).
 QUICK_IN_SLOW_FILES = (
@@ -73,6 +74,14 @@ QUICK_IN_SLOW_FILES = (
     "tests/test_sampled_loop.py::test_bound_is_the_definition",
     "tests/test_sampled_loop.py::test_nan_is_never_a_pass",
     "tests/test_sampled_loop.py::test_only_cases_with_the_robust_term_decide",
+    "tests/test_sampled_loop.py::test_switching_events_of_the_paper_schedule",
+    "tests/test_sampled_loop.py::test_settling_windows_from_the_poles",
+    "tests/test_sampled_loop.py::test_settled_bound_is_the_definition_outside_the_windows",
+    "tests/test_docs.py::test_the_command_extraction_sees_every_page",
+    "tests/test_docs.py::test_every_registered_figure_is_on_its_page",
+    "tests/test_docs.py::test_newcomer_lists_the_bundled_plants",
+    "tests/test_docs.py::test_clgp_commands_run[README.md: clgp models]",
+    "tests/test_docs.py::test_clgp_commands_run[docs/tutorials/newcomer.md: clgp models]",
     "tests/test_verification.py::test_box_validation_names_the_field",
     "tests/test_verification.py::test_same_seed_same_samples",
 )
@@ -118,6 +127,8 @@ SLOW_TESTS = (
     "tests/test_simulation.py::test_case_a_matches_python_control",
     "tests/test_simulation.py::test_gp_window_too_small_at_first_fit",
     "tests/test_simulation.py::test_user_third_order_plant_converges",
+    "tests/test_noise_prediction.py::test_prediction_within_a_factor_3_of_the_actual_error_over_seeds",
+    "tests/test_plotting.py",  # its module fixture runs cases b, d, e (3 s each)
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts",
     "tests/test_runtime.py::test_stack_matches_the_numpy_oracle_decision_by_decision",
     *(f"tests/test_runtime.py::test_the_stack_rule_is_deterministic_under_round_off[{name}]"
