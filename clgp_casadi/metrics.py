@@ -17,11 +17,11 @@ from clgp_casadi.cases import Case
 from clgp_casadi.concurrent_learning import stack_summary
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import Design
-from clgp_casadi.diagnostics import InputGainWarning, SaturationWarning, WarningLog
+from clgp_casadi.diagnostics import InputGainWarning, SaturationWarning, WarningLog, noise_error
 from clgp_casadi.errors import ClgpError, SimulationDiverged
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
-from clgp_casadi.result import SimulationResult
+from clgp_casadi.result import LOG_FIELDS, SimulationResult
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
 from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays
 from clgp_casadi.runtime.config import Schedule
@@ -68,7 +68,15 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
     stack_info = stack_summary(run.Z_end[:size], recorded, replaced, law.gamma)
     log = WarningLog()
     if case.learning:
-        stack_info = learning_diagnostics(stack_info, monitor, law, settings, Schedule.of(case, settings).K, m, log)
+        K = Schedule.of(case, settings).K
+        noise_pct = 0.0
+        if settings.sensors.noisy and size:  # the noise floor of the stack's estimate (docs/theory.md)
+            k = min(settings.index(settings.learning_end), K)
+            Z = run.Z_end[:size]
+            noise_pct = noise_error(plant, run.X[:k], run.LOG[:k, LOG_FIELDS.index("u_applied")], run.W[k],
+                                    sensors=settings.sensors, dt=dt, lambda_min=float(stack_info["lambda_min"]),
+                                    size=size, ZtZ=Z.T @ Z).pct
+        stack_info = learning_diagnostics(stack_info, monitor, law, settings, K, m, log, noise_pct)
     msg = saturation_note(run.LOG, dt)
     if msg:
         log.warn(SaturationWarning, msg, stacklevel=3)

@@ -106,9 +106,10 @@ class LearningMonitor:
 
 
 def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, law: LawSettings,
-                          settings: SimulationSettings, K: int, m: int, log: WarningLog) -> dict[str, Any]:
-    """The predicted parameter error 100 exp(-Gamma int lambda_min dt), and the rank /
-    convergence / explicit-step warnings.
+                          settings: SimulationSettings, K: int, m: int, log: WarningLog,
+                          noise_pct: float = 0.0) -> dict[str, Any]:
+    """The predicted parameter error, hypot(100 exp(-Gamma int lambda_min dt), noise floor), and
+    the rank / convergence / explicit-step warnings.
 
     Parameters
     ----------
@@ -126,15 +127,18 @@ def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, l
         Number of weights.
     log : WarningLog
         Where the warnings go.
+    noise_pct : float, optional
+        The measurement-noise floor of the estimate in % (``diagnostics.noise_error``; 0 for
+        exact sensors).
 
     Returns
     -------
     dict
-        ``stack_info`` with ``predicted_param_error_pct``.
+        ``stack_info`` with ``predicted_param_error_pct`` (and ``noise_floor_pct``).
     """
     dt = settings.dt
     t_learn = min(settings.index(settings.learning_end), K) * dt
-    predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn))
+    predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn), noise_pct)
     stack_info = {**stack_info, "predicted_param_error_pct": predicted}
     if stack_info["rank"] < m:
         log.warn(RankConditionWarning,
@@ -144,7 +148,7 @@ def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, l
         g_max = (EXPLICIT_STABILITY_BOUND / (dt * monitor.lam_max)
                  if law.cl_step == "explicit" and monitor.lam_max > 0 else None)
         log.warn(ConvergenceWarning, convergence_remedy(predicted, law.gamma, float(stack_info["lambda_min"]),
-                                                        t_learn, g_max), stacklevel=4)
+                                                        t_learn, g_max, noise_pct=noise_pct), stacklevel=4)
     if monitor.explicit_unstable():
         log.warn(ExplicitStepWarning, monitor.explicit_message(), stacklevel=4)
     return stack_info
