@@ -148,11 +148,18 @@ def test_refit_reaches_sklearn_likelihood_with_restarts(paper_runtime) -> None: 
 
 
 def test_a_nan_never_drives_the_actuator() -> None:
+    from clgp_casadi.sensing import SensorSettings
+
     plant = load_plant("chowdhary2010")
     s = replace(SimulationSettings(T=2.0), actuator=replace(SimulationSettings().actuator, u_max=1.0))
-    # sqrt(1 - t) is NaN from t = 1 s: the step faults, the run stops naming the quantity
-    with pytest.raises(SimulationDiverged, match="non-finite"):
+    # sqrt(1 - t) is NaN from t = 1 s: refused before the run, naming the first bad time
+    with pytest.raises(ClgpError, match="reference"):
         simulate(plant, "b", settings=s, reference="0.5*sin(t) + sqrt(1 - t)")
+    # noise of 1e200 makes |x2| x1 overflow in the law: the step faults (never -u_max, as the
+    # actuator's fmin/fmax did with a NaN command) and the run stops naming the quantity
+    noisy = replace(s, sensors=SensorSettings(meas_noise=(1e200,)))
+    with pytest.raises(SimulationDiverged, match="non-finite.*measurement noise"):
+        simulate(plant, "b", settings=noisy)
 
 
 def test_the_casadi_backend_is_refused() -> None:
