@@ -176,7 +176,6 @@ def _noise_runs(name: str, accel: str, sigma: float, seeds: int = 8) -> tuple[fl
     import sys
 
     from clgp_casadi import SimulationSettings, load_plant
-    from clgp_casadi.diagnostics import noise_error_of_run
     from clgp_casadi.sensing import SensorSettings
 
     sys.path.insert(0, str(ROOT / "tests" / "plants"))
@@ -188,9 +187,9 @@ def _noise_runs(name: str, accel: str, sigma: float, seeds: int = 8) -> tuple[fl
         sens = SensorSettings(meas_noise=(sigma,), seed=seed, accel=accel)
         settings = SimulationSettings(T=10.0, sensors=sens)
         res = _quiet_simulate(plant, "b", settings=settings)
-        ne = noise_error_of_run(res, sens, 10.0, ZtZ=stack_ZtZ(res, settings) if accel == "measured" else None)
-        decay.append(res.metrics["stack"]["predicted_param_error_pct"])
-        pred.append(math.hypot(decay[-1], ne.pct))
+        st = res.metrics["stack"]  # the run's prediction includes the noise floor (from its Z^T Z)
+        pred.append(st["predicted_param_error_pct"])
+        decay.append(math.sqrt(max(pred[-1] ** 2 - st["noise_floor_pct"] ** 2, 0.0)))  # noise-free part
         act.append(res.metrics["param_error_pct_end_of_learning"])
     return float(np.sqrt(np.mean(np.square(act)))), float(np.mean(pred)), float(np.mean(decay))
 
@@ -278,7 +277,8 @@ FIGURES = [
     Figure("noise paper integral", T, r"RMS " + NUM + r" % over 8 seeds against the predicted " + NUM + " %",
            _pair("chowdhary2010", "estimated", 1e-3), 0.3, "noise"),
     Figure("noise third integral", T, r"3rd-order test plant, RMS " + NUM + r" % against " + NUM
-           + r" % \(from lambda_min alone\), where the\s+noise-free\s+prediction said " + NUM + " %",
+           + r" % \(the run's own prediction, from its\s+Z\^T Z; it warns above 1 %\), where the noise-free "
+           + r"prediction says " + NUM + " %",
            lambda: list(_noise_runs("third_order", "estimated", 1e-3)),
            (0.3, 0.3, -3.0), "noise"),
     Figure("sampled dt table", V, r"\| 0.5 ms \| " + NUM + r" \| " + NUM + r" \|\n\| 1 ms \| " + NUM + r" \| " + NUM

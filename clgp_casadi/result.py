@@ -149,7 +149,9 @@ class SimulationResult:
             "stack": {"size": int(stack["size"]), "lambda_min": float(stack["lambda_min"]),
                       "rank": int(stack["rank"]), "time_constant_s": _finite_or_none(stack["time_constant_s"]),
                       "predicted_param_error_pct": _finite_or_none(stack.get("predicted_param_error_pct",
-                                                                             float("nan")))},
+                                                                             float("nan"))),
+                      # the measurement-noise part of the prediction (0 with exact sensors)
+                      "noise_floor_pct": _finite_or_none(stack.get("noise_floor_pct", float("nan")))},
             "reference": reference.label,
             "warnings": list(warnings or []),
             "mean_abs_u_gp_last_phase": float(np.mean(np.abs(terms["u_gp"][last]))) if last.any() else 0.0,

@@ -139,7 +139,7 @@ def learning_diagnostics(stack_info: dict[str, Any], monitor: LearningMonitor, l
     dt = settings.dt
     t_learn = min(settings.index(settings.learning_end), K) * dt
     predicted = predicted_error_pct(law.gamma, monitor.finish(t_learn), noise_pct)
-    stack_info = {**stack_info, "predicted_param_error_pct": predicted}
+    stack_info = {**stack_info, "predicted_param_error_pct": predicted, "noise_floor_pct": noise_pct}
     if stack_info["rank"] < m:
         log.warn(RankConditionWarning,
                  f"history stack reached rank {stack_info['rank']} < m = {m} during learning: "

@@ -33,6 +33,9 @@ SKLEARN_BOUND = "ignore:The optimal value found for dimension:UserWarning"  # a 
 
 #: Warnings that are not the subject of the test that provokes them: node-id prefix -> filters.
 NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
+    # noise 1e-3 without an x_n' sensor: its predicted error (1.8 %, the noise floor) rightly
+    # warns; the test checks the actual errors over seeds and the GP's compensation
+    "tests/test_integral_cl.py::test_third_order_noisy_estimated_learns_and_compensates": (CONVERGENCE,),
     # 0.2 s stand-in runs of cases a-e cannot learn; the test is about Ctrl-C while drawing
     "tests/test_cli.py::test_reproduce_interrupted_while_drawing_keeps_table_and_json": (CONVERGENCE,),
     # the first GP window of 20 s runs of every model: the LML reached is compared, not how
