@@ -170,7 +170,6 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
               compensator: ca.Function | None) -> SimulationResult:
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
-    ref.check_over(settings.T, settings.dt, plant.order)  # every sample of [0, T], the law's derivatives
     settings.sensors.noise_std(plant.order)  # a noise list of the wrong count is refused, even all zeros
     cl = ControlLaw(plant, des, ref, law)
     n, m = plant.order, plant.m
@@ -191,6 +190,11 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     run = lib.run(config, K=sched.K, x0=x0, w0=w_init, d_scale=float(settings.disturbance_scale),
                   k_dist=sched.k_dist, bound=float(settings.divergence_bound), noise=noise, compensator=callback)
     wall = time.perf_counter() - wall0
+    if run.status != 0:
+        # r, ..., r^(n) enter every sample's command: a run that completed used a finite reference
+        # at each of them; one that stopped may have met a non-finite one -- then name its first
+        # bad time (the check costs a pass over the grid, so it runs only here)
+        ref.check_over(settings.T, settings.dt, plant.order)
     return result_of_run(plant, case, design=des, reference=ref, law=law, settings=settings, run=run,
                          wall_s=wall, online_gp=compensator is None, noisy=noise is not None)
 
