@@ -403,18 +403,26 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
     flags = list(BASE_FLAGS) + [str(f) for f in extra_flags]
     blob = b"".join(k.encode() + b"\0" + files[k] + b"\0" for k in sorted(files))
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CompileError(f"cannot create the library cache {directory} ({exc.strerror or exc}); "
+                           "set CLGP_CACHE_DIR to a writable directory") from None
     lib = directory / f"{name}_{library_key(blob, cc, flags)}.so"
     if lib.exists():
         return lib
-    with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=directory) as private:
-        src = Path(private)
-        for fname, data in files.items():
-            (src / fname).write_bytes(data)
-        tmp = src / "out.so"
-        cmd = [cc, *flags, "-I", str(src), *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
-        os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
+    try:
+        with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=directory) as private:
+            src = Path(private)
+            for fname, data in files.items():
+                (src / fname).write_bytes(data)
+            tmp = src / "out.so"
+            cmd = [cc, *flags, "-I", str(src), *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if proc.returncode != 0:
+                raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
+            os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
+    except OSError as exc:  # disk full, a file-size limit, an unwritable cache: one line, no traceback
+        raise CompileError(f"cannot build {name} in the library cache {directory} ({exc.strerror or exc}); "
+                           "free space or set CLGP_CACHE_DIR to a writable directory") from None
     return lib

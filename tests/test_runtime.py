@@ -294,3 +294,16 @@ def test_no_c_compiler_is_one_line(tmp_path, monkeypatch) -> None:
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]  # one line, no traceback
     assert "C compiler 'no-such-cc' not found" in proc.stderr
+
+
+def test_an_unwritable_cache_is_one_line(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    env = {"PATH": "/usr/bin:/bin", "CLGP_CACHE_DIR": str(blocker / "cache")}
+    proc = subprocess.run([sys.executable, "-m", "clgp_casadi.cli", "simulate", "speed_drag", "--case", "a",
+                           "--T", "0.5"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 1 and "CLGP_CACHE_DIR" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1  # no traceback
