@@ -5,6 +5,7 @@ import contextlib
 import importlib.util
 import os
 import pkgutil
+import threading
 import weakref
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,20 +41,45 @@ class _ExitCalled(BaseException):
         self.code = code
 
 
+#: The process's own os._exit, saved once: the guard below may be entered by several threads.
+_REAL_EXIT = os._exit
+_GUARD = threading.local()  # per thread: how deep inside plant code, and in which process
+_GUARD_LOCK = threading.Lock()
+_guard_depth = 0
+
+
+def _exit_or_refuse(code: int = 0) -> None:
+    """``os._exit`` while the guard is installed: refused in a thread that runs plant code (of
+    this process), the real exit everywhere else (other threads, a child forked meanwhile)."""
+    if getattr(_GUARD, "depth", 0) > 0 and getattr(_GUARD, "pid", None) == os.getpid():
+        raise _ExitCalled(code)
+    _REAL_EXIT(code)
+
+
 @contextlib.contextmanager
 def _no_hard_exit() -> Iterator[None]:
-    """``os._exit`` (also as ``posix._exit``) raises :class:`_ExitCalled` while user code runs."""
+    """``os._exit`` (also as ``posix._exit``) raises :class:`_ExitCalled` while user code runs.
+
+    Thread-safe and reentrant: the wrapper is installed while any thread is inside and the
+    saved original is put back when the last one leaves (two threads loading plants at once
+    must not leave the wrapper behind), and it refuses only in the threads that run plant code.
+    """
     import posix
 
-    def refuse(code: object = 0) -> None:
-        raise _ExitCalled(code)
-
-    real = os._exit
-    os._exit = posix._exit = refuse  # type: ignore[assignment]
+    global _guard_depth
+    with _GUARD_LOCK:
+        if _guard_depth == 0:
+            os._exit = posix._exit = _exit_or_refuse  # type: ignore[assignment]
+        _guard_depth += 1
+    _GUARD.depth, _GUARD.pid = getattr(_GUARD, "depth", 0) + 1, os.getpid()
     try:
         yield
     finally:
-        os._exit = posix._exit = real
+        _GUARD.depth -= 1
+        with _GUARD_LOCK:
+            _guard_depth -= 1
+            if _guard_depth == 0:
+                os._exit = posix._exit = _REAL_EXIT
 
 
 def _import_file(path: Path, module_name: str) -> object:

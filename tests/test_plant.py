@@ -108,3 +108,17 @@ def test_plant_file_loading(tmp_path) -> None:  # type: ignore[no-untyped-def]
                  "def make_plant():\n    return Plant(name='b', order=2, regressor=lambda x: [x[0]], w_true=[1, 2])\n")
     with pytest.raises(ClgpError, match="w_true"):
         load_plant(h)
+
+
+def test_concurrent_plant_loads_leave_os_exit_as_it_was() -> None:
+    # load_plant guards os._exit while plant code runs; two threads inside at once must not
+    # leave the guard installed (a forked child could then not exit: it raised instead)
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    from clgp_casadi import load_plant
+
+    real = os._exit
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(lambda _: load_plant("speed_drag"), range(40)))
+    assert os._exit is real
