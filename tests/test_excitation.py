@@ -142,3 +142,15 @@ def test_terms_below_the_stated_amplitude_are_dropped(paper_plant) -> None:  # t
         assert np.all(a >= frac * a.max())
     with pytest.raises(ClgpError, match="min_amplitude"):
         ExcitationSettings(min_amplitude=1.0)
+
+
+def test_a_designed_reference_is_not_advised_again(capsys) -> None:  # type: ignore[no-untyped-def]
+    # with --reference auto the run already uses a designed reference: a convergence warning
+    # (here from a small gamma) names the remaining remedies, not `--reference auto`
+    from clgp_casadi.cli import main
+
+    assert main(["simulate", "chowdhary2010", "--case", "b", "--T", "3", "--gamma", "0.1",
+                 "--reference", "auto"]) == 0
+    err = capsys.readouterr().err
+    assert "predicted parameter error" in err and "--gamma" in err
+    assert "--reference auto" not in err

@@ -70,6 +70,22 @@ def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
             "reference": chosen_reference(args, plant, des, law, settings)}
 
 
+#: The remedy of a convergence warning that a run with `--reference auto` has already taken.
+_DESIGN_REMEDIES = (", or excite the stack more with a designed reference (`design_reference`)",
+                    "excite the stack more with a designed reference (`design_reference`: the noise term falls "
+                    "with lambda_min) or ")
+
+
+def _without_design_remedy(w: warnings.WarningMessage) -> warnings.WarningMessage:
+    """``w`` without the advice to design a reference (the run used one: `--reference auto`)."""
+    text = str(w.message)
+    for remedy in _DESIGN_REMEDIES:
+        text = text.replace(remedy, "")
+    if text == str(w.message):
+        return w
+    return warnings.WarningMessage(type(w.message)(text), w.category, w.filename, w.lineno)
+
+
 def check_delta_mode(args: argparse.Namespace) -> None:
     """``--delta`` acts only with ``--robust-mode boundary_layer``: refuse it with ``sign``.
 
@@ -224,6 +240,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         res = simulate(case=args.case, ablation=args.ablation, **inputs)
     m = res.to_json()
+    if args.reference is not None and args.reference.strip() == "auto":  # already a designed reference
+        caught = [_without_design_remedy(w) for w in caught]
     m["warnings"] = shown_warnings(caught)  # every warning shown, once, in order, in the CLI's words
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
