@@ -32,7 +32,6 @@ import numpy as np
 
 if TYPE_CHECKING:
     from clgp_casadi.plant import Plant
-    from clgp_casadi.result import SimulationResult
     from clgp_casadi.sensing import SensorSettings
 
 #: The predicted end-of-learning parameter error (%) above which a run warns.
@@ -273,36 +272,6 @@ def noise_error(plant: Plant, x: np.ndarray, u: np.ndarray, w: np.ndarray, *, se
         variance = math.sqrt(s2 / lambda_min)
         bias = size * float(np.linalg.norm(corr)) / lambda_min
     return NoiseError(math.sqrt(s2), scale * variance, scale * bias)
-
-
-def noise_error_of_run(result: SimulationResult, sensors: SensorSettings, learning_end: float = 10.0,
-                       ZtZ: np.ndarray | None = None) -> NoiseError:
-    """:func:`noise_error` of a finished run, from its time series and stack summary.
-
-    The learning window is the samples t_k < ``learning_end``; ``w`` is the estimate there,
-    ``lambda_min`` and ``size`` the stack's (``metrics["stack"]``); u is the applied input.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        The run (a learning case).
-    sensors : SensorSettings
-        The run's sensors (``settings.sensors``).
-    learning_end : float, optional
-        End of learning in s (default 10, the paper's).
-    ZtZ : numpy.ndarray, optional
-        The stack's Z^T Z at the end of learning, when known.
-
-    Returns
-    -------
-    NoiseError
-        As :func:`noise_error`.
-    """
-    dt = float(result.t[1] - result.t[0])
-    k = min(int(round(learning_end / dt)), result.u.size)
-    stack = result.metrics["stack"]
-    return noise_error(result.plant, result.x[:k], result.terms["u_applied"][:k], result.w[k], sensors=sensors,
-                       dt=dt, lambda_min=float(stack["lambda_min"]), size=int(stack["size"]), ZtZ=ZtZ)
 
 
 def convergence_remedy(predicted_pct: float, gamma: float, lambda_min: float, window_s: float,

@@ -17,7 +17,7 @@ from clgp_casadi.cases import Case
 from clgp_casadi.concurrent_learning import stack_summary
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import Design
-from clgp_casadi.diagnostics import InputGainWarning, SaturationWarning, WarningLog, noise_error
+from clgp_casadi.diagnostics import InputGainWarning, NoiseError, SaturationWarning, WarningLog, noise_error
 from clgp_casadi.errors import ClgpError, SimulationDiverged
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
@@ -25,6 +25,7 @@ from clgp_casadi.result import LOG_FIELDS, SimulationResult
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
 from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays
 from clgp_casadi.runtime.config import Schedule
+from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.settings import SimulationSettings
 
 
@@ -151,3 +152,33 @@ def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noisy: bool, dt: fl
         notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
     raise SimulationDiverged(k * dt, run.X[k] if run.status == RUN_DIVERGED else run.X[min(k, len(run.X) - 1)],
                              settings.divergence_bound, "; ".join(nt for nt in notes if nt))
+
+
+def noise_error_of_run(result: SimulationResult, sensors: SensorSettings, learning_end: float = 10.0,
+                       ZtZ: np.ndarray | None = None) -> NoiseError:
+    """:func:`noise_error` of a finished run, from its time series and stack summary.
+
+    The learning window is the samples t_k < ``learning_end``; ``w`` is the estimate there,
+    ``lambda_min`` and ``size`` the stack's (``metrics["stack"]``); u is the applied input.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run (a learning case).
+    sensors : SensorSettings
+        The run's sensors (``settings.sensors``).
+    learning_end : float, optional
+        End of learning in s (default 10, the paper's).
+    ZtZ : numpy.ndarray, optional
+        The stack's Z^T Z at the end of learning, when known.
+
+    Returns
+    -------
+    NoiseError
+        As :func:`noise_error`.
+    """
+    dt = float(result.t[1] - result.t[0])
+    k = min(int(round(learning_end / dt)), result.u.size)
+    stack = result.metrics["stack"]
+    return noise_error(result.plant, result.x[:k], result.terms["u_applied"][:k], result.w[k], sensors=sensors,
+                       dt=dt, lambda_min=float(stack["lambda_min"]), size=int(stack["size"]), ZtZ=ZtZ)

@@ -7,8 +7,8 @@
   margins of the state-feedback loop;
 * :func:`plant_nlsys` -- the true plant ``x' = A x + b (w*^T phi(x) + g(x) u + d(x, t))``
   as a ``NonlinearIOSystem`` (``Plant.to_nlsys()``), continuous or sampled (zero-order hold);
-* :func:`law_nlsys` -- the law with fixed weights, no GP and no robust term (case a),
-  ``u = (-w^T phi(x) + k e + r^(n)(t)) / g(x)``, as a static ``NonlinearIOSystem``.
+* :func:`static_nlsys` -- a static map ``u = f(t, x)`` as a ``NonlinearIOSystem`` (the law of
+  :func:`clgp_casadi.law_system.law_nlsys`).
 
 Signal names: the plant's input is ``u`` and its states and outputs ``x[0]..x[n-1]``; the law
 reads ``x[0]..x[n-1]`` and writes ``u``, so ``ct.interconnect([plant_sys, law_sys], inplist=[],
@@ -17,18 +17,64 @@ at module level; the package loads it only when one of these views is asked for.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import casadi as ca
 import control as ct
 import numpy as np
 
-from clgp_casadi.errors import ClgpError, finite_vector, positive_scalar
+from clgp_casadi.errors import positive_scalar
 
-if TYPE_CHECKING:
-    from clgp_casadi.design import Design
-    from clgp_casadi.plant import Plant
-    from clgp_casadi.reference import ReferenceSpec
+
+class DesignLike(Protocol):
+    """What the views read of a :class:`~clgp_casadi.design.Design` (structural: this module sits
+    below the design and the plant, which call it, and imports neither)."""
+
+    @property
+    def n(self) -> int:
+        """The order."""
+
+    @property
+    def A(self) -> np.ndarray:
+        """The chain's A."""
+
+    @property
+    def A_cl(self) -> np.ndarray:
+        """A - b k."""
+
+    @property
+    def b(self) -> np.ndarray:
+        """The input column."""
+
+    @property
+    def k(self) -> np.ndarray:
+        """The gains."""
+
+
+class PlantLike(Protocol):
+    """What :func:`plant_nlsys` reads of a :class:`~clgp_casadi.plant.Plant`."""
+
+    @property
+    def name(self) -> str:
+        """The plant's name."""
+
+    @property
+    def order(self) -> int:
+        """The order n."""
+
+    def rhs(self, t: Any, x: Any, u: Any, d_scale: Any) -> Any:
+        """x' of the true plant (:meth:`clgp_casadi.plant.Plant.rhs`).
+
+        Parameters
+        ----------
+        t, x, u, d_scale : casadi.SX
+            Time, state, input and disturbance scale.
+
+        Returns
+        -------
+        casadi.SX
+            x'.
+        """
 
 #: Tolerances of the CVODES integration over one sample of the sampled plant (``dt`` given):
 #: far below the O(dt^4) error of an RK4 step, so the sampled system is the exact ZOH map
@@ -41,7 +87,7 @@ def _names(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(n)]
 
 
-def error_statespace(design: Design) -> ct.StateSpace:
+def error_statespace(design: DesignLike) -> ct.StateSpace:
     """The error dynamics as a state-space system: ``e' = A_cl e + b v``, ``y = e``.
 
     ``v = w~^T phi(x) - d(x, t) + u_GP + u_rob`` is the acceleration the law does not cancel
@@ -64,7 +110,7 @@ def error_statespace(design: Design) -> ct.StateSpace:
                  states=names, name="error_dynamics")
 
 
-def loop_statespace(design: Design) -> ct.StateSpace:
+def loop_statespace(design: DesignLike) -> ct.StateSpace:
     """The loop broken at the plant input: ``L(s) = k (sI - A)^-1 b``.
 
     The chain ``e' = A e + b v`` read out through the gains, ``y = k e`` (= u_SFB): closing it
@@ -86,7 +132,7 @@ def loop_statespace(design: Design) -> ct.StateSpace:
                  outputs=["u_sfb"], states=_names("e", n), name="loop_transfer")
 
 
-def plant_nlsys(plant: Plant, dt: float | None = None) -> ct.NonlinearIOSystem:
+def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSystem:
     """The true plant ``x' = A x + b (w*^T phi(x) + g(x) u + s(t) d(x, t))`` as an nlsys.
 
     The disturbance switch ``s(t) = disturbance_scale`` for ``t >= disturbance_start``, else 0,
@@ -144,55 +190,33 @@ def plant_nlsys(plant: Plant, dt: float | None = None) -> ct.NonlinearIOSystem:
                     params={"disturbance_scale": 1.0, "disturbance_start": 0.0}, name=plant.name)
 
 
-def law_nlsys(plant: Plant, w: Any = None, *, design: Design | None = None, reference: ReferenceSpec = None,
-              dt: float | None = None) -> ct.NonlinearIOSystem:
-    """The law with fixed weights, no GP and no robust term (case a) as a static nlsys.
-
-    ``u(t, x) = (-w^T phi(x) + k e + r^(n)(t)) / g(x)``, ``e = x_ref(t) - x``: the expression of
-    :class:`~clgp_casadi.control_law.ControlLaw` with u_GP = 0 and m = 0.  With ``dt`` it is
-    the same map in discrete time (evaluated at t_k = k dt on the sampled state, as the
-    sampled controller does; close it with ``plant_nlsys(plant, dt)``).
+def static_nlsys(fn: ca.Function, n: int, name: str, dt: float | None = None) -> ct.NonlinearIOSystem:
+    """A static map ``u = fn(t, x)`` as a ``NonlinearIOSystem``: inputs ``x[0]..x[n-1]``, output ``u``.
 
     Parameters
     ----------
-    plant : Plant
-        The plant (the law uses only phi, g and the order).
-    w : array, optional
-        The fixed weights (m); default: case a's, w* scaled by the wrong-weight factors.
-    design : Design, optional
-        Gains (default ``Design.for_plant(plant)``).
-    reference : Reference or callable, optional
-        r(t) (default 0.5 sin t, as ``simulate``).
+    fn : casadi.Function
+        ``(t, x) -> u``.
+    n : int
+        The state dimension.
+    name : str
+        The system's name.
     dt : float, optional
-        Sample time in s for a discrete-time law; None for continuous time.
+        Sample time in s for a discrete-time map; None for continuous time.
 
     Returns
     -------
     control.NonlinearIOSystem
-        Inputs ``x[0]..x[n-1]``, output ``u``, no states.
+        No states.
 
     Raises
     ------
     ClgpError
-        ``w`` of the wrong length or not finite, ``dt`` not positive, or a design of another order.
+        ``dt`` not positive.
     """
-    from clgp_casadi.cases import CASES
-    from clgp_casadi.control_law import ControlLaw
-    from clgp_casadi.design import Design as _Design
-    from clgp_casadi.reference import as_reference
-
-    des = design if design is not None else _Design.for_plant(plant)
-    if des.n != plant.order:
-        raise ClgpError("design", f"is for order {des.n}, the plant has order {plant.order}")
-    w_fixed = CASES["a"].initial_weights(plant.w_star) if w is None else finite_vector("w", w, length=plant.m)
-    law = ControlLaw(plant, des, as_reference(reference))
-    u = ca.substitute(law.u, ca.vertcat(law.w, law.u_gp, law.m_rob), ca.DM(np.concatenate([w_fixed, [0.0, 0.0]])))
-    fn = ca.Function(f"{plant.name}_fixed_law", [law.t, law.x], [u], ["t", "x"], ["u"])
-
     def outfcn(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
-        return np.asarray(fn(t, u), dtype=float).ravel()  # the law's input u is the plant's state
+        return np.asarray(fn(t, u), dtype=float).ravel()  # the map's input is the plant's state
 
     if dt is not None:
         positive_scalar("dt", dt)
-    return ct.nlsys(None, outfcn, inputs=_names("x", plant.order), outputs=["u"], dt=0 if dt is None else dt,
-                    name=f"{plant.name}_law")
+    return ct.nlsys(None, outfcn, inputs=_names("x", n), outputs=["u"], dt=0 if dt is None else dt, name=name)

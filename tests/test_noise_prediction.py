@@ -18,9 +18,9 @@ from clgp_casadi.diagnostics import (
     PREDICTED_ERROR_LIMIT_PCT,
     convergence_remedy,
     noise_error,
-    noise_error_of_run,
     predicted_error_pct,
 )
+from clgp_casadi.metrics import noise_error_of_run
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings, simulate

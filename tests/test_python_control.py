@@ -14,7 +14,7 @@ from clgp_casadi.cases import CASES, Case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.design import gains_from_poles, integrator_chain
-from clgp_casadi.python_control import law_nlsys
+from clgp_casadi.law_system import law_nlsys
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5])

@@ -7,5 +7,5 @@ from clgp_casadi._lazy import lazy_exports
 __all__ = ["load_config", "parse_config", "run_campaign", "write_outputs", "CampaignConfig", "CampaignResult"]
 __getattr__, __dir__ = lazy_exports(__name__, {
     "load_config": ".config", "parse_config": ".config", "CampaignConfig": ".config",
-    "run_campaign": ".run", "write_outputs": ".run", "CampaignResult": ".run",
+    "run_campaign": ".run", "write_outputs": ".run", "CampaignResult": ".result",
 })

@@ -16,7 +16,7 @@ from clgp_casadi.versions import plain_json, versions
 
 if TYPE_CHECKING:
     from clgp_casadi.campaign.config import RunSpec
-    from clgp_casadi.campaign.run import CampaignResult
+    from clgp_casadi.campaign.result import CampaignResult
 
 
 def run_settings(spec: RunSpec, x0: Sequence[float] | None) -> dict[str, Any]:
