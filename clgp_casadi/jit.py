@@ -158,8 +158,8 @@ def compile_library(c_file: Path, name: str, directory: Path, *, compiler: str =
     """Compile ``c_file`` to ``directory/{name}_{key}.so`` (gcc, :data:`BASE_FLAGS`).
 
     ``key`` is :func:`library_key`; an existing library of that name is reused unless
-    ``rebuild``. The compiler gets an argument list (no shell) and writes a private
-    temporary file (``mkstemp``) that is renamed atomically.
+    ``rebuild``. The build is :func:`compile_sources` of the one file (its headers are found
+    in its directory): an argument list (no shell), a private directory, an atomic rename.
 
     Parameters
     ----------
@@ -186,27 +186,10 @@ def compile_library(c_file: Path, name: str, directory: Path, *, compiler: str =
     CompileError
         If the compiler is not found on PATH or compilation fails (with its stderr).
     """
-    cc = find_compiler(compiler)
-    if cc is None:
-        raise CompileError(f"C compiler {compiler!r} not found on PATH")
-    flags = list(BASE_FLAGS) + [str(f) for f in extra_flags]
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    lib = directory / f"{name}_{library_key(Path(c_file).read_bytes(), cc, flags)}.so"
-    if lib.exists() and not rebuild:
-        return lib
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{lib.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    cmd = [cc, *flags, str(c_file), "-o", str(tmp), "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise CompileError(f"compiling {c_file} failed ({' '.join(cmd)})", proc.stderr)
-        os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
-    finally:
-        tmp.unlink(missing_ok=True)
-    return lib
+    c_file = Path(c_file)
+    # one C file, its headers found beside it: the project build with one translation unit
+    return compile_sources({c_file.name: c_file.read_bytes()}, [c_file.name], name, directory, compiler=compiler,
+                           extra_flags=extra_flags, include_dirs=[c_file.parent], rebuild=rebuild)
 
 
 def build_library(functions: Sequence[ca.Function], name: str, directory: Path, *,
@@ -361,7 +344,8 @@ def compile_function(f: ca.Function, directory: Path | None = None, *,
 
 
 def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: str, directory: Path, *,
-                    compiler: str = "gcc", extra_flags: Sequence[str] = ()) -> Path:
+                    compiler: str = "gcc", extra_flags: Sequence[str] = (), include_dirs: Sequence[Path] = (),
+                    rebuild: bool = False) -> Path:
     """Compile a small C project (several files) to ``directory/{name}_{key}.so``.
 
     The files are written to a private directory and compiled from there with ``-I`` on it;
@@ -383,6 +367,10 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
         Compiler command (default ``"gcc"``).
     extra_flags : sequence of str, optional
         Flags appended after :data:`BASE_FLAGS`.
+    include_dirs : sequence of Path, optional
+        Further ``-I`` directories, searched after the project's own.
+    rebuild : bool, optional
+        Compile even if the library exists (default False).
 
     Returns
     -------
@@ -409,7 +397,7 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
         raise CompileError(f"cannot create the library cache {directory} ({exc.strerror or exc}); "
                            "set CLGP_CACHE_DIR to a writable directory") from None
     lib = directory / f"{name}_{library_key(blob, cc, flags)}.so"
-    if lib.exists():
+    if lib.exists() and not rebuild:
         return lib
     try:
         with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=directory) as private:
@@ -417,7 +405,8 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
             for fname, data in files.items():
                 (src / fname).write_bytes(data)
             tmp = src / "out.so"
-            cmd = [cc, *flags, "-I", str(src), *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
+            includes = [f"-I{d}" for d in (src, *include_dirs)]
+            cmd = [cc, *flags, *includes, *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if proc.returncode != 0:
                 raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
