@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.safe_output import atomic_write
 
 MANIFEST = ".clgp-codegen.json"
 LOCK = ".clgp-codegen.lock"
@@ -83,23 +82,10 @@ def read_manifest(directory: Path) -> dict[str, str]:
     return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else {}
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a private temporary file and ``os.replace``.
-
-    Parameters
-    ----------
-    path : Path
-        Destination; its directory must exist.
-    data : bytes
-        The content.
-    """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+def _write(path: Path, data: bytes) -> None:
+    """``data`` into ``path`` atomically (:func:`clgp_casadi.safe_output.atomic_write`: a failed
+    write is one line naming ``out`` and leaves the old file)."""
+    atomic_write(path, lambda tmp: tmp.write_bytes(data), "out")
 
 
 def foreign_files(directory: Path, names: list[str], manifest: Mapping[str, str]) -> list[str]:
@@ -157,10 +143,10 @@ def write_files(directory: Path, files: Mapping[str, bytes], *, force: bool = Fa
             raise ClgpError("out", f"{directory} holds {', '.join(bad)} not written by clgp codegen "
                             "(or edited since); pass --force (force=True) to overwrite")
     for name, data in files.items():
-        atomic_write(directory / name, data)
+        _write(directory / name, data)
         manifest[name] = _sha256(data)
-    atomic_write(directory / MANIFEST, (json.dumps({"files": dict(sorted(manifest.items()))},
+    _write(directory / MANIFEST, (json.dumps({"files": dict(sorted(manifest.items()))},
                                                    indent=1) + "\n").encode())
     # the same hashes for the build (`make check`, run before every target): sha256sum's format
     lines = "".join(f"{digest}  {name}\n" for name, digest in sorted(manifest.items()))
-    atomic_write(directory / CHECKSUMS, lines.encode())
+    _write(directory / CHECKSUMS, lines.encode())
