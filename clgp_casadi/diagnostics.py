@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.sampling import samples
+
 if TYPE_CHECKING:
     from clgp_casadi.plant import Plant
     from clgp_casadi.sensing import SensorSettings
@@ -256,7 +258,7 @@ def noise_error(plant: Plant, x: np.ndarray, u: np.ndarray, w: np.ndarray, *, se
     c_var = float(np.mean(np.sum(c * c * var_x, axis=1)))
     corr = np.mean(np.einsum("kij,kj->ki", J, c * var_x), axis=0)
     if sensors.accel == "estimated":
-        N = max(int(round(sensors.icl_window / dt)), 1)
+        N = samples(sensors.icl_window, dt)
         q = (N - 0.5) / N**2
         s2 = 2.0 * std[n - 1] ** 2 / sensors.icl_window**2 + q * c_var
         corr = q * corr

@@ -23,7 +23,7 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
-from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays
+from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays, summary_of
 from clgp_casadi.runtime.config import Schedule
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.settings import SimulationSettings
@@ -123,11 +123,7 @@ def load_run(directory: Path) -> RunArrays:
         meta = json.loads((d / "run.json").read_text())
     except (OSError, ValueError) as exc:
         raise ClgpError("run", f"cannot read the run in {d}: {exc}") from None
-    s = meta["summary"]
-    n = a["X"].shape[1]
-    summary = {"fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
-               "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
-               "saturated": int(s[8]), "faults": int(s[9]), "ell": list(s[11:11 + n])}
+    summary = summary_of(list(meta["summary"]), a["X"].shape[1])
     ev = a["EV"].reshape(-1, 3)
     return RunArrays(X=a["X"], W=a["W"], LOG=a["LOG"], PHI=a["PHI"], events_k=ev[:, 0].astype(int),
                      events_lambda=ev[:, 1:], Z_end=a["Z"], y_end=a["Y"].ravel(),

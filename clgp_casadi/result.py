@@ -127,12 +127,11 @@ class SimulationResult:
         amplitude = float(np.max(np.abs(x_ref[:, 0]))) or 1.0
         track = 100.0 * np.abs(e[:, 0]) / amplitude
         t_end = t[-1]
-        bounds = [0.0, settings.disturbance_start, settings.gp.compensate_start,
-                  max(settings.T, settings.gp.compensate_start, 30.0)]  # "20-30" for T <= 30
-        phases = tuple((a, b) for a, b in zip(bounds[:-1], bounds[1:]))
+        phases = settings.phases()  # "20-30" for T <= 30
+        last_end = phases[-1][1]
         phase_err: dict[str, float | None] = {}
         for a, b in phases:
-            sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < bounds[-1] else (t <= b + 1e-12))
+            sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < last_end else (t <= b + 1e-12))
             phase_err[_phase_label(a, b)] = float(np.mean(track[sel])) if sel.any() and a < t_end else None
         last = (t[:-1] >= settings.gp.compensate_start - 1e-12)
         k_learn = min(int(round(settings.learning_end / dt)), K) if case.learning else 0

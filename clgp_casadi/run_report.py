@@ -26,6 +26,7 @@ from clgp_casadi.diagnostics import (
 )
 from clgp_casadi.plant import Plant
 from clgp_casadi.result import LOG_FIELDS
+from clgp_casadi.sampling import samples
 from clgp_casadi.settings import SimulationSettings
 
 
@@ -213,7 +214,7 @@ def saturation_note(LOG: np.ndarray, dt: float) -> str:
         return ""
     msg = (f"actuator limited u in {100 * float(saturated.mean()):.1f} % of the samples "
            "(learning paused there; see saturated_fraction)")
-    last = saturated[-max(int(round(1.0 / dt)), 1):]
+    last = saturated[-samples(1.0, dt):]
     if last.mean() > HELD_LIMIT:
         msg += (f", and in {100 * float(last.mean()):.0f} % of the last second: the actuator is not holding "
                 "the loop (raise `ActuatorSettings.u_max` / `ActuatorSettings.rate_max` or ask less of the "

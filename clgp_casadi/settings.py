@@ -150,6 +150,19 @@ class SimulationSettings:
                             f"time series (limit {MAX_STEPS:.0e} samples and {MEMORY_FRACTION:.0%} of "
                             f"{format_bytes(have)}); use a shorter T or a larger dt")
 
+    def phases(self) -> tuple[tuple[float, float], ...]:
+        """The three phases of the tracking metrics, ``(t0, t1)``: bounded by 0,
+        ``disturbance_start``, ``gp.compensate_start`` and ``max(T, compensate_start, 30)`` (so
+        the paper's "20-30" for T <= 30).
+
+        Returns
+        -------
+        tuple of (float, float)
+            The phases, in order.
+        """
+        b = [0.0, self.disturbance_start, self.gp.compensate_start, max(self.T, self.gp.compensate_start, 30.0)]
+        return tuple(zip(b[:-1], b[1:]))
+
     def index(self, t: float) -> int:
         """Sample index of time t (rounded to the grid).
 

@@ -30,7 +30,8 @@ from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.runtime.binding import runtime_library
 from clgp_casadi.runtime.config import Schedule, Structure, config_values
-from clgp_casadi.runtime.functions import plant_functions, runtime_functions, samples
+from clgp_casadi.runtime.functions import plant_functions, runtime_functions
+from clgp_casadi.sampling import samples
 from clgp_casadi.settings import (
     MAX_STEPS,
     MEMORY_FRACTION,

@@ -17,7 +17,7 @@ from clgp_casadi.cases import Case
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.runtime import RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import Schedule, SimValues, Structure, config_header, config_values
-from clgp_casadi.runtime.functions import samples
+from clgp_casadi.sampling import samples
 from clgp_casadi.settings import SimulationSettings
 
 #: The runtime files a generated project gets, verbatim.
@@ -83,10 +83,9 @@ def sim_values(law: ControlLaw, ls: LearnerSettings, w0: np.ndarray) -> SimValue
     s, case = ls.settings, ls.case
     sched = Schedule.of(case, s)
     x0 = np.zeros(law.n) if s.x0 is None else np.asarray(s.x0, dtype=float)
-    bounds = [0.0, s.disturbance_start, s.gp.compensate_start, max(s.T, s.gp.compensate_start, 30.0)]
     return SimValues(K=sched.K, x0=tuple(float(v) for v in x0), w0=tuple(float(v) for v in w0),
                      d_scale=float(s.disturbance_scale), k_dist=sched.k_dist, bound=float(s.divergence_bound),
-                     phases=tuple(zip(bounds[:-1], bounds[1:])), plant=law.plant.name, case=case.name)
+                     phases=s.phases(), plant=law.plant.name, case=case.name)
 
 
 def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, functions: dict[str, ca.Function],

@@ -22,12 +22,10 @@ import numpy as np
 
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.jit import compile_sources, default_cache_dir, generate_source
+from clgp_casadi.result import LOG_FIELDS  # the columns of CLGP_LOG_* in clgp_learner.h
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import CONFIG_FIELDS, Structure, config_header
 
-#: Columns of the runtime's per-sample log (``CLGP_LOG_*`` in ``clgp_learner.h``), in order.
-LOG_COLUMNS: tuple[str, ...] = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target",
-                                "novelty", "m_next", "u_applied", "saturated", "stack_y")
 #: ``clgp_run.status`` values.
 RUN_OK, RUN_LEARNER, RUN_DIVERGED, RUN_FAULT = 0, 1, 3, 4
 #: ``clgp_run.fault_what``: what was not finite.
@@ -65,7 +63,7 @@ def _ptr(a: np.ndarray | None, ctype: type = ctypes.c_double) -> ctypes._Pointer
 class RunArrays:
     """What one closed-loop run recorded (row k is sample k; ``k_stop`` rows are valid).
 
-    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_COLUMNS)),
+    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS)),
     ``PHI`` (K x m) phi(x_meas); stack events ``events_k`` (the sample after which the stack
     changed) with ``events_lambda`` (lambda_min, lambda_max of Z^T Z then); the stack at the
     end of learning ``Z_end``/``y_end`` (its first ``stack_end[0]`` rows) with
@@ -88,6 +86,28 @@ class RunArrays:
     k_stop: int
     fault: str
     wall_s: float = 0.0
+
+
+def summary_of(values: list[float], n: int) -> dict[str, float | int | list[float]]:
+    """The learner's counters by name from ``clgp_summary``'s array (``CLGP_NSUMMARY`` numbers).
+
+    Parameters
+    ----------
+    values : list of float
+        ``[fits, window updates, LML evaluations, iterations, window size, sf2, sn2, dropped,
+        saturated, faults, stack size, ell_1..ell_n]``.
+    n : int
+        The state dimension (length of ell).
+
+    Returns
+    -------
+    dict
+        The same by name.
+    """
+    s = values
+    return {"fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
+            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
+            "saturated": int(s[8]), "faults": int(s[9]), "ell": list(s[11:11 + n])}
 
 
 class RuntimeLibrary:
@@ -146,7 +166,7 @@ class RuntimeLibrary:
             else:
                 setattr(cfg, name, v)
         X, W = np.zeros((K + 1, n)), np.zeros((K + 1, m))
-        LOG, PHI = np.zeros((K, len(LOG_COLUMNS))), np.zeros((K, m))
+        LOG, PHI = np.zeros((K, len(LOG_FIELDS))), np.zeros((K, m))
         cap = max(int(config["k_learn_end"]), 1)  # type: ignore[arg-type]
         ev_k, ev_lam = np.zeros(cap, dtype=np.int_), np.zeros((cap, 2))
         Z_end, y_end = np.zeros((p, m)), np.zeros(p)
@@ -174,11 +194,7 @@ class RuntimeLibrary:
             raise raised[0]
         out = (ctypes.c_double * (11 + n))()
         self.lib.clgp_summary(ctrl, out)
-        s = list(out)
-        summary: dict[str, float | int | list[float]] = {
-            "fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
-            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
-            "saturated": int(s[8]), "faults": int(s[9]), "ell": s[11:]}
+        summary = summary_of(list(out), n)
         n_ev = min(int(run.ev_count), cap)
         return RunArrays(X=X, W=W, LOG=LOG, PHI=PHI, events_k=ev_k[:n_ev].astype(int), events_lambda=ev_lam[:n_ev],
                          Z_end=Z_end, y_end=y_end, stack_end=(int(run.stack_end[0]), int(run.stack_end[1]),

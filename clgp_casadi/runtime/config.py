@@ -18,7 +18,7 @@ import numpy as np
 from clgp_casadi.cases import Case
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.integral_cl import IntegralCLState
-from clgp_casadi.runtime.functions import samples
+from clgp_casadi.sampling import samples
 
 #: Samples the step can queue for the learner before it drops one.
 QUEUE = 64

@@ -27,28 +27,11 @@ from clgp_casadi.gp.kernel import se_kernel, se_kernel_function
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
 from clgp_casadi.integration import rk4
 from clgp_casadi.reference import FreeReference, Reference
+from clgp_casadi.sampling import samples
 from clgp_casadi.sensing import SensorSettings, observer_step
 
 #: Outputs of ``{p}_step_record``, in order.
 RECORD_OUTPUTS: tuple[str, ...] = (*STEP_OUTPUTS, "phi", "w_phi", "u_fbl", "u_sfb", "u_ref")
-
-
-def samples(duration: float, dt: float) -> int:
-    """The number of samples of a duration: ``max(round(duration / dt), 1)``.
-
-    Parameters
-    ----------
-    duration : float
-        A duration [s] (a window, a period).
-    dt : float
-        Sample time [s].
-
-    Returns
-    -------
-    int
-        At least 1.
-    """
-    return max(int(round(duration / dt)), 1)
 
 
 def step_record_function(law: ControlLaw, dt: float, name: str, runtime_reference: bool = False) -> ca.Function:
