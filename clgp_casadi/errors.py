@@ -29,16 +29,17 @@ class CompileError(RuntimeError):
 class SimulationDiverged(RuntimeError):
     """The closed loop left the divergence bound (or produced a non-finite state)."""
 
-    def __init__(self, t: float, x: np.ndarray, bound: float, note: str = "") -> None:
-        self.note = note
+    def __init__(self, t: float, x: np.ndarray, bound: float, note: str = "", fault: str = "") -> None:
+        self.note, self.fault = note, fault
         self.t = float(t)
         self.x = np.asarray(x, dtype=float).copy()
         self.bound = float(bound)
         state = ", ".join(f"{v:.4g}" for v in self.x)
-        super().__init__(
-            f"simulation diverged at t = {self.t:.4f} s: x = [{state}] "
-            f"(|x| > {self.bound:g} or not finite)" + (f"; {note}" if note else "")
-        )
+        if fault:  # the controller's step faulted: the state is still finite and bounded
+            head = f"simulation stopped at t = {self.t:.4f} s: {fault} (x = [{state}])"
+        else:
+            head = f"simulation diverged at t = {self.t:.4f} s: x = [{state}] (|x| > {self.bound:g} or not finite)"
+        super().__init__(head + (f"; {note}" if note else ""))
 
 
 def _not_a_number(value: object) -> bool:

@@ -23,7 +23,7 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
 from clgp_casadi.result import LOG_FIELDS, SimulationResult
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
-from clgp_casadi.runtime.binding import RUN_DIVERGED, RUN_FAULT, RUN_LEARNER, RunArrays, summary_of
+from clgp_casadi.runtime.binding import RUN_FAULT, RUN_LEARNER, RunArrays, summary_of
 from clgp_casadi.runtime.config import Schedule
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.settings import SimulationSettings
@@ -141,13 +141,14 @@ def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noisy: bool, dt: fl
         raise ClgpError("gp window", f"the online GP refit failed at t = {k * dt:g} s "
                         "(fewer than 2 window points, or a kernel matrix that is not finite)")
     notes = [saturation_note(run.LOG[:k], dt)]
+    fault = ""
     if run.status == RUN_FAULT:
         cause = "the plant or the reference" if not noisy else "the measurement noise, the plant or the reference"
-        notes.insert(0, f"{run.fault} became non-finite at sample {k} (likely cause: {cause})")
+        fault = f"{run.fault} became non-finite at sample {k} (likely cause: {cause})"
     if monitor.explicit_unstable():
         notes.append(f"cause: {monitor.explicit_message(diverged=True)}")
-    raise SimulationDiverged(k * dt, run.X[k] if run.status == RUN_DIVERGED else run.X[min(k, len(run.X) - 1)],
-                             settings.divergence_bound, "; ".join(nt for nt in notes if nt))
+    raise SimulationDiverged(k * dt, run.X[min(k, len(run.X) - 1)], settings.divergence_bound,
+                             "; ".join(nt for nt in notes if nt), fault=fault)
 
 
 def noise_error_of_run(result: SimulationResult, sensors: SensorSettings, learning_end: float = 10.0,

@@ -204,8 +204,10 @@ CORPUS: dict[str, Cli | Api] = {
                                     2, "gp-points"),
     "codegen gp-points 0": Cli(("codegen", "chowdhary2010", "--out", "{tmp}/c", "--gp-points", "0"),
                                2, "gp"),
+    # dt = 0.2 s: x2 reaches 3.6e4 by 0.6 s and exp(x1 x2) overflows the measured acceleration:
+    # the step faults (exit 3) before |x| passes the bound, naming the non-finite quantity
     "divergence with the GP active": Cli(("simulate", "chowdhary2010", "--case", "e", "--dt", "0.2"),
-                                         3, "diverged at t ="),
+                                         3, "became non-finite"),
     # --- output paths -------------------------------------------------------------------------
     "json into a directory": Cli(("simulate", "chowdhary2010", "--case", "a", "--T", "0.1", "--json", "{tmp}"),
                                  2, "json"),

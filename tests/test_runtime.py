@@ -307,3 +307,42 @@ def test_an_unwritable_cache_is_one_line(tmp_path) -> None:
                            "--T", "0.5"], capture_output=True, text=True, env=env)
     assert proc.returncode == 1 and "CLGP_CACHE_DIR" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1  # no traceback
+
+
+def test_an_interrupt_stops_the_compiled_loop(paper_runtime) -> None:  # type: ignore[no-untyped-def]
+    import signal
+    import threading
+    import time
+
+    # the loop runs in a worker thread: a SIGINT here sets its stop flag, the C loop ends
+    # within 1024 samples and the KeyboardInterrupt is raised in the caller (before, the
+    # signal waited until the whole run was done)
+    plant, rt = paper_runtime
+    sched = Schedule.of(get_case("a"), SimulationSettings(T=2000.0))  # ~1-3 s of compiled loop
+    timer = threading.Timer(0.3, signal.raise_signal, (signal.SIGINT,))
+    timer.start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        rt.run(config_values(get_case("a"), SimulationSettings(), 2), K=sched.K, x0=np.zeros(2),
+               w0=np.zeros(3), d_scale=0.0, k_dist=-1, bound=1e6)
+    timer.join()
+    assert time.monotonic() - t0 >= 0.3  # it was running when the signal came
+
+
+def test_ctrl_c_during_a_long_simulate_is_exit_130() -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    # wherever the signal lands (the compiled loop, or CasADi building the result, whose
+    # bindings turn it into a RuntimeError), the CLI ends with "interrupted" and 130
+    simulate(load_plant("speed_drag"), "a", settings=SimulationSettings(T=0.1))  # the library, cached
+    proc = subprocess.Popen([sys.executable, "-m", "clgp_casadi.cli", "simulate", "speed_drag", "--case", "a",
+                             "--T", "3000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal (a fast machine): nothing to interrupt")
+    assert proc.returncode == 130 and err.strip() == "clgp: interrupted", err[-2000:]

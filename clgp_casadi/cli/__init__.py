@@ -99,6 +99,13 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("clgp: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Exception as exc:
+        # CasADi's bindings turn a Ctrl-C inside a Function call into a RuntimeError raised
+        # from the KeyboardInterrupt: still an interrupt, not a crash
+        if isinstance(exc.__cause__, KeyboardInterrupt) or isinstance(exc.__context__, KeyboardInterrupt):
+            print("clgp: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        raise
 
 
 class _VersionAction(argparse.Action):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import signal
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -51,7 +52,7 @@ class _Run(ctypes.Structure):
         ("ev_capacity", ctypes.c_long), ("ev_count", ctypes.c_long), ("Z_end", _P(ctypes.c_double)),
         ("y_end", _P(ctypes.c_double)), ("stack_end", ctypes.c_long * 3), ("refit_seconds", ctypes.c_double),
         ("update_seconds", ctypes.c_double), ("k_stop", ctypes.c_long), ("status", ctypes.c_int),
-        ("fault_what", ctypes.c_int), ("learner_error", ctypes.c_int),
+        ("fault_what", ctypes.c_int), ("learner_error", ctypes.c_int), ("stop", ctypes.c_int),
     ]
 
 
@@ -189,7 +190,7 @@ class RuntimeLibrary:
             callback = _COMPENSATOR(_call)
             self.lib.clgp_set_compensator(ctrl, callback, None)
         with self._lock:
-            status = self.lib.clgp_sim_run(ctrl, ctypes.byref(cfg), ctypes.byref(run))
+            status = self._run_interruptibly(ctrl, cfg, run)
         if raised:
             raise raised[0]
         out = (ctypes.c_double * (11 + n))()
@@ -202,6 +203,46 @@ class RuntimeLibrary:
                          summary=summary, refit_seconds=float(run.refit_seconds),
                          update_seconds=float(run.update_seconds), status=int(status), k_stop=int(run.k_stop),
                          fault=FAULT_WHAT.get(int(run.fault_what), ""))
+
+
+    def _run_interruptibly(self, ctrl: ctypes.Array, cfg: ctypes.Structure, run: _Run) -> int:
+        """``clgp_sim_run`` in a worker thread (ctypes releases the GIL), so that Ctrl-C reaches
+        this one: it sets ``run.stop``, the loop ends within 1024 samples, and the interrupt is
+        raised here once the loop is done (a long run is never uninterruptible).
+
+        The wait is on an Event the worker sets when it returns, not on ``Thread.join``: in
+        Python 3.11 a join interrupted by Ctrl-C marks a running thread as stopped, and leaving
+        while the loop still writes into this call's arrays would crash the process.
+        """
+        result: list[int] = []
+        done = threading.Event()
+
+        def target() -> None:
+            try:
+                result.append(self.lib.clgp_sim_run(ctrl, ctypes.byref(cfg), ctypes.byref(run)))
+            finally:
+                done.set()
+
+        worker = threading.Thread(target=target, daemon=True)
+        # SIGINT is held while the thread starts and delivered right after, into the wait
+        # below; the loop's thread inherits the mask, so only this thread takes the signal
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            worker.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        try:
+            while not done.wait(0.1):
+                pass
+        except KeyboardInterrupt:
+            run.stop = 1
+            while not done.is_set():  # the loop writes into this call's arrays: never leave before it ends
+                try:
+                    done.wait()
+                except KeyboardInterrupt:
+                    continue
+            raise
+        return result[0]
 
 
 _LOADED: dict[Path, RuntimeLibrary] = {}

@@ -61,6 +61,11 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
   snapshot_stack(c, run);
   for (k = 0; k < K; ++k) {
     double u_prev = c->u_prev;
+    if ((k & 1023) == 0 && run->stop) { /* asked to stop (Ctrl-C in the caller): end cleanly */
+      run->status = CLGP_RUN_STOPPED;
+      run->k_stop = k;
+      return run->status;
+    }
     long fits = c->fits;
     clock_t c0;
     t = (double)k * dt;

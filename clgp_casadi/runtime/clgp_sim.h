@@ -24,6 +24,7 @@
 #define CLGP_RUN_LEARNER 1  /* clgp_learn failed (run->learner_error) */
 #define CLGP_RUN_DIVERGED 3 /* |x_i| > bound or x not finite at run->k_stop */
 #define CLGP_RUN_FAULT 4    /* clgp_step returned a fault at run->k_stop */
+#define CLGP_RUN_STOPPED 5  /* run->stop was set: ended at run->k_stop (an interrupt) */
 
 /* What went non-finite on a fault (run->fault_what). */
 #define CLGP_WHAT_STATE 1 /* the measured state x_meas */
@@ -58,6 +59,7 @@ typedef struct {
   int status;           /* CLGP_RUN_* */
   int fault_what;       /* CLGP_WHAT_* on CLGP_RUN_FAULT */
   int learner_error;    /* clgp_learn's return value on CLGP_RUN_LEARNER */
+  volatile int stop;    /* set (by another thread) to end the run early: CLGP_RUN_STOPPED */
 } clgp_run;
 
 /* Run the closed loop; c is initialized here with cfg (clgp_init_config), its u_gp_fn and
