@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from clgp_casadi.safe_output import atomic_write
+from clgp_casadi.signals import ignore_sigint
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -387,7 +388,8 @@ def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:
     # that raised or died leaves its panel, drawn again here, where an error is raised properly.
     try:
         with (contextlib.suppress(OSError),
-              ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool):
+              ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork"),
+                                  initializer=ignore_sigint) as pool):
             futures = [(i, pool.submit(_draw_panel, i)) for i in left]
             for i, future in futures:
                 with contextlib.suppress(Exception):

@@ -17,6 +17,7 @@ from clgp_casadi.control_law import LawSettings
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.result import SimulationResult
+from clgp_casadi.signals import ignore_sigint
 from clgp_casadi.simulation import SimulationSettings, simulate
 
 PAPER_PLANT = "chowdhary2010"
@@ -118,7 +119,8 @@ class _Offloaded:
             _FORKED["plant"] = self.plant
             gc.freeze()  # the child's collections leave the inherited objects (and their pages) alone
             try:
-                self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+                self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                                                initializer=ignore_sigint)
                 self.future = self.pool.submit(_simulate_fields, self.case)
             except OSError:  # fork failed: simulated in this process by result()
                 self.future = None

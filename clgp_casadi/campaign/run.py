@@ -32,6 +32,7 @@ from clgp_casadi.campaign.summary import run_settings
 from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
 from clgp_casadi.progress import Progress
+from clgp_casadi.signals import ignore_sigint
 from clgp_casadi.versions import versions
 
 __all__ = ["DEFAULT_SCHEDULER_TIMEOUT", "LARGE_CAMPAIGN_RUNS", "RESULT_FILES", "CampaignResult", "LargeCampaignWarning",
@@ -203,12 +204,6 @@ def _format_duration(s: float) -> str:
     return f"{s / 86400:.1f} days"
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is handled by the parent, which keeps the finished rows."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _run_dask(runs: Sequence[RunSpec], workers: int, scheduler: str | None, bar: Progress,
               rows: list[dict[str, Any]], sink: RowSink | None, timeout: float) -> None:
     from distributed import Client, LocalCluster
@@ -251,7 +246,7 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: Progress, rows: lis
     import multiprocessing
 
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)
+                               initializer=ignore_sigint)
     try:
         with sigint_blocked():  # the workers are spawned here and inherit the blocked SIGINT
             futures = [pool.submit(execute_run, r) for r in runs]
