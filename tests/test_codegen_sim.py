@@ -2,6 +2,7 @@
 on every bundled model and a plant written here; the C learner's pieces against Python's."""
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 import subprocess
@@ -257,3 +258,14 @@ def test_every_simulate_option_has_its_codegen_twin(tmp_path: Path, capsys) -> N
     # the settings agree but for the GP window the generated project was built with (--gp-points)
     assert got["settings"]["law"] == want["settings"]["law"]
     assert got["settings"]["T"] == want["settings"]["T"] == 6.0
+
+
+def test_report_refuses_to_overwrite_its_inputs(sims) -> None:  # type: ignore[no-untyped-def]
+    from clgp_casadi import ClgpError
+    from clgp_casadi.cli.report import cmd_report
+
+    _, res, _ = sims["chowdhary2010"]
+    for target in (res.directory / "clgp_run.json", res.directory / "run" / "X.npy"):
+        args = argparse.Namespace(directory=str(res.directory), run=None, plant=None, json=str(target))
+        with pytest.raises(ClgpError, match="input of this command"):
+            cmd_report(args)

@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from clgp_casadi.cli.common import shown_warnings, write_json
+from clgp_casadi.cli.common import check_output_file, shown_warnings, write_json
 from clgp_casadi.errors import ClgpError
 
 
@@ -34,12 +34,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     from clgp_casadi.run_spec import SPEC_FILE, objects_of_spec
 
     directory = Path(args.directory)
+    run_dir = Path(args.run) if args.run else directory / "run"
+    # before any work: the JSON must not replace the run's inputs or a file of the package
+    check_output_file("--json", args.json, inputs=[str(directory / SPEC_FILE), *map(str, sorted(run_dir.glob("*")))])
     try:
         spec = json.loads((directory / SPEC_FILE).read_text())
     except (OSError, ValueError) as exc:
         raise ClgpError("directory", f"has no readable {SPEC_FILE} (generate it with clgp codegen): {exc}") from None
     objs = objects_of_spec(spec, load_plant(args.plant) if args.plant else None)
-    run = load_run(Path(args.run) if args.run else directory / "run")
+    run = load_run(run_dir)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = result_of_run(objs["plant"], objs["case"], design=objs["design"], reference=objs["reference"],
