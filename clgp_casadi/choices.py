@@ -24,6 +24,10 @@ AccelMode = Literal["measured", "estimated"]
 Backend = Literal["compiled"]
 #: Where a campaign runs.
 Executor = Literal["dask", "process", "serial"]
+#: Where generated code runs: the build machine, or a Cortex-M (single / double precision FPU).
+Target = Literal["host", "cortex-m4f", "cortex-m7"]
+#: The C type of every generated number.
+Real = Literal["double", "float"]
 
 
 def check_choice(field: str, value: Any, literal: Any) -> Any:
