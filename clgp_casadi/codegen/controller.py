@@ -22,6 +22,7 @@ from clgp_casadi.actuator import ActuatorSettings, actuator_functions
 from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
+from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts
 from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
@@ -252,7 +253,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                         force: bool = False, case: str | Case = "e",
                         settings: SimulationSettings | None = None, refit_maxiter: int = 200,
                         fixed_hyperparameters: tuple[Sequence[float], float, float] | None = None,
-                        runtime_reference: bool = False) -> CodegenResult:
+                        runtime_reference: bool = False,
+                        deployment: Deployment = Deployment()) -> CodegenResult:
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
@@ -289,6 +291,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     refit_maxiter : iteration limit of the C learner's projected-BFGS hyperparameter refit.
     fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
         refactors the window with these values (a budgeted online GP).
+    deployment : how the project is packaged and built (:class:`Deployment`: FMUs, the
+        target, the precision of the generated numbers).
     runtime_reference : the learner's step (``{plant}_step_record``, so ``clgp_step``) takes
         ``r_ref = [r, r', ..., r^(n)]`` at the sample as an input instead of ``t`` with r(t)
         compiled in (the other exported functions keep r(t); ``make sim`` feeds r_ref from
@@ -311,6 +315,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if settings is not None and not isinstance(settings, SimulationSettings):
         raise ClgpError("settings", f"must be a SimulationSettings, got {type(settings).__name__}")
     dt, gp_points = _once(settings, dt, gp_points)
+    if not isinstance(deployment, Deployment):
+        raise ClgpError("deployment", f"must be a Deployment, got {type(deployment).__name__}")
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
         raise ClgpError("gp_points", f"must be an integer >= 1, got {gp_points!r}")
     dt = positive_scalar("dt", dt)
