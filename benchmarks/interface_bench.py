@@ -21,8 +21,8 @@ from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
 from clgp_casadi.reference import Reference
+from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.sensing import SensorSettings
-from clgp_casadi.simulation import structure_of
 
 THIRD_ORDER = str(Path(__file__).resolve().parent.parent / "tests" / "plants" / "third_order.py")
 

@@ -25,7 +25,8 @@ from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
 from clgp_casadi.reference import Reference
-from clgp_casadi.simulation import SimulationSettings, structure_of
+from clgp_casadi.runtime.library import structure_of
+from clgp_casadi.simulation import SimulationSettings
 
 STEP_TARGET = 1.3
 

@@ -94,7 +94,7 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
               {"ell": list(s["ell"]), "sf2": float(s["sf2"]), "sn2": float(s["sn2"])}}  # type: ignore[arg-type]
     return SimulationResult.build(
         plant=plant, case=case, design=design, reference=reference, settings=settings, law=law,
-        X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, stack=stack_info, gp=gp, wall_s=wall_s,
+        X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, XREF=run.XREF, stack=stack_info, gp=gp, wall_s=wall_s,
         warnings=log.messages,
     )
 
@@ -119,13 +119,13 @@ def load_run(directory: Path) -> RunArrays:
     """
     d = Path(directory)
     try:
-        a = {k: np.load(d / f"{k}.npy") for k in ("X", "W", "LOG", "PHI", "EV", "Z", "Y")}
+        a = {k: np.load(d / f"{k}.npy") for k in ("X", "W", "LOG", "PHI", "XREF", "EV", "Z", "Y")}
         meta = json.loads((d / "run.json").read_text())
     except (OSError, ValueError) as exc:
         raise ClgpError("run", f"cannot read the run in {d}: {exc}") from None
     summary = summary_of(list(meta["summary"]), a["X"].shape[1])
     ev = a["EV"].reshape(-1, 3)
-    return RunArrays(X=a["X"], W=a["W"], LOG=a["LOG"], PHI=a["PHI"], events_k=ev[:, 0].astype(int),
+    return RunArrays(X=a["X"], W=a["W"], LOG=a["LOG"], PHI=a["PHI"], XREF=a["XREF"], events_k=ev[:, 0].astype(int),
                      events_lambda=ev[:, 1:], Z_end=a["Z"], y_end=a["Y"].ravel(),
                      stack_end=tuple(int(v) for v in meta["stack_end"]),  # type: ignore[arg-type]
                      summary=summary, refit_seconds=float(meta["refit_seconds"]),

@@ -69,7 +69,7 @@ class SimulationResult:
 
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
-              law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray,
+              law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray, XREF: np.ndarray,
               stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float,
               warnings: list[str] | None = None) -> SimulationResult:
         """The result of a run from its recorded time series: derived signals and the metrics.
@@ -102,6 +102,9 @@ class SimulationResult:
             K x len(LOG_FIELDS) logged terms, one column per :data:`LOG_FIELDS` entry.
         PHI : numpy.ndarray
             Regressor phi(x_meas) per sample, K x m.
+        XREF : numpy.ndarray
+            The reference state x_ref(t_k) = (r, r', ..., r^(n-1)), (K + 1) x n, as the run
+            evaluated it (the generated ``{plant}_reference``).
         stack : dict[str, Any]
             History-stack summary: ``size``, ``lambda_min``, ``rank``, ``time_constant_s`` and
             optionally ``predicted_param_error_pct``.
@@ -120,8 +123,7 @@ class SimulationResult:
         K = LOG.shape[0]
         dt = settings.dt
         t = np.arange(K + 1) * dt
-        ref_fn = reference.function(plant.order).map(K + 1)
-        x_ref = np.asarray(ref_fn(t.reshape(1, -1))[0]).T
+        x_ref = XREF
         e = x_ref - X
         terms = {name: LOG[:, i].copy() for i, name in enumerate(LOG_FIELDS)}
         amplitude = float(np.max(np.abs(x_ref[:, 0]))) or 1.0

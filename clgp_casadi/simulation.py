@@ -28,10 +28,8 @@ from clgp_casadi.metrics import result_of_run
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.result import SimulationResult
-from clgp_casadi.runtime.binding import runtime_library
-from clgp_casadi.runtime.config import Schedule, Structure, config_values
-from clgp_casadi.runtime.functions import plant_functions, runtime_functions
-from clgp_casadi.sampling import samples
+from clgp_casadi.runtime.config import Schedule, config_values
+from clgp_casadi.runtime.library import law_library
 from clgp_casadi.settings import (
     MAX_STEPS,
     MEMORY_FRACTION,
@@ -42,8 +40,7 @@ from clgp_casadi.settings import (
 )
 
 __all__ = ["MAX_STEPS", "MEMORY_FRACTION", "Backend", "RankConditionWarning", "SaturationWarning",
-           "SimulationSettings", "format_bytes", "physical_memory_bytes", "run_memory_bytes", "simulate",
-           "structure_of"]
+           "SimulationSettings", "format_bytes", "physical_memory_bytes", "run_memory_bytes", "simulate"]
 
 
 def simulate(
@@ -136,36 +133,6 @@ def simulate(
 
 
 
-def structure_of(cl: ControlLaw, settings: SimulationSettings, *, runtime_reference: bool = False,
-                 with_plant: bool = True) -> Structure:
-    """What the runtime is compiled for, for the law ``cl`` under ``settings``.
-
-    Parameters
-    ----------
-    cl : ControlLaw
-        The symbolic law.
-    settings : SimulationSettings
-        dt, substeps, window and stack sizes, sensors and actuator.
-    runtime_reference : bool, optional
-        The step takes ``r_ref`` instead of ``t`` (default False).
-    with_plant : bool, optional
-        Include the true plant's Functions (the closed loop; default True).
-
-    Returns
-    -------
-    Structure
-        Sizes, structure flags and the generated Functions.
-    """
-    s = settings
-    return Structure(
-        prefix=cl.plant.name, n=cl.n, m=cl.m, gp_points=s.gp.window, stack_capacity=s.stack.capacity, dt=s.dt,
-        accel_estimated=s.sensors.accel == "estimated", icl_samples=samples(s.sensors.icl_window, s.dt),
-        actuated=not s.actuator.ideal, delay=int(s.actuator.delay), runtime_reference=runtime_reference,
-        functions=runtime_functions(cl, s.dt, s.sensors, s.actuator, runtime_reference),
-        sim_functions=plant_functions(cl, s.dt, s.substeps) if with_plant else {},
-    )
-
-
 def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: ReferenceSpec,
               law: LawSettings, settings: SimulationSettings, w0: np.ndarray | None,
               compensator: ca.Function | None) -> SimulationResult:
@@ -187,7 +154,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
 
         def callback(x: np.ndarray) -> float:
             return float(compensator(x))
-    lib = runtime_library(structure_of(cl, settings))
+    lib = law_library(cl, settings)
     run = lib.run(config, K=sched.K, x0=x0, w0=w_init, d_scale=float(settings.disturbance_scale),
                   k_dist=sched.k_dist, bound=float(settings.divergence_bound), noise=noise, compensator=callback)
     wall = time.perf_counter() - wall0

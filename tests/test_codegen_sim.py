@@ -65,7 +65,7 @@ def sims(tmp_path_factory):  # type: ignore[no-untyped-def]
         run = r.directory / "run"
         run.mkdir()
         out = subprocess.run([str(r.sim), "--run", str(run)], check=True, capture_output=True, text=True).stdout
-        return {"json": json.loads(out), **{k: np.load(run / f"{k}.npy") for k in ("X", "W", "LOG", "PHI")}}
+        return {"json": json.loads(out), **{k: np.load(run / f"{k}.npy") for k in ("X", "W", "LOG", "PHI", "XREF")}}
 
     with ThreadPoolExecutor(2) as pool:
         got = dict(zip(PLANTS, pool.map(build, PLANTS)))
@@ -88,6 +88,7 @@ def test_c_simulation_is_simulate(sims, name: str) -> None:
     np.testing.assert_array_equal(c["X"], py.x)
     np.testing.assert_array_equal(c["W"], py.w)
     np.testing.assert_array_equal(c["PHI"], py.phi)
+    np.testing.assert_array_equal(c["XREF"], py.x_ref)
     for i, key in enumerate(LOG_FIELDS):
         np.testing.assert_array_equal(c["LOG"][:, i], py.terms[key], err_msg=key)
     js, m = c["json"], py.metrics

@@ -24,8 +24,9 @@ from clgp_casadi.jit import find_compiler
 from clgp_casadi.reference import as_reference
 from clgp_casadi.runtime.binding import runtime_library
 from clgp_casadi.runtime.config import Schedule, config_values
+from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.runtime.routines import CStack, CWindow
-from clgp_casadi.simulation import SimulationSettings, structure_of
+from clgp_casadi.simulation import SimulationSettings
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 
@@ -52,6 +53,26 @@ def test_stack_matches_the_numpy_oracle_decision_by_decision() -> None:
     lam = np.linalg.eigvalsh(c.Z.T @ c.Z)
     assert abs(c.lambda_min() - lam[0]) < 1e-12 * lam[-1]
     assert abs(c.lambda_max() - lam[-1]) < 1e-12 * lam[-1]
+
+
+def test_stack_matches_the_oracle_through_rank_deficiency() -> None:
+    """A stream confined to a plane of R^4 first (rank 2: every eigenvalue but two is
+    round-off), then to a 3-space, then full: the rank-first rule decides every point as
+    the oracle does."""
+    rng = np.random.default_rng(5)
+    m, p = 4, 10
+    c, o = CStack(m, p), HistoryStack(m, StackSettings(capacity=p, eps_rec=1e-3))
+    basis = np.linalg.qr(rng.standard_normal((m, m)))[0]
+    decisions = []
+    for dim in (2, 3, 4):
+        for _ in range(150):
+            phi = basis[:, :dim] @ rng.standard_normal(dim) * rng.uniform(0.1, 3.0)
+            y = float(rng.standard_normal())
+            got = c.consider(phi, y, 1e-3)
+            assert got == o.consider(phi, y)
+            decisions.append(got)
+    np.testing.assert_array_equal(c.Z, o.Z[: o.size])
+    assert np.linalg.matrix_rank(c.Z) == m and sum(decisions) > p  # it filled, then replaced
 
 
 def test_stack_replacement_is_the_brute_force_best() -> None:
@@ -140,11 +161,22 @@ def test_refit_reaches_sklearn_likelihood_with_restarts(paper_runtime) -> None: 
     kern = (sk_k.ConstantKernel(1.0, (1e-5, 1e5)) * sk_k.RBF([1.0, 1.0], (1e-5, 1e5))
             + sk_k.WhiteKernel(1e-5, (1e-14, 1e5)))
     ref = sk_gp.GaussianProcessRegressor(kern, alpha=1e-10, n_restarts_optimizer=5, random_state=0).fit(X, y)
-    # judged by scikit-learn's own LML (the noise-free window has cond(Ky) ~ 1e12, where two
-    # implementations' LML at the same theta differ by ~0.02 of round-off), our optimum is at
-    # least scikit-learn's optimum with 5 restarts, less 1e-3 (~1e-6 relative)
-    ours = ref.log_marginal_likelihood(np.log(np.r_[sf2, ell, sn2]))
-    assert ours >= ref.log_marginal_likelihood_value_ - 1e-3
+    # The noise-free window has cond(Ky) ~ 1e12: two implementations' LML at one theta differ
+    # by ~1e-2 of round-off, more than the optima differ, so each is judged by the objective
+    # the optimizer climbs. Ours (clgp_gp_lml, checked against scikit-learn and finite
+    # differences on a well-conditioned window above) at our optimum is at least ours at
+    # scikit-learn's 5-restart optimum, less 1e-6 relative ...
+    th_ours, th_sk = np.log(np.r_[sf2, ell, sn2]), ref.kernel_.theta  # (log sf2, log ell, log sn2)
+
+    def c_lml(th: np.ndarray) -> float:
+        return w.lml(np.r_[th[1:3], th[0], th[3]])[0]
+
+    assert c_lml(th_ours) >= c_lml(th_sk) - 1e-6 * abs(c_lml(th_sk))
+    # ... and the two LMLs agree within that round-off at both points (1e-4 relative: ~0.1
+    # here, where cond(Ky) eps N is ~2e-2), so by scikit-learn's LML too we are within it
+    for th in (th_ours, th_sk):
+        assert abs(c_lml(th) - ref.log_marginal_likelihood(th)) < 1e-4 * abs(c_lml(th))
+    assert ref.log_marginal_likelihood(th_ours) >= ref.log_marginal_likelihood_value_ - 2e-4 * abs(c_lml(th_sk))
 
 
 def test_a_nan_never_drives_the_actuator() -> None:
@@ -346,3 +378,17 @@ def test_ctrl_c_during_a_long_simulate_is_exit_130() -> None:
     if proc.returncode == 0:
         pytest.skip("the run finished before the signal (a fast machine): nothing to interrupt")
     assert proc.returncode == 130 and err.strip() == "clgp: interrupted", err[-2000:]
+
+
+@pytest.mark.parametrize("spec", [None, "0.3*sin(2*t) + 0.1*cos(t)"])
+def test_the_recorded_reference_is_casadis(spec: str | None) -> None:
+    """x_ref(t_k) recorded by the compiled loop = the reference Function evaluated by CasADi's
+    VM at every t_k (the same expression, generated vs interpreted: within 4 ulp of max |r|)."""
+    plant = load_plant("chowdhary2010")
+    settings = SimulationSettings(T=2.0)
+    res = simulate(plant, "a", reference=spec, settings=settings)
+    ref = as_reference(spec).function(plant.order).map(len(res.t))
+    expected = np.asarray(ref(res.t.reshape(1, -1))[0]).T
+    scale = float(np.max(np.abs(expected)))
+    np.testing.assert_allclose(res.x_ref, expected, rtol=0, atol=4 * np.finfo(float).eps * scale)
+    assert res.x_ref.shape == (len(res.t), plant.order)

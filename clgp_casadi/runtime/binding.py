@@ -48,7 +48,8 @@ class _Run(ctypes.Structure):
         ("K", ctypes.c_long), ("d_scale", ctypes.c_double), ("k_dist", ctypes.c_long), ("bound", ctypes.c_double),
         ("x0", _P(ctypes.c_double)), ("w0", _P(ctypes.c_double)), ("noise", _P(ctypes.c_double)),
         ("X", _P(ctypes.c_double)), ("W", _P(ctypes.c_double)), ("LOG", _P(ctypes.c_double)),
-        ("PHI", _P(ctypes.c_double)), ("ev_k", _P(ctypes.c_long)), ("ev_lam", _P(ctypes.c_double)),
+        ("PHI", _P(ctypes.c_double)), ("XREF", _P(ctypes.c_double)), ("ev_k", _P(ctypes.c_long)),
+        ("ev_lam", _P(ctypes.c_double)),
         ("ev_capacity", ctypes.c_long), ("ev_count", ctypes.c_long), ("Z_end", _P(ctypes.c_double)),
         ("y_end", _P(ctypes.c_double)), ("stack_end", ctypes.c_long * 3), ("refit_seconds", ctypes.c_double),
         ("update_seconds", ctypes.c_double), ("k_stop", ctypes.c_long), ("status", ctypes.c_int),
@@ -65,16 +66,18 @@ class RunArrays:
     """What one closed-loop run recorded (row k is sample k; ``k_stop`` rows are valid).
 
     ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS)),
-    ``PHI`` (K x m) phi(x_meas); stack events ``events_k`` (the sample after which the stack
-    changed) with ``events_lambda`` (lambda_min, lambda_max of Z^T Z then); the stack at the
-    end of learning ``Z_end``/``y_end`` (its first ``stack_end[0]`` rows) with
-    ``stack_end = (size, recorded, replaced)``; the learner's counters ``summary``.
+    ``PHI`` (K x m) phi(x_meas), ``XREF`` (K+1 x n) the reference state x_ref(t_k); stack
+    events ``events_k`` (the sample after which the stack changed) with ``events_lambda``
+    (lambda_min, lambda_max of Z^T Z then); the stack at the end of learning
+    ``Z_end``/``y_end`` (its first ``stack_end[0]`` rows) with ``stack_end = (size, recorded,
+    replaced)``; the learner's counters ``summary``.
     """
 
     X: np.ndarray
     W: np.ndarray
     LOG: np.ndarray
     PHI: np.ndarray
+    XREF: np.ndarray
     events_k: np.ndarray
     events_lambda: np.ndarray
     Z_end: np.ndarray
@@ -167,7 +170,7 @@ class RuntimeLibrary:
             else:
                 setattr(cfg, name, v)
         X, W = np.zeros((K + 1, n)), np.zeros((K + 1, m))
-        LOG, PHI = np.zeros((K, len(LOG_FIELDS))), np.zeros((K, m))
+        LOG, PHI, XREF = np.zeros((K, len(LOG_FIELDS))), np.zeros((K, m)), np.zeros((K + 1, n))
         cap = max(int(config["k_learn_end"]), 1)  # type: ignore[arg-type]
         ev_k, ev_lam = np.zeros(cap, dtype=np.int_), np.zeros((cap, 2))
         Z_end, y_end = np.zeros((p, m)), np.zeros(p)
@@ -175,7 +178,7 @@ class RuntimeLibrary:
         w0 = np.ascontiguousarray(w0, dtype=float)
         noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
         run = _Run(K=K, d_scale=d_scale, k_dist=k_dist, bound=bound, x0=_ptr(x0), w0=_ptr(w0), noise=_ptr(noise_c),
-                   X=_ptr(X), W=_ptr(W), LOG=_ptr(LOG), PHI=_ptr(PHI), ev_k=_ptr(ev_k, ctypes.c_long),
+                   X=_ptr(X), W=_ptr(W), LOG=_ptr(LOG), PHI=_ptr(PHI), XREF=_ptr(XREF), ev_k=_ptr(ev_k, ctypes.c_long),
                    ev_lam=_ptr(ev_lam), ev_capacity=cap, Z_end=_ptr(Z_end), y_end=_ptr(y_end))
         ctrl = (ctypes.c_double * self._controller_doubles)()
         raised: list[BaseException] = []
@@ -197,7 +200,8 @@ class RuntimeLibrary:
         self.lib.clgp_summary(ctrl, out)
         summary = summary_of(list(out), n)
         n_ev = min(int(run.ev_count), cap)
-        return RunArrays(X=X, W=W, LOG=LOG, PHI=PHI, events_k=ev_k[:n_ev].astype(int), events_lambda=ev_lam[:n_ev],
+        return RunArrays(X=X, W=W, LOG=LOG, PHI=PHI, XREF=XREF, events_k=ev_k[:n_ev].astype(int),
+                         events_lambda=ev_lam[:n_ev],
                          Z_end=Z_end, y_end=y_end, stack_end=(int(run.stack_end[0]), int(run.stack_end[1]),
                                                               int(run.stack_end[2])),
                          summary=summary, refit_seconds=float(run.refit_seconds),

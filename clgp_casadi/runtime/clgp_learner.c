@@ -146,12 +146,12 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
                    double jitter) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
-  double d[NX], kg[NX + 1], k, lml, sn2 = exp(theta[NX + 1]);
+  double d[NX], ell[NX], kg[NX + 1], k, lml, sn2 = exp(theta[NX + 1]), sf2 = exp(theta[NX]);
   int N = g->size, a, b, i, j;
-  const double log_sf2 = theta[NX];
+  for (i = 0; i < NX; ++i) ell[i] = exp(theta[i]);
   arg[0] = d;
-  arg[1] = theta;
-  arg[2] = &log_sf2;
+  arg[1] = ell;
+  arg[2] = &sf2;
   res[0] = &k;
   res[1] = kg;
   for (a = 0; a < N; ++a)
@@ -175,12 +175,8 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   /* Ky^-1 = L^-T L^-1; the inverse of L is stored transposed in K (K is free now) */
   for (j = 0; j < N; ++j) { /* column j of L^-1 */
     for (i = 0; i < N; ++i) wk->tmp[i] = (i == j) ? 1.0 : 0.0;
-    for (i = j; i < N; ++i) {
-      double v = wk->tmp[i];
-      int q;
-      for (q = j; q < i; ++q) v -= wk->A[i * NGP + q] * wk->tmp[q];
-      wk->tmp[i] = v / wk->A[i * NGP + i];
-    }
+    for (i = j; i < N; ++i)
+      wk->tmp[i] = (wk->tmp[i] - clgp_dot(wk->A + i * NGP + j, wk->tmp + j, i - j)) / wk->A[i * NGP + i];
     for (i = 0; i < N; ++i) wk->K[j * NGP + i] = i >= j ? wk->tmp[i] : 0.0; /* row j of L^-T */
   }
   /* Kinv_ab = sum_q Linv_qa Linv_qb over q >= max(a, b): rows a and b of L^-T, contiguous */
@@ -189,9 +185,7 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
     double tr = 0.0, aa = 0.0;
     for (a = 0; a < N; ++a)
       for (b = a; b < N; ++b) {
-        double kinv = 0.0, v;
-        int q;
-        for (q = b; q < N; ++q) kinv += wk->K[a * NGP + q] * wk->K[b * NGP + q];
+        double kinv = clgp_dot(wk->K + a * NGP + b, wk->K + b * NGP + b, N - b), v;
         if (a == b) tr += kinv;
         v = (wk->alpha[a] * wk->alpha[b] - kinv) * (a == b ? 1.0 : 2.0);
         for (i = 0; i < NX; ++i) d[i] = g->X[a * NX + i] - g->X[b * NX + i];

@@ -3,22 +3,32 @@
 
 #include "clgp_linalg.h"
 
+/* x . y over n entries, in four interleaved partial sums (independent chains: the loop is
+ * not bound by the latency of one addition; the order is fixed, so the result is too). */
+double clgp_dot(const double *x, const double *y, int n) {
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  int k = 0;
+  for (; k + 4 <= n; k += 4) {
+    s0 += x[k] * y[k];
+    s1 += x[k + 1] * y[k + 1];
+    s2 += x[k + 2] * y[k + 2];
+    s3 += x[k + 3] * y[k + 3];
+  }
+  for (; k < n; ++k) s0 += x[k] * y[k];
+  return (s0 + s1) + (s2 + s3);
+}
+
 /* A = L L^T in place (lower; the strict upper triangle is zeroed). 0 on success, else the
  * (1-based) index of the first pivot that is not positive (LAPACK dpotrf's criterion). */
 int clgp_chol(double *A, int n, int ld) {
-  int i, j, k;
+  int i, j;
   for (j = 0; j < n; ++j) {
-    double s = A[j * ld + j];
-    for (k = 0; k < j; ++k) s -= A[j * ld + k] * A[j * ld + k];
+    double s = A[j * ld + j] - clgp_dot(A + j * ld, A + j * ld, j);
     if (!(s > 0.0)) return j + 1;
     s = sqrt(s);
     A[j * ld + j] = s;
     s = 1.0 / s;
-    for (i = j + 1; i < n; ++i) {
-      double v = A[i * ld + j];
-      for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
-      A[i * ld + j] = v * s;
-    }
+    for (i = j + 1; i < n; ++i) A[i * ld + j] = (A[i * ld + j] - clgp_dot(A + i * ld, A + j * ld, j)) * s;
     for (i = 0; i < j; ++i) A[i * ld + j] = 0.0;
   }
   return 0;
@@ -26,12 +36,8 @@ int clgp_chol(double *A, int n, int ld) {
 
 /* b <- L^-1 b (forward substitution). */
 void clgp_solve_lower(const double *L, int n, int ld, double *b) {
-  int i, k;
-  for (i = 0; i < n; ++i) {
-    double v = b[i];
-    for (k = 0; k < i; ++k) v -= L[i * ld + k] * b[k];
-    b[i] = v / L[i * ld + i];
-  }
+  int i;
+  for (i = 0; i < n; ++i) b[i] = (b[i] - clgp_dot(L + i * ld, b, i)) / L[i * ld + i];
 }
 
 /* b <- L^-T b (back substitution). */
@@ -96,16 +102,3 @@ void clgp_sym_jacobi(double *a, int n) {
     }
   }
 }
-
-/* Smallest and largest eigenvalue of the symmetric n x n matrix a (overwritten). */
-void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
-  int i;
-  clgp_sym_jacobi(a, n);
-  *lo = *hi = a[0];
-  for (i = 1; i < n; ++i) {
-    if (a[i * n + i] < *lo) *lo = a[i * n + i];
-    if (a[i * n + i] > *hi) *hi = a[i * n + i];
-  }
-}
-
-

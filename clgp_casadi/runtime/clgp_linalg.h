@@ -4,6 +4,8 @@
 #ifndef CLGP_LINALG_H
 #define CLGP_LINALG_H
 
+/* x . y (four partial sums, a fixed order). */
+double clgp_dot(const double *x, const double *y, int n);
 /* A = L L^T in place (lower; the strict upper triangle zeroed); 0, or the 1-based first bad pivot. */
 int clgp_chol(double *A, int n, int ld);
 /* b <- L^-1 b. */
@@ -14,7 +16,5 @@ void clgp_solve_upper_t(const double *L, int n, int ld, double *b);
 void clgp_chol_update(double *L, int n, int ld, double *v);
 /* Cyclic Jacobi: a (symmetric n x n, row-major) becomes diagonal; its diagonal the eigenvalues. */
 void clgp_sym_jacobi(double *a, int n);
-/* lambda_min and lambda_max of the symmetric n x n matrix a (overwritten), cyclic Jacobi. */
-void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi);
 
 #endif /* CLGP_LINALG_H */

@@ -31,6 +31,14 @@ static void snapshot_stack(clgp_controller *c, clgp_run *run) {
   run->stack_end[2] = s->replaced;
 }
 
+/* Row k of run->XREF: r, r', ..., r^(n-1) at t_k (the reference Function gives r^(n) too). */
+static void record_reference(clgp_run *run, long k) {
+  double t = (double)k * CLGP_DT, r[CLGP_NX + 1];
+  if (!run->XREF) return;
+  if (call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r)) r[0] = NAN;
+  memcpy(run->XREF + k * CLGP_NX, r, CLGP_NX * sizeof(double));
+}
+
 int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
   double x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u, a, ds, dt = CLGP_DT;
 #if CLGP_RUNTIME_REFERENCE
@@ -75,8 +83,10 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     if (run->noise) a += run->noise[k * (CLGP_NX + 1) + CLGP_NX];
 #if CLGP_RUNTIME_REFERENCE
     call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r_ref);
+    if (run->XREF) memcpy(run->XREF + k * CLGP_NX, r_ref, CLGP_NX * sizeof(double));
     status = clgp_step(c, r_ref, xm, a, &u);
 #else
+    record_reference(run, k);
     status = clgp_step(c, t, xm, a, &u);
 #endif
     if (status & (CLGP_FAULT_INPUT | CLGP_FAULT_OUTPUT)) {
@@ -132,6 +142,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
       }
   }
   if (cfg->k_learn_end > K) snapshot_stack(c, run); /* learning ran to the end */
+  record_reference(run, K);
   run->k_stop = K;
   return run->status;
 }

@@ -10,7 +10,8 @@
  *   x_k+1  = RK4 of the true plant over [t_k, t_k + dt] with the acting u ({plant}_plant_step)
  *   clgp_learn(c)                                              (no learning latency)
  *
- * and records x, w, the step's log and phi(x_meas) into the caller's arrays. The run stops
+ * and records x, w, the step's log, phi(x_meas) and the reference state x_ref(t_k) into the
+ * caller's arrays. The run stops
  * at the first fault of clgp_step (status CLGP_RUN_FAULT: a non-finite input or output; the
  * non-finite quantity is named by run->fault_what) or when |x_i| exceeds the bound or is not
  * finite (CLGP_RUN_DIVERGED), with run->k_stop the sample. Nothing is allocated.
@@ -46,6 +47,7 @@ typedef struct {
   double *W;            /* (K + 1) x NW weights */
   double *LOG;          /* K x CLGP_NLOG, clgp_step's log */
   double *PHI;          /* K x NW, phi(x_meas) */
+  double *XREF;         /* (K + 1) x NX, the reference r, r', ..., r^(n-1) at t_k */
   long *ev_k;           /* stack events: sample k + 1 after which the stack changed */
   double *ev_lam;       /* ... and lambda_min, lambda_max of Z^T Z then (2 per event) */
   long ev_capacity;

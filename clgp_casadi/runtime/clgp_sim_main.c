@@ -8,7 +8,7 @@
  *
  * stdout: one JSON object: avg_tracking_error_pct, phase_tracking_error_pct, w_final, the
  * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
- * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI: row k =
+ * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI, XREF: row k =
  * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
  * learning; float64 little-endian) and run.json (the counters), which `clgp report DIR`
  * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
@@ -26,7 +26,8 @@
 #define K_MAX CLGP_SIM_K /* the compiled-in run: --T may shorten it */
 
 static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
-static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW];
+static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW],
+    XREF[(K_MAX + 1) * CLGP_NX];
 static long ev_k[K_MAX];
 static double ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
 static const double x0[CLGP_NX] = CLGP_SIM_X0;
@@ -34,17 +35,6 @@ static const double w0[CLGP_NW] = CLGP_SIM_W0;
 static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
 static const double phase_hi[3] = CLGP_SIM_PHASE_HI;
 static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
-
-static casadi_int iw_ref[CLGP_SIM_SZ_IW];
-static casadi_real w_ref[CLGP_SIM_SZ_W];
-
-static void reference(double t, double *r) {
-  const casadi_real *arg[CLGP_SIM_SZ_ARG > 1 ? CLGP_SIM_SZ_ARG : 1];
-  casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
-  arg[0] = &t;
-  res[0] = r;
-  CLGP_REFERENCE(arg, res, iw_ref, w_ref, 0);
-}
 
 /* NumPy .npy v1.0: a 2-D float64 little-endian array, C order. 0 on success. */
 static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
@@ -80,7 +70,7 @@ static int write_run(const char *dir, const clgp_run *run, const double *summary
   }
   if (write_npy(dir, "X", X, run->K + 1, CLGP_NX) || write_npy(dir, "W", W, run->K + 1, CLGP_NW) ||
       write_npy(dir, "LOG", LOG, run->K, CLGP_NLOG) || write_npy(dir, "PHI", PHI, run->K, CLGP_NW) ||
-      write_npy(dir, "EV", ev_rows, n_ev, 3) || write_npy(dir, "Z", Z_end, CLGP_NSTACK, CLGP_NW) ||
+      write_npy(dir, "XREF", XREF, run->K + 1, CLGP_NX) || write_npy(dir, "EV", ev_rows, n_ev, 3) || write_npy(dir, "Z", Z_end, CLGP_NSTACK, CLGP_NW) ||
       write_npy(dir, "Y", y_end, CLGP_NSTACK, 1))
     return -1;
   if (snprintf(path, sizeof(path), "%s/run.json", dir) >= (int)sizeof(path)) return -1;
@@ -105,7 +95,7 @@ static void print_number(double v) {
 int main(int argc, char **argv) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
-  double r[CLGP_NX + 1], t_end, summary[CLGP_NSUMMARY], wall;
+  double t_end, summary[CLGP_NSUMMARY], wall;
   clock_t c0;
   const char *run_dir = 0;
   long k, n_ph[3] = {0, 0, 0};
@@ -125,7 +115,7 @@ int main(int argc, char **argv) {
     } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
       printf("usage: %s [--T seconds] [--run DIR]\n"
              "Simulates the compiled-in case closed-loop (plant, controller, learner) and prints its JSON;\n"
-             "--run DIR also writes X, W, LOG, PHI as .npy files (see the project's README).\n",
+             "--run DIR also writes X, W, LOG, PHI, XREF as .npy files (see the project's README).\n",
              argv[0]);
       return 0;
     } else {
@@ -144,6 +134,7 @@ int main(int argc, char **argv) {
   run.W = W;
   run.LOG = LOG;
   run.PHI = PHI;
+  run.XREF = XREF;
   run.ev_k = ev_k;
   run.ev_lam = ev_lam;
   run.ev_capacity = K_MAX;
@@ -176,10 +167,9 @@ int main(int argc, char **argv) {
   }
   t_end = (double)run.K * dt;
   for (k = 0; k <= run.K; ++k) { /* the tracking error in %: 100 |r - x_1| / max |r| */
-    double t = (double)k * dt, e;
-    reference(t, r);
-    if (fabs(r[0]) > amp) amp = fabs(r[0]);
-    e = fabs(r[0] - X[k * CLGP_NX]);
+    double t = (double)k * dt, r = XREF[k * CLGP_NX], e;
+    if (fabs(r) > amp) amp = fabs(r);
+    e = fabs(r - X[k * CLGP_NX]);
     e_all += e;
     for (ph = 0; ph < 3; ++ph)
       if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {

@@ -25,13 +25,22 @@ double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
   return d2 / nrm;
 }
 
+/* The spectrum of Z^T Z, computed once per change of the stack. */
 static void stack_eigen(clgp_stack *s) {
   if (!s->lam_valid) {
     double lo = 0.0, hi = 0.0;
+    int i;
+    memset(s->eig, 0, sizeof(s->eig));
     if (s->size > 0) {
       double a[NW * NW];
       memcpy(a, s->ZtZ, sizeof(a));
-      clgp_sym_eig_extremes(a, NW, &lo, &hi);
+      clgp_sym_jacobi(a, NW);
+      lo = hi = a[0];
+      for (i = 0; i < NW; ++i) {
+        s->eig[i] = a[i * NW + i];
+        if (s->eig[i] < lo) lo = s->eig[i];
+        if (s->eig[i] > hi) hi = s->eig[i];
+      }
     }
     s->lam_min = lo > 0.0 ? lo : 0.0;
     s->lam_max = hi > 0.0 ? hi : 0.0;
@@ -52,13 +61,15 @@ double clgp_stack_lambda_max(clgp_stack *s) {
 }
 
 /* The replacement rule, deterministic and explicit about rank deficiency (docs/theory.md,
- * "History stack"). Eigenvalues below the floor delta = 64 m eps lambda_max(B), B = Z^T Z +
- * phi phi^T (every candidate's Gram matrix is below B), are round-off: numerically zero. A
- * Gram matrix scores (r, l): its numerical rank r and its smallest eigenvalue above delta (0
- * at rank 0); while the stack is rank-deficient, this maximizes the rank first, then the
- * smallest nonzero eigenvalue, instead of comparing eigenvalues that are all round-off. A
- * score beats another if its rank is higher, or the rank is equal and l is larger by more
- * than delta; ties (within delta) keep the lower index. */
+ * "History stack"). With B = Z^T Z + phi phi^T, eigenvalues below the floor delta = 64 m eps
+ * (lambda_max(Z^T Z) + ||phi||^2) -- Weyl's bound on lambda_max(B), above every candidate's
+ * Gram matrix -- are round-off: numerically zero. A Gram matrix scores (r, l): its numerical
+ * rank r and its smallest eigenvalue above delta (0 at rank 0). A score beats another if its
+ * rank is higher, or the rank is equal and l is larger by more than delta. The candidates
+ * whose score beats the current stack's are eligible; among them the best wins, ties (within
+ * delta, in index order) to the lower index. While the stack is rank-deficient this maximizes
+ * the rank first, then the smallest nonzero eigenvalue, instead of comparing eigenvalues that
+ * are all round-off. */
 static void score(double *a, double floor_, int *rank, double *lam) {
   int i;
   clgp_sym_jacobi(a, NW);
@@ -77,48 +88,64 @@ static int beats(int r1, double l1, int r0, double l0, double floor_) {
   return r1 > r0 || (r1 == r0 && l1 > l0 + floor_);
 }
 
-/* The stored point whose replacement by phi beats the current stack's score the most, or -1.
- * At full numerical rank the exact pre-test comes first: replacing z_j can exceed tau =
- * lambda_min(Z^T Z) + delta only if M = B - tau I > 0 and z_j^T M^-1 z_j < 1 (Schur
- * complement), one m x m Cholesky factor and p triangular solves. */
+/* The Schur pre-test margin: z_j^T M^-1 z_j >= 1 + SCHUR_MARGIN rules candidate j out. */
+#define SCHUR_MARGIN 1e-9
+
+/* The eligible stored point whose replacement by phi scores best, or -1. At full numerical
+ * rank the exact pre-test comes first: replacing z_j can exceed tau = lambda_min(Z^T Z) +
+ * delta only if M = B - tau I > 0 and q_j = z_j^T M^-1 z_j < 1 (Schur complement), one m x m
+ * Cholesky factor and one triangular solve per point; only the points it leaves (q_j below
+ * 1 + a margin for round-off, usually none or a few) are scored by their eigenvalues. */
 static int best_replacement(clgp_stack *s, const double *phi) {
-  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW], lo, hi, floor_, l0, lbest = 0.0;
-  int i, j, r, r0, rbest = -1, jbest = -1;
+  double B[NW * NW], M[NW * NW], dinv[NW], cand[NW * NW], q[NSTACK], floor_, l0 = 0.0, lbest = 0.0, pp = 0.0;
+  int i, j, k, r, r0 = 0, rbest = -1, jbest = -1, full;
+  stack_eigen(s);
+  for (i = 0; i < NW; ++i) pp += phi[i] * phi[i];
+  floor_ = 64.0 * NW * DBL_EPSILON * (s->lam_max + pp);
+  for (i = 0; i < NW; ++i)
+    if (s->eig[i] > floor_) {
+      if (r0 == 0 || s->eig[i] < l0) l0 = s->eig[i];
+      r0 += 1;
+    }
   for (i = 0; i < NW; ++i)
     for (j = 0; j < NW; ++j) B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
-  memcpy(M, B, sizeof(M));
-  clgp_sym_eig_extremes(M, NW, &lo, &hi);
-  floor_ = 64.0 * NW * DBL_EPSILON * (hi > 0.0 ? hi : 0.0);
-  memcpy(M, s->ZtZ, sizeof(M));
-  score(M, floor_, &r0, &l0);
-  if (r0 == NW) {
+  full = r0 == NW;
+  if (full) {
     double tau = l0 + floor_, qmin = HUGE_VAL;
     for (i = 0; i < NW; ++i)
       for (j = 0; j < NW; ++j) M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
     if (clgp_chol(M, NW, NW) != 0) return -1;
-    for (r = 0; r < NSTACK; ++r) {
-      double q = 0.0;
-      memcpy(v, s->Z + r * NW, sizeof(v));
-      clgp_solve_lower(M, NW, NW, v);
-      for (i = 0; i < NW; ++i) q += v[i] * v[i];
-      if (q < qmin) qmin = q;
+    for (i = 0; i < NW; ++i) dinv[i] = 1.0 / M[i * NW + i];
+    for (r = 0; r < NSTACK; ++r) { /* q_r = ||L^-1 z_r||^2, forward substitution */
+      const double *z = s->Z + r * NW;
+      double v[NW], qr = 0.0;
+      for (i = 0; i < NW; ++i) {
+        double acc = z[i];
+        for (k = 0; k < i; ++k) acc -= M[i * NW + k] * v[k];
+        v[i] = acc * dinv[i];
+        qr += v[i] * v[i];
+      }
+      q[r] = qr;
+      if (qr < qmin) qmin = qr;
     }
-    if (qmin >= 1.0 + 1e-9) return -1; /* the margin leaves near-ties to the full comparison */
+    if (qmin >= 1.0 + SCHUR_MARGIN) return -1;
   }
   for (r = 0; r < NSTACK; ++r) {
     const double *z = s->Z + r * NW;
     double l;
     int rk;
+    if (full && q[r] >= 1.0 + SCHUR_MARGIN) continue; /* cannot beat the current stack */
     for (i = 0; i < NW; ++i)
       for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
     score(cand, floor_, &rk, &l);
+    if (!beats(rk, l, r0, l0, floor_)) continue;
     if (jbest < 0 || beats(rk, l, rbest, lbest, floor_)) {
       rbest = rk;
       lbest = l;
       jbest = r;
     }
   }
-  return beats(rbest, lbest, r0, l0, floor_) ? jbest : -1;
+  return jbest;
 }
 
 /* Record (phi, y) if novel and useful; 1 if the stack changed. */

@@ -20,6 +20,7 @@ typedef struct {
   double Zty[CLGP_NW];
   double phi_last[CLGP_NW];
   int has_last;
+  double eig[CLGP_NW]; /* the spectrum of Z^T Z (cyclic Jacobi), valid with lam_valid */
   double lam_min, lam_max;
   int lam_valid;
   long recorded, replaced;

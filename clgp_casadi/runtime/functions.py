@@ -74,10 +74,13 @@ def step_record_function(law: ControlLaw, dt: float, name: str, runtime_referenc
 
 
 def kernel_gradient_function(n: int, name: str) -> ca.Function:
-    """``kernel_grad(d[n], log_ell[n], log_sf2) -> (k, dk/d[log_ell, log_sf2])``.
+    """``kernel_grad(d[n], ell[n], sf2) -> (k, dk/d[log_ell, log_sf2])``.
 
-    k = se_kernel(d, 0, exp(log_ell), exp(log_sf2)) for the difference d = x_a - x_b, and
-    its CasADi gradient: the dK/dtheta of the marginal-likelihood gradient.
+    k = se_kernel(d, 0, ell, sf2) for the difference d = x_a - x_b, and its CasADi gradient
+    with respect to the log-hyperparameters theta = (log ell, log sf2) by the chain rule
+    dk/dlog(v) = v dk/dv: the dK/dtheta of the marginal-likelihood gradient. The inputs are
+    the hyperparameters themselves (one exp per kernel entry; the caller takes exp(theta)
+    once per likelihood evaluation, not once per pair).
 
     Parameters
     ----------
@@ -89,12 +92,12 @@ def kernel_gradient_function(n: int, name: str) -> ca.Function:
     Returns
     -------
     casadi.Function
-        Inputs ``d``, ``log_ell``, ``log_sf2``; outputs ``k`` and ``dk_dtheta`` (n + 1).
+        Inputs ``d``, ``ell``, ``sf2``; outputs ``k`` and ``dk_dtheta`` (n + 1).
     """
-    d, log_ell, log_sf2 = ca.SX.sym("d", n), ca.SX.sym("log_ell", n), ca.SX.sym("log_sf2")
-    k = se_kernel(d, ca.SX.zeros(n), ca.exp(log_ell), ca.exp(log_sf2))
-    return ca.Function(name, [d, log_ell, log_sf2], [k, ca.gradient(k, ca.vertcat(log_ell, log_sf2))],
-                       ["d", "log_ell", "log_sf2"], ["k", "dk_dtheta"])
+    d, ell, sf2 = ca.SX.sym("d", n), ca.SX.sym("ell", n), ca.SX.sym("sf2")
+    k = se_kernel(d, ca.SX.zeros(n), ell, sf2)
+    dk = ca.vertcat(ca.gradient(k, ell) * ell, ca.gradient(k, sf2) * sf2)
+    return ca.Function(name, [d, ell, sf2], [k, dk], ["d", "ell", "sf2"], ["k", "dk_dtheta"])
 
 
 def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict[str, ca.Function]:

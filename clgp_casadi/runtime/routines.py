@@ -78,7 +78,8 @@ class CStack:
 
     def __init__(self, m: int, p: int, lib: ctypes.CDLL | None = None) -> None:
         fields = [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)), ("Zty", _D * m),
-                  ("phi_last", _D * m), ("has_last", _I), ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I),
+                  ("phi_last", _D * m), ("has_last", _I), ("eig", _D * m), ("lam_min", _D), ("lam_max", _D),
+                  ("lam_valid", _I),
                   ("recorded", ctypes.c_long), ("replaced", ctypes.c_long)]
         self._T = type("clgp_stack", (ctypes.Structure,), {"_fields_": fields})
         self.lib = lib if lib is not None else stack_library(m, p)

@@ -99,42 +99,47 @@ class HistoryStack:
         return True
 
     def _best_replacement(self, phi: np.ndarray) -> int | None:
-        """Index j whose replacement by phi beats the current stack's score the most, or None.
+        """The eligible index j whose replacement by phi scores best, or None.
 
         The runtime's rule (``clgp_stack.c``): with B = Z^T Z + phi phi^T and the floor
-        delta = 64 m eps lambda_max(B), a Gram matrix scores (numerical rank r, smallest
-        eigenvalue above delta); a score beats another by a higher rank, or at equal rank by
-        more than delta; ties keep the lower index. At full rank the exact Schur pre-test
-        (``M = B - (lambda_min + delta) I > 0`` and ``z_j^T M^-1 z_j < 1``) comes first.
+        delta = 64 m eps (lambda_max(Z^T Z) + ||phi||^2), a Gram matrix scores (numerical
+        rank r, smallest eigenvalue above delta); a score beats another by a higher rank, or
+        at equal rank by more than delta. Candidates that beat the current stack are
+        eligible; the best of them wins, ties (in index order) to the lower index. At full
+        rank the exact Schur pre-test (``M = B - (lambda_min + delta) I > 0`` and
+        ``z_j^T M^-1 z_j < 1``) rules candidates out first.
         """
         m = self.m
         base = self.ZtZ + np.outer(phi, phi)
-        floor = 64.0 * m * np.finfo(float).eps * max(float(np.linalg.eigvalsh(base)[-1]), 0.0)
+        lam = np.linalg.eigvalsh(self.ZtZ) if self.size else np.zeros(m)
+        floor = 64.0 * m * np.finfo(float).eps * (max(float(lam[-1]), 0.0) + float(phi @ phi))
 
-        def score(G: np.ndarray) -> tuple[int, float]:
-            ev = np.linalg.eigvalsh(G)
-            above = ev[ev > floor]
+        def score(ev: np.ndarray) -> tuple[int, float]:
+            above = np.sort(ev[ev > floor])
             return int(above.size), float(above[0]) if above.size else 0.0
 
         def beats(a: tuple[int, float], b: tuple[int, float]) -> bool:
             return a[0] > b[0] or (a[0] == b[0] and a[1] > b[1] + floor)
 
-        current = score(self.ZtZ)
+        current = score(lam)
+        candidates = range(self.settings.capacity)
         if current[0] == m:
             tau = current[1] + floor
             L, info = sla.lapack.dpotrf(base - tau * np.eye(m), lower=1)
             if info != 0:
                 return None  # M is not positive definite: no replacement can beat tau
             V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
-            if np.min(np.einsum("ij,ij->j", V, V)) >= 1.0 + 1e-9:
-                return None
+            q = np.einsum("ij,ij->j", V, V)
+            candidates = [j for j in candidates if q[j] < 1.0 + 1e-9]
         best: tuple[int, float] | None = None
         jbest = -1
-        for j in range(self.settings.capacity):
-            s = score(base - np.outer(self.Z[j], self.Z[j]))
+        for j in candidates:
+            s = score(np.linalg.eigvalsh(base - np.outer(self.Z[j], self.Z[j])))
+            if not beats(s, current):
+                continue
             if best is None or beats(s, best):
                 best, jbest = s, j
-        return jbest if best is not None and beats(best, current) else None
+        return jbest if best is not None else None
 
     def _lambda_min_cached(self) -> float:
         return self.eigen_extremes()[0]
