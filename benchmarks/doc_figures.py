@@ -109,7 +109,7 @@ def _verify_plant(name: str, dt: float = 1e-3, omega: float | None = None,
     import tempfile
 
     from clgp_casadi import SimulationSettings, load_plant, verify
-    from clgp_casadi.verification.checks import VerificationBox
+    from clgp_casadi.verification.box import VerificationBox
 
     if omega is not None:
         with tempfile.TemporaryDirectory() as tmp:

@@ -14,7 +14,7 @@ Two substitutions of ``a`` give the two uses:
 
 * the truth, ``a = w*^T phi(x) + d`` (:meth:`ClosedLoop.truth`, with the disturbance
   value ``d`` a symbol): the continuous-time argument of docs/theory.md, verified
-  pointwise in :mod:`clgp_casadi.verification.checks`;
+  pointwise in :mod:`clgp_casadi.verification.pointwise`;
 * a measurement ``a = a_meas``: the V' the controller can evaluate from its own signals
   (:func:`clgp_casadi.codegen.controller.lyapunov_dot_function`); w* and d stay out.
 

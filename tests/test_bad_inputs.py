@@ -145,7 +145,7 @@ def _typed_tables(tmp: Path) -> None:
 
 
 _SETTINGS = {"SimulationSettings": "simulation", "ActuatorSettings": "actuator", "LawSettings": "control_law",
-             "RobustSettings": "robustness", "SensorSettings": "sensing", "VerificationBox": "verification.checks",
+             "RobustSettings": "robustness", "SensorSettings": "sensing", "VerificationBox": "verification.box",
              "GPSchedule": "gp.schedule"}
 
 

@@ -11,7 +11,7 @@ import pytest
 from clgp_casadi import LawSettings, Plant, Reference, design
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.verification.checks import pointwise_check, verification_loop
+from clgp_casadi.verification.pointwise import pointwise_check, verification_loop
 
 SAMPLES = 5_000
 

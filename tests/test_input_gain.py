@@ -11,7 +11,8 @@ from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import design
 from clgp_casadi.diagnostics import InputGainWarning
 from clgp_casadi.sensing import SensorSettings
-from clgp_casadi.verification.checks import VerificationBox, pointwise_check, verification_loop
+from clgp_casadi.verification.box import VerificationBox
+from clgp_casadi.verification.pointwise import pointwise_check, verification_loop
 
 
 def _plant(gain: object) -> Plant:

@@ -19,15 +19,10 @@ from clgp_casadi import (
     design,
 )
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.verification.checks import (
-    LYAP_RTOL,
-    VerificationBox,
-    pointwise_check,
-    unchecked_design,
-    vdot_function,
-    verification_loop,
-    verify,
-)
+from clgp_casadi.verification.box import VerificationBox
+from clgp_casadi.verification.checks import verify
+from clgp_casadi.verification.pointwise import pointwise_check, vdot_function, verification_loop
+from clgp_casadi.verification.static import LYAP_RTOL, unchecked_design
 
 SAMPLES = 20_000
 REQUIRED_KEYS = {"hurwitz", "p_min_eig", "lyap_residual", "samples", "violations", "max_vdot_over_e2",

@@ -32,7 +32,9 @@ from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.robustness import RobustSettings
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
-from clgp_casadi.verification.checks import DEFAULT_FLOOR_FACTOR, VerificationBox, check_samples_memory
+from clgp_casadi.verification.box import VerificationBox
+from clgp_casadi.verification.pointwise import check_samples_memory
+from clgp_casadi.verification.trajectory import DEFAULT_FLOOR_FACTOR
 
 if TYPE_CHECKING:
     from clgp_casadi.design import Design
@@ -91,7 +93,7 @@ class CampaignConfig:
         ------
         ClgpError
             Naming ``verify_samples``, if ``n`` is not an integer >= 1 or the samples would not
-            fit in memory for the largest plant (:func:`~clgp_casadi.verification.checks.check_samples_memory`).
+            fit in memory for the largest plant (:func:`~clgp_casadi.verification.pointwise.check_samples_memory`).
         """
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ClgpError("verify_samples", f"must be an integer >= 1, got {n!r}")

@@ -71,8 +71,9 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.loading import load_plant
     from clgp_casadi.reference import Reference
     from clgp_casadi.simulation import RankConditionWarning, simulate
-    from clgp_casadi.verification.checks import trajectory_check, verify
+    from clgp_casadi.verification.checks import verify
     from clgp_casadi.verification.sampled_loop import sampled_loop_check
+    from clgp_casadi.verification.trajectory import trajectory_check
 
     row: dict[str, Any] = {
         "run_id": spec.run_id, "plant": Path(spec.plant).stem, "plant_source": spec.plant, "case": spec.case,

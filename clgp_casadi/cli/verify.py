@@ -63,7 +63,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from clgp_casadi.loading import load_plant
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings
-    from clgp_casadi.verification.checks import VerificationBox, verify
+    from clgp_casadi.verification.box import VerificationBox
+    from clgp_casadi.verification.checks import verify
 
     check_output_file("--json", args.json, inputs=[args.plant])
     check_output_file("--plot", args.plot, PLOT_SUFFIXES, inputs=[args.plant])
@@ -173,7 +174,7 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
         "Example: clgp verify chowdhary2010 --samples 100000 --json v.json --plot v.png")
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     ver = "clgp_casadi.verification.checks:verify"
-    box = "clgp_casadi.verification.checks:VerificationBox"
+    box = "clgp_casadi.verification.box:VerificationBox"
     p.add_argument("--samples", type=int, default=Default(ver, "samples"),
                    help="pointwise samples (default %(default)s)")
     p.add_argument("--seed", type=int, default=Default(ver, "seed"), help="sampling seed (default %(default)s)")

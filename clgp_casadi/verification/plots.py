@@ -18,7 +18,8 @@ from clgp_casadi.safe_output import atomic_write
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from clgp_casadi.verification.checks import TrajectoryCheck, VerificationReport
+    from clgp_casadi.verification.checks import VerificationReport
+    from clgp_casadi.verification.trajectory import TrajectoryCheck
 
 
 def _positive(v: np.ndarray) -> np.ndarray:
