@@ -25,7 +25,7 @@ _EXPORTS = {
     # settings
     "SimulationSettings": "clgp_casadi.simulation", "LawSettings": "clgp_casadi.control_law",
     "RobustSettings": "clgp_casadi.robustness", "StackSettings": "clgp_casadi.concurrent_learning",
-    "GPSchedule": "clgp_casadi.gp.schedule", "GPSettings": "clgp_casadi.gp.regression",
+    "GPSchedule": "clgp_casadi.gp.schedule", "GPSettings": "clgp_casadi.gp.fit_settings",
     # the GP and the u_GP slot
     "GaussianProcess": "clgp_casadi.gp.regression", "Compensator": "clgp_casadi.gp.compensator",
     "CasadiMeanCompensator": "clgp_casadi.gp.compensator", "CallbackCompensator": "clgp_casadi.gp.compensator",
@@ -56,7 +56,8 @@ if TYPE_CHECKING:  # what static checkers and IDEs see; at run time the names lo
         Compensator,
         ExternalCompensator,
     )
-    from clgp_casadi.gp.regression import GaussianProcess, GPSettings
+    from clgp_casadi.gp.fit_settings import GPSettings
+    from clgp_casadi.gp.regression import GaussianProcess
     from clgp_casadi.gp.schedule import GPSchedule
     from clgp_casadi.loading import bundled_models, load_plant
     from clgp_casadi.plant import Plant

@@ -18,7 +18,7 @@ from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp.regression import GPSettings
+from clgp_casadi.gp.fit_settings import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.jit import find_compiler
 from clgp_casadi.result import LOG_FIELDS

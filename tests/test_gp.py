@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.gp.fit_settings import GPSettings
 from clgp_casadi.gp.kernel import gp_mean_function, se_kernel_function
-from clgp_casadi.gp.regression import GaussianProcess, GPSettings, se_kernel_matrix
+from clgp_casadi.gp.kernel_matrix import se_kernel_matrix
+from clgp_casadi.gp.regression import GaussianProcess
 
 sk_gp = pytest.importorskip("sklearn.gaussian_process")
 sk_k = pytest.importorskip("sklearn.gaussian_process.kernels")
@@ -172,7 +174,7 @@ def test_bad_usage_errors():
 def test_numpy_program_rejects_unknown_operations() -> None:
     import casadi as ca
 
-    from clgp_casadi.gp.regression import numpy_program
+    from clgp_casadi.gp.kernel_matrix import numpy_program
 
     x = ca.SX.sym("x")
     with pytest.raises(ValueError, match="no numpy counterpart"):

@@ -7,7 +7,8 @@ from oracles.window import GPWindow, cholesky_update
 
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.kernel import gp_mean_function
-from clgp_casadi.gp.regression import GaussianProcess, se_kernel_matrix
+from clgp_casadi.gp.kernel_matrix import se_kernel_matrix
+from clgp_casadi.gp.regression import GaussianProcess
 
 
 def target(x: np.ndarray) -> float:
@@ -158,7 +159,7 @@ def test_noise_free_duplicates_in_window_stay_finite():
 def test_schedule_passes_its_gp_settings_to_the_in_loop_window() -> None:
     from oracles.schedule import OnlineGP
 
-    from clgp_casadi.gp.regression import GPSettings
+    from clgp_casadi.gp.fit_settings import GPSettings
     from clgp_casadi.gp.schedule import GPSchedule
 
     fit = GPSettings(n_restarts=2, jitter=1e-8, sn2_bounds=(1e-6, 1.0), random_state=7)

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from clgp_casadi import bundled_models, load_plant, simulate
-from clgp_casadi.gp.regression import GaussianProcess, GPSettings
+from clgp_casadi.gp.fit_settings import GPSettings
+from clgp_casadi.gp.regression import GaussianProcess
 from clgp_casadi.simulation import SimulationSettings
 
 sk_gp = pytest.importorskip("sklearn.gaussian_process")

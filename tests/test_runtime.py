@@ -19,7 +19,7 @@ from clgp_casadi.cases import get_case
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.errors import SimulationDiverged
-from clgp_casadi.gp.regression import se_kernel_matrix
+from clgp_casadi.gp.kernel_matrix import se_kernel_matrix
 from clgp_casadi.jit import find_compiler
 from clgp_casadi.reference import as_reference
 from clgp_casadi.runtime.binding import runtime_library

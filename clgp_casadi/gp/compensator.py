@@ -26,8 +26,8 @@ import casadi as ca
 import numpy as np
 
 from clgp_casadi.errors import ClgpError
+from clgp_casadi.gp.fit_settings import GPMeanParameters
 from clgp_casadi.gp.kernel import gp_mean_function
-from clgp_casadi.gp.regression import GPMeanParameters
 from clgp_casadi.jit import build_library, load_external
 
 

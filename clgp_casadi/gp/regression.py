@@ -5,22 +5,15 @@ Model (zero prior mean, Rasmussen & Williams ch. 2 and 5)::
     y = f(x) + eps,   f ~ GP(0, k),   eps ~ N(0, sn2)
     k(x, x') = sf2 exp(-1/2 sum_i z_i^2),   z_i = (x_i - x'_i) / ell_i
 
-Every kernel value used here -- training matrix, hyperparameter gradient, prediction
-cross-covariances -- comes from *executing the CasADi SX algorithm* of
-:func:`clgp_casadi.gp.kernel.se_kernel` and of its CasADi AD gradient on numpy arrays: one
-vectorized numpy call per CasADi instruction, over all point pairs at once
-(:class:`_PairKernel`). Only the pairwise scaled differences ``z`` are formed in numpy.
-There is no second, hand-written kernel formula, and the numbers are the CasADi
-expression's, without CasADi's per-pair virtual-machine overhead (which would make the
-fit slower than scikit-learn's).
+The kernel values come from the one CasADi kernel executed on numpy arrays
+(:mod:`clgp_casadi.gp.kernel_matrix`), the posterior algebra from
+:mod:`clgp_casadi.gp.posterior`, the settings from :mod:`clgp_casadi.gp.fit_settings`;
+here is the fit (type-II maximum likelihood, L-BFGS-B from data-derived starts).
 """
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any, NamedTuple, overload
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -29,288 +22,12 @@ from scipy.optimize import minimize
 
 from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp.kernel import gp_mean_function, se_kernel
+from clgp_casadi.gp.fit_settings import GPMeanParameters, GPSettings
+from clgp_casadi.gp.kernel import gp_mean_function
+from clgp_casadi.gp.kernel_matrix import pair_kernel, se_kernel_diag, se_kernel_matrix
+from clgp_casadi.gp.posterior import as_test_points, cholesky_with_jitter, posterior
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
-_BINARY: dict[int, Callable[[Any, Any], Any]] = {
-    ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca.OP_DIV: np.divide,
-}
-_UNARY: dict[int, Callable[[Any], Any]] = {
-    ca.OP_ASSIGN: lambda a: a, ca.OP_NEG: np.negative, ca.OP_TWICE: lambda a: 2.0 * a,
-    ca.OP_SQ: np.square, ca.OP_EXP: np.exp, ca.OP_SQRT: np.sqrt, ca.OP_LOG: np.log,
-    ca.OP_INV: np.reciprocal,
-}
-
-
-def numpy_program(f: ca.Function) -> Callable[[list[Any]], list[list[Any]]]:
-    """Replay the SX algorithm of ``f`` on numpy arrays (elementwise over a batch).
-
-    ``run(inputs)`` takes, per input of ``f``, a sequence indexed by nonzero whose items are
-    floats or equally shaped arrays, and returns per output the list of its nonzeros. Each
-    CasADi instruction (``@2 = exp(@1)``, ...) becomes one numpy call on whole arrays.
-
-    Parameters
-    ----------
-    f : casadi.Function
-        An SX Function whose instructions are constants, inputs, outputs and the binary
-        (add, sub, mul, div) and unary (assign, neg, twice, sq, exp, sqrt, log, inv)
-        operations of the replay table.
-
-    Returns
-    -------
-    callable
-        ``run(inputs: list) -> list[list]``: per output of ``f``, the list of its nonzeros
-        evaluated on ``inputs``.
-
-    Raises
-    ------
-    ValueError
-        If ``f`` uses a CasADi operation that has no numpy counterpart in the replay table.
-    """
-    # (kind, constant or numpy function, instruction inputs, instruction outputs)
-    program: list[tuple[int, Any, Sequence[int], Sequence[int]]] = []
-    for i in range(f.n_instructions()):
-        op, ins, out = f.instruction_id(i), f.instruction_input(i), f.instruction_output(i)
-        if op == ca.OP_CONST:
-            program.append((0, f.instruction_constant(i), (), out))
-        elif op in (ca.OP_INPUT, ca.OP_OUTPUT):
-            program.append((1 if op == ca.OP_INPUT else 2, None, ins, out))
-        elif op in _BINARY:
-            program.append((3, _BINARY[op], ins, out))
-        elif op in _UNARY:
-            program.append((4, _UNARY[op], ins, out))
-        else:  # the SE kernel and its gradient use only the operations above
-            raise ValueError(f"numpy_program: CasADi operation {op} in {f.name()} has no numpy "
-                             f"counterpart in the replay table; add it to _BINARY or _UNARY")
-    sizes = [f.nnz_out(j) for j in range(f.n_out())]
-
-    def run(inputs: list[Any]) -> list[list[Any]]:
-        w: dict[int, Any] = {}
-        outputs: list[list[Any]] = [[None] * s for s in sizes]
-        for kind, fn, ins, out in program:
-            if kind == 3:
-                w[out[0]] = fn(w[ins[0]], w[ins[1]])
-            elif kind == 4:
-                w[out[0]] = fn(w[ins[0]])
-            elif kind == 1:
-                w[out[0]] = inputs[ins[0]][ins[1]]
-            elif kind == 2:
-                outputs[out[0]][out[1]] = w[ins[0]]
-            else:
-                w[out[0]] = fn
-        return outputs
-
-    return run
-
-
-class _PairKernel:
-    """``k = se_kernel(z, 0, 1, exp(log_sf2))`` and ``dk/d[z, log_sf2]`` over many pairs.
-
-    ``z`` holds the scaled differences ``(x - x') / ell`` (n x P). The hyperparameter
-    gradient follows by the chain rule through that scaling:
-    ``dk/dlog ell_i = -z_i dk/dz_i``, ``dk/dlog sf2`` is CasADi's.
-    """
-
-    def __init__(self, n: int) -> None:
-        z, log_sf2 = ca.SX.sym("z", n), ca.SX.sym("log_sf2")
-        k = se_kernel(z, ca.SX.zeros(n), ca.SX.ones(n), ca.exp(log_sf2))
-        grad = ca.gradient(k, ca.vertcat(z, log_sf2))
-        self.n = n
-        self._value = numpy_program(ca.Function("k", [z, log_sf2], [k]))
-        self._value_grad = numpy_program(ca.Function("k_grad", [z, log_sf2], [k, grad]))
-
-    def value(self, Z: np.ndarray, log_sf2: float) -> np.ndarray:
-        """k for the scaled differences ``Z`` (n x P), as an array of length P."""
-        (k,), = self._value([list(Z), [float(log_sf2)]])
-        return np.broadcast_to(k, Z.shape[1:]).astype(float)
-
-    def value_grad(self, Z: np.ndarray, log_sf2: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """k (P,), dk/dz (n x P) and dk/dlog sf2 (P,) for scaled differences ``Z``."""
-        (k,), grad = self._value_grad([list(Z), [float(log_sf2)]])
-        shape = Z.shape[1:]
-        dz = np.empty(Z.shape)
-        for i in range(self.n):
-            dz[i] = grad[i]
-        return (np.broadcast_to(k, shape).astype(float), dz,
-                np.broadcast_to(grad[self.n], shape))
-
-
-@lru_cache(maxsize=32)
-def _pair_kernel(n: int) -> _PairKernel:
-    return _PairKernel(n)
-
-
-def se_kernel_matrix(X1: np.ndarray, X2: np.ndarray, ell: np.ndarray, sf2: float) -> np.ndarray:
-    """Cross-covariance ``K[a, b] = k(X1[a], X2[b])`` (M x N) from the CasADi kernel.
-
-    ``k(x, x') = sf2 exp(-1/2 sum_i (x_i - x'_i)^2 / ell_i^2)``; ``X1`` is M x n, ``X2`` N x n.
-
-    Parameters
-    ----------
-    X1 : ndarray
-        First points, M x n (a 1-D array is one point).
-    X2 : ndarray
-        Second points, N x n (a 1-D array is one point).
-    ell : ndarray
-        Length scales ell_i, shape (n,) (or one value broadcast to all inputs).
-    sf2 : float
-        Signal variance sf2 > 0.
-
-    Returns
-    -------
-    ndarray
-        K, shape (M, N).
-    """
-    X1, X2 = np.atleast_2d(X1), np.atleast_2d(X2)
-    ell = np.asarray(ell, dtype=float).reshape(-1, 1)
-    Z = (X1[:, None, :] - X2[None, :, :]).reshape(-1, X1.shape[1]).T / ell
-    k = _pair_kernel(X1.shape[1]).value(Z, float(np.log(sf2)))
-    return k.reshape(X1.shape[0], X2.shape[0])
-
-
-def se_kernel_diag(X: np.ndarray, sf2: float) -> np.ndarray:
-    """Prior variances ``k(x, x)`` (= sf2) for the rows of ``X``, from the CasADi kernel.
-
-    Parameters
-    ----------
-    X : ndarray
-        Points, M x n (a 1-D array is one point).
-    sf2 : float
-        Signal variance sf2 > 0.
-
-    Returns
-    -------
-    ndarray
-        ``k(x_a, x_a)`` for every row, shape (M,).
-    """
-    X = np.atleast_2d(X)
-    return _pair_kernel(X.shape[1]).value(np.zeros((X.shape[1], X.shape[0])),
-                                          float(np.log(sf2)))
-
-
-def cholesky_with_jitter(K: np.ndarray, noise: float, jitter: float) -> tuple[np.ndarray, float]:
-    """Lower Cholesky factor ``L`` of ``K + (noise + j) I`` and the jitter ``j`` it needed.
-
-    Starts at ``j = jitter`` and multiplies ``j`` by 10 while LAPACK's ``dpotrf`` fails
-    (never returning a NaN factor); once ``j`` is comparable to ``max(diag K)`` the matrix is
-    well conditioned, so the loop ends for any finite symmetric positive semidefinite ``K``.
-
-    Parameters
-    ----------
-    K : ndarray
-        Symmetric kernel matrix, N x N.
-    noise : float
-        Noise variance sn2 added to the diagonal.
-    jitter : float
-        First jitter tried (negative values are treated as 0).
-
-    Returns
-    -------
-    L : ndarray
-        Lower-triangular factor with ``L L^T = K + (noise + j) I``, N x N.
-    j : float
-        The jitter that was added.
-
-    Raises
-    ------
-    ClgpError
-        If ``K`` is not finite, or (for a matrix that is not positive semidefinite) if no
-        jitter up to 10 max(diag K) makes it factorizable.
-    """
-    if not np.all(np.isfinite(K)):
-        raise ClgpError("kernel matrix", "is not finite (check the hyperparameters)")
-    diag = K.diagonal()
-    scale = max(float(np.max(np.abs(diag))), 1e-300)
-    j = max(jitter, 0.0)
-    while True:
-        Ky = K.T.copy(order="F")  # K is symmetric: Fortran order saves LAPACK a copy
-        np.fill_diagonal(Ky, diag + (noise + j))
-        L, info = sla.lapack.dpotrf(Ky, lower=1, clean=1, overwrite_a=1)
-        if info == 0:
-            return L, j
-        if j > 10.0 * scale:  # pragma: no cover - unreachable for a finite PSD matrix
-            raise ClgpError("kernel matrix", "is not positive semidefinite")
-        j = max(10.0 * j, 1e-12 * scale)
-
-
-class GPMeanParameters(NamedTuple):
-    """Inputs ``(X, alpha, ell, sf2)`` of ``gp_mean_function(n, N)`` after ``x``."""
-
-    X: np.ndarray
-    alpha: np.ndarray
-    ell: np.ndarray
-    sf2: float
-
-
-@dataclass(frozen=True)
-class GPSettings:
-    """Settings of :class:`GaussianProcess`; every bound is on the hyperparameter itself.
-
-    Attributes
-    ----------
-    isotropic : one length scale shared by all inputs (default False: ARD, one per input).
-    optimize : maximize the log marginal likelihood (default True). With False, ``ell``,
-        ``sf2`` and ``sn2`` are used as given and must all be set.
-    ell, sf2, sn2 : initial (optimize=True) or fixed (optimize=False) hyperparameters.
-        None (optimize=True) means data-derived starts: ell_i = std of column i,
-        sf2 = mean(y^2), and two noise levels, sn2 = 1e-2 sf2 (noisy data) and sn2 at its
-        lower bound (noise-free data: simulated windows interpolate), each clipped into its
-        bounds; the better optimum wins.
-    ell_bounds, sf2_bounds : (1e-5, 1e5), scikit-learn's defaults for RBF / ConstantKernel.
-    sn2_bounds : (1e-14, 1e5); the lower end lets sn2 + jitter reach scikit-learn's fixed
-        ``alpha = 1e-10`` (its default model, no WhiteKernel), so noise-free data gets the same
-        likelihood; ``jitter`` keeps it factorizable.
-    jitter : 1e-10, added to the diagonal of every factorized matrix (as scikit-learn's
-        ``alpha``) and multiplied by 10 until the Cholesky factorization succeeds.
-    n_restarts : extra optimizer starts around the data-derived one (default 0; the two
-        data-derived starts reach scikit-learn's default-with-restarts likelihood on the
-        in-loop windows of every bundled model, and the C learner runs exactly those): log ell and
-        log sf2 perturbed uniformly by +-2, log sn2 uniform between its lower bound and the
-        noisy start.
-    random_state : seed of the numpy Generator drawing the restarts (default 0).
-    maxiter : L-BFGS-B iteration limit per start (default 1000).
-    """
-
-    isotropic: bool = False
-    optimize: bool = True
-    ell: float | tuple[float, ...] | None = None
-    sf2: float | None = None
-    sn2: float | None = None
-    ell_bounds: tuple[float, float] = (1e-5, 1e5)
-    sf2_bounds: tuple[float, float] = (1e-5, 1e5)
-    sn2_bounds: tuple[float, float] = (1e-14, 1e5)
-    jitter: float = 1e-10
-    n_restarts: int = 0
-    random_state: int | None = 0
-    maxiter: int = 1000
-
-    def __post_init__(self) -> None:
-        for field in ("ell_bounds", "sf2_bounds", "sn2_bounds"):
-            lo, hi = getattr(self, field)
-            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
-                raise ClgpError(field, f"must satisfy 0 < low <= high < inf, got {(lo, hi)}")
-        if not (np.isfinite(self.jitter) and self.jitter >= 0):
-            raise ClgpError("jitter", f"must be finite and >= 0, got {self.jitter}")
-        if int(self.n_restarts) != self.n_restarts or self.n_restarts < 0:
-            raise ClgpError("n_restarts", f"must be an integer >= 0, got {self.n_restarts}")
-        if int(self.maxiter) != self.maxiter or self.maxiter < 1:
-            raise ClgpError("maxiter", f"must be an integer >= 1, got {self.maxiter}")
-        for field in ("ell", "sf2", "sn2"):
-            value = getattr(self, field)
-            if value is None:
-                if not self.optimize:
-                    raise ClgpError(field, "must be given when optimize=False")
-                continue
-            arr = np.asarray(value, dtype=float)
-            if arr.ndim > 1 or arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise ClgpError(field, f"must be finite and > 0, got {value!r}")
-            if field != "ell" and arr.ndim != 0:
-                raise ClgpError(field, f"must be a scalar, got {value!r}")
-        if self.isotropic and self.ell is not None and np.ptp(np.asarray(self.ell, float)) > 0:
-            raise ClgpError("ell", "must be one value when isotropic=True")
-
-
 #: A fitted log-hyperparameter this close to a bound sits on it (the optimum lies outside the box).
 BOUND_TOLERANCE = 1e-3
 
@@ -358,84 +75,6 @@ def _as_training_data(X: object, y: object) -> tuple[np.ndarray, np.ndarray]:
         if not np.all(np.isfinite(arr)):
             raise ClgpError(name, "must be finite (found NaN or inf)")
     return Xa, ya
-
-
-def as_test_points(X: object, n: int) -> np.ndarray:
-    """Test inputs as an M x n array, read as :meth:`GaussianProcess.fit` reads its X.
-
-    A scalar is one point; a 1-D X is M points of dimension 1 when n = 1 (a column) and, for
-    n > 1, one point of length n (a row).
-
-    Parameters
-    ----------
-    X : array_like
-        The test inputs.
-    n : int
-        The input dimension of the training data.
-
-    Returns
-    -------
-    ndarray
-        ``X`` as a finite M x n float array.
-
-    Raises
-    ------
-    ClgpError
-        If ``X`` is not numeric, has not n columns or is not finite.
-    """
-    try:
-        Xa = np.asarray(X, dtype=float)
-    except (TypeError, ValueError):
-        raise ClgpError("X", "must be an array of numbers") from None
-    if Xa.ndim == 0:
-        Xa = Xa.reshape(1, 1)
-    elif Xa.ndim == 1:
-        Xa = Xa[:, None] if n == 1 else Xa[None, :]
-    if Xa.shape[-1] != n or Xa.ndim != 2:
-        raise ClgpError("X", f"must have {n} columns (input dimension), got {Xa.shape}")
-    if not np.all(np.isfinite(Xa)):
-        raise ClgpError("X", "must be finite (found NaN or inf)")
-    return Xa
-
-
-@overload
-def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-@overload
-def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: None) -> tuple[np.ndarray, None]: ...
-@overload
-def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray | None
-              ) -> tuple[np.ndarray, np.ndarray | None]: ...
-def posterior(L: np.ndarray, alpha: np.ndarray, Ks: np.ndarray, kss: np.ndarray | None
-              ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Posterior mean ``Ks alpha`` and latent variance ``kss - diag(Ks (L L^T)^-1 Ks^T)``.
-
-    ``L`` is the lower Cholesky factor of ``K + sn2 I``; ``Ks`` (M x N) the cross-covariance;
-    with ``kss=None`` only the mean is computed. Round-off negatives of the variance
-    (a few ulp of sf2) are set to 0, as scikit-learn does (Rasmussen & Williams eq. 2.25-2.26).
-
-    Parameters
-    ----------
-    L : ndarray
-        Lower Cholesky factor of ``Ky = K + sn2 I`` on the training points, N x N.
-    alpha : ndarray
-        ``Ky^-1 y``, shape (N,).
-    Ks : ndarray
-        Cross-covariance ``k(x_test, X_train)``, M x N.
-    kss : ndarray or None
-        Prior variances ``k(x, x)`` of the test points, shape (M,); None skips the variance.
-
-    Returns
-    -------
-    mean : ndarray
-        ``Ks alpha``, shape (M,).
-    var : ndarray or None
-        Latent variance, clipped at 0, shape (M,); None when ``kss`` is None.
-    """
-    mean = Ks @ alpha
-    if kss is None:
-        return mean, None
-    v = sla.solve_triangular(L, Ks.T, lower=True, check_finite=False)
-    return mean, np.maximum(kss - np.einsum("ij,ij->j", v, v), 0.0)
 
 
 class GaussianProcess:
@@ -517,7 +156,7 @@ class GaussianProcess:
         n_ell = 1 if s.isotropic else n
         if s.ell is not None and np.asarray(s.ell).size not in (1, n_ell):
             raise ClgpError("ell", f"must have 1 or {n_ell} entries, got {np.size(s.ell)}")
-        self._pk = _pair_kernel(n)
+        self._pk = pair_kernel(n)
         iu = np.triu_indices(N)  # the pairs a <= b: K is symmetric
         self._D = (X[iu[0]] - X[iu[1]]).T
         self._w = np.where(iu[0] == iu[1], 1.0, 2.0)  # off-diagonal pairs count twice

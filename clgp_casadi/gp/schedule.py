@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from clgp_casadi.choices import GPTarget, check_choice
 from clgp_casadi.errors import ClgpError, positive_scalar
-from clgp_casadi.gp.regression import GPSettings
+from clgp_casadi.gp.fit_settings import GPSettings
 
 
 @dataclass(frozen=True)
@@ -21,7 +21,7 @@ class GPSchedule:
 
     target : ``"corrected"`` (y = a - w^T phi, cancels the residual) or ``"paper"``
     (the paper's literal sign, y = -(a - w^T phi), which doubles it; for the ablation).
-    fit : the :class:`~clgp_casadi.gp.regression.GPSettings` of every in-loop fit (bounds,
+    fit : the :class:`~clgp_casadi.gp.fit_settings.GPSettings` of every in-loop fit (bounds,
     jitter, restarts, seed); default ``GPSettings()``.
     """
 

@@ -28,16 +28,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from clgp_casadi.errors import ClgpError, finite_vector
-from clgp_casadi.gp.regression import (
-    GaussianProcess,
-    GPMeanParameters,
-    GPSettings,
-    as_test_points,
-    cholesky_with_jitter,
-    posterior,
-    se_kernel_diag,
-    se_kernel_matrix,
-)
+from clgp_casadi.gp.fit_settings import GPMeanParameters, GPSettings
+from clgp_casadi.gp.kernel_matrix import se_kernel_diag, se_kernel_matrix
+from clgp_casadi.gp.posterior import as_test_points, cholesky_with_jitter, posterior
+from clgp_casadi.gp.regression import GaussianProcess
 
 
 def cholesky_update(L: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -273,7 +267,7 @@ class GPWindow:
         Parameters
         ----------
         X : array_like
-            Test points, M x n, read as :func:`~clgp_casadi.gp.regression.as_test_points`
+            Test points, M x n, read as :func:`~clgp_casadi.gp.posterior.as_test_points`
             reads them (as ``GaussianProcess.predict`` does).
         return_std : bool, optional
             Also return the latent standard deviation (default False).
