@@ -21,7 +21,7 @@ from clgp_casadi.diagnostics import InputGainWarning, NoiseError, SaturationWarn
 from clgp_casadi.errors import ClgpError, SimulationDiverged
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
-from clgp_casadi.result import LOG_FIELDS, SimulationResult
+from clgp_casadi.result import LOG_FIELDS, GPHyperparameters, GPMetrics, SimulationResult
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
 from clgp_casadi.runtime.binding import RUN_FAULT, RUN_LEARNER, RunArrays, summary_of
 from clgp_casadi.runtime.config import Schedule
@@ -84,14 +84,15 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
     msg = gain_sign_note(plant, run.X, dt)
     if msg:
         log.warn(InputGainWarning, msg, stacklevel=3)
-    gp = None
+    gp: GPMetrics | None = None
     if case.gp and online_gp:
         s = run.summary
+        hyper: GPHyperparameters | None = None
+        if s["fits"]:
+            hyper = {"ell": list(s["ell"]), "sf2": s["sf2"], "sn2": s["sn2"]}
         gp = {"fits": s["fits"], "window_updates": s["window_updates"], "fit_time_s": run.refit_seconds,
               "update_time_s": run.update_seconds, "window_size": s["window_size"],
-              "likelihood_evaluations": s["likelihood_evaluations"],
-              "hyperparameters": None if not s["fits"] else
-              {"ell": list(s["ell"]), "sf2": float(s["sf2"]), "sn2": float(s["sn2"])}}  # type: ignore[arg-type]
+              "likelihood_evaluations": s["likelihood_evaluations"], "hyperparameters": hyper}
     return SimulationResult.build(
         plant=plant, case=case, design=design, reference=reference, settings=settings, law=law,
         X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, XREF=run.XREF, stack=stack_info, gp=gp, wall_s=wall_s,

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from clgp_casadi.cases import Case
+from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.diagnostics import per_weight_error_pct
 from clgp_casadi.plant import Plant
@@ -17,6 +18,89 @@ from clgp_casadi.versions import plain_json
 #: Per-sample quantities logged by the simulation step, in this order.
 LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next",
               "u_applied", "saturated", "stack_y")
+
+
+class StackMetrics(TypedDict):
+    """The history stack at the end of learning (``metrics["stack"]``)."""
+
+    size: int
+    lambda_min: float
+    rank: int
+    time_constant_s: float | None
+    predicted_param_error_pct: float | None
+    noise_floor_pct: float | None
+
+
+class GPHyperparameters(TypedDict):
+    """The last refit's hyperparameters."""
+
+    ell: list[float]
+    sf2: float
+    sn2: float
+
+
+class GPMetrics(TypedDict):
+    """The online GP window of a run (``metrics["gp"]``, None without one)."""
+
+    fits: int
+    window_updates: int
+    fit_time_s: float
+    update_time_s: float
+    window_size: int
+    likelihood_evaluations: int
+    hyperparameters: GPHyperparameters | None
+
+
+class RunSettingsMetrics(TypedDict):
+    """What made the run (``metrics["settings"]``): the common fields flat, and ``law`` and
+    ``simulation`` complete (every field of :class:`~clgp_casadi.control_law.LawSettings` and
+    :class:`~clgp_casadi.settings.SimulationSettings`, nested)."""
+
+    T: float
+    dt: float
+    gains: list[float]
+    gamma: float
+    cl_step: str
+    rho: float
+    robust_mode: str
+    delta: float
+    reference: str
+    stack_capacity: int
+    eps_rec: float
+    gp_target: str
+    x0: list[float] | None
+    meas_noise: list[float]
+    seed: int
+    accel: str
+    u_max: float | None
+    rate_max: float | None
+    delay: int
+    law: dict[str, Any]
+    simulation: dict[str, Any]
+
+
+class Metrics(TypedDict):
+    """The metrics of one run: the simulate JSON of docs/reference/json.md (without
+    ``versions``, which :meth:`SimulationResult.to_json` adds)."""
+
+    plant: str
+    case: str
+    order: int
+    avg_tracking_error_pct: float
+    phase_tracking_error_pct: dict[str, float | None]
+    w_final: list[float]
+    w_true: list[float]
+    param_error_pct_end_of_learning: float
+    param_error_per_weight_pct: list[float]
+    stack: StackMetrics
+    reference: str
+    warnings: list[str]
+    mean_abs_u_gp_last_phase: float
+    mean_abs_u_rob_last_phase: float
+    wall_s: float
+    settings: RunSettingsMetrics
+    gp: GPMetrics | None
+    saturated_fraction: float
 
 
 def _phase_label(t0: float, t1: float) -> str:
@@ -44,10 +128,10 @@ class SimulationResult:
     terms: dict[str, np.ndarray]
     phi: np.ndarray
     phases: tuple[tuple[float, float], ...]
-    metrics: dict[str, Any]
+    metrics: Metrics
     #: What made the run: the law settings, the run settings and r(t) (so callers need not re-thread them).
-    law: Any = None
-    settings: Any = None
+    law: LawSettings | None = None
+    settings: Any = None  # a SimulationSettings (a higher floor: not imported here)
     reference: Reference | None = None
 
     @property
@@ -70,7 +154,7 @@ class SimulationResult:
     @classmethod
     def build(cls, *, plant: Plant, case: Case, design: Design, reference: Reference, settings: Any,
               law: Any, X: np.ndarray, W: np.ndarray, LOG: np.ndarray, PHI: np.ndarray, XREF: np.ndarray,
-              stack: dict[str, Any], gp: dict[str, Any] | None, wall_s: float,
+              stack: dict[str, Any], gp: GPMetrics | None, wall_s: float,
               warnings: list[str] | None = None) -> SimulationResult:
         """The result of a run from its recorded time series: derived signals and the metrics.
 
@@ -108,7 +192,7 @@ class SimulationResult:
         stack : dict[str, Any]
             History-stack summary: ``size``, ``lambda_min``, ``rank``, ``time_constant_s`` and
             optionally ``predicted_param_error_pct``.
-        gp : dict[str, Any] or None
+        gp : GPMetrics or None
             GP summary for the JSON, or None.
         wall_s : float
             Wall time of the run in s.
@@ -140,7 +224,7 @@ class SimulationResult:
         w_end = W[k_learn]
         w_star = plant.w_star
         nrm = float(np.linalg.norm(w_star)) or 1.0
-        metrics: dict[str, Any] = {
+        metrics: Metrics = {
             "plant": plant.name, "case": case.name, "order": plant.order,
             "avg_tracking_error_pct": float(np.mean(track)),
             "phase_tracking_error_pct": phase_err,

@@ -32,6 +32,7 @@ from clgp_casadi.campaign.summary import run_settings
 from clgp_casadi.choices import Executor, check_choice
 from clgp_casadi.errors import ClgpError, SimulationDiverged, positive_scalar
 from clgp_casadi.progress import Progress
+from clgp_casadi.result import Metrics
 from clgp_casadi.signals import ignore_sigint
 from clgp_casadi.versions import versions
 
@@ -119,8 +120,8 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     return row
 
 
-def _metric_columns(m: dict[str, Any]) -> dict[str, Any]:
-    out = {"avg_tracking_error_pct": m["avg_tracking_error_pct"]}
+def _metric_columns(m: Metrics) -> dict[str, Any]:
+    out: dict[str, Any] = {"avg_tracking_error_pct": m["avg_tracking_error_pct"]}
     out.update({f"tracking_error_pct_{k}": v for k, v in m["phase_tracking_error_pct"].items()})
     out.update({"param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
                 "stack_size": m["stack"]["size"], "stack_rank": m["stack"]["rank"],

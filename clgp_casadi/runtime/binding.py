@@ -17,6 +17,7 @@ import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 import casadi as ca
 import numpy as np
@@ -83,7 +84,7 @@ class RunArrays:
     Z_end: np.ndarray
     y_end: np.ndarray
     stack_end: tuple[int, int, int]
-    summary: dict[str, float | int | list[float]]
+    summary: LearnerSummary
     refit_seconds: float
     update_seconds: float
     status: int
@@ -92,7 +93,23 @@ class RunArrays:
     wall_s: float = 0.0
 
 
-def summary_of(values: list[float], n: int) -> dict[str, float | int | list[float]]:
+class LearnerSummary(TypedDict):
+    """The learner's counters and hyperparameters after a run (``clgp_summary``)."""
+
+    fits: int
+    window_updates: int
+    likelihood_evaluations: int
+    iterations: int
+    window_size: int
+    sf2: float
+    sn2: float
+    dropped: int
+    saturated: int
+    faults: int
+    ell: list[float]
+
+
+def summary_of(values: list[float], n: int) -> LearnerSummary:
     """The learner's counters by name from ``clgp_summary``'s array (``CLGP_NSUMMARY`` numbers).
 
     Parameters
@@ -105,13 +122,14 @@ def summary_of(values: list[float], n: int) -> dict[str, float | int | list[floa
 
     Returns
     -------
-    dict
+    LearnerSummary
         The same by name.
     """
     s = values
     return {"fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
-            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": s[5], "sn2": s[6], "dropped": int(s[7]),
-            "saturated": int(s[8]), "faults": int(s[9]), "ell": list(s[11:11 + n])}
+            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": float(s[5]), "sn2": float(s[6]),
+            "dropped": int(s[7]), "saturated": int(s[8]), "faults": int(s[9]),
+            "ell": [float(v) for v in s[11:11 + n]]}
 
 
 class RuntimeLibrary:

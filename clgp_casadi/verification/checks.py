@@ -220,7 +220,8 @@ def verify(
     note(f"pointwise check, {samples} samples")
     point = pointwise_check(verification_loop(plant, des, law), samples=samples, box=box, seed=seed)
     trajs: tuple[TrajectoryCheck, ...] = ()
-    sampled, shown = None, ()
+    sampled = None
+    shown: tuple[str, ...] = ()
     if trajectories:
         results = simulate_cases(plant, des, cases=cases, law=law, settings=settings, reference=reference,
                                  progress=note)
