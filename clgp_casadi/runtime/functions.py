@@ -34,7 +34,7 @@ from clgp_casadi.sensing import SensorSettings, observer_step
 RECORD_OUTPUTS: tuple[str, ...] = (*STEP_OUTPUTS, "phi", "w_phi", "u_fbl", "u_sfb", "u_ref")
 
 
-def step_record_function(law: ControlLaw, dt: float, name: str, runtime_reference: bool = False) -> ca.Function:
+def step_record_function(cl: ControlLaw, dt: float, name: str, runtime_reference: bool = False) -> ca.Function:
     """``step_record(t, x, w, cl_M, Zty, learn, m_rob, u_gp_in, a_meas) -> RECORD_OUTPUTS``.
 
     The sampled law of :class:`~clgp_casadi.controller.ControllerSymbols` with the u_GP slot
@@ -46,7 +46,7 @@ def step_record_function(law: ControlLaw, dt: float, name: str, runtime_referenc
 
     Parameters
     ----------
-    law : ControlLaw
+    cl : ControlLaw
         The symbolic law.
     dt : float
         Sample time of the CL step [s].
@@ -62,12 +62,12 @@ def step_record_function(law: ControlLaw, dt: float, name: str, runtime_referenc
     """
     first_name = "t"
     if runtime_reference:
-        free = FreeReference(law.n)
-        law = ControlLaw(law.plant, law.design, free, law.settings)
+        free = FreeReference(cl.n)
+        cl = ControlLaw(cl.plant, cl.design, free, cl.settings)
         first_name = "r_ref"
-    ctrl = ControllerSymbols(law, dt, 1, window=False)
-    outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, law.s, law.V, ctrl.m_next, law.phi, ctrl.w_phi,
-                   law.u_fbl, law.u_sfb, law.u_ref])
+    ctrl = ControllerSymbols(cl, dt, 1, window=False)
+    outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, cl.s, cl.V, ctrl.m_next, cl.phi, ctrl.w_phi,
+                   cl.u_fbl, cl.u_sfb, cl.u_ref])
     first = free.xi if runtime_reference else ctrl.inputs[0]
     return ca.Function(name, [first, *ctrl.inputs[1:], ctrl.a_meas], [ca.densify(o) for o in outs],
                        [first_name, *ctrl.input_names[1:], "a_meas"], list(RECORD_OUTPUTS))
@@ -100,7 +100,7 @@ def kernel_gradient_function(n: int, name: str) -> ca.Function:
     return ca.Function(name, [d, ell, sf2], [k, dk], ["d", "ell", "sf2"], ["k", "dk_dtheta"])
 
 
-def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict[str, ca.Function]:
+def sense_functions(cl: ControlLaw, sensors: SensorSettings, dt: float) -> dict[str, ca.Function]:
     """Without an x_n' sensor (``accel="estimated"``): the observer and integral-CL state.
 
     ``{p}_sense(sense, x, w, u_prev) -> (sense_next, a, stack_phi, stack_y)``: one sample of
@@ -110,7 +110,7 @@ def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict
 
     Parameters
     ----------
-    law : ControlLaw
+    cl : ControlLaw
         The symbolic control law.
     sensors : SensorSettings
         Observer bandwidth and integral-CL window.
@@ -122,11 +122,11 @@ def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict
     dict of str to casadi.Function
         Keys ``sense`` and ``sense_init``.
     """
-    p, n, m = law.plant.name, law.n, law.m
+    p, n, m = cl.plant.name, cl.n, cl.m
     icl = IntegralCLState(m, samples(sensors.icl_window, dt))
     sense, u_prev, x0 = ca.SX.sym("sense", 2 + icl.size), ca.SX.sym("u_prev"), ca.SX.sym("x0", n)
-    x, w, phi = law.x, law.w, law.phi
-    g = law.plant.gain(x)
+    x, w, phi = cl.x, cl.w, cl.phi
+    g = cl.plant.gain(x)
     w_phi = ca.dot(w, phi)
     z_next = observer_step(sense[:2], x[n - 1], w_phi + g * u_prev, sensors.observer_bandwidth, dt)
     icl_next, Z, y = integral_cl_step(sense[2:], phi, g, u_prev, x[n - 1], icl, dt)
@@ -141,13 +141,13 @@ def sense_functions(law: ControlLaw, sensors: SensorSettings, dt: float) -> dict
     }
 
 
-def runtime_functions(law: ControlLaw, dt: float, sensors: SensorSettings, actuator: ActuatorSettings,
+def runtime_functions(cl: ControlLaw, dt: float, sensors: SensorSettings, actuator: ActuatorSettings,
                       runtime_reference: bool = False) -> dict[str, ca.Function]:
     """The Functions the learner (``clgp_learner.c``) calls, by component (module docstring).
 
     Parameters
     ----------
-    law : ControlLaw
+    cl : ControlLaw
         The symbolic control law.
     dt : float
         Sample time [s].
@@ -164,23 +164,23 @@ def runtime_functions(law: ControlLaw, dt: float, sensors: SensorSettings, actua
         ``step_record``, ``cl_matrix``, ``gp_kernel``, ``gp_kernel_grad`` and, as the structure
         needs them, ``sense``, ``sense_init``, ``actuator``, ``gate``.
     """
-    p, n = law.plant.name, law.n
+    p, n = cl.plant.name, cl.n
     kern = se_kernel_function(n)
     out = {
-        "step_record": step_record_function(law, dt, f"{p}_step_record", runtime_reference),
-        "cl_matrix": ControllerSymbols(law, dt, 1, window=False).cl_matrix_function(f"{p}_cl_matrix"),
+        "step_record": step_record_function(cl, dt, f"{p}_step_record", runtime_reference),
+        "cl_matrix": ControllerSymbols(cl, dt, 1, window=False).cl_matrix_function(f"{p}_cl_matrix"),
         "gp_kernel": ca.Function(f"{p}_gp_kernel", kern.sx_in(), kern.call(kern.sx_in()),
                                  kern.name_in(), kern.name_out()),
         "gp_kernel_grad": kernel_gradient_function(n, f"{p}_gp_kernel_grad"),
     }
     if sensors.accel == "estimated":
-        out.update(sense_functions(law, sensors, dt))
+        out.update(sense_functions(cl, sensors, dt))
     if not actuator.ideal:
-        out.update(actuator_functions(actuator, dt, law.m, p))
+        out.update(actuator_functions(actuator, dt, cl.m, p))
     return out
 
 
-def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> dict[str, ca.Function]:
+def plant_functions(cl: ControlLaw, dt: float, substeps: int = 1) -> dict[str, ca.Function]:
     """The true plant of the closed loop, by component.
 
     ``{p}_plant_step(x, u, t, d_scale) -> x_next`` (RK4 of ``x' = plant.rhs(t, x, u, d_scale)``
@@ -191,7 +191,7 @@ def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> dict[str, 
 
     Parameters
     ----------
-    law : ControlLaw
+    cl : ControlLaw
         The law; its plant and reference r(t) are used.
     dt : float
         Sample time [s].
@@ -208,14 +208,14 @@ def plant_functions(law: ControlLaw, dt: float, substeps: int = 1) -> dict[str, 
     ClgpError
         If the law's reference is not a :class:`~clgp_casadi.reference.Reference` (a free one).
     """
-    p, plant = law.plant.name, law.plant
-    x, xm, u, t, ds = (ca.SX.sym("x", law.n), ca.SX.sym("x_meas", law.n), ca.SX.sym("u"), ca.SX.sym("t"),
+    p, plant = cl.plant.name, cl.plant
+    x, xm, u, t, ds = (ca.SX.sym("x", cl.n), ca.SX.sym("x_meas", cl.n), ca.SX.sym("u"), ca.SX.sym("t"),
                        ca.SX.sym("d_scale"))
     u_prev = ca.SX.sym("u_prev")
     f = ca.Function("plant", [t, x, u, ds], [plant.rhs(t, x, u, ds)])
-    if not isinstance(law.reference, Reference):
+    if not isinstance(cl.reference, Reference):
         raise ClgpError("reference", "the closed loop needs a reference r(t) (a Reference), not a free one")
-    ref = law.reference.function(law.n)
+    ref = cl.reference.function(cl.n)
     a = plant.free_acceleration(t, x, ds) + (plant.gain(x) - plant.gain(xm)) * u_prev
     return {
         "plant_step": ca.Function(f"{p}_plant_step", [x, u, t, ds], [rk4(f, t, x, u, dt, substeps, ds)],
