@@ -120,3 +120,19 @@ def test_reproduce_interrupted_while_drawing_keeps_table_and_json(tmp_path, caps
     assert "interrupted" in captured.err and "Traceback" not in captured.err
     assert "case     avg %" in captured.out
     assert set(json.loads(out.read_text())["cases"]) == set("abcde")
+
+
+def test_verify_runs_what_simulate_runs_with_the_same_options(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Every simulate option is a verify option with the same meaning: the run settings verify
+    records (and simulates its trajectories with) equal simulate's, field by field."""
+    opts = ["--T", "3", "--u-max", "4", "--rate-max", "500", "--delay", "1", "--accel", "estimated",
+            "--meas-noise", "1e-4", "--seed", "3", "--stack-size", "40", "--eps-rec", "2e-4", "--gamma", "3",
+            "--disturbance-scale", "0.5", "--x0", "0.1,0"]
+    assert main(["simulate", "chowdhary2010", "--case", "b", "--json", str(tmp_path / "s.json"), *opts]) == 0
+    assert main(["verify", "chowdhary2010", "--samples", "500", "--cases", "b", "--json", str(tmp_path / "v.json"),
+                 *opts]) in (0, 1)  # the verdict is not the subject
+    capsys.readouterr()
+    sim = json.loads((tmp_path / "s.json").read_text())["settings"]
+    ver = json.loads((tmp_path / "v.json").read_text())["settings"]
+    assert ver["simulation"] == sim["simulation"]
+    assert ver["law"] == sim["law"]

@@ -263,13 +263,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_simulation_options(p: argparse.ArgumentParser) -> None:
+def add_simulation_options(p: argparse.ArgumentParser, *, seed: bool = True) -> None:
     """The run, design, stack, disturbance, GP-target and plant-interface options of ``simulate``.
 
     Parameters
     ----------
     p : argparse.ArgumentParser
         The subcommand parser the options are added to.
+    seed : bool, optional
+        Add ``--seed`` (the noise seed; default True). False where the subcommand has its own
+        ``--seed`` that also seeds the runs' noise (``verify``).
     """
     add_run_options(p)
     add_design_options(p)
@@ -284,24 +287,27 @@ def add_simulation_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gp-target", choices=choices(GPTarget), default=Default("clgp_casadi.gp.schedule:GPSchedule",
                                                                              "target"),
                    help="GP training-target sign: corrected or the paper's literal one (default %(default)s)")
-    add_interface_options(p)
+    add_interface_options(p, seed=seed)
 
 
-def add_interface_options(p: argparse.ArgumentParser) -> None:
+def add_interface_options(p: argparse.ArgumentParser, *, seed: bool = True) -> None:
     """The real plant interface: --x0, sensors (--meas-noise, --seed, --accel), --delta, actuator.
 
     Parameters
     ----------
     p : argparse.ArgumentParser
         The subcommand parser the options are added to.
+    seed : bool, optional
+        Add ``--seed`` (default True).
     """
     p.add_argument("--x0", type=float_list("x0"), default=None, help="initial state X1,...,Xn (default 0)")
     sensors = "clgp_casadi.sensing:SensorSettings"
     p.add_argument("--meas-noise", type=float_list("meas-noise"), default=Default(sensors, "meas_noise", list),
                    metavar="S[,S2..]", help="white measurement-noise standard deviation: one for all, one per "
                    "state, or one per state and one for x_n' (default %(default)s)")
-    p.add_argument("--seed", type=int, default=Default(sensors, "seed"),
-                   help="noise seed (default %(default)s); runs are reproducible")
+    if seed:
+        p.add_argument("--seed", type=int, default=Default(sensors, "seed"),
+                       help="noise seed (default %(default)s); runs are reproducible")
     p.add_argument("--accel", choices=choices(AccelMode), default=Default(sensors, "accel"),
                    help="measured: x_n' is measured (the paper); estimated: integral concurrent learning "
                    "and an observer's estimate of x_n' (default %(default)s)")

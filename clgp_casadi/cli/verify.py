@@ -15,9 +15,6 @@ from typing import Any
 from clgp_casadi.cli.args import (
     Default,
     RecordGiven,
-    add_design_options,
-    add_run_options,
-    design_from_args,
     float_list,
     given,
     resolve_defaults,
@@ -52,29 +49,22 @@ def cmd_verify(args: argparse.Namespace) -> int:
         For an unwritable ``--json`` / ``--plot``, an invalid plant or option value.
     """
     resolve_defaults(args)
-    from clgp_casadi.cli.simulate import chosen_reference
+    from clgp_casadi.cli.simulate import settings_from_args
     from clgp_casadi.errors import ClgpError, positive_scalar
 
     positive_scalar("sampled_loop tolerance", args.sampled_tolerance)  # a bad value first, then the conflict
     if args.no_trajectories and given(args, "sampled_tolerance"):
         raise ClgpError("sampled-tolerance", "judges the simulated runs, and --no-trajectories simulates none; "
                         "drop one of the two")
-    from clgp_casadi.control_law import LawSettings
-    from clgp_casadi.loading import load_plant
-    from clgp_casadi.robustness import RobustSettings
-    from clgp_casadi.simulation import SimulationSettings
     from clgp_casadi.verification.box import VerificationBox
     from clgp_casadi.verification.checks import verify
 
     check_output_file("--json", args.json, inputs=[args.plant])
     check_output_file("--plot", args.plot, PLOT_SUFFIXES, inputs=[args.plant])
     check_distinct({"--json": args.json, "--plot": args.plot})
-    plant = load_plant(args.plant)
-    des = design_from_args(plant, args)
-    law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode),
-                      cl_step=args.cl_step)
-    sim_settings = SimulationSettings(T=args.T, dt=args.dt)
-    reference = chosen_reference(args, plant, des, law, sim_settings)
+    inputs = settings_from_args(args)
+    plant, des, law, sim_settings, reference = (inputs[k] for k in ("plant", "design", "law", "settings",
+                                                                     "reference"))
     box = VerificationBox(e=args.box_e, x=args.box_x, w_tilde=args.box_w, d=tuple(args.box_d),
                           u_gp=tuple(args.box_u_gp))
     with warnings.catch_warnings(record=True) as caught, Progress("verify") as bar:
@@ -177,10 +167,10 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     box = "clgp_casadi.verification.box:VerificationBox"
     p.add_argument("--samples", type=int, default=Default(ver, "samples"),
                    help="pointwise samples (default %(default)s)")
-    p.add_argument("--seed", type=int, default=Default(ver, "seed"), help="sampling seed (default %(default)s)")
+    p.add_argument("--seed", type=int, default=Default(ver, "seed"),
+                   help="seed of the pointwise samples and of the runs' measurement noise (default %(default)s)")
     p.add_argument("--json", help="write the report JSON here")
     p.add_argument("--plot", help="write a PNG (V(t), V'/||e||^2 histogram) here")
-    add_design_options(p)
     p.add_argument("--box-e", type=float, default=Default(box, "e"), help="|e_i| <= this (default %(default)s)")
     p.add_argument("--box-x", type=float, default=Default(box, "x"), help="|x_i| <= this (default %(default)s)")
     p.add_argument("--box-w", type=float, default=Default(box, "w_tilde"),
@@ -192,7 +182,11 @@ def add_verify_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-trajectories", action="store_true", help="skip the simulated trajectories")
     p.add_argument("--cases", default=Default(ver, "cases", ",".join),
                    help="cases simulated for V(t) (default %(default)s)")
-    add_run_options(p)
+    # every option of `clgp simulate` with its meaning: the runs V(t) and the sampled loop are
+    # judged on are the ones `clgp simulate` runs with them (--seed above seeds their noise too)
+    from clgp_casadi.cli.simulate import add_simulation_options
+
+    add_simulation_options(p, seed=False)
     p.add_argument("--floor-factor", type=float, default=Default(ver, "floor_factor"),
                    help="noise floor ||e_k|| > F dt (1 + |u_rob,k|) for counted steps (default %(default)s)")
     p.add_argument("--sampled-tolerance", type=float, action=RecordGiven, default=Default(ver, "sampled_tolerance"),
