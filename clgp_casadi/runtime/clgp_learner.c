@@ -154,11 +154,9 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   arg[2] = &sf2;
   res[0] = &k;
   res[1] = kg;
-  for (a = 0; a < N; ++a)
+  for (a = 0; a < N; ++a) /* the value alone here (the generated kernel; the gradient pass follows) */
     for (b = a; b < N; ++b) {
-      for (i = 0; i < NX; ++i) d[i] = g->X[a * NX + i] - g->X[b * NX + i];
-      res[1] = 0;
-      CLGP_KERNEL_GRAD(arg, res, iw_learn, w_learn, 0);
+      k = kernel(g->X + a * NX, g->X + b * NX, ell, sf2);
       wk->K[a * NGP + b] = k;
       wk->K[b * NGP + a] = k;
     }
