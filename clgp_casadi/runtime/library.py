@@ -18,6 +18,7 @@ import threading
 import casadi as ca
 
 from clgp_casadi.control_law import ControlLaw
+from clgp_casadi.jit import default_cache_dir
 from clgp_casadi.runtime.binding import RuntimeLibrary, runtime_library
 from clgp_casadi.runtime.config import Structure
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions
@@ -104,14 +105,17 @@ def law_library(cl: ControlLaw, settings: SimulationSettings) -> RuntimeLibrary:
     Returns
     -------
     RuntimeLibrary
-        The same object for every law and settings of equal content in this process.
+        The same object for every law and settings of equal content in this process (and
+        the same cache directory, :func:`~clgp_casadi.jit.default_cache_dir`).
 
     Raises
     ------
     CompileError
         If there is no C compiler or the project does not compile.
     """
-    key = law_key(cl, settings)
+    # the cache directory is part of the key: a library is reused only from where this process
+    # would load it now (a changed CLGP_CACHE_DIR builds or finds it there)
+    key = f"{law_key(cl, settings)}:{default_cache_dir()}"
     with _MEMO_LOCK:
         lib = _MEMO.get(key)
     if lib is None:
