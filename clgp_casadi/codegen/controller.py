@@ -23,7 +23,8 @@ from clgp_casadi.cases import Case, get_case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.deployment import Deployment
-from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts
+from clgp_casadi.codegen.fmu import fmu_files
+from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts, sim_values
 from clgp_casadi.codegen.output import locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -374,6 +375,9 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES,
                  SPEC_FILE)
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
+    if deployment.fmu:  # the controller and the plant as FMI 2.0 FMUs, built from these files
+        sim = sim_values(cl, learner, case_obj.initial_weights(plant.w_star)) if with_learner else None
+        files.update(fmu_files(files, deployment, sim, dt, bool(runtime_reference)))
     c_file = out / f"{name}.c"
     result = CodegenResult(
         plant=plant.name, directory=out, c_file=c_file, header=c_file.with_suffix(".h"),

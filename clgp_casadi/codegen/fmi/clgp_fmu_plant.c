@@ -1,0 +1,144 @@
+/* clgp_fmu_plant.c: the generated true plant as an FMI 2.0 co-simulation model (see clgp_fmi.h).
+ *
+ * One communication step from t_k is the step of clgp_sim.c: x_k+1 = RK4 substeps of the true
+ * plant ({plant}_plant_step) over [t_k, t_k + dt] with the input u held, and the disturbance
+ * d_scale d(x, t) acting from sample k_dist. The outputs at t_k are x_k and the measured free
+ * acceleration a_k = x_n'(t_k^-) - g(x_k) u_(k-1) ({plant}_measure, exact sensors), which
+ * depend on the state only (no direct feedthrough). Value references:
+ *
+ *   Real    0            u         input      the command held over the step
+ *   Real    1 + i        x[i+1]    output     the state
+ *   Real    1 + n        a         output     the measured free acceleration (clgp_step's a)
+ *   Real    2 + n + i    x0[i+1]   parameter  the initial state (default: the run's x0)
+ *   Real    2 + 2n       d_scale   parameter  the disturbance's scale (default: the case's)
+ *   Integer 0            k_dist    parameter  the first disturbed sample (-1: never)
+ */
+#include <math.h>
+#include <string.h>
+
+#include "clgp_fmi.h"
+#include "clgp_learner_config.h"
+
+#define VR_A (1 + CLGP_NX)
+#define VR_X0 (2 + CLGP_NX)
+#define VR_D_SCALE (2 + 2 * CLGP_NX)
+
+typedef struct {
+  double x[CLGP_NX], x0[CLGP_NX], u, u_prev, d_scale;
+  int k_dist;
+#if CLGP_SIM_DELAY > 0
+  double u_line[CLGP_SIM_DELAY]; /* the device's transport delay: u sent, not yet acting */
+#endif
+} model;
+
+static casadi_int iw_plant[CLGP_SIM_SZ_IW];
+static casadi_real w_plant[CLGP_SIM_SZ_W];
+
+static int call(int (*f)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int),
+                const double *a0, const double *a1, const double *a2, const double *a3, const double *a4,
+                double *out) {
+  const casadi_real *arg[CLGP_SIM_SZ_ARG > 5 ? CLGP_SIM_SZ_ARG : 5];
+  casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
+  arg[0] = a0;
+  arg[1] = a1;
+  arg[2] = a2;
+  arg[3] = a3;
+  arg[4] = a4;
+  res[0] = out;
+  return f(arg, res, iw_plant, w_plant, 0);
+}
+
+unsigned long clgp_fmi_model_size(void) { return (unsigned long)sizeof(model); }
+
+void clgp_fmi_model_defaults(void *p) {
+  static const double x0[CLGP_NX] = CLGP_SIM_X0;
+  model *m = (model *)p;
+  memcpy(m->x0, x0, sizeof(x0));
+  memcpy(m->x, x0, sizeof(x0));
+  m->d_scale = CLGP_SIM_D_SCALE;
+  m->k_dist = CLGP_SIM_K_DIST;
+}
+
+int clgp_fmi_model_start(void *p, double t, const char **message) {
+  model *m = (model *)p;
+  memcpy(m->x, m->x0, sizeof(m->x));
+  m->u_prev = 0.0;
+#if CLGP_SIM_DELAY > 0
+  memset(m->u_line, 0, sizeof(m->u_line)); /* 0 acts before t = 0 */
+#endif
+  return CLGP_FMI_OK;
+}
+
+static double d_scale_at(const model *m, long k) { return (m->k_dist >= 0 && k >= m->k_dist) ? m->d_scale : 0.0; }
+
+int clgp_fmi_get_real(void *p, long k, double t, unsigned vr, double *value) {
+  model *m = (model *)p;
+  if (vr == 0) {
+    *value = m->u;
+  } else if (vr < VR_A) {
+    *value = m->x[vr - 1];
+  } else if (vr == VR_A) {
+    double ds = d_scale_at(m, k);
+    if (call(CLGP_MEASURE, m->x, m->x, &m->u_prev, &t, &ds, value)) *value = NAN;
+  } else if (vr < VR_D_SCALE) {
+    *value = m->x0[vr - VR_X0];
+  } else if (vr == VR_D_SCALE) {
+    *value = m->d_scale;
+  } else {
+    return CLGP_FMI_UNKNOWN;
+  }
+  return CLGP_FMI_OK;
+}
+
+int clgp_fmi_set_real(void *p, int mode, unsigned vr, double value) {
+  model *m = (model *)p;
+  if (vr == 0) {
+    m->u = value;
+    return CLGP_FMI_OK;
+  }
+  if (vr < VR_X0 || vr > VR_D_SCALE) return CLGP_FMI_UNKNOWN;
+  if (mode == CLGP_FMI_STEPPING) return CLGP_FMI_FIXED;
+  if (vr == VR_D_SCALE)
+    m->d_scale = value;
+  else
+    m->x0[vr - VR_X0] = m->x[vr - VR_X0] = value;
+  return CLGP_FMI_OK;
+}
+
+int clgp_fmi_get_integer(void *p, long k, double t, unsigned vr, int *value) {
+  if (vr != 0) return CLGP_FMI_UNKNOWN;
+  *value = ((model *)p)->k_dist;
+  return CLGP_FMI_OK;
+}
+
+int clgp_fmi_set_integer(void *p, int mode, unsigned vr, int value) {
+  if (vr != 0) return CLGP_FMI_UNKNOWN;
+  if (mode == CLGP_FMI_STEPPING) return CLGP_FMI_FIXED;
+  ((model *)p)->k_dist = value;
+  return CLGP_FMI_OK;
+}
+
+int clgp_fmi_model_step(void *p, long k, double t, const char **message) {
+  model *m = (model *)p;
+  double xn[CLGP_NX], u = m->u, ds = d_scale_at(m, k);
+  int i;
+#if CLGP_SIM_DELAY > 0
+  {
+    double u_now = m->u_line[k % CLGP_SIM_DELAY];
+    m->u_line[k % CLGP_SIM_DELAY] = u;
+    u = u_now;
+  }
+#endif
+  if (call(CLGP_PLANT_STEP, m->x, &u, &t, &ds, 0, xn)) {
+    *message = "the plant step failed";
+    return CLGP_FMI_ERROR;
+  }
+  for (i = 0; i < CLGP_NX; ++i)
+    if (!(fabs(xn[i]) < HUGE_VAL)) {
+      *message = "the plant state became non-finite";
+      return CLGP_FMI_ERROR;
+    }
+  memcpy(m->x, xn, sizeof(xn));
+  m->u_prev = u;
+  return CLGP_FMI_OK;
+}
