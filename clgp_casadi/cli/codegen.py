@@ -1,6 +1,6 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
-    clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--case e]
+    clgp codegen PLANT --out DIR [--compile] [--compiler gcc] [--fmu] [--force] [--gp-points 100] [--case e]
                  [every option of clgp simulate: --T --dt --reference --gains/--poles/--lqr --gamma --rho
                   --robust-mode --stack-size --eps-rec --gp-target --disturbance-scale --x0 --accel --delta
                   --u-max --rate-max --delay ...]
@@ -81,6 +81,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import settings_from_args
     from clgp_casadi.codegen.controller import generate_controller
+    from clgp_casadi.codegen.deployment import Deployment
     from clgp_casadi.jit import CompileError
 
     check_output_dir("--out", args.out, inputs=[args.plant])  # empty, a link loop, a dangling link, the package
@@ -92,19 +93,21 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     inputs = settings_from_args(args)
     plant, des, law, settings, reference = (inputs[k] for k in ("plant", "design", "law", "settings", "reference"))
     settings = replace(settings, gp=replace(settings.gp, window=args.gp_points))  # the window N compiled in
-    work = "generating and compiling C (gcc -O3), loading and checking it" if args.compile else "generating C"
+    deployment = Deployment(fmu=args.fmu, compiler=args.compiler)
+    work = (f"generating and compiling C ({args.compiler} -O3), loading and checking it" if args.compile
+            else "generating C") + (", building the FMUs" if args.fmu else "")
     try:
         with Progress("codegen") as bar:
             bar.stage(work)
             res = generate_controller(plant, args.out, design=des, law=law, reference=reference,
                                       compile=args.compile, force=args.force,
-                                      case=args.case, settings=settings)
+                                      case=args.case, settings=settings, deployment=deployment)
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_COMPILE_FAILED
     print(f"{plant.name}: wrote {len(res.files)} files to {res.directory} "
           f"(GP window N = {args.gp_points}, dt = {args.dt:g} s, gains {des.k.tolist()}):")
-    for path in res.files:
+    for path in (*res.files, *res.fmus):
         print(f"  {path.name:<32} {path.stat().st_size:>8} bytes")
     print(f"  functions: {', '.join(res.exported)}")
     if res.library is not None:
@@ -138,7 +141,12 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("plant", help="bundled model name (see `clgp models`) or path to a plant file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--compile", action="store_true",
-                   help="also build a shared library with gcc -O3, load it with ca.external and check it")
+                   help="also build a shared library (the --compiler, -O3), load it with ca.external and check it")
+    p.add_argument("--compiler", default="gcc", metavar="CC",
+                   help="host C compiler of --compile and --fmu, and the Makefile's default CC (default %(default)s)")
+    p.add_argument("--fmu", action="store_true",
+                   help="also write DIR/PLANT_controller.fmu and DIR/PLANT_plant.fmu (FMI 2.0 co-simulation, "
+                   "one communication step = dt; needs the fmu extra, FMPy's FMI headers)")
     window = Default("clgp_casadi.gp.schedule:GPSchedule", "window")
     p.add_argument("--gp-points", type=int, default=window, metavar="N",
                    help="fixed GP window size N of the generated GP mean (default %(default)s)")

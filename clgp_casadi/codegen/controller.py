@@ -171,11 +171,14 @@ class CodegenResult:
     exported: tuple[str, ...]
     library: Path | None = None
     learner_files: tuple[Path, ...] = ()
+    cmakelists: Path | None = None
+    fmus: tuple[Path, ...] = ()
 
     @property
     def files(self) -> tuple[Path, ...]:
-        """The generated text files (not the library)."""
-        return (self.c_file, self.header, self.sizes_header, self.main, self.makefile,
+        """The generated text files (not the library or the FMUs)."""
+        cm = () if self.cmakelists is None else (self.cmakelists,)
+        return (self.c_file, self.header, self.sizes_header, self.main, self.makefile, *cm,
                 self.readme, self.example_input, *self.learner_files)
 
     @property
@@ -318,6 +321,10 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     dt, gp_points = _once(settings, dt, gp_points)
     if not isinstance(deployment, Deployment):
         raise ClgpError("deployment", f"must be a Deployment, got {type(deployment).__name__}")
+    if compiler != "gcc":  # the older argument: the same as Deployment(compiler=...), given once
+        if deployment.compiler not in ("gcc", compiler):
+            raise ClgpError("compiler", f"given twice: {compiler!r} and deployment's {deployment.compiler!r}")
+        deployment = replace(deployment, compiler=compiler)
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
         raise ClgpError("gp_points", f"must be an integer >= 1, got {gp_points!r}")
     dt = positive_scalar("dt", dt)
@@ -360,7 +367,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     texts = {
         f"{name}_sizes.h": tpl.sizes_header(info, emitted),
         "main.c": tpl.example_main(info, step),
-        "Makefile": tpl.makefile(info, step, sim=with_learner),
+        "Makefile": tpl.makefile(info, step, sim=with_learner, compiler=deployment.compiler),
+        "CMakeLists.txt": tpl.cmakelists(info),
         "example_input.txt": tpl.example_input(step, inputs),
         "README.md": tpl.readme(info, emitted, step),
     }
@@ -384,11 +392,12 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         sizes_header=out / f"{name}_sizes.h", main=out / "main.c", makefile=out / "Makefile",
         readme=out / "README.md", example_input=out / "example_input.txt", functions=functions,
         exported=tuple(f.name() for f in emitted), learner_files=tuple(out / f for f in extra),
+        cmakelists=out / "CMakeLists.txt", fmus=tuple(sorted(out / f for f in files if f.endswith(".fmu"))),
     )
     with locked(out):
         write_files(out, files, force=force)
         if compile:
-            lib = compile_library(c_file, name, out, compiler=compiler)
+            lib = compile_library(c_file, name, out, compiler=deployment.compiler)
             result = replace(result, library=lib)
     if compile:
         _check_loaded(result.load("step"), step, inputs)

@@ -192,7 +192,7 @@ def example_main(info: ControllerInfo, step: ca.Function) -> str:
     return render("main.c.in", step=step.name(), plant=p, F=F, nnz_in_total=str(step.nnz_in()), order=order)
 
 
-def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True) -> str:
+def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True, compiler: str = "gcc") -> str:
     """``Makefile``: the example with the strict flags, ``run``, ``lib``, ``sim``, ``clean``.
 
     Without ``sim`` (a controller with an external compensator, no learner), ``make sim``
@@ -206,13 +206,15 @@ def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True) -> str:
         The fused step Function.
     sim : bool, optional
         Include the learner and closed-loop simulation targets (default True).
+    compiler : str, optional
+        The default ``CC`` (``make CC=...`` or the environment's ``CC`` override it).
 
     Returns
     -------
     str
         The Makefile text.
     """
-    text = _makefile(info)
+    text = render("Makefile.in", plant=info.plant, cc=compiler)
     if not sim:
         head, _, _ = text.partition("clgp_learner.o:")
         text = (head + "sim:\n\t@echo 'no closed-loop simulation: this controller has an external "
@@ -221,9 +223,21 @@ def makefile(info: ControllerInfo, step: ca.Function, sim: bool = True) -> str:
     return text
 
 
-def _makefile(info: ControllerInfo) -> str:
-    p = info.plant
-    return render("Makefile.in", plant=p)
+def cmakelists(info: ControllerInfo) -> str:
+    """``CMakeLists.txt``: the library target ``{plant}_controller`` (controller + learner) and,
+    at the top level, the executables ``{plant}_sim`` and ``{plant}_step_example``.
+
+    Parameters
+    ----------
+    info : ControllerInfo
+        Plant name.
+
+    Returns
+    -------
+    str
+        The CMake text (``add_subdirectory`` it from a firmware project).
+    """
+    return render("CMakeLists.txt.in", plant=info.plant, P=info.macro)
 
 
 def example_input(step: ca.Function, inputs: Sequence[np.ndarray]) -> str:

@@ -1,0 +1,182 @@
+"""``clgp codegen --fmu``: the controller and the plant as FMI 2.0 co-simulation FMUs, checked
+with FMPy (its validator, and a co-simulation master on FMU2Slave that connects the two and
+is compared with ``simulate``)."""
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from clgp_casadi import load_plant, simulate
+from clgp_casadi.cli import main
+from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.codegen.deployment import Deployment
+from clgp_casadi.errors import ClgpError
+from clgp_casadi.gp.schedule import GPSchedule
+from clgp_casadi.jit import find_compiler
+from clgp_casadi.simulation import SimulationSettings
+
+fmpy = pytest.importorskip("fmpy", reason="the fmu extra (FMPy) is not installed")
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+pytestmark = [
+    pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc needed to build the FMU binaries"),
+    # the compressed schedule learns for 2.5 s: the predicted-error warning is expected (it is
+    # tested in the diagnostics tests); these tests compare the FMUs with simulate, not learning
+    pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning"),
+]
+#: Case e on a 5 s schedule (all phases; 6 refits of a 20-point window).
+SHORT = SimulationSettings(T=5.0, learning_end=2.5, disturbance_start=2.5,
+                           gp=GPSchedule(data_start=2.5, sample_period=0.05, compensate_start=3.0, window=20,
+                                         refit_period=0.4))
+PLANT = "chowdhary2010"
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory) -> Path:  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("fmu") / "c"
+    generate_controller(PLANT, out, settings=SHORT, deployment=Deployment(fmu=True))
+    return out
+
+
+class Slave:
+    """One FMU instantiated with FMPy, its variables by name."""
+
+    def __init__(self, path: Path, tmp: Path) -> None:
+        """``path``: an .fmu, or a directory holding one unzipped."""
+        md = fmpy.read_model_description(str(path))
+        self.md = md
+        self.dir = str(path) if path.is_dir() else fmpy.extract(str(path), unzipdir=str(tmp / path.stem))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=path.stem)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+
+    def get(self, *names: str) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def set(self, names: list[str], values: list[float]) -> None:
+        self.fmu.setReal([self.vr[n] for n in names], values)
+
+
+def co_simulate(project: Path, tmp: Path, K: int, suffix: str = ".fmu") -> dict[str, np.ndarray]:
+    """The master: Gauss-Seidel, plant outputs -> controller inputs -> u -> plant, then both step."""
+    ctrl, plant = (Slave(project / f"{PLANT}_{m}{suffix}", tmp) for m in ("controller", "plant"))
+    dt = float(ctrl.md.defaultExperiment.stepSize)
+    n = sum(v.causality == "output" and v.name.startswith("x[") for v in plant.md.modelVariables)
+    xs = [f"x[{i + 1}]" for i in range(n)]
+    m = sum(v.name.startswith("w[") for v in ctrl.md.modelVariables)
+    ws = [f"w[{j + 1}]" for j in range(m)]
+    plant.fmu.exitInitializationMode()
+    ctrl.set([*xs, "a"], plant.get(*xs, "a"))  # the first measured state initializes the learner
+    ctrl.fmu.exitInitializationMode()
+    X, W, U = [plant.get(*xs)], [ctrl.get(*ws)], []
+    for k in range(K):
+        ctrl.set([*xs, "a"], plant.get(*xs, "a"))
+        U.append(ctrl.get("u"))
+        plant.set(["u"], U[-1])
+        ctrl.fmu.doStep(k * dt, dt)
+        plant.fmu.doStep(k * dt, dt)
+        X.append(plant.get(*xs))
+        W.append(ctrl.get(*ws))
+    for s in (ctrl, plant):
+        s.fmu.terminate()
+        s.fmu.freeInstance()
+    return {"X": np.array(X), "W": np.array(W), "U": np.array(U)[:, 0]}
+
+
+@pytest.mark.parametrize("model", ["controller", "plant"])
+def test_fmpy_validation_reports_nothing(project: Path, model: str) -> None:
+    assert validate_fmu(str(project / f"{PLANT}_{model}.fmu")) == []
+
+
+@pytest.mark.parametrize("model", ["controller", "plant"])
+def test_the_fmu_holds_its_sources_and_a_binary(project: Path, model: str) -> None:
+    with zipfile.ZipFile(project / f"{PLANT}_{model}.fmu") as zf:
+        names = set(zf.namelist())
+        md = zf.read("modelDescription.xml").decode()
+    ident = f"{PLANT}_{model}"
+    assert f"binaries/linux64/{ident}.so" in names
+    listed = [line.split('"')[1] for line in md.splitlines() if "<File name=" in line]
+    assert listed and all(f"sources/{c}" in names for c in listed)
+    assert {"sources/clgp_fmi.c", f"sources/clgp_fmu_{model}.c", f"sources/{ident}.c"} <= names
+    # the controller knows the law only: the true plant (w*, d) is not compiled into it
+    assert (f"sources/{PLANT}_plant.c" in names) == (model == "plant")
+    # the FMI headers are the importer's, never shipped
+    assert not any(Path(n).name.startswith("fmi2") for n in names)
+    # one communication step is the generated sample time
+    assert f'stepSize="{SHORT.dt!r}"' in md and f'stopTime="{SHORT.T!r}"' in md
+
+
+def test_co_simulation_reproduces_simulate_case_e(project: Path, tmp_path: Path) -> None:
+    py = simulate(load_plant(PLANT), "e", settings=SHORT)
+    got = co_simulate(project, tmp_path, len(py.t) - 1)
+    assert py.metrics["gp"]["fits"] > 0  # the refits ran inside fmi2DoStep
+    # the same C (runtime, generated functions) called in the order of clgp_sim_run, compiled
+    # with the same flags (-O3, no fast-math): bit-identical, stronger than the 1e-9 asked for
+    np.testing.assert_array_equal(got["X"], py.x)
+    np.testing.assert_array_equal(got["W"], py.w)
+    np.testing.assert_array_equal(got["U"], py.terms["u_applied"])
+
+
+def test_sources_rebuild_the_binary(project: Path, tmp_path: Path) -> None:
+    """sources/ is complete: FMPy's CMake build compiles it into a binary that co-simulates the same."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake needed for FMPy's build from sources")
+    from fmpy.build import build_platform_binary
+
+    for model in ("controller", "plant"):
+        unzipped = tmp_path / f"{PLANT}_{model}"
+        with zipfile.ZipFile(project / f"{PLANT}_{model}.fmu") as zf:
+            zf.extractall(unzipped)
+        binary = unzipped / "binaries" / "linux64" / f"{PLANT}_{model}.so"
+        binary.unlink()
+        (tmp_path / f"build-{model}").mkdir()
+        build_platform_binary(unzipped, tmp_path / f"build-{model}")
+        assert binary.is_file()
+    ref = co_simulate(project, tmp_path / "a", 300)
+    got = co_simulate(tmp_path, tmp_path, 300, suffix="")
+    # another compiler invocation (CMake's flags): the same IEEE operations without fast-math,
+    # but -O levels may contract differently on other hosts: 1e-12 relative of the state's scale
+    np.testing.assert_allclose(got["X"], ref["X"], rtol=0, atol=1e-12 * np.max(np.abs(ref["X"])))
+
+
+def test_master_errors_are_fmi_errors(project: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ctrl = Slave(project / f"{PLANT}_controller.fmu", tmp_path)
+    ctrl.fmu.exitInitializationMode()
+    dt = float(ctrl.md.defaultExperiment.stepSize)
+    with pytest.raises(Exception, match=r"fmi2DoStep failed with status 3 \(error\)"):  # one step is dt
+        ctrl.fmu.doStep(0.0, 2 * dt)
+    assert "the communication step must be the sample time dt" in capsys.readouterr().out  # FMPy's logger
+    ctrl = Slave(project / f"{PLANT}_controller.fmu", tmp_path / "second")
+    ctrl.fmu.exitInitializationMode()
+    ctrl.set(["x[1]"], [0.1])
+    ctrl.get("u")  # u_k computed (and queued for the learner) at this point
+    ctrl.set(["x[1]"], [0.1])  # the same value again is fine
+    with pytest.raises(Exception, match=r"fmi2SetReal failed with status 3 \(error\)"):
+        ctrl.set(["x[1]"], [0.2])
+    assert "an input cannot change once u was computed" in capsys.readouterr().out
+
+
+def test_unsupported_combinations_are_refused_in_one_line(tmp_path: Path) -> None:
+    x = ca.SX.sym("x", 2)
+    comp = ca.Function("comp", [x], [0.1 * x[0]])
+    with pytest.raises(ClgpError, match="^fmu: the controller FMU runs the online learner"):
+        generate_controller(PLANT, tmp_path / "a", compensator=comp, deployment=Deployment(fmu=True))
+    with pytest.raises(ClgpError, match="^fmu: an FMU runs on the simulation host"):
+        generate_controller(PLANT, tmp_path / "b", deployment=Deployment(fmu=True, target="cortex-m4f"))
+    assert not (tmp_path / "a").exists() or not any((tmp_path / "a").glob("*.fmu"))
+
+
+def test_cli_fmu_writes_both(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "c"
+    assert main(["codegen", PLANT, "--out", str(out), "--fmu", "--T", "2", "--gp-points", "10"]) == 0
+    assert "chowdhary2010_controller.fmu" in capsys.readouterr().out
+    assert validate_fmu(str(out / f"{PLANT}_plant.fmu")) == []
