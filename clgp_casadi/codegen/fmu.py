@@ -274,7 +274,8 @@ def fmu_files(files: Mapping[str, bytes], deployment: Deployment, sim: SimValues
             + ([plant_c] if runtime_reference else []),
             controller_variables(n, sim.w0), f"the clgp_casadi controller of {plant} with its online learner"),
         f"{plant}_plant": (["clgp_fmi.c", "clgp_fmu_plant.c", plant_c],
-                           plant_variables(n, sim.x0, sim.d_scale, sim.k_dist), f"the true plant {plant} (RK4 substeps)"),
+                           plant_variables(n, sim.x0, sim.d_scale, sim.k_dist),
+                           f"the true plant {plant} (RK4 substeps)"),
     }
     out = {}
     for model, (c_files, variables, description) in models.items():
