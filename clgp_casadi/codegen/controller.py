@@ -25,7 +25,7 @@ from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.fmu import fmu_files
 from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts, sim_values
-from clgp_casadi.codegen.output import locked, write_files
+from clgp_casadi.codegen.output import claim, locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
@@ -395,6 +395,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         cmakelists=out / "CMakeLists.txt", fmus=tuple(sorted(out / f for f in files if f.endswith(".fmu"))),
     )
     with locked(out):
+        claim(out, plant.name, force=force)  # one plant's project per directory
         write_files(out, files, force=force)
         if compile:
             lib = compile_library(c_file, name, out, compiler=deployment.compiler)

@@ -145,8 +145,57 @@ def write_files(directory: Path, files: Mapping[str, bytes], *, force: bool = Fa
     for name, data in files.items():
         _write(directory / name, data)
         manifest[name] = _sha256(data)
+    _write_manifest(directory, manifest)
+
+
+#: The files of one plant's project named after it (``{plant}{suffix}``); the rest are shared.
+PLANT_FILES: tuple[str, ...] = ("_controller.c", "_controller.h", "_controller_sizes.h", "_plant.c", "_plant.h",
+                                "_controller.fmu", "_plant.fmu")
+
+
+def claim(directory: Path, plant: str, *, force: bool = False) -> None:
+    """Make ``directory`` the project of ``plant``; call under :func:`locked`, before :func:`write_files`.
+
+    A directory holds one generated project (``Makefile``, ``main.c``, ``README.md``, the
+    config header, ``clgp_run.json`` and the runtime files are shared names). If the manifest
+    records another plant's project (a ``{other}_controller.c``), this refuses with one
+    ClgpError naming it, unless ``force``: then that plant's generated files (unedited since)
+    are removed, so the directory is one consistent project again.
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory.
+    plant : str
+        The plant about to be generated.
+    force : bool, optional
+        Replace another plant's project (default False: refuse).
+
+    Raises
+    ------
+    ClgpError
+        ``out``, if another plant's project is there and not ``force``.
+    """
+    manifest = read_manifest(directory)
+    others = sorted({n[:-len("_controller.c")] for n in manifest if n.endswith("_controller.c")} - {plant})
+    if not others:
+        return
+    if not force:
+        raise ClgpError("out", f"{directory} holds the generated project of {', '.join(others)} (Makefile, main.c, "
+                        f"README.md, the learner's files are shared): generate {plant} into its own directory, "
+                        "or pass --force (force=True) to replace it")
+    for other in others:
+        for name in (other + suffix for suffix in PLANT_FILES):
+            if name in manifest and not foreign_files(directory, [name], manifest):
+                (directory / name).unlink(missing_ok=True)
+                del manifest[name]
+    _write_manifest(directory, manifest)
+
+
+def _write_manifest(directory: Path, manifest: Mapping[str, str]) -> None:
+    """The manifest and the checksums ``make`` checks, from ``manifest``."""
     _write(directory / MANIFEST, (json.dumps({"files": dict(sorted(manifest.items()))},
-                                                   indent=1) + "\n").encode())
+                                             indent=1) + "\n").encode())
     # the same hashes for the build (`make check`, run before every target): sha256sum's format
     lines = "".join(f"{digest}  {name}\n" for name, digest in sorted(manifest.items()))
     _write(directory / CHECKSUMS, lines.encode())

@@ -4,7 +4,7 @@
  * code `simulate` calls. The case and settings come from clgp_learner_config.h
  * (CLGP_DEFAULT_CONFIG and the CLGP_SIM_* values).
  *
- *   ./<plant>_sim [--T seconds] [--run DIR]
+ *   ./<plant>_sim [--T seconds] [--run DIR] [--help]
  *
  * stdout: one JSON object: avg_tracking_error_pct, phase_tracking_error_pct, w_final, the
  * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
@@ -12,8 +12,10 @@
  * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
  * learning; float64 little-endian) and run.json (the counters), which `clgp report DIR`
  * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
- * Exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 the loop diverged, 4 a fault
- * (a non-finite input or output of clgp_step; never printed as a number).
+ * Exit status: 0 ok, 1 the learner failed, 2 bad arguments (one line on stderr: an unknown
+ * argument, a missing or bad value, an unwritable --run DIR), 3 the loop diverged, 4 a fault
+ * (a non-finite input or output of clgp_step; never printed as a number). --help prints the
+ * usage, the keys and the files.
  */
 #include <math.h>
 #include <stdio.h>
@@ -123,13 +125,26 @@ int main(int argc, char **argv) {
     } else if (strcmp(argv[i], "--run") == 0 && i + 1 < argc) {
       run_dir = argv[++i];
     } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
-      printf("usage: %s [--T seconds] [--run DIR]\n"
-             "Simulates the compiled-in case closed-loop (plant, controller, learner) and prints its JSON;\n"
-             "--run DIR also writes X, W, LOG, PHI as .npy files (see the project's README).\n",
-             argv[0]);
+      printf("usage: %s [--T seconds] [--run DIR] [--help]\n\n"
+             "Runs the compiled-in case %s of %s closed-loop in C (true plant, controller, learner:\n"
+             "clgp_sim_run, the loop clgp simulate runs) and prints one JSON object on stdout:\n"
+             "plant, case, T, avg_tracking_error_pct, phase_tracking_error_pct, w_final, stack, gp,\n"
+             "saturated_fraction, dropped_samples, faults, controller_bytes.\n\n"
+             "  --T seconds  run this long, in [dt, %g] (default: the whole compiled-in run)\n"
+             "  --run DIR    also write the recorded run into the existing directory DIR: X, W, LOG,\n"
+             "               PHI, EV, Z, Y as .npy (float64, row k = sample k) and run.json;\n"
+             "               `clgp report .` turns it into the JSON of clgp simulate --json\n"
+             "  --help       this text\n\n"
+             "exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 diverged, 4 a clgp_step fault\n"
+             "(the project's README.md and the clgp_casadi docs describe every key and file)\n",
+             argv[0], CLGP_SIM_CASE, CLGP_SIM_PLANT, (double)K_MAX * dt);
       return 0;
+    } else if ((strcmp(argv[i], "--T") == 0 || strcmp(argv[i], "--run") == 0) && i + 1 == argc) {
+      fprintf(stderr, "%s: error: %s needs a value (see --help)\n", argv[0], argv[i]);
+      return 2;
     } else {
-      fprintf(stderr, "usage: %s [--T seconds] [--run DIR]\n", argv[0]);
+      fprintf(stderr, "%s: error: unknown argument %s (usage: %s [--T seconds] [--run DIR] [--help])\n", argv[0],
+              argv[i], argv[0]);
       return 2;
     }
   }
