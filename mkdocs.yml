@@ -36,6 +36,8 @@ nav:
       - "From the ideal loop to a real one": tutorials/real-loop.md
       - Reproduce the paper: reproduction.md
       - Generate and embed C: codegen.md
+      - "Make, CMake and a bare-metal target": deploy.md
+      - "The controller as an FMU (Simulink, OpenModelica)": tutorials/fmu.md
       - Verify a design: verification.md
       - Run a campaign on Dask: tutorials/campaign-on-dask.md
       - From pip install to C in ten minutes: tutorials/newcomer.md

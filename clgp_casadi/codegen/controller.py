@@ -13,18 +13,17 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from clgp_casadi.actuator import ActuatorSettings, actuator_functions
-from clgp_casadi.cases import Case, get_case
+from clgp_casadi.cases import Case
 from clgp_casadi.closed_loop import ClosedLoop
 from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.fmu import fmu_files
-from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts, sim_values
+from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, given_once, learner_settings, learner_texts, sim_values
 from clgp_casadi.codegen.output import claim, locked, write_files
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
@@ -264,7 +263,9 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
     and the Jacobians of :data:`JACOBIAN_COMPONENTS`, ``casadi_real = double``),
     ``{plant}_controller_sizes.h`` (dimensions and work sizes as macros), ``main.c`` (one
-    fused step from numbers on stdin), ``Makefile``, ``example_input.txt`` and ``README.md``.
+    fused step from numbers on stdin), ``Makefile``, ``CMakeLists.txt``, ``example_input.txt``,
+    ``README.md`` and with ``deployment.fmu`` the FMUs (:mod:`clgp_casadi.codegen.fmu`); one
+    plant per directory (:func:`~clgp_casadi.codegen.output.claim`).
     The output is deterministic: the same arguments give byte-identical files.
     Everything is generated in a private directory first and moved into ``out_dir`` under
     a lock (:mod:`clgp_casadi.codegen.output`): concurrent runs never mix their files, and
@@ -296,7 +297,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
         refactors the window with these values (a budgeted online GP).
     deployment : how the project is packaged and built (:class:`Deployment`: FMUs, the
-        target, the precision of the generated numbers).
+        target, the precision of the generated numbers, the host compiler and default ``CC``).
+    compiler : the same as ``deployment.compiler`` (give it in one of the two).
     runtime_reference : the learner's step (``{plant}_step_record``, so ``clgp_step``) takes
         ``r_ref = [r, r', ..., r^(n)]`` at the sample as an input instead of ``t`` with r(t)
         compiled in (the other exported functions keep r(t); ``make sim`` feeds r_ref from
@@ -318,13 +320,12 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         plant = load_plant(plant)
     if settings is not None and not isinstance(settings, SimulationSettings):
         raise ClgpError("settings", f"must be a SimulationSettings, got {type(settings).__name__}")
-    dt, gp_points = _once(settings, dt, gp_points)
+    dt, gp_points = given_once(settings, dt, gp_points)
     if not isinstance(deployment, Deployment):
         raise ClgpError("deployment", f"must be a Deployment, got {type(deployment).__name__}")
-    if compiler != "gcc":  # the older argument: the same as Deployment(compiler=...), given once
-        if deployment.compiler not in ("gcc", compiler):
-            raise ClgpError("compiler", f"given twice: {compiler!r} and deployment's {deployment.compiler!r}")
-        deployment = replace(deployment, compiler=compiler)
+    if compiler != "gcc" and deployment.compiler not in ("gcc", compiler):  # the same as Deployment(compiler=)
+        raise ClgpError("compiler", f"given twice: {compiler!r} and deployment's {deployment.compiler!r}")
+    deployment = replace(deployment, compiler=compiler) if compiler != "gcc" else deployment
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
         raise ClgpError("gp_points", f"must be an integer >= 1, got {gp_points!r}")
     dt = positive_scalar("dt", dt)
@@ -335,7 +336,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
     comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
-    learner = _learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
+    learner = learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
                                 bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
     if isinstance(ref, Reference):  # a compiled-in r(t): finite with its derivatives over the whole run
@@ -405,17 +406,6 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     return result
 
 
-def _once(settings: SimulationSettings | None, dt: Any, gp_points: Any) -> tuple[Any, Any]:
-    """dt and the GP window N, given once: from ``settings`` (its dt and gp.window) or as the
-    arguments; both given and different is refused (it would silently override the settings)."""
-    if settings is None:
-        return (1e-3 if dt is None else dt), (100 if gp_points is None else gp_points)
-    for name, arg, value in (("dt", dt, settings.dt), ("gp_points", gp_points, settings.gp.window)):
-        if arg is not None and arg != value:
-            raise ClgpError(name, f"given twice: {arg!r} and settings' {value!r} (give it in the settings only)")
-    return settings.dt, settings.gp.window
-
-
 def _plant_source(plant: Plant | str | Path) -> str | None:
     """What ``clgp report`` loads the plant from: a bundled name, a file's absolute path, or None."""
     from clgp_casadi.loading import bundled_models, plant_source
@@ -437,40 +427,6 @@ def _emitted(functions: dict[str, ca.Function]) -> list[ca.Function]:
             if comp in JACOBIAN_COMPONENTS:
                 emitted.append(functions[comp].jacobian())
     return emitted
-
-
-def _learner_settings(plant: Plant, case: Any, settings: SimulationSettings | None, dt: float, gp_points: int,
-                      refit_maxiter: Any, fixed_hyperparameters: Any,
-                      runtime_reference: bool = False) -> LearnerSettings:
-    """Validate the case, settings and GP options of the generated learner and simulation."""
-    case_obj = case if isinstance(case, Case) else get_case(case)
-    if case_obj.gp and gp_points < 2:
-        raise ClgpError("gp_points", f"must be >= 2 for case {case_obj.name}, whose online GP fits its window "
-                        f"(a fit needs 2 points), got {gp_points}")
-    sim_settings = settings if settings is not None else SimulationSettings()
-    # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
-    # GP case stops at its first refit with that error, as Python's would)
-    sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
-    if sim_settings.sensors.noisy:
-        raise ClgpError("meas-noise", "measurement noise is not generated into C: on the device the sensors "
-                        "supply the real noise (simulate its effect with simulate --meas-noise)")
-    if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
-        raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
-    fixed = None
-    if fixed_hyperparameters is not None:
-        f_ell, f_sf2, f_sn2 = fixed_hyperparameters
-        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
-        if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
-            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
-        fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
-    fit = sim_settings.gp.fit
-    if fit.isotropic or fit.n_restarts > 0:
-        raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
-                        "start (isotropic=False, n_restarts=0)")
-    if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
-        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
-                 float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
-    return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed, runtime_reference)
 
 
 def _codegen_compensator(compensator: ca.Function, n: int) -> ca.Function:

@@ -8,13 +8,16 @@ and the run of ``make sim``). The Functions it calls come from
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from clgp_casadi.cases import Case
+from clgp_casadi.cases import Case, get_case
 from clgp_casadi.control_law import ControlLaw
+from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.plant import Plant
 from clgp_casadi.runtime import RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import Schedule, SimValues, Structure, config_header, config_values
 from clgp_casadi.sampling import samples
@@ -121,3 +124,94 @@ def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, function
     header = config_header(st, learner_config(law, ls), [f"{p}_controller.h", f"{p}_plant.h"],
                            sim_values(law, ls, w0))
     return {"clgp_learner_config.h": header, **{name: runtime_source(name) for name in PROJECT_RUNTIME_FILES}}
+
+
+def given_once(settings: SimulationSettings | None, dt: Any, gp_points: Any) -> tuple[Any, Any]:
+    """dt and the GP window N, given once: from ``settings`` (its dt and gp.window) or as the
+    arguments; both given and different is refused (it would silently override the settings).
+
+    Parameters
+    ----------
+    settings : SimulationSettings or None
+    dt, gp_points : Any
+        The arguments of ``generate_controller`` (None: not given).
+
+    Returns
+    -------
+    tuple
+        ``(dt, gp_points)``; the defaults 1e-3 and 100 without settings.
+
+    Raises
+    ------
+    ClgpError
+        ``dt`` or ``gp_points`` given twice with different values.
+    """
+    if settings is None:
+        return (1e-3 if dt is None else dt), (100 if gp_points is None else gp_points)
+    for name, arg, value in (("dt", dt, settings.dt), ("gp_points", gp_points, settings.gp.window)):
+        if arg is not None and arg != value:
+            raise ClgpError(name, f"given twice: {arg!r} and settings' {value!r} (give it in the settings only)")
+    return settings.dt, settings.gp.window
+
+
+def learner_settings(plant: Plant, case: Any, settings: SimulationSettings | None, dt: float, gp_points: int,
+                      refit_maxiter: Any, fixed_hyperparameters: Any,
+                      runtime_reference: bool = False) -> LearnerSettings:
+    """Validate the case, settings and GP options of the generated learner and simulation.
+
+    The simulation settings get ``dt`` and a GP window of ``max(gp_points, 2)``; measurement
+    noise, an isotropic kernel and restarts (which the C refit does not run) are refused;
+    ``GPSettings(optimize=False)`` becomes fixed hyperparameters.
+
+    Parameters
+    ----------
+    plant : Plant
+    case : str or Case
+    settings : SimulationSettings or None
+        None: the defaults.
+    dt : float
+        Sample time (s).
+    gp_points : int
+        GP window N.
+    refit_maxiter : int
+        Iteration limit of a refit (>= 1).
+    fixed_hyperparameters : (ell, sf2, sn2) or None
+    runtime_reference : bool, optional
+
+    Returns
+    -------
+    LearnerSettings
+
+    Raises
+    ------
+    ClgpError
+        Naming the bad field.
+    """
+    case_obj = case if isinstance(case, Case) else get_case(case)
+    if case_obj.gp and gp_points < 2:
+        raise ClgpError("gp_points", f"must be >= 2 for case {case_obj.name}, whose online GP fits its window "
+                        f"(a fit needs 2 points), got {gp_points}")
+    sim_settings = settings if settings is not None else SimulationSettings()
+    # the C window holds gp_points; a GP schedule needs >= 2 (with N = 1 the C simulation of a
+    # GP case stops at its first refit with that error, as Python's would)
+    sim_settings = replace(sim_settings, dt=dt, gp=replace(sim_settings.gp, window=max(int(gp_points), 2)))
+    if sim_settings.sensors.noisy:
+        raise ClgpError("meas-noise", "measurement noise is not generated into C: on the device the sensors "
+                        "supply the real noise (simulate its effect with simulate --meas-noise)")
+    if isinstance(refit_maxiter, bool) or not isinstance(refit_maxiter, (int, np.integer)) or refit_maxiter < 1:
+        raise ClgpError("refit_maxiter", f"must be an integer >= 1, got {refit_maxiter!r}")
+    fixed = None
+    if fixed_hyperparameters is not None:
+        f_ell, f_sf2, f_sn2 = fixed_hyperparameters
+        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
+        if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
+            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
+        fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
+    fit = sim_settings.gp.fit
+    if fit.isotropic or fit.n_restarts > 0:
+        raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
+                        "start (isotropic=False, n_restarts=0)")
+    if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
+        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
+                 float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
+    return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed, runtime_reference)

@@ -315,6 +315,9 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
         "```sh",
         "make        # strict: -std=c99 -Wall -Wextra -Werror -pedantic -Wno-unused-parameter",
         "make run    # ./" + p + "_step_example < example_input.txt",
+        "make CC=clang CFLAGS=-O3    # another compiler or flags (CC defaults to clgp codegen --compiler)",
+        "cmake -S . -B build && cmake --build build   # the same with CMake (add_subdirectory: the library "
+        + p + "_controller)",
         "```",
         "",
         "## Calling sequence",
@@ -347,7 +350,7 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
             "and publishes the new parameters with one store, never blocking `clgp_step`. "
             "`make sim` builds `" + p + "_sim`: the closed loop of the chosen case in C (plant from "
             "the same symbolic model, RK4), printing the simulate JSON keys; `./" + p + "_sim --T 12` "
-            "runs 12 s.",
+            "runs 12 s, `./" + p + "_sim --help` lists its options, keys, files and exit codes.",
             "",
         ]
     parts += [
