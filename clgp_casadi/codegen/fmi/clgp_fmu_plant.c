@@ -34,16 +34,13 @@ typedef struct {
 static casadi_int iw_plant[CLGP_SIM_SZ_IW];
 static casadi_real w_plant[CLGP_SIM_SZ_W];
 
+/* One generated function: its inputs in[0..n_in-1], its first output into out. */
 static int call(int (*f)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int),
-                const double *a0, const double *a1, const double *a2, const double *a3, const double *a4,
-                double *out) {
+                const double *const *in, int n_in, double *out) {
   const casadi_real *arg[CLGP_SIM_SZ_ARG > 5 ? CLGP_SIM_SZ_ARG : 5];
   casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
-  arg[0] = a0;
-  arg[1] = a1;
-  arg[2] = a2;
-  arg[3] = a3;
-  arg[4] = a4;
+  int i;
+  for (i = 0; i < n_in; ++i) arg[i] = in[i];
   res[0] = out;
   return f(arg, res, iw_plant, w_plant, 0);
 }
@@ -79,7 +76,13 @@ int clgp_fmi_get_real(void *p, long k, double t, unsigned vr, double *value) {
     *value = m->x[vr - 1];
   } else if (vr == VR_A) {
     double ds = d_scale_at(m, k);
-    if (call(CLGP_MEASURE, m->x, m->x, &m->u_prev, &t, &ds, value)) *value = NAN;
+    const double *in[5];
+    in[0] = m->x; /* the true state, and the measured one (exact sensors) */
+    in[1] = m->x;
+    in[2] = &m->u_prev;
+    in[3] = &t;
+    in[4] = &ds;
+    if (call(CLGP_MEASURE, in, 5, value)) *value = NAN;
   } else if (vr < VR_D_SCALE) {
     *value = m->x0[vr - VR_X0];
   } else if (vr == VR_D_SCALE) {
@@ -121,6 +124,7 @@ int clgp_fmi_set_integer(void *p, int mode, unsigned vr, int value) {
 int clgp_fmi_model_step(void *p, long k, double t, const char **message) {
   model *m = (model *)p;
   double xn[CLGP_NX], u = m->u, ds = d_scale_at(m, k);
+  const double *in[4];
   int i;
 #if CLGP_SIM_DELAY > 0
   {
@@ -129,7 +133,11 @@ int clgp_fmi_model_step(void *p, long k, double t, const char **message) {
     u = u_now;
   }
 #endif
-  if (call(CLGP_PLANT_STEP, m->x, &u, &t, &ds, 0, xn)) {
+  in[0] = m->x;
+  in[1] = &u;
+  in[2] = &t;
+  in[3] = &ds;
+  if (call(CLGP_PLANT_STEP, in, 4, xn)) {
     *message = "the plant step failed";
     return CLGP_FMI_ERROR;
   }
