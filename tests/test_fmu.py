@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -12,12 +13,14 @@ import numpy as np
 import pytest
 
 from clgp_casadi import load_plant, simulate
+from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.cli import main
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.jit import find_compiler
+from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 
 fmpy = pytest.importorskip("fmpy", reason="the fmu extra (FMPy) is not installed")
@@ -66,9 +69,9 @@ class Slave:
         self.fmu.setReal([self.vr[n] for n in names], values)
 
 
-def co_simulate(project: Path, tmp: Path, K: int, suffix: str = ".fmu") -> dict[str, np.ndarray]:
+def co_simulate(project: Path, tmp: Path, K: int, suffix: str = ".fmu", name: str = PLANT) -> dict[str, np.ndarray]:
     """The master: Gauss-Seidel, plant outputs -> controller inputs -> u -> plant, then both step."""
-    ctrl, plant = (Slave(project / f"{PLANT}_{m}{suffix}", tmp) for m in ("controller", "plant"))
+    ctrl, plant = (Slave(project / f"{name}_{m}{suffix}", tmp) for m in ("controller", "plant"))
     dt = float(ctrl.md.defaultExperiment.stepSize)
     n = sum(v.causality == "output" and v.name.startswith("x[") for v in plant.md.modelVariables)
     xs = [f"x[{i + 1}]" for i in range(n)]
@@ -124,6 +127,35 @@ def test_co_simulation_reproduces_simulate_case_e(project: Path, tmp_path: Path)
     np.testing.assert_array_equal(got["X"], py.x)
     np.testing.assert_array_equal(got["W"], py.w)
     np.testing.assert_array_equal(got["U"], py.terms["u_applied"])
+
+
+@pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.SaturationWarning")  # the limit is meant to bite
+def test_limited_delayed_actuator_without_accel_sensor(tmp_path: Path) -> None:
+    """The other paths of the two FMUs: a third-order plant, clgp_step's actuator limits and
+    delay (the plant FMU's transport delay line), the observer instead of the a input."""
+    plant = load_plant("flexible_joint")
+    base = replace(SHORT, sensors=SensorSettings(accel="estimated"))
+    u = simulate(plant, "e", settings=base).u
+    s = replace(base, actuator=ActuatorSettings(u_max=0.5 * float(np.max(np.abs(u))), delay=2))
+    generate_controller(plant, tmp_path / "c", settings=s, deployment=Deployment(fmu=True))
+    py = simulate(plant, "e", settings=s)
+    assert py.metrics["saturated_fraction"] > 0.01  # the limit bites
+    got = co_simulate(tmp_path / "c", tmp_path, len(py.t) - 1, name="flexible_joint")
+    # the same C in the same order (as make sim): bit-identical
+    np.testing.assert_array_equal(got["X"], py.x)
+    np.testing.assert_array_equal(got["W"], py.w)
+
+
+def test_runtime_reference(tmp_path: Path) -> None:
+    """runtime_reference: the controller FMU feeds clgp_step r_ref from the generated reference."""
+    generate_controller(PLANT, tmp_path / "c", settings=SHORT, runtime_reference=True,
+                        deployment=Deployment(fmu=True))
+    py = simulate(load_plant(PLANT), "e", settings=SHORT)
+    got = co_simulate(tmp_path / "c", tmp_path, len(py.t) - 1)
+    # r_ref from the generated reference instead of r(t) inside the step: the same values up to
+    # the round-off of a differently ordered expression graph (as make sim's, tested there)
+    np.testing.assert_allclose(got["X"], py.x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got["W"], py.w, rtol=1e-9, atol=1e-12)
 
 
 def test_sources_rebuild_the_binary(project: Path, tmp_path: Path) -> None:
