@@ -204,7 +204,18 @@ def test_unsupported_combinations_are_refused_in_one_line(tmp_path: Path) -> Non
         generate_controller(PLANT, tmp_path / "a", compensator=comp, deployment=Deployment(fmu=True))
     with pytest.raises(ClgpError, match="^fmu: an FMU runs on the simulation host"):
         generate_controller(PLANT, tmp_path / "b", deployment=Deployment(fmu=True, target="cortex-m4f"))
-    assert not (tmp_path / "a").exists() or not any((tmp_path / "a").glob("*.fmu"))
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # refused before writing
+
+
+def test_without_fmpy_the_cli_says_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "fmpy" else real(name, *a))
+    assert main(["codegen", PLANT, "--out", str(tmp_path / "c"), "--fmu", "--T", "2", "--gp-points", "10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["clgp: error: fmu: needs the FMI 2.0 headers, which FMPy ships: pip install 'clgp-casadi[fmu]'"]
 
 
 def test_cli_fmu_writes_both(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
