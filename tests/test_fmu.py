@@ -180,6 +180,23 @@ def test_sources_rebuild_the_binary(project: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose(got["X"], ref["X"], rtol=0, atol=1e-12 * np.max(np.abs(ref["X"])))
 
 
+def test_outputs_before_and_at_a_step(project: Path, tmp_path: Path) -> None:
+    """During initialization u is 0 and w is w0; at t_k, w is w_k whether u was read or not."""
+    ctrl = Slave(project / f"{PLANT}_controller.fmu", tmp_path)
+    m = sum(v.name.startswith("w0[") for v in ctrl.md.modelVariables)
+    ws = [f"w[{j + 1}]" for j in range(m)]
+    w0 = [0.5] * m
+    ctrl.set([f"w0[{j + 1}]" for j in range(m)], w0)
+    assert ctrl.get("u") == [0.0] and ctrl.get(*ws) == w0
+    ctrl.set(["x[1]", "x[2]", "a"], [0.1, 0.0, 0.3])
+    ctrl.fmu.exitInitializationMode()
+    assert ctrl.get(*ws) == w0
+    ctrl.get("u")
+    assert ctrl.get(*ws) == w0  # still w_0: the step at t_0 used it
+    ctrl.fmu.doStep(0.0, float(ctrl.md.defaultExperiment.stepSize))
+    assert ctrl.get(*ws) != w0  # w_1: learning moved it
+
+
 def test_master_errors_are_fmi_errors(project: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ctrl = Slave(project / f"{PLANT}_controller.fmu", tmp_path)
     ctrl.fmu.exitInitializationMode()

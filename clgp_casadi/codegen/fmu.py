@@ -1,4 +1,4 @@
-"""FMI 2.0 co-simulation FMUs of a generated project: ``--fmu`` (docs/fmu.md).
+"""FMI 2.0 co-simulation FMUs of a generated project: ``--fmu`` (docs/tutorials/fmu.md).
 
 Two FMUs from the generated C, each a zip of ``modelDescription.xml`` (from the template
 ``c_templates/modelDescription.xml.in``), ``sources/`` (every C file it is built from) and
@@ -26,6 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.templates import render
@@ -60,9 +61,9 @@ class Variable:
         """The ``<ScalarVariable>`` element."""
         init = f' initial="{self.initial}"' if self.initial else ""
         start = "" if self.start is None else f' start="{_number(self.start)}"'
-        return (f'    <ScalarVariable name="{self.name}" valueReference="{self.vr}" causality="{self.causality}" '
-                f'variability="{self.variability}"{init} description="{self.description}">\n'
-                f"      <{self.type}{start}/>\n    </ScalarVariable>")
+        return (f'    <ScalarVariable name={quoteattr(self.name)} valueReference="{self.vr}" '
+                f'causality="{self.causality}" variability="{self.variability}"{init} '
+                f"description={quoteattr(self.description)}>\n      <{self.type}{start}/>\n    </ScalarVariable>")
 
 
 def _number(v: float | int) -> str:
@@ -165,8 +166,8 @@ def model_description(model: str, variables: list[Variable], sources: list[str],
         dep = "" if not deps or v.depends is None else f' dependencies="{" ".join(str(index[d]) for d in v.depends)}"'
         return f'      <Unknown index="{index[v.name]}"{dep}/>'
 
-    fields = dict(model=model, description=description, version=__version__, stop_time=repr(float(stop_time)),
-                  dt=repr(float(dt)), variables="\n".join(v.xml() for v in variables),
+    fields = dict(model=model, description=quoteattr(description)[1:-1], version=__version__,
+                  stop_time=repr(float(stop_time)), dt=repr(float(dt)), variables="\n".join(v.xml() for v in variables),
                   source_files="\n".join(f'      <File name="{s}"/>' for s in sources),
                   outputs="\n".join(unknown(v, True) for v in outputs),
                   initial_unknowns="\n".join(unknown(v, False) for v in outputs))

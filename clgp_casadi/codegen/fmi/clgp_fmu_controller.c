@@ -9,8 +9,8 @@
  *
  *   Real    0 .. n-1         x[i]     input      the measured state
  *   Real    n                a        input      the measured free acceleration
- *   Real    n + 1            u        output     the command for [t_k, t_k+1)
- *   Real    n + 2 + j        w[j+1]   output     the weights after the last step
+ *   Real    n + 1            u        output     the command for [t_k, t_k+1) (0 during initialization)
+ *   Real    n + 2 + j        w[j+1]   output     the weights w_k the step at t_k uses
  *   Real    n + 2 + m + j    w0[j+1]  parameter  the initial weights w(0) (default: the case's)
  *   Integer 0                status   output     the last clgp_step status (clgp_learner.h)
  *   Integer 1                faults   output     samples with a fault (u was the safe command)
@@ -28,7 +28,8 @@
 
 typedef struct {
   clgp_controller c;
-  double x[CLGP_NX], a, u, w0[CLGP_NW];
+  double x[CLGP_NX], a, u, w0[CLGP_NW], w_k[CLGP_NW];
+  int started; /* 1: initialization is over (clgp_init_config ran) */
   int stepped; /* 1: u_k was computed at this communication point */
   int status;
 } model;
@@ -50,12 +51,14 @@ int clgp_fmi_model_start(void *p, double t, const char **message) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   model *m = (model *)p;
   clgp_init_config(&m->c, &cfg, m->w0, m->x); /* x: the first measured state, as in clgp_sim_run */
+  m->started = 1;
   m->stepped = 0;
   m->status = CLGP_OK;
   return CLGP_FMI_OK;
 }
 
 static void step(model *m, double t) {
+  memcpy(m->w_k, m->c.w, sizeof(m->w_k)); /* the weights this step uses (the w output at t_k) */
 #if CLGP_RUNTIME_REFERENCE
   double r_ref[CLGP_NX + 1];
   const casadi_real *arg[CLGP_SIM_SZ_ARG > 1 ? CLGP_SIM_SZ_ARG : 1];
@@ -76,11 +79,11 @@ int clgp_fmi_get_real(void *p, long k, double t, unsigned vr, double *value) {
     *value = m->x[vr];
   } else if (vr == VR_A) {
     *value = m->a;
-  } else if (vr == VR_U) {
-    if (!m->stepped) step(m, t);
-    *value = m->u;
-  } else if (vr < VR_W0) {
-    *value = m->c.w[vr - VR_W];
+  } else if (vr == VR_U) { /* before the first sample (initialization): no command yet, 0 */
+    if (m->started && !m->stepped) step(m, t);
+    *value = m->started ? m->u : 0.0;
+  } else if (vr < VR_W0) { /* w_k: before the step at t_k, or saved by it */
+    *value = !m->started ? m->w0[vr - VR_W] : m->stepped ? m->w_k[vr - VR_W] : m->c.w[vr - VR_W];
   } else if (vr < VR_W0 + CLGP_NW) {
     *value = m->w0[vr - VR_W0];
   } else {
