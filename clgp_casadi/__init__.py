@@ -22,6 +22,7 @@ _EXPORTS = {
     "Reference": "clgp_casadi.reference", "design": "clgp_casadi.design", "Design": "clgp_casadi.design",
     # running the method
     "simulate": "clgp_casadi.simulation", "SimulationResult": "clgp_casadi.result",
+    "Controller": "clgp_casadi.user_loop",
     # settings
     "SimulationSettings": "clgp_casadi.simulation", "LawSettings": "clgp_casadi.control_law",
     "RobustSettings": "clgp_casadi.robustness", "StackSettings": "clgp_casadi.concurrent_learning",
@@ -36,7 +37,7 @@ _EXPORTS = {
     # errors
     "ClgpError": "clgp_casadi.errors", "SimulationDiverged": "clgp_casadi.errors",
 }
-__all__ = ["bundled_models", "CallbackCompensator", "CasadiMeanCompensator", "ClgpError", "Compensator",
+__all__ = ["bundled_models", "CallbackCompensator", "CasadiMeanCompensator", "ClgpError", "Compensator", "Controller",
     "design", "Design", "ExternalCompensator", "GaussianProcess", "generate_controller", "GPSchedule",
     "GPSettings", "LawSettings", "load_plant", "Plant", "Reference", "RobustSettings", "simulate",
     "SimulationDiverged", "SimulationResult", "SimulationSettings", "StackSettings", "VerificationReport",
@@ -65,4 +66,5 @@ if TYPE_CHECKING:  # what static checkers and IDEs see; at run time the names lo
     from clgp_casadi.result import SimulationResult
     from clgp_casadi.robustness import RobustSettings
     from clgp_casadi.simulation import SimulationSettings, simulate
+    from clgp_casadi.user_loop import Controller
     from clgp_casadi.verification.checks import VerificationReport, verify

@@ -28,6 +28,8 @@ Executor = Literal["dask", "process", "serial"]
 Target = Literal["host", "cortex-m4f", "cortex-m7"]
 #: The C type of every generated number.
 Real = Literal["double", "float"]
+#: Where Controller runs the learner: inside each step, or in the caller's Controller.learn().
+LearnMode = Literal["step", "background"]
 
 
 def check_choice(field: str, value: Any, literal: Any) -> Any:

@@ -151,8 +151,12 @@ class Plant:
     regressor : callable or SX
         ``phi``: a function of the state symbol (SX, length n) returning m scalar
         expressions, or a ready SX expression of ``x`` (then pass ``x``).
-    w_true : sequence of float
-        The true weights w* (length m), known to the simulator only.
+    w_true : sequence of float or None
+        The true weights w* (length m), known to the simulator only.  None makes a
+        control-only plant (a real or foreign plant, driven by
+        :class:`~clgp_casadi.user_loop.Controller`): it has no true dynamics, so
+        ``simulate``, ``verify`` and a generated project's ``make sim`` refuse it
+        (``w_true``, naming the control-only plant).
     disturbance : callable, SX, float or None
         ``d(x, t)``, the unknown environment, active from the disturbance phase on
         (a number is a constant disturbance).
@@ -174,7 +178,7 @@ class Plant:
     name: str
     order: int
     regressor: RegressorSpec
-    w_true: Sequence[float]
+    w_true: Sequence[float] | None
     disturbance: DisturbanceSpec = None
     # None (the default) makes __post_init__ create fresh symbols, so on a constructed Plant
     # ``x`` and ``t`` are always SX; the constructor's None is typed by the __init__ below.
@@ -184,12 +188,12 @@ class Plant:
     input_gain: GainSpec = None
     phi: ca.SX = field(init=False, repr=False, compare=False)
     d: ca.SX = field(init=False, repr=False, compare=False)
-    w_star: np.ndarray = field(init=False, repr=False, compare=False)
-    _free_acceleration: ca.Function = field(init=False, repr=False, compare=False)
+    _w_star: np.ndarray | None = field(init=False, repr=False, compare=False)
+    _free_acceleration: ca.Function | None = field(init=False, repr=False, compare=False)
     _gain: ca.Function | None = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, with x and t optional (test_plant checks it matches)
-        def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float],
+        def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float] | None,
                      disturbance: DisturbanceSpec = None, x: ca.SX | None = None, t: ca.SX | None = None,
                      description: str = "", input_gain: GainSpec = None) -> None: ...
 
@@ -217,7 +221,7 @@ class Plant:
             if d.numel() != 1:
                 raise ClgpError("disturbance", f"must be a scalar expression, got {d.numel()} entries")
             _check_free_symbols("disturbance", d, [x, t])
-        w = finite_vector("w_true", self.w_true, length=phi.numel())
+        w = None if self.w_true is None else finite_vector("w_true", self.w_true, length=phi.numel())
         _check_finite_on_box("regressor", phi, x, t, n)
         _check_finite_on_box("disturbance", d, x, t, n)
         object.__setattr__(self, "order", n)
@@ -225,11 +229,13 @@ class Plant:
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "phi", phi)
         object.__setattr__(self, "d", d)
-        object.__setattr__(self, "w_star", w)
-        d_scale = ca.SX.sym("d_scale")
-        a = ca.dot(ca.DM(w), phi) + d_scale * d
-        object.__setattr__(self, "_free_acceleration", ca.Function(
-            f"{self.name}_free_acceleration", [t, x, d_scale], [a], ["t", "x", "d_scale"], ["a"]))
+        object.__setattr__(self, "_w_star", w)
+        free = None
+        if w is not None:
+            d_scale = ca.SX.sym("d_scale")
+            a = ca.dot(ca.DM(w), phi) + d_scale * d
+            free = ca.Function(f"{self.name}_free_acceleration", [t, x, d_scale], [a], ["t", "x", "d_scale"], ["a"])
+        object.__setattr__(self, "_free_acceleration", free)
         object.__setattr__(self, "_gain", self._gain_function(x))
 
     def _gain_function(self, x: ca.SX) -> ca.Function | None:
@@ -261,6 +267,33 @@ class Plant:
             raise ClgpError(field_name, f"failed on symbolic input: {type(exc).__name__}: {exc}") from None
 
     @property
+    def control_only(self) -> bool:
+        """True for ``w_true=None``: no true dynamics, for the user's own loop only."""
+        return self._w_star is None
+
+    def require_true(self, what: str) -> None:
+        """Raise ``ClgpError("w_true", ...)`` if this is a control-only plant.
+
+        Parameters
+        ----------
+        what : str
+            What needs the true plant (``"simulate"``, ``"verify"``, ...), for the message.
+
+        Raises
+        ------
+        ClgpError
+            ``w_true: is None: <what> needs the true plant ...``.
+        """
+        if self._w_star is None:
+            raise ClgpError("w_true", f"is None: {what} needs the true plant; {self.name} is a control-only plant")
+
+    @property
+    def w_star(self) -> np.ndarray:
+        """The true weights w* (m); a control-only plant raises (:meth:`require_true`)."""
+        self.require_true("the true weights w*")
+        return cast(np.ndarray, self._w_star)
+
+    @property
     def m(self) -> int:
         """Number of regressor entries (unknown weights)."""
         return int(self.phi.numel())
@@ -279,8 +312,15 @@ class Plant:
         -------
         SX, MX or DM
             The scalar a, of the type of the arguments (CasADi Function call).
+
+        Raises
+        ------
+        ClgpError
+            ``w_true`` for a control-only plant (no true dynamics).
         """
-        return self._free_acceleration(t, x, d_scale)
+        if self._free_acceleration is None:
+            self.require_true("the free acceleration a")
+        return cast(ca.Function, self._free_acceleration)(t, x, d_scale)
 
     @property
     def has_input_gain(self) -> bool:

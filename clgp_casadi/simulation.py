@@ -98,8 +98,8 @@ def simulate(
     Raises
     ------
     ClgpError
-        Bad input (the field is named), an ablation with a Case object, or a compensator
-        for a case without GP compensation.
+        Bad input (the field is named), an ablation with a Case object, a compensator
+        for a case without GP compensation, or a control-only plant (``w_true=None``).
     SimulationDiverged
         With the time and state, if ``max |x_i|`` exceeds ``settings.divergence_bound``.
 
@@ -109,6 +109,7 @@ def simulate(
     """
     check_types(plant=(plant, Plant), case=(case, (str, Case)), design=(design, (Design, type(None))),
                 law=(law, LawSettings), settings=(settings, SimulationSettings))
+    plant.require_true("simulate")
     if ablation not in ("none", "gp-only", "robust-only"):
         raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
     settings.check_size(plant.order, plant.m)
