@@ -54,6 +54,8 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
     # the example's 10 s of learning leave 1.8 % predicted error; the test checks the dominant
     # weight to 1 % and the tracking error, not the whole parameter vector
     "tests/test_examples.py::test_simulate_user_plant": (CONVERGENCE,),
+    # 3 s runs with 2 s of learning: the test compares Controller with simulate, not how far they learned
+    "tests/test_user_loop.py::test_driving_the_toolkits_plant_reproduces_simulate": (CONVERGENCE,),
 }
 
 #: Files whose tests are all slow (C builds, the paper's 30 s runs, verification, campaigns,

@@ -357,6 +357,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
                               law=law, casadi_version=ca.CasadiMeta.version())
     with_learner = comp_fn is None  # the learner runs the online GP window
+    if with_learner:
+        plant.require_true("the learner project's make sim")
     plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else {}
     with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
         c_private = generate_source(emitted, name, Path(private))

@@ -196,6 +196,7 @@ def verify(
     """
     check_types(plant=(plant, Plant), design=(design, (Design, type(None))), box=(box, VerificationBox),
                 law=(law, LawSettings), settings=(settings, SimulationSettings))
+    plant.require_true("verify")
     if isinstance(cases, str):
         cases = tuple(c.strip() for c in cases.split(",") if c.strip())
     for c in cases if trajectories else ():
