@@ -137,7 +137,8 @@ class Controller:
         gain = plant.input_gain_function()
         self._gain = None if not plant.has_input_gain else gain
         self._started = False
-        self._status = StepStatus.OK
+        self._status = 0  # the last clgp_step's bits (an int in the loop, StepStatus outside)
+        self._learn_in_step = self.learn_mode == "step"
         self._learn_error = 0
         functions_c = project_files(st)["clgp_functions.c"]
         self.identity = _Identity(
@@ -204,10 +205,9 @@ class Controller:
                 raise ClgpError("accel", "must be None: settings.sensors.accel is 'estimated' (the observer)")
             a = 0.0
         lib = self._rt.lib
-        status = lib.clgp_step(self._cp, float(t), self._x, a, self._ubyref)
-        if self.learn_mode == "step":
+        self._status = lib.clgp_step(self._cp, t, self._x, a, self._ubyref)
+        if self._learn_in_step:
             self._learn_error = lib.clgp_learn(self._cp) or self._learn_error
-        self._status = StepStatus(status)
         return self._u.value
 
     def learn(self) -> int:
@@ -238,7 +238,7 @@ class Controller:
     @property
     def status(self) -> StepStatus:
         """The last step's status bits (:class:`StepStatus`)."""
-        return self._status
+        return StepStatus(self._status)
 
     @property
     def frozen(self) -> bool:
@@ -345,6 +345,6 @@ class Controller:
             raise ClgpError("path", f"{path}: the saved state is damaged (its checksum or size differs)")
         restore_state(ctrl._c, payload)
         ctrl._started = bool(header["started"])
-        ctrl._status = StepStatus(int(header["last_status"]))
+        ctrl._status = int(header["last_status"])
         ctrl._learn_error = int(header["learn_error"])
         return ctrl
