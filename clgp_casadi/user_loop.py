@@ -95,6 +95,9 @@ class Controller:
     w0 : array, optional
         Initial weights (default: zeros for a learning case; the case's fixed weights from
         ``w_true`` otherwise, so a control-only plant with a fixed-weight case needs it).
+    runtime_reference : bool
+        If True, :meth:`step` takes the reference at each sample, ``r=[r, r', ..., r^(n)]``
+        (an outer loop's output), instead of evaluating ``reference`` at t.
 
     Notes
     -----
@@ -105,7 +108,8 @@ class Controller:
 
     def __init__(self, plant: Plant, case: str | Case = "e", *, design: Design | None = None,
                  law: LawSettings = LawSettings(), settings: SimulationSettings = SimulationSettings(),
-                 reference: ReferenceSpec = None, learn: LearnMode = "step", w0: Any = None) -> None:
+                 reference: ReferenceSpec = None, learn: LearnMode = "step", w0: Any = None,
+                 runtime_reference: bool = False) -> None:
         check_types(plant=(plant, Plant), case=(case, (str, Case)), design=(design, (Design, type(None))),
                     law=(law, LawSettings), settings=(settings, SimulationSettings))
         self.learn_mode: LearnMode = check_choice("learn", learn, LearnMode)
@@ -124,12 +128,15 @@ class Controller:
         else:
             self._w0 = self.case.initial_weights(plant.w_star)
         cl = ControlLaw(plant, self.design, self.reference, law)
-        st = structure_of(cl, settings, with_plant=not plant.control_only)
+        self.runtime_reference = bool(runtime_reference)
+        st = structure_of(cl, settings, runtime_reference=self.runtime_reference, with_plant=not plant.control_only)
         self._rt: StepperLibrary = stepper_library(st)
         self._config = config_values(self.case, settings, n)
         self._c = self._rt.Controller()
         self._cp = ctypes.addressof(self._c)
         self._x = (ctypes.c_double * n)()
+        self._r = (ctypes.c_double * (n + 1))()
+        self._rv = np.ctypeslib.as_array(self._r)
         self._xv = np.ctypeslib.as_array(self._x)
         self._u = ctypes.c_double(0.0)
         self._ubyref = ctypes.byref(self._u)
@@ -159,7 +166,7 @@ class Controller:
         self._rt.lib.clgp_init_config(self._cp, ctypes.addressof(cfg), w0, self._x)
         self._started = True
 
-    def step(self, t: float, x: Any, accel: float | None = None) -> float:
+    def step(self, t: float, x: Any, accel: float | None = None, *, r: Any = None) -> float:
         """One sample of the learning controller: the command u_k to apply over [t_k, t_k + dt).
 
         ``a_k = accel - g(x_k) u_(k-1)`` (measured x_n'; with ``settings.sensors.accel =
@@ -176,6 +183,8 @@ class Controller:
             The measured state.
         accel : float, optional
             The measured x_n' at t (before u_k acts), required with measured acceleration.
+        r : array of n + 1 floats, optional
+            ``[r, r', ..., r^(n)]`` at t, required with ``runtime_reference`` (else refused).
 
         Returns
         -------
@@ -185,13 +194,23 @@ class Controller:
         Raises
         ------
         ClgpError
-            ``accel`` given in estimated mode or missing in measured mode; ``x`` of the wrong
-            length.
+            ``accel`` given in estimated mode or missing in measured mode; ``x`` or ``r`` of
+            the wrong length, or ``r`` given without (or missing with) ``runtime_reference``.
         """
         try:
             self._xv[:] = x
         except (ValueError, TypeError):
             raise ClgpError("x", f"must be {self.plant.order} numbers, got {x!r}") from None
+        if self.runtime_reference:
+            try:
+                if r is None:
+                    raise TypeError
+                self._rv[:] = r
+            except (ValueError, TypeError):
+                raise ClgpError("r", f"must be the {self.plant.order + 1} numbers [r, r', ...] (runtime_reference), "
+                                f"got {r!r}") from None
+        elif r is not None:
+            raise ClgpError("r", "is only taken with runtime_reference=True (the reference is r(t) here)")
         if not self._started:
             self._start()
         c = self._c
@@ -205,7 +224,7 @@ class Controller:
                 raise ClgpError("accel", "must be None: settings.sensors.accel is 'estimated' (the observer)")
             a = 0.0
         lib = self._rt.lib
-        self._status = lib.clgp_step(self._cp, t, self._x, a, self._ubyref)
+        self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, a, self._ubyref)
         if self._learn_in_step:
             self._learn_error = lib.clgp_learn(self._cp) or self._learn_error
         return self._u.value

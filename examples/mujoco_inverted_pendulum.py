@@ -27,12 +27,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from clgp_casadi import Controller, Plant, SimulationSettings
+from clgp_casadi import Controller, Plant, SimulationSettings, design
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.reference import Reference
 from clgp_casadi.sensing import SensorSettings
 
 AMPLITUDE = 0.02  # rad: the cart's excursion grows with it (module docstring)
+POLES = (-8.0, -10.0)  # the pole loop's error dynamics, well above the cart loop's
+CART_GAINS = (1.0, 2.0)  # k_p, k_d of the outer loop: x'' ~ -(k_p x + k_d x'), both poles at -1
 SETTINGS = SimulationSettings(T=30.0, dt=1e-3, sensors=SensorSettings(accel="estimated"),
                               actuator=ActuatorSettings(u_max=3.0))
 
@@ -77,26 +79,43 @@ def reference() -> Reference:
     return Reference(lambda t: AMPLITUDE * ca.sin(t), label="0.02 sin t")
 
 
-def run(case: str = "e", settings: SimulationSettings = SETTINGS, seed: int = 0) -> dict[str, Any]:
-    """``settings.T`` of the env at the controller's dt (MuJoCo's RK4, one step per sample)."""
+def run(case: str = "e", settings: SimulationSettings = SETTINGS, seed: int = 0,
+        cart: tuple[float, float] | None = CART_GAINS) -> dict[str, Any]:
+    """``settings.T`` of the env at the controller's dt (MuJoCo's RK4, one step per sample).
+
+    With ``cart = (k_p, k_d)`` the pole's reference at each sample is ``r(t) - (k_p x + k_d
+    x') / g`` (the outer loop that keeps the cart on the rail, ``runtime_reference``), its
+    derivatives those of r(t); ``cart=None`` is the pole-angle loop alone.
+    """
     import gymnasium as gym
 
     env = gym.make("InvertedPendulum-v5").unwrapped  # no TimeLimit / |theta| > 0.2 termination
     env.model.opt.timestep = settings.dt
     env.frame_skip = 1
     env.reset(seed=seed)
-    ctrl = Controller(make_plant(), case, settings=settings, reference=reference())
+    plant = make_plant()
+    ctrl = Controller(plant, case, settings=settings, design=design(plant, poles=POLES), reference=reference(),
+                      runtime_reference=cart is not None)
     K = settings.steps()
     t = np.arange(K + 1) * settings.dt
-    obs = env.unwrapped._get_obs()
-    X, U, W = np.zeros((K + 1, 4)), np.zeros(K), np.zeros((K + 1, 3))
+    obs = env._get_obs()
+    X, U, W, R = np.zeros((K + 1, 4)), np.zeros(K), np.zeros((K + 1, 3)), AMPLITUDE * np.sin(t)
     for k in range(K):
         X[k], W[k] = obs, ctrl.w
-        U[k] = ctrl.step(t[k], (obs[1], obs[3]))
+        if cart is None:
+            U[k] = ctrl.step(t[k], (obs[1], obs[3]))
+        else:
+            R[k] -= (cart[0] * obs[0] + cart[1] * obs[2]) / 9.81
+            # r', r'' of the sine alone: the slow correction's derivatives are left out (a
+            # one-sample difference of x' feeds u back into r' and destabilizes the loop)
+            r = (R[k], AMPLITUDE * np.cos(t[k]), -AMPLITUDE * np.sin(t[k]))
+            U[k] = ctrl.step(t[k], (obs[1], obs[3]), r=r)
         obs, *_ = env.step(np.array([U[k]]))
     X[K], W[K] = obs, ctrl.w
+    if cart is not None:
+        R[K] -= (cart[0] * obs[0] + cart[1] * obs[2]) / 9.81
     env.close()
-    return {"t": t, "x": X, "u": U, "w": W, "controller": ctrl}
+    return {"t": t, "x": X, "u": U, "w": W, "r": R, "controller": ctrl}
 
 
 def phase_errors(t: np.ndarray, y: np.ndarray, r: np.ndarray, edges: tuple[float, ...] = (0, 10, 20, 30)) -> list:
@@ -112,7 +131,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for case in argv or ["c", "e"]:
         r = run(case)
         t, X = r["t"], r["x"]
-        ph = phase_errors(t, X[:, 1], AMPLITUDE * np.sin(t))
+        ph = phase_errors(t, X[:, 1], r["r"])
         out[case] = {"phases": ph, "cart_max": float(np.abs(X[:, 0]).max()), "w": r["w"][-1].tolist(),
                      "u_max": float(np.abs(r["u"]).max())}
         print(f"case {case}: tracking per phase (% of {AMPLITUDE}): " + ", ".join(f"{p:.2f}" for p in ph)

@@ -200,3 +200,21 @@ def test_background_learning_runs_only_when_asked() -> None:
     with pytest.raises(ClgpError, match="learn"):
         Controller(plant, "b", settings=s, learn="thread")  # type: ignore[arg-type]
     assert LawSettings() == ctrl.law_settings
+
+
+def test_runtime_reference_matches_the_compiled_one() -> None:
+    plant = load_plant(PAPER)
+    s = _settings()
+    fixed = Controller(plant, "b", settings=s)
+    free = Controller(plant, "b", settings=s, runtime_reference=True)
+    for k in range(200):
+        t = k * s.dt
+        x = [0.3 * math.sin(t), 0.1 * math.cos(3 * t)]
+        r = [0.5 * math.sin(t), 0.5 * math.cos(t), -0.5 * math.sin(t)]  # the default 0.5 sin t and its derivatives
+        # the same law with r, r', r'' as inputs instead of generated from t: the two C
+        # functions round differently (sin/cos evaluated in C vs here), a few ulps of u
+        assert free.step(t, x, 0.2, r=r) == pytest.approx(fixed.step(t, x, 0.2), rel=1e-12, abs=1e-12)
+    with pytest.raises(ClgpError, match="^r:"):
+        free.step(0.2, [0.0, 0.0], 0.2)
+    with pytest.raises(ClgpError, match="^r:"):
+        fixed.step(0.2, [0.0, 0.0], 0.2, r=[0.0, 0.0, 0.0])
