@@ -34,6 +34,7 @@ nav:
   - Tutorials:
       - Define a plant: tutorials/define-a-plant.md
       - "From the ideal loop to a real one": tutorials/real-loop.md
+      - "The controller in your own loop": tutorials/user-loop.md
       - Reproduce the paper: reproduction.md
       - Generate and embed C: codegen.md
       - "Make, CMake and a bare-metal target": deploy.md

@@ -14,7 +14,7 @@ and ``u_k`` is the command to apply over [t_k, t_k + dt). The schedule of the ca
 (learning until ``learning_end``, GP data, refits) counts samples: the loop must call
 ``step`` once every ``settings.dt``. A non-finite x (or accel) is a fault: ``u_k`` is the
 safe command (the last finite u), learning stays frozen, and :attr:`Controller.status`
-names it. See docs/theory.md section 7 for the cases and docs/tutorials/user_loop.md.
+names it. See docs/theory.md section 7 for the cases and docs/tutorials/user-loop.md.
 """
 from __future__ import annotations
 

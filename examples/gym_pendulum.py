@@ -84,6 +84,35 @@ def phase_errors(t: np.ndarray, y: np.ndarray, r: np.ndarray, edges: tuple[float
     return out
 
 
+def figure(path: str) -> None:
+    """``path``: Pendulum-v1 in the loop beside ``simulate`` of the same model (w* = 15 given)."""
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from clgp_casadi import simulate
+
+    gym_run = run("e")
+    with warnings.catch_warnings():  # simulate's learning diagnostics are not this figure's subject
+        warnings.simplefilter("ignore")
+        sim = simulate(make_plant([W_STAR]), "e", settings=SETTINGS, reference=reference())
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.4))
+    for t, th, w, label in ((gym_run["t"], gym_run["x"][:, 0], gym_run["w"][:, 0], "gymnasium Pendulum-v1"),
+                            (sim.t, sim.x[:, 0], sim.w[:, 0], "simulate (same model)")):
+        axs[0].plot(t, 100 * np.abs(th - AMPLITUDE * np.sin(t)) / AMPLITUDE, lw=0.8, label=label)
+        axs[1].plot(t, w, lw=1.0, label=label)
+    axs[0].set(yscale="log", xlabel="t [s]", ylabel="|theta - r| [% of 0.2]", ylim=(1e-4, 1e3))
+    axs[1].axhline(W_STAR, color="k", ls=":", lw=1)
+    axs[1].set(xlabel="t [s]", ylabel="w (gravity weight)")
+    axs[0].legend(fontsize=8)
+    fig.suptitle("case e, accel estimated, |u| <= 2: the controller in gymnasium's loop and in simulate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     out = run(*(argv or []))
     t, th = out["t"], out["x"]
