@@ -48,8 +48,9 @@ def run(quick: bool = False) -> dict[str, Any]:
     for learn in ("step", "background"):
         for realtime in (True, False):
             r = ex.run(seconds, realtime=realtime, learn=learn)
-            rows.append({"learn": learn, "paced": "1 kHz" if realtime else "no", "samples": r["samples"], "median_us": r["median_us"],
-                         "p99_us": r["p99_us"], "max_us": r["max_us"], "missed": r["missed"], "fits": r["fits"]})
+            rows.append({"learn": learn, "paced": "1 kHz" if realtime else "no", "samples": r["samples"],
+                         "median_us": r["median_us"], "p99_us": r["p99_us"], "max_us": r["max_us"],
+                         "missed": r["missed"], "fits": r["fits"]})
     print(header("Controller.step in a Python loop (chowdhary2010, case e, N = 100, 1 kHz)"))
     print(format_table(rows, [("learn", "learner", "s"), ("paced", "paced", "s"), ("median_us", "median us", ".1f"),
                               ("p99_us", "p99 us", ".1f"), ("max_us", "max us", ".0f"), ("missed", "missed", "d")]))

@@ -18,7 +18,6 @@ from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.loading import load_plant
-from clgp_casadi.reference import as_reference
 from clgp_casadi.runtime.functions import plant_functions
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.user_loop import StepStatus

@@ -152,7 +152,7 @@ def stepper_library(st: Structure, directory: Path | None = None) -> StepperLibr
     lib = ctypes.CDLL(str(path))
     _declare(lib, st)
     ctl, cfg = controller_type(st), _config_type(st.n)
-    names = {f: t for f, t in ctl._fields_}
+    names = {f[0]: f[1] for f in ctl._fields_}
     for what, size in (("controller", ctypes.sizeof(ctl)), ("config", ctypes.sizeof(cfg)),
                        ("window", ctypes.sizeof(names["win"])), ("work", ctypes.sizeof(names["work"])),
                        ("stack", ctypes.sizeof(names["stack"]))):
