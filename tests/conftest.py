@@ -65,6 +65,7 @@ SLOW_FILES = (
     "tests/test_examples.py", "tests/test_parallel_reproduce.py", "tests/test_reproduction.py",
     "tests/test_sampled_loop.py", "tests/test_verification.py",
     "tests/test_fmu.py", "tests/test_cmake.py",  # FMU, CMake and make builds
+    "tests/test_user_loop.py", "tests/test_user_loop_gym.py",  # runtime builds, 3-30 s loops stepped from Python
     "tests/test_docs.py",  # the pages' commands and blocks (30 s runs, builds) and the figures' regeneration
 )
 #: Validation, symbolic and pure-function tests of those files (no build, no long run).

@@ -217,3 +217,18 @@ def test_runtime_reference_matches_the_compiled_one() -> None:
         free.step(0.2, [0.0, 0.0], 0.2)
     with pytest.raises(ClgpError, match="^r:"):
         fixed.step(0.2, [0.0, 0.0], 0.2, r=[0.0, 0.0, 0.0])
+
+
+def test_realtime_loop_example_runs_back_to_back() -> None:
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "examples" / "realtime_loop.py"
+    spec = importlib.util.spec_from_file_location("example_realtime_loop", path)
+    assert spec is not None and spec.loader is not None
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    for learn in ("step", "background"):
+        r = ex.run(0.5, realtime=False, learn=learn)
+        assert r["samples"] == 500 and r["times_s"].shape == (500,) and np.all(r["times_s"] > 0)
+        assert r["median_us"] <= r["p99_us"] <= r["max_us"]
+        assert r["w"] != [0.0, 0.0, 0.0]  # CL ran (the weights start at zero in case e)
