@@ -220,13 +220,9 @@ def test_runtime_reference_matches_the_compiled_one() -> None:
 
 
 def test_realtime_loop_example_runs_back_to_back() -> None:
-    import importlib.util
+    from test_user_loop_gym import _load  # tests/ is on sys.path (conftest)
 
-    path = Path(__file__).resolve().parent.parent / "examples" / "realtime_loop.py"
-    spec = importlib.util.spec_from_file_location("example_realtime_loop", path)
-    assert spec is not None and spec.loader is not None
-    ex = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ex)
+    ex = _load("realtime_loop")
     for learn in ("step", "background"):
         r = ex.run(0.5, realtime=False, learn=learn)
         assert r["samples"] == 500 and r["times_s"].shape == (500,) and np.all(r["times_s"] > 0)
