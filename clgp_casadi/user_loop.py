@@ -23,7 +23,7 @@ import enum
 import hashlib
 import json
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +38,10 @@ from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
 from clgp_casadi.runtime.binding import project_files, summary_of
 from clgp_casadi.runtime.config import config_values
+from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.runtime.stepper import StepperLibrary, restore_state, state_bytes, stepper_library
 from clgp_casadi.safe_output import atomic_write
 from clgp_casadi.settings import SimulationSettings
-from clgp_casadi.simulation import structure_of
 from clgp_casadi.versions import __version__
 
 __all__ = ["Controller", "StepStatus"]
@@ -102,8 +102,8 @@ class Controller:
     Notes
     -----
     The same library as ``simulate`` for the same law and settings (cached by content);
-    one controller of a law per process may step at a time (the generated functions' work
-    arrays are static).
+    one controller of a law per process may step at a time, and not while ``simulate``
+    runs the same law in another thread (the generated functions' work arrays are static).
     """
 
     def __init__(self, plant: Plant, case: str | Case = "e", *, design: Design | None = None,
@@ -147,7 +147,7 @@ class Controller:
         self._status = 0  # the last clgp_step's bits (an int in the loop, StepStatus outside)
         self._learn_in_step = self.learn_mode == "step"
         self._learn_error = 0
-        functions_c = project_files(st)["clgp_functions.c"]
+        functions_c = project_files(replace(st, sim_functions={}))["clgp_functions.c"]  # the law, not the plant
         self.identity = _Identity(
             plant=_sha(plant.name, n, plant.phi, gain.call([plant.x])[0]),
             law=hashlib.sha256(functions_c).hexdigest()[:32],

@@ -62,8 +62,9 @@ def controller_type(st: Structure) -> type[ctypes.Structure]:
                                      ("X_gp", _D * (N * n)), ("alpha_gp", _D * N), ("ell_gp", _D * n),
                                      ("sf2_gp", _D), ("n_gp", _I)])
     stack = _struct("clgp_stack", [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)),
-                                   ("Zty", _D * m), ("phi_last", _D * m), ("has_last", _I), ("lam_min", _D),
-                                   ("lam_max", _D), ("lam_valid", _I), ("recorded", _L), ("replaced", _L)])
+                                   ("Zty", _D * m), ("phi_last", _D * m), ("has_last", _I), ("eig", _D * m),
+                                   ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I), ("recorded", _L),
+                                   ("replaced", _L)])
     window = _struct("clgp_window", [("X", _D * (N * n)), ("y", _D * N), ("size", _I), ("L", _D * (N * N)),
                                      ("factored", _I), ("ell", _D * n), ("sf2", _D), ("sn2", _D), ("jitter", _D),
                                      ("alpha", _D * N), ("theta", _D * (n + 2)), ("has_theta", _I)])
