@@ -209,7 +209,8 @@ class SimulationResult:
         t = np.arange(K + 1) * dt
         x_ref = XREF
         e = x_ref - X
-        terms = {name: LOG[:, i].copy() for i, name in enumerate(LOG_FIELDS)}
+        # views of the columns (contiguous: the run records LOG column-major), not copies
+        terms = {name: LOG[:, i] for i, name in enumerate(LOG_FIELDS)}
         amplitude = float(np.max(np.abs(x_ref[:, 0]))) or 1.0
         track = 100.0 * np.abs(e[:, 0]) / amplitude
         t_end = t[-1]

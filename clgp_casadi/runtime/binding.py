@@ -66,7 +66,8 @@ def _ptr(a: np.ndarray | None, ctype: type = ctypes.c_double) -> ctypes._Pointer
 class RunArrays:
     """What one closed-loop run recorded (row k is sample k; ``k_stop`` rows are valid).
 
-    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS)),
+    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS),
+    column-major),
     ``PHI`` (K x m) phi(x_meas), ``XREF`` (K+1 x n) the reference state x_ref(t_k); stack
     events ``events_k`` (the sample after which the stack changed) with ``events_lambda``
     (lambda_min, lambda_max of Z^T Z then); the stack at the end of learning
@@ -188,7 +189,8 @@ class RuntimeLibrary:
             else:
                 setattr(cfg, name, v)
         X, W = np.zeros((K + 1, n)), np.zeros((K + 1, m))
-        LOG, PHI, XREF = np.zeros((K, len(LOG_FIELDS))), np.zeros((K, m)), np.zeros((K + 1, n))
+        # LOG column-major, as clgp_sim_run writes it: each term is a contiguous column
+        LOG, PHI, XREF = np.zeros((K, len(LOG_FIELDS)), order="F"), np.zeros((K, m)), np.zeros((K + 1, n))
         cap = max(int(config["k_learn_end"]), 1)  # type: ignore[arg-type]
         ev_k, ev_lam = np.zeros(cap, dtype=np.int_), np.zeros((cap, 2))
         Z_end, y_end = np.zeros((p, m)), np.zeros(p)

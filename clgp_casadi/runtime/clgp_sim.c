@@ -116,7 +116,8 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
     if (run->X) memcpy(run->X + (k + 1) * CLGP_NX, x, sizeof(x));
     if (run->W) memcpy(run->W + (k + 1) * CLGP_NW, c->w, sizeof(c->w));
-    if (run->LOG) memcpy(run->LOG + k * CLGP_NLOG, c->log, sizeof(c->log));
+    if (run->LOG) /* column-major: each term contiguous over the run */
+      for (i = 0; i < CLGP_NLOG; ++i) run->LOG[i * K + k] = c->log[i];
     if (run->PHI) memcpy(run->PHI + k * CLGP_NW, c->phi, sizeof(c->phi));
     if (status != 0) {
       run->status = CLGP_RUN_LEARNER;

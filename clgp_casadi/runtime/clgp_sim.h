@@ -45,7 +45,7 @@ typedef struct {
   /* outputs (row-major); any may be NULL */
   double *X;            /* (K + 1) x NX true states */
   double *W;            /* (K + 1) x NW weights */
-  double *LOG;          /* K x CLGP_NLOG, clgp_step's log */
+  double *LOG;          /* K x CLGP_NLOG column-major (term i of sample k at i K + k), clgp_step's log */
   double *PHI;          /* K x NW, phi(x_meas) */
   double *XREF;         /* (K + 1) x NX, the reference r, r', ..., r^(n-1) at t_k */
   long *ev_k;           /* stack events: sample k + 1 after which the stack changed */

@@ -38,8 +38,9 @@ static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
 static const double phase_hi[3] = CLGP_SIM_PHASE_HI;
 static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
 
-/* NumPy .npy v1.0: a 2-D float64 little-endian array, C order. 0 on success. */
-static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
+/* NumPy .npy v1.0: a 2-D float64 little-endian array, C order (or Fortran order: column-major
+ * data, as clgp_sim_run writes LOG). 0 on success. */
+static int write_npy_order(const char *dir, const char *name, const double *a, long rows, long cols, int fortran) {
   char path[4096], header[128];
   FILE *f;
   size_t len;
@@ -47,8 +48,8 @@ static int write_npy(const char *dir, const char *name, const double *a, long ro
   if (snprintf(path, sizeof(path), "%s/%s.npy", dir, name) >= (int)sizeof(path)) return -1;
   f = fopen(path, "wb");
   if (!f) return -1;
-  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f8', 'fortran_order': False, 'shape': (%ld, %ld), }",
-                         rows, cols);
+  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f8', 'fortran_order': %s, 'shape': (%ld, %ld), }",
+                         fortran ? "True" : "False", rows, cols);
   pad = (int)(64 - (10 + len + 1) % 64) % 64;
   fwrite("\x93NUMPY\x01\x00", 1, 8, f);
   fputc((int)((len + (size_t)pad + 1) & 0xff), f);
@@ -58,6 +59,10 @@ static int write_npy(const char *dir, const char *name, const double *a, long ro
   fputc('\n', f);
   fwrite(a, sizeof(double), (size_t)(rows * cols), f);
   return fclose(f) == 0 ? 0 : -1;
+}
+
+static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
+  return write_npy_order(dir, name, a, rows, cols, 0);
 }
 
 /* The recorded run: the arrays as .npy, the counters as run.json. 0 on success. */
@@ -71,7 +76,7 @@ static int write_run(const char *dir, const clgp_run *run, const double *summary
     ev_rows[3 * i + 2] = ev_lam[2 * i + 1];
   }
   if (write_npy(dir, "X", X, run->K + 1, CLGP_NX) || write_npy(dir, "W", W, run->K + 1, CLGP_NW) ||
-      write_npy(dir, "LOG", LOG, run->K, CLGP_NLOG) || write_npy(dir, "PHI", PHI, run->K, CLGP_NW) ||
+      write_npy_order(dir, "LOG", LOG, run->K, CLGP_NLOG, 1) || write_npy(dir, "PHI", PHI, run->K, CLGP_NW) ||
       write_npy(dir, "XREF", XREF, run->K + 1, CLGP_NX) || write_npy(dir, "EV", ev_rows, n_ev, 3) ||
       write_npy(dir, "Z", Z_end, CLGP_NSTACK, CLGP_NW) || write_npy(dir, "Y", y_end, CLGP_NSTACK, 1))
     return -1;
