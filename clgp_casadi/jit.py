@@ -59,10 +59,10 @@ def find_compiler(compiler: str = "gcc") -> str | None:
 
 
 def generate_source(functions: Sequence[ca.Function], name: str, directory: Path, *,
-                    with_jacobians: bool = False) -> Path:
+                    with_jacobians: bool = False, real: str = "double") -> Path:
     """Write ``functions`` into ``directory/{name}.c`` and ``{name}.h``; return the C path.
 
-    Uses ``ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": "double"})``
+    Uses ``ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": real})``
     and ``generate(prefix)`` with an explicit directory prefix (no chdir). With
     ``with_jacobians``, each ``f.jacobian()`` (named ``jac_{f}``) is emitted too, which is
     what lets ``ca.external`` differentiate the loaded ``f`` once.
@@ -77,6 +77,8 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
         Output directory (created if missing).
     with_jacobians : bool, optional
         Also generate each Function's Jacobian (default False).
+    real : {"double", "float"}, optional
+        The C type ``casadi_real`` of every number (default double).
 
     Returns
     -------
@@ -97,7 +99,9 @@ def generate_source(functions: Sequence[ca.Function], name: str, directory: Path
         raise ClgpError("functions", f"names must be unique, got {fnames}")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": "double"})
+    if real not in ("double", "float"):
+        raise ClgpError("real", f"must be double or float, got {real!r}")
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": real})
     for f in functions:
         gen.add(f)
         if with_jacobians:

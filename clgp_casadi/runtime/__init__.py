@@ -13,8 +13,8 @@ from __future__ import annotations
 from importlib import resources
 
 #: The runtime's C files, as shipped in the package.
-RUNTIME_FILES: tuple[str, ...] = ("clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c", "clgp_learner.h",
-                                   "clgp_learner.c", "clgp_sim.h", "clgp_sim.c", "clgp_sim_main.c")
+RUNTIME_FILES: tuple[str, ...] = ("clgp_real.h", "clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c",
+                                   "clgp_learner.h", "clgp_learner.c", "clgp_sim.h", "clgp_sim.c", "clgp_sim_main.c")
 #: The runtime's translation units of the library ``simulate`` calls (all but the sim's main).
 LIBRARY_SOURCES: tuple[str, ...] = ("clgp_linalg.c", "clgp_stack.c", "clgp_learner.c", "clgp_sim.c")
 

@@ -18,11 +18,11 @@ static casadi_real w_step[CLGP_SZ_W], w_learn[CLGP_SZ_W];
 /* ---- GP window (docs/theory.md, "Online GP") ------------------------------------------- */
 
 /* k(x, x2) from the generated kernel (the one CasADi SE kernel), with the given work arrays. */
-static double kernel_in(const double *x, const double *x2, const double *ell, double sf2, casadi_int *iw,
+static clgp_real kernel_in(const clgp_real *x, const clgp_real *x2, const clgp_real *ell, clgp_real sf2, casadi_int *iw,
                         casadi_real *w) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
-  double k;
+  clgp_real k;
   arg[0] = x;
   arg[1] = x2;
   arg[2] = ell;
@@ -32,15 +32,15 @@ static double kernel_in(const double *x, const double *x2, const double *ell, do
   return k;
 }
 
-static double kernel(const double *x, const double *x2, const double *ell, double sf2) {
+static clgp_real kernel(const clgp_real *x, const clgp_real *x2, const clgp_real *ell, clgp_real sf2) {
   return kernel_in(x, x2, ell, sf2, iw_learn, w_learn);
 }
 
 /* The posterior mean mu(x) = sum_j alpha_j k(x, X_j) over the n rows of X (row-major, NX
  * columns), with the step's work arrays (called from clgp_step). */
-double clgp_window_mean(const double *X, const double *alpha, int n, const double *ell, double sf2,
-                        const double *x) {
-  double mu = 0.0;
+clgp_real clgp_window_mean(const clgp_real *X, const clgp_real *alpha, int n, const clgp_real *ell, clgp_real sf2,
+                        const clgp_real *x) {
+  clgp_real mu = 0.0;
   int j;
   for (j = 0; j < n; ++j) mu += alpha[j] * kernel_in(x, X + j * NX, ell, sf2, iw_step, w_step);
   return mu;
@@ -50,13 +50,15 @@ void clgp_window_init(clgp_window *g) { memset(g, 0, sizeof(*g)); }
 
 /* L + (noise + j) I factorizable: the jitter loop of gp.regression.cholesky_with_jitter.
  * K holds the kernel matrix without noise (n x n, leading dimension NGP); the factor goes
- * to L. Returns 0 (jitter in *jitter) or -1 for a non-finite K. */
-static int cholesky_with_jitter(const double *K, int n, double noise, double *L, double *jitter) {
-  double scale = 1e-300, j = *jitter > 0.0 ? *jitter : 0.0;
+ * to L. Returns 0 (jitter in *jitter), -1 for a non-finite K, or CLGP_ERR_PRECISION for one
+ * that needs a jitter above CLGP_JITTER_MAX max diag K (clgp_real.h: 10 in double, 1 % in
+ * float): a window that cannot be factored in clgp_real. */
+static int cholesky_with_jitter(const clgp_real *K, int n, clgp_real noise, clgp_real *L, clgp_real *jitter) {
+  clgp_real scale = CLGP_TINY, j = *jitter > 0.0 ? *jitter : 0.0;
   int a, b;
   for (a = 0; a < n; ++a) {
-    if (!(fabs(K[a * NGP + a]) < HUGE_VAL)) return -1;
-    if (fabs(K[a * NGP + a]) > scale) scale = fabs(K[a * NGP + a]);
+    if (!(CLGP_FABS(K[a * NGP + a]) < CLGP_HUGE)) return -1;
+    if (CLGP_FABS(K[a * NGP + a]) > scale) scale = CLGP_FABS(K[a * NGP + a]);
   }
   for (;;) {
     for (a = 0; a < n; ++a)
@@ -65,19 +67,19 @@ static int cholesky_with_jitter(const double *K, int n, double noise, double *L,
       *jitter = j;
       return 0;
     }
-    if (j > 10.0 * scale) return -1;
-    j = 10.0 * j > 1e-12 * scale ? 10.0 * j : 1e-12 * scale;
+    if (j > CLGP_JITTER_MAX * scale) return CLGP_ERR_PRECISION;
+    j = 10.0 * j > CLGP_JITTER_STEP * scale ? 10.0 * j : CLGP_JITTER_STEP * scale;
   }
 }
 
 /* Full factorization of the window plus (optionally) one more point xnew. */
-static int refactor(clgp_window *g, const double *xnew, double *K) {
+static int refactor(clgp_window *g, const clgp_real *xnew, clgp_real *K) {
   int n = g->size + (xnew ? 1 : 0), a, b;
   for (a = 0; a < n; ++a) {
-    const double *xa = a < g->size ? g->X + a * NX : xnew;
+    const clgp_real *xa = a < g->size ? g->X + a * NX : xnew;
     for (b = 0; b <= a; ++b) {
-      const double *xb = b < g->size ? g->X + b * NX : xnew;
-      double kab = kernel(xa, xb, g->ell, g->sf2);
+      const clgp_real *xb = b < g->size ? g->X + b * NX : xnew;
+      clgp_real kab = kernel(xa, xb, g->ell, g->sf2);
       K[a * NGP + b] = kab;
       K[b * NGP + a] = kab;
     }
@@ -86,7 +88,7 @@ static int refactor(clgp_window *g, const double *xnew, double *K) {
 }
 
 static void drop_oldest(clgp_window *g) {
-  double v[NGP];
+  clgp_real v[NGP];
   int i, j, n = g->size - 1;
   if (g->factored) {
     for (i = 0; i < n; ++i) v[i] = g->L[(i + 1) * NGP];
@@ -96,36 +98,37 @@ static void drop_oldest(clgp_window *g) {
     for (j = 0; j <= n; ++j) g->L[n * NGP + j] = 0.0;
     clgp_chol_update(g->L, n, NGP, v);
   }
-  memmove(g->X, g->X + NX, sizeof(double) * (size_t)(n * NX));
-  memmove(g->y, g->y + 1, sizeof(double) * (size_t)n);
+  memmove(g->X, g->X + NX, sizeof(clgp_real) * (size_t)(n * NX));
+  memmove(g->y, g->y + 1, sizeof(clgp_real) * (size_t)n);
   g->size = n;
 }
 
 /* Append (x, y), dropping the oldest point when full; O(N^2) once factored (wk: scratch
  * of the rare full refactorization when a pivot loses accuracy). */
-int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y) {
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const clgp_real *x, clgp_real y) {
   int i, n;
   if (g->size == NGP) drop_oldest(g);
   n = g->size;
   if (g->factored) {
-    double noise = g->sn2 + g->jitter, kss = kernel(x, x, g->ell, g->sf2), d2;
+    clgp_real noise = g->sn2 + g->jitter, kss = kernel(x, x, g->ell, g->sf2), d2;
     if (n == 0) {
-      g->L[0] = sqrt(kss + noise);
+      g->L[0] = CLGP_SQRT(kss + noise);
     } else {
-      double l[NGP];
+      clgp_real l[NGP];
       for (i = 0; i < n; ++i) l[i] = kernel(g->X + i * NX, x, g->ell, g->sf2);
       clgp_solve_lower(g->L, n, NGP, l);
       d2 = kss + noise;
       for (i = 0; i < n; ++i) d2 -= l[i] * l[i];
       if (!(d2 >= 0.5 * noise)) { /* accuracy lost: refactor */
-        if (refactor(g, x, wk->K) != 0) return -1;
+        int rc = refactor(g, x, wk->K);
+        if (rc != 0) return rc;
       } else {
         for (i = 0; i < n; ++i) g->L[n * NGP + i] = l[i];
-        g->L[n * NGP + n] = sqrt(d2);
+        g->L[n * NGP + n] = CLGP_SQRT(d2);
       }
     }
   }
-  memcpy(g->X + n * NX, x, sizeof(double) * NX);
+  memcpy(g->X + n * NX, x, sizeof(clgp_real) * NX);
   g->y[n] = y;
   g->size = n + 1;
   return 0;
@@ -133,7 +136,7 @@ int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double
 
 /* alpha = (K + (sn2 + jitter) I)^-1 y by two triangular solves. */
 void clgp_window_alpha(clgp_window *g) {
-  memcpy(g->alpha, g->y, sizeof(double) * (size_t)g->size);
+  memcpy(g->alpha, g->y, sizeof(clgp_real) * (size_t)g->size);
   clgp_solve_lower(g->L, g->size, NGP, g->alpha);
   clgp_solve_upper_t(g->L, g->size, NGP, g->alpha);
 }
@@ -142,13 +145,13 @@ void clgp_window_alpha(clgp_window *g) {
  * theta = [log ell_1..n, log sf2, log sn2], K + (sn2 + jitter) I = L L^T in wk->A,
  * alpha in wk->alpha; grad_j = 1/2 sum_ab (alpha_a alpha_b - Ky^-1_ab) dK_ab/dtheta_j with
  * dK/dtheta from the generated kernel gradient. grad may be NULL. */
-double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk,
-                   double jitter) {
+clgp_real clgp_gp_lml(const clgp_window *g, const clgp_real *theta, clgp_real *grad, clgp_refit_work *wk,
+                   clgp_real jitter) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
-  double d[NX], kg[NX + 1], k, lml, sn2 = exp(theta[NX + 1]);
+  clgp_real d[NX], kg[NX + 1], k, lml, sn2 = CLGP_EXP(theta[NX + 1]);
   int N = g->size, a, b, i, j;
-  const double log_sf2 = theta[NX];
+  const clgp_real log_sf2 = theta[NX];
   arg[0] = d;
   arg[1] = theta;
   arg[2] = &log_sf2;
@@ -165,18 +168,18 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   for (a = 0; a < N; ++a)
     for (b = 0; b < N; ++b) wk->A[a * NGP + b] = wk->K[a * NGP + b] + (a == b ? sn2 + jitter : 0.0);
   if (clgp_chol(wk->A, N, NGP) != 0 && cholesky_with_jitter(wk->K, N, sn2, wk->A, &jitter) != 0)
-    return -HUGE_VAL;
-  memcpy(wk->alpha, g->y, sizeof(double) * (size_t)N);
+    return -CLGP_HUGE;
+  memcpy(wk->alpha, g->y, sizeof(clgp_real) * (size_t)N);
   clgp_solve_lower(wk->A, N, NGP, wk->alpha);
   clgp_solve_upper_t(wk->A, N, NGP, wk->alpha);
-  lml = -0.5 * (double)N * log(2.0 * 3.14159265358979323846);
-  for (a = 0; a < N; ++a) lml += -0.5 * g->y[a] * wk->alpha[a] - log(wk->A[a * NGP + a]);
+  lml = -0.5 * (clgp_real)N * CLGP_LOG(2.0 * 3.14159265358979323846);
+  for (a = 0; a < N; ++a) lml += -0.5 * g->y[a] * wk->alpha[a] - CLGP_LOG(wk->A[a * NGP + a]);
   if (!grad) return lml;
   /* Ky^-1 = L^-T L^-1; the inverse of L is stored transposed in K (K is free now) */
   for (j = 0; j < N; ++j) { /* column j of L^-1 */
     for (i = 0; i < N; ++i) wk->tmp[i] = (i == j) ? 1.0 : 0.0;
     for (i = j; i < N; ++i) {
-      double v = wk->tmp[i];
+      clgp_real v = wk->tmp[i];
       int q;
       for (q = j; q < i; ++q) v -= wk->A[i * NGP + q] * wk->tmp[q];
       wk->tmp[i] = v / wk->A[i * NGP + i];
@@ -186,10 +189,10 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
   /* Kinv_ab = sum_q Linv_qa Linv_qb over q >= max(a, b): rows a and b of L^-T, contiguous */
   for (i = 0; i < NTHETA; ++i) grad[i] = 0.0;
   {
-    double tr = 0.0, aa = 0.0;
+    clgp_real tr = 0.0, aa = 0.0;
     for (a = 0; a < N; ++a)
       for (b = a; b < N; ++b) {
-        double kinv = 0.0, v;
+        clgp_real kinv = 0.0, v;
         int q;
         for (q = b; q < N; ++q) kinv += wk->K[a * NGP + q] * wk->K[b * NGP + q];
         if (a == b) tr += kinv;
@@ -209,36 +212,36 @@ double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp
 #define LS_MAX 30
 
 /* Projected gradient of f = -lml on the box: 0 where a bound is active. */
-static double projected_norm(const double *x, const double *g, const double *lo, const double *hi) {
-  double m = 0.0;
+static clgp_real projected_norm(const clgp_real *x, const clgp_real *g, const clgp_real *lo, const clgp_real *hi) {
+  clgp_real m = 0.0;
   int i;
   for (i = 0; i < NTHETA; ++i) {
-    double pg = g[i];
+    clgp_real pg = g[i];
     if ((x[i] <= lo[i] && pg > 0.0) || (x[i] >= hi[i] && pg < 0.0)) pg = 0.0;
-    if (fabs(pg) > m) m = fabs(pg);
+    if (CLGP_FABS(pg) > m) m = CLGP_FABS(pg);
   }
   return m;
 }
 
 /* Minimize f = -lml from x (in place) by projected BFGS with Armijo backtracking on the box
  * [lo, hi]; the inverse-Hessian estimate starts as the identity, scaled by s^T y / y^T y
- * after the first step (Nocedal & Wright, eq. 6.20). Returns the final f (HUGE_VAL if the
+ * after the first step (Nocedal & Wright, eq. 6.20). Returns the final f (CLGP_HUGE if the
  * start cannot be evaluated). */
-static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, double *x,
-                             const double *lo, const double *hi, long *evaluations, long *iterations) {
-  double gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], s[NTHETA], yv[NTHETA], H[NTHETA * NTHETA];
-  double Hy[NTHETA], f, fn = 0.0;
+static clgp_real projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, clgp_real *x,
+                             const clgp_real *lo, const clgp_real *hi, long *evaluations, long *iterations) {
+  clgp_real gr[NTHETA], xn[NTHETA], gn[NTHETA], p[NTHETA], s[NTHETA], yv[NTHETA], H[NTHETA * NTHETA];
+  clgp_real Hy[NTHETA], f, fn = 0.0;
   int i, j, ls, free_[NTHETA], scaled = 0;
   long it;
   for (i = 0; i < NTHETA; ++i) x[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
   f = -clgp_gp_lml(g, x, gr, wk, cfg->gp_jitter);
   *evaluations += 1;
-  if (!(f < HUGE_VAL)) return HUGE_VAL;
+  if (!(f < CLGP_HUGE)) return CLGP_HUGE;
   for (i = 0; i < NTHETA; ++i) gr[i] = -gr[i];
   for (i = 0; i < NTHETA * NTHETA; ++i) H[i] = 0.0;
   for (i = 0; i < NTHETA; ++i) H[i * NTHETA + i] = 1.0;
   for (it = 0; it < cfg->refit_maxiter; ++it) {
-    double slope = 0.0, pmax = 0.0, t = 1.0, sy = 0.0, yHy = 0.0;
+    clgp_real slope = 0.0, pmax = 0.0, t = 1.0, sy = 0.0, yHy = 0.0;
     if (projected_norm(x, gr, lo, hi) < cfg->refit_gtol) break;
     for (i = 0; i < NTHETA; ++i) free_[i] = !((x[i] <= lo[i] && gr[i] > 0.0) || (x[i] >= hi[i] && gr[i] < 0.0));
     for (i = 0; i < NTHETA; ++i) {
@@ -256,23 +259,23 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
       }
     }
     for (i = 0; i < NTHETA; ++i)
-      if (fabs(p[i]) > pmax) pmax = fabs(p[i]);
+      if (CLGP_FABS(p[i]) > pmax) pmax = CLGP_FABS(p[i]);
     if (pmax > 1.0) t = 1.0 / pmax; /* at most one e-fold per hyperparameter and step */
     for (ls = 0; ls < LS_MAX; ++ls) {
-      double dec = 0.0;
+      clgp_real dec = 0.0;
       for (i = 0; i < NTHETA; ++i) {
         xn[i] = x[i] + t * p[i];
         xn[i] = xn[i] < lo[i] ? lo[i] : (xn[i] > hi[i] ? hi[i] : xn[i]);
         dec += gr[i] * (xn[i] - x[i]);
       }
       /* the first-order decrease of this step is below the relative tolerance: converged */
-      if (-dec <= cfg->refit_ftol * (fabs(f) > 1.0 ? fabs(f) : 1.0)) {
+      if (-dec <= cfg->refit_ftol * (CLGP_FABS(f) > 1.0 ? CLGP_FABS(f) : 1.0)) {
         ls = LS_MAX;
         break;
       }
       fn = -clgp_gp_lml(g, xn, gn, wk, cfg->gp_jitter);
       *evaluations += 1;
-      if (fn < HUGE_VAL && fn <= f + 1e-4 * dec) break;
+      if (fn < CLGP_HUGE && fn <= f + 1e-4 * dec) break;
       t *= 0.5;
     }
     *iterations += 1;
@@ -285,7 +288,7 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
     }
     if (sy > 1e-12) { /* BFGS update of the inverse Hessian */
       if (!scaled) { /* the first step fixes the scale of the identity start */
-        double yy = 0.0;
+        clgp_real yy = 0.0;
         for (i = 0; i < NTHETA; ++i) yy += yv[i] * yv[i];
         for (i = 0; i < NTHETA * NTHETA; ++i) H[i] *= sy / yy;
         scaled = 1;
@@ -300,7 +303,7 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
           H[i * NTHETA + j] += (sy + yHy) * s[i] * s[j] / (sy * sy) - (Hy[i] * s[j] + s[i] * Hy[j]) / sy;
     }
     {
-      double scale = fabs(f) > fabs(fn) ? fabs(f) : fabs(fn);
+      clgp_real scale = CLGP_FABS(f) > CLGP_FABS(fn) ? CLGP_FABS(f) : CLGP_FABS(fn);
       int done = (f - fn) <= cfg->refit_ftol * (scale > 1.0 ? scale : 1.0);
       memcpy(x, xn, sizeof(xn));
       memcpy(gr, gn, sizeof(gn));
@@ -319,8 +322,8 @@ static double projected_bfgs(const clgp_window *g, clgp_refit_work *wk, const cl
  * theta = [log ell_1..n, log sf2, log sn2]. With cfg->fixed_hyper the fixed values are used (a budgeted GP: one factorization). */
 int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
                       long *iterations) {
-  double lo[NTHETA], hi[NTHETA], x[NTHETA], x0[NTHETA], best_x[NTHETA], best_f = HUGE_VAL;
-  double mean, var, sf2g;
+  clgp_real lo[NTHETA], hi[NTHETA], x[NTHETA], x0[NTHETA], best_x[NTHETA], best_f = CLGP_HUGE;
+  clgp_real mean, var, sf2g;
   int N = g->size, i, j, start;
   if (N < 2) return -2;
   if (cfg->fixed_hyper) {
@@ -343,15 +346,15 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
       for (j = 0; j < N; ++j) mean += g->X[j * NX + i];
       mean /= N;
       for (j = 0; j < N; ++j) var += (g->X[j * NX + i] - mean) * (g->X[j * NX + i] - mean);
-      var = sqrt(var / N);
-      x0[i] = log(var > 0.0 ? var : 1.0);
+      var = CLGP_SQRT(var / N);
+      x0[i] = CLGP_LOG(var > 0.0 ? var : 1.0);
     }
     sf2g = 0.0;
     for (j = 0; j < N; ++j) sf2g += g->y[j] * g->y[j];
     sf2g /= N;
     if (sf2g == 0.0) sf2g = 1.0;
-    x0[NX] = log(sf2g);
-    x0[NX + 1] = log(1e-2 * sf2g);
+    x0[NX] = CLGP_LOG(sf2g);
+    x0[NX + 1] = CLGP_LOG(1e-2 * sf2g);
     memcpy(best_x, x0, sizeof(best_x));
     if (cfg->warm_start && g->has_theta) { /* the window moved by a few points: one start, from the last fit */
       memcpy(x, g->theta, sizeof(x));
@@ -359,9 +362,9 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
       memcpy(best_x, x, sizeof(best_x));
     } else {
       for (start = 0; start < 2; ++start) {
-        double f;
+        clgp_real f;
         memcpy(x, x0, sizeof(x));
-        x[NX + 1] = start == 0 ? log(1e-2 * sf2g) : lo[NX + 1];
+        x[NX + 1] = start == 0 ? CLGP_LOG(1e-2 * sf2g) : lo[NX + 1];
         f = projected_bfgs(g, wk, cfg, x, lo, hi, evaluations, iterations);
         if (f < best_f) {
           best_f = f;
@@ -369,15 +372,16 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
         }
       }
     }
-    if (!(best_f < HUGE_VAL)) return -1;
-    for (i = 0; i < NX; ++i) g->ell[i] = exp(best_x[i]);
-    g->sf2 = exp(best_x[NX]);
-    g->sn2 = exp(best_x[NX + 1]);
+    if (!(best_f < CLGP_HUGE)) return -1;
+    for (i = 0; i < NX; ++i) g->ell[i] = CLGP_EXP(best_x[i]);
+    g->sf2 = CLGP_EXP(best_x[NX]);
+    g->sn2 = CLGP_EXP(best_x[NX + 1]);
     memcpy(g->theta, best_x, sizeof(g->theta));
     g->has_theta = 1;
   }
   g->jitter = cfg->gp_jitter;
-  if (refactor(g, 0, wk->K) != 0) return -1;
+  i = refactor(g, 0, wk->K);
+  if (i != 0) return i;
   g->factored = 1;
   return 0;
 }
@@ -385,7 +389,7 @@ int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cf
 /* ---- the controller ---------------------------------------------------------------------- */
 
 /* cl_M = cl_matrix(Z^T Z), the generated stack matrix of the CL step. */
-static void stack_matrix(const double *ZtZ, double *cl_M) {
+static void stack_matrix(const clgp_real *ZtZ, clgp_real *cl_M) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
   arg[0] = ZtZ; /* symmetric: row- = column-major */
@@ -393,12 +397,12 @@ static void stack_matrix(const double *ZtZ, double *cl_M) {
   CLGP_CL_MATRIX(arg, res, iw_learn, w_learn, 0);
 }
 
-void clgp_init(clgp_controller *c, const double *w0, const double *x0) {
+void clgp_init(clgp_controller *c, const clgp_real *w0, const clgp_real *x0) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   clgp_init_config(c, &cfg, w0, x0);
 }
 
-void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *w0, const double *x0) {
+void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const clgp_real *w0, const clgp_real *x0) {
   int i;
   memset(c, 0, sizeof(*c));
   c->cfg = *cfg;
@@ -422,15 +426,15 @@ void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *
   memcpy(c->par[1].cl_M, c->par[0].cl_M, sizeof(c->par[1].cl_M));
 }
 
-static int all_finite(const double *v, int n) {
+static int all_finite(const clgp_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i)
-    if (!(fabs(v[i]) < HUGE_VAL)) return 0;
+    if (!(CLGP_FABS(v[i]) < CLGP_HUGE)) return 0;
   return 1;
 }
 
 /* The fault path: the safe command, learning frozen, the fault counted. */
-static int fault(clgp_controller *c, int status, int what, double *u) {
+static int fault(clgp_controller *c, int status, int what, clgp_real *u) {
   if (!c->frozen) c->fault_what = what;
   *u = c->cfg.safe_command == CLGP_SAFE_ZERO ? 0.0 : c->u_safe;
   c->frozen = 1;
@@ -441,23 +445,23 @@ static int fault(clgp_controller *c, int status, int what, double *u) {
 }
 
 /* One sample: u_k from the generated step with the published parameters. */
-int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u) {
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_real a_meas, clgp_real *u) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
   const clgp_config *cfg = &c->cfg;
   const clgp_params *p;
-  double learn = (c->k < cfg->k_learn_end && !c->frozen) ? 1.0 : 0.0;
-  double w_next[NW], phi[NW], s, V, m_next, w_phi, u_gp = 0.0, u_rob, u_fbl, u_sfb, u_ref, cmd, sat = 0.0;
-  double novelty = 0.0;
+  clgp_real learn = (c->k < cfg->k_learn_end && !c->frozen) ? 1.0 : 0.0;
+  clgp_real w_next[NW], phi[NW], s, V, m_next, w_phi, u_gp = 0.0, u_rob, u_fbl, u_sfb, u_ref, cmd, sat = 0.0;
+  clgp_real novelty = 0.0;
   int flags = 0, status = CLGP_OK, i;
   long k = c->k;
-  const double *zphi = phi;
-  double zy;
+  const clgp_real *zphi = phi;
+  clgp_real zy;
 #if CLGP_ACCEL_ESTIMATED
-  double sense_next[CLGP_NSENSE], stack_phi[NW];
+  clgp_real sense_next[CLGP_NSENSE], stack_phi[NW];
 #endif
   if (!all_finite(x, NX)) return fault(c, CLGP_FAULT_INPUT, 1, u);
-  if (!(fabs(a_meas) < HUGE_VAL)) return fault(c, CLGP_FAULT_INPUT, 2, u);
+  if (!(CLGP_FABS(a_meas) < CLGP_HUGE)) return fault(c, CLGP_FAULT_INPUT, 2, u);
 #if CLGP_ACCEL_ESTIMATED
   { /* no x_n' sensor: a from the observer, the stack pair from integral CL (a_meas unused) */
     const casadi_real *sarg[CLGP_SZ_ARG];
@@ -470,7 +474,7 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
     sres[1] = &a_meas;
     sres[2] = stack_phi;
     sres[3] = &zy;
-    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0) || !(fabs(a_meas) < HUGE_VAL))
+    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0) || !(CLGP_FABS(a_meas) < CLGP_HUGE))
       return fault(c, CLGP_FAULT_OUTPUT, 2, u);
     zphi = stack_phi;
   }
@@ -510,12 +514,12 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   res[10] = &u_sfb;
   res[11] = &u_ref;
   if (CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
-  if (!(fabs(cmd) < HUGE_VAL)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+  if (!(CLGP_FABS(cmd) < CLGP_HUGE)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
   if (!all_finite(w_next, NW)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
   *u = cmd;
 #if CLGP_ACTUATED
   { /* the generated actuator: limit the command; pause CL where the acting u is limited */
-    double u_act, w_gated[NW];
+    clgp_real u_act, w_gated[NW];
     arg[0] = &cmd;
     arg[1] = &c->u_sent;
     res[0] = u;
@@ -526,7 +530,7 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
 #if CLGP_DELAY > 0
     { /* what acts now was sent CLGP_DELAY samples ago (zeros before) */
       int j = (int)(k % CLGP_DELAY);
-      double s_now = sat;
+      clgp_real s_now = sat;
       u_act = c->delay_u[j];
       sat = c->delay_sat[j];
       c->delay_u[j] = *u;
@@ -546,12 +550,12 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_
   c->u_prev = *u;
 #endif
   { /* novelty against the published phi_last (0 for phi = 0) */
-    double nrm = 0.0, d2 = 0.0;
+    clgp_real nrm = 0.0, d2 = 0.0;
     for (i = 0; i < NW; ++i) {
       nrm += zphi[i] * zphi[i];
       d2 += (zphi[i] - p->phi_last[i]) * (zphi[i] - p->phi_last[i]);
     }
-    nrm = sqrt(nrm);
+    nrm = CLGP_SQRT(nrm);
     novelty = nrm > 0.0 ? d2 / nrm : 0.0;
   }
   if (learn != 0.0 && k >= cfg->k_stack_from && novelty >= cfg->eps_rec) flags |= CLGP_SAMPLE_STACK;
@@ -612,8 +616,8 @@ static void publish(clgp_controller *c) {
   memcpy(p->Zty, c->stack.Zty, sizeof(p->Zty));
   memcpy(p->phi_last, c->stack.phi_last, sizeof(p->phi_last));
   if (g->factored) {
-    memcpy(p->X_gp, g->X, sizeof(double) * (size_t)(g->size * NX));
-    memcpy(p->alpha_gp, g->alpha, sizeof(double) * (size_t)g->size);
+    memcpy(p->X_gp, g->X, sizeof(clgp_real) * (size_t)(g->size * NX));
+    memcpy(p->alpha_gp, g->alpha, sizeof(clgp_real) * (size_t)g->size);
     memcpy(p->ell_gp, g->ell, sizeof(p->ell_gp));
     p->sf2_gp = g->sf2;
     p->n_gp = g->size;
@@ -630,7 +634,8 @@ static void publish(clgp_controller *c) {
 }
 
 /* Consume the queued samples (history stack, GP window and refits). Returns 0, or -1 if a
- * refit failed (c->error set) and -2 if a refit found < 2 points. */
+ * refit failed (c->error set), -2 if a refit found < 2 points and CLGP_ERR_PRECISION if the
+ * window cannot be factored in clgp_real. */
 int clgp_learn(clgp_controller *c) {
   while (c->tail != c->head) {
     clgp_sample *q = &c->q[c->tail];
@@ -639,7 +644,8 @@ int clgp_learn(clgp_controller *c) {
     if ((q->flags & CLGP_SAMPLE_STACK) && clgp_stack_consider(&c->stack, q->phi, q->a, c->cfg.eps_rec))
       changed = 1;
     if (q->flags & CLGP_SAMPLE_GP_DATA) {
-      if (clgp_window_add(&c->win, &c->work, q->x, q->target) != 0) return c->error = -1;
+      rc = clgp_window_add(&c->win, &c->work, q->x, q->target);
+      if (rc != 0) return c->error = rc;
       c->updates += 1;
       if (c->fits > 0) {
         clgp_window_alpha(&c->win);
@@ -672,18 +678,18 @@ void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx) {
 /* The learner's counters and the GP window's hyperparameters, for a binding:
  * out = [fits, window updates, LML evaluations, iterations, window size, sf2, sn2,
  *        dropped, saturated, faults, stack size, ell_1..ell_n] (CLGP_NSUMMARY numbers). */
-void clgp_summary(const clgp_controller *c, double *out) {
+void clgp_summary(const clgp_controller *c, clgp_real *out) {
   int i;
-  out[0] = (double)c->fits;
-  out[1] = (double)c->updates;
-  out[2] = (double)c->evaluations;
-  out[3] = (double)c->iterations;
-  out[4] = (double)c->win.size;
+  out[0] = (clgp_real)c->fits;
+  out[1] = (clgp_real)c->updates;
+  out[2] = (clgp_real)c->evaluations;
+  out[3] = (clgp_real)c->iterations;
+  out[4] = (clgp_real)c->win.size;
   out[5] = c->win.sf2;
   out[6] = c->win.sn2;
-  out[7] = (double)c->dropped;
-  out[8] = (double)c->saturated;
-  out[9] = (double)c->faults;
-  out[10] = (double)c->stack.size;
+  out[7] = (clgp_real)c->dropped;
+  out[8] = (clgp_real)c->saturated;
+  out[9] = (clgp_real)c->faults;
+  out[10] = (clgp_real)c->stack.size;
   for (i = 0; i < NX; ++i) out[11 + i] = c->win.ell[i];
 }

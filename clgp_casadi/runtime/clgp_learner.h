@@ -54,6 +54,7 @@
 #include <signal.h>
 
 #include "clgp_learner_config.h"
+#include "clgp_real.h"
 #include "clgp_stack.h"
 
 #ifndef CLGP_PUBLISH_FENCE
@@ -68,6 +69,10 @@
 #define CLGP_FAULT_INPUT 1
 #define CLGP_FAULT_OUTPUT 2
 #define CLGP_DROPPED 4
+
+/* clgp_learn's error (c.error) for a GP window that cannot be factored in clgp_real: it needs
+ * a Cholesky jitter above CLGP_JITTER_MAX times its largest kernel value (clgp_real.h). */
+#define CLGP_ERR_PRECISION (-3)
 
 /* The safe command on a fault (clgp_config.safe_command). */
 #define CLGP_SAFE_HOLD 0
@@ -112,61 +117,61 @@ typedef struct {
   int fixed_hyper;      /* 1: refits use fixed_ell/sf2/sn2, no optimizer */
   int warm_start;       /* 1: a refit starts from the last fit's hyperparameters (one start) */
   int safe_command;     /* CLGP_SAFE_HOLD or CLGP_SAFE_ZERO */
-  double gp_sign;       /* +1 corrected target, -1 the paper's sign */
-  double eps_rec;       /* stack novelty threshold */
-  double log_ell_lo, log_ell_hi, log_sf2_lo, log_sf2_hi, log_sn2_lo, log_sn2_hi;
-  double gp_jitter;     /* initial Cholesky jitter of a refit */
-  double refit_gtol;    /* projected-gradient max-norm (scipy L-BFGS-B's pgtol) */
-  double refit_ftol;    /* relative decrease of -LML (L-BFGS-B's factr 1e7) */
-  double fixed_ell[CLGP_NX], fixed_sf2, fixed_sn2;
+  clgp_real gp_sign;       /* +1 corrected target, -1 the paper's sign */
+  clgp_real eps_rec;       /* stack novelty threshold */
+  clgp_real log_ell_lo, log_ell_hi, log_sf2_lo, log_sf2_hi, log_sn2_lo, log_sn2_hi;
+  clgp_real gp_jitter;     /* initial Cholesky jitter of a refit */
+  clgp_real refit_gtol;    /* projected-gradient max-norm (scipy L-BFGS-B's pgtol) */
+  clgp_real refit_ftol;    /* relative decrease of -LML (L-BFGS-B's factr 1e7) */
+  clgp_real fixed_ell[CLGP_NX], fixed_sf2, fixed_sn2;
 } clgp_config;
 
 typedef struct {
   long k;
   int flags;
-  double x[CLGP_NX];
-  double phi[CLGP_NW]; /* the stack regressor: phi(x_k), or the integral-CL average */
-  double a;            /* the stack target: measured a_k, or the integral-CL y_k */
-  double target;       /* GP target y_k = gp_sign (a_k - w_k^T phi(x_k)) */
+  clgp_real x[CLGP_NX];
+  clgp_real phi[CLGP_NW]; /* the stack regressor: phi(x_k), or the integral-CL average */
+  clgp_real a;            /* the stack target: measured a_k, or the integral-CL y_k */
+  clgp_real target;       /* GP target y_k = gp_sign (a_k - w_k^T phi(x_k)) */
 } clgp_sample;
 
 /* The parameters clgp_step reads (one published set). */
 typedef struct {
-  double cl_M[CLGP_NW * CLGP_NW]; /* the CL step's stack matrix cl_matrix(Z^T Z), column-major */
-  double Zty[CLGP_NW];
-  double phi_last[CLGP_NW];        /* last recorded regressor (novelty test) */
-  double X_gp[CLGP_NGP * CLGP_NX]; /* GP window, row-major N x n (the first n_gp rows) */
-  double alpha_gp[CLGP_NGP];
-  double ell_gp[CLGP_NX];
-  double sf2_gp;
+  clgp_real cl_M[CLGP_NW * CLGP_NW]; /* the CL step's stack matrix cl_matrix(Z^T Z), column-major */
+  clgp_real Zty[CLGP_NW];
+  clgp_real phi_last[CLGP_NW];        /* last recorded regressor (novelty test) */
+  clgp_real X_gp[CLGP_NGP * CLGP_NX]; /* GP window, row-major N x n (the first n_gp rows) */
+  clgp_real alpha_gp[CLGP_NGP];
+  clgp_real ell_gp[CLGP_NX];
+  clgp_real sf2_gp;
   int n_gp; /* 0: no GP compensation yet (before the first fit) */
 } clgp_params;
 
 /* GP window: the last CLGP_NGP points, oldest first, and the lower Cholesky factor of
  * K + (sn2 + jitter) I (row-major, leading dimension CLGP_NGP). */
 typedef struct {
-  double X[CLGP_NGP * CLGP_NX];
-  double y[CLGP_NGP];
+  clgp_real X[CLGP_NGP * CLGP_NX];
+  clgp_real y[CLGP_NGP];
   int size;
-  double L[CLGP_NGP * CLGP_NGP];
+  clgp_real L[CLGP_NGP * CLGP_NGP];
   int factored;
-  double ell[CLGP_NX], sf2, sn2, jitter;
-  double alpha[CLGP_NGP];
-  double theta[CLGP_NX + 2]; /* the last fit's log-hyperparameters (warm start) */
+  clgp_real ell[CLGP_NX], sf2, sn2, jitter;
+  clgp_real alpha[CLGP_NGP];
+  clgp_real theta[CLGP_NX + 2]; /* the last fit's log-hyperparameters (warm start) */
   int has_theta;
 } clgp_window;
 
 /* Work space of one refit: the kernel matrix and the inverse of its factor. */
 typedef struct {
-  double K[CLGP_NGP * CLGP_NGP];
-  double A[CLGP_NGP * CLGP_NGP];
-  double alpha[CLGP_NGP];
-  double tmp[CLGP_NGP];
+  clgp_real K[CLGP_NGP * CLGP_NGP];
+  clgp_real A[CLGP_NGP * CLGP_NGP];
+  clgp_real alpha[CLGP_NGP];
+  clgp_real tmp[CLGP_NGP];
 } clgp_refit_work;
 
 /* A compensator in the u_GP slot instead of the online window: u_gp = f(x, ctx), from
  * sample cfg.k_gp_comp on (c.u_gp_fn; NULL: the window). */
-typedef double (*clgp_u_gp_fn)(const double *x, void *ctx);
+typedef clgp_real (*clgp_u_gp_fn)(const clgp_real *x, void *ctx);
 
 typedef struct {
   clgp_config cfg;
@@ -174,14 +179,14 @@ typedef struct {
   clgp_params par[2];
   volatile sig_atomic_t active;
   /* owned by clgp_step */
-  double w[CLGP_NW];
-  double m_rob;
+  clgp_real w[CLGP_NW];
+  clgp_real m_rob;
   long k;
-  double log[CLGP_NLOG];     /* the last step's terms (CLGP_LOG_*) */
-  double phi[CLGP_NW];       /* the last step's phi(x_k) */
-  double sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
-  double u_prev;             /* the u acting over the last sample */
-  double u_safe;             /* the last finite u sent (the held safe command) */
+  clgp_real log[CLGP_NLOG];     /* the last step's terms (CLGP_LOG_*) */
+  clgp_real phi[CLGP_NW];       /* the last step's phi(x_k) */
+  clgp_real sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
+  clgp_real u_prev;             /* the u acting over the last sample */
+  clgp_real u_safe;             /* the last finite u sent (the held safe command) */
   long saturated;            /* samples on which the acting u was limited (CLGP_ACTUATED) */
   long faults;               /* samples with a fault status */
   int frozen;                /* 1 after a fault: no more learning */
@@ -189,9 +194,9 @@ typedef struct {
   clgp_u_gp_fn u_gp_fn;
   void *u_gp_ctx;
 #if CLGP_ACTUATED
-  double u_sent; /* the last u sent (the rate limit's reference) */
+  clgp_real u_sent; /* the last u sent (the rate limit's reference) */
 #if CLGP_DELAY > 0
-  double delay_u[CLGP_DELAY], delay_sat[CLGP_DELAY]; /* sent, not yet acting: u and its flag */
+  clgp_real delay_u[CLGP_DELAY], delay_sat[CLGP_DELAY]; /* sent, not yet acting: u and its flag */
 #endif
 #endif
   /* the queue: clgp_step writes q[head], clgp_learn reads q[tail] */
@@ -209,33 +214,33 @@ typedef struct {
 /* The reference: compiled in (t, the time in s) or, generated with runtime_reference,
  * r_ref = [r, r', ..., r^(n)] at the sample (CLGP_NX + 1 numbers). */
 #if CLGP_RUNTIME_REFERENCE
-#define CLGP_REFERENCE_ARG const double *r_ref
+#define CLGP_REFERENCE_ARG const clgp_real *r_ref
 #else
-#define CLGP_REFERENCE_ARG double t
+#define CLGP_REFERENCE_ARG clgp_real t
 #endif
 
-void clgp_init(clgp_controller *c, const double *w0, const double *x0);
-void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const double *w0, const double *x0);
-int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const double *x, double a_meas, double *u);
+void clgp_init(clgp_controller *c, const clgp_real *w0, const clgp_real *x0);
+void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const clgp_real *w0, const clgp_real *x0);
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_real a_meas, clgp_real *u);
 int clgp_learn(clgp_controller *c);
 
 /* The pieces, also usable alone. */
 void clgp_window_init(clgp_window *g);
-int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const double *x, double y);
+int clgp_window_add(clgp_window *g, clgp_refit_work *wk, const clgp_real *x, clgp_real y);
 int clgp_window_refit(clgp_window *g, clgp_refit_work *wk, const clgp_config *cfg, long *evaluations,
                       long *iterations);
 void clgp_window_alpha(clgp_window *g);
-double clgp_window_mean(const double *X, const double *alpha, int n, const double *ell, double sf2,
-                        const double *x);
-double clgp_gp_lml(const clgp_window *g, const double *theta, double *grad, clgp_refit_work *wk,
-                   double jitter);
+clgp_real clgp_window_mean(const clgp_real *X, const clgp_real *alpha, int n, const clgp_real *ell, clgp_real sf2,
+                        const clgp_real *x);
+clgp_real clgp_gp_lml(const clgp_window *g, const clgp_real *theta, clgp_real *grad, clgp_refit_work *wk,
+                   clgp_real jitter);
 
 /* A compensator in the u_GP slot (NULL: the online window). */
 void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx);
 
 /* Counters and hyperparameters (see clgp_learner.c), CLGP_NSUMMARY numbers. */
 #define CLGP_NSUMMARY (11 + CLGP_NX)
-void clgp_summary(const clgp_controller *c, double *out);
+void clgp_summary(const clgp_controller *c, clgp_real *out);
 
 /* Sizes of the structs, for a binding to check its layout against. */
 unsigned long clgp_sizeof_controller(void);

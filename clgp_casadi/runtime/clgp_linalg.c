@@ -5,17 +5,17 @@
 
 /* A = L L^T in place (lower; the strict upper triangle is zeroed). 0 on success, else the
  * (1-based) index of the first pivot that is not positive (LAPACK dpotrf's criterion). */
-int clgp_chol(double *A, int n, int ld) {
+int clgp_chol(clgp_real *A, int n, int ld) {
   int i, j, k;
   for (j = 0; j < n; ++j) {
-    double s = A[j * ld + j];
+    clgp_real s = A[j * ld + j];
     for (k = 0; k < j; ++k) s -= A[j * ld + k] * A[j * ld + k];
     if (!(s > 0.0)) return j + 1;
-    s = sqrt(s);
+    s = CLGP_SQRT(s);
     A[j * ld + j] = s;
     s = 1.0 / s;
     for (i = j + 1; i < n; ++i) {
-      double v = A[i * ld + j];
+      clgp_real v = A[i * ld + j];
       for (k = 0; k < j; ++k) v -= A[i * ld + k] * A[j * ld + k];
       A[i * ld + j] = v * s;
     }
@@ -25,32 +25,32 @@ int clgp_chol(double *A, int n, int ld) {
 }
 
 /* b <- L^-1 b (forward substitution). */
-void clgp_solve_lower(const double *L, int n, int ld, double *b) {
+void clgp_solve_lower(const clgp_real *L, int n, int ld, clgp_real *b) {
   int i, k;
   for (i = 0; i < n; ++i) {
-    double v = b[i];
+    clgp_real v = b[i];
     for (k = 0; k < i; ++k) v -= L[i * ld + k] * b[k];
     b[i] = v / L[i * ld + i];
   }
 }
 
 /* b <- L^-T b (back substitution). */
-void clgp_solve_upper_t(const double *L, int n, int ld, double *b) {
+void clgp_solve_upper_t(const clgp_real *L, int n, int ld, clgp_real *b) {
   int i, k;
   for (i = n - 1; i >= 0; --i) {
-    double v = b[i];
+    clgp_real v = b[i];
     for (k = i + 1; k < n; ++k) v -= L[k * ld + i] * b[k];
     b[i] = v / L[i * ld + i];
   }
 }
 
 /* L L^T + v v^T = L+ L+^T in O(n^2) (a stable update; v is overwritten). */
-void clgp_chol_update(double *L, int n, int ld, double *v) {
+void clgp_chol_update(clgp_real *L, int n, int ld, clgp_real *v) {
   int i, k;
   for (k = 0; k < n; ++k) {
-    double lkk = L[k * ld + k];
-    double r = sqrt(lkk * lkk + v[k] * v[k]);
-    double c = r / lkk, s = v[k] / lkk, ci = lkk / r;
+    clgp_real lkk = L[k * ld + k];
+    clgp_real r = CLGP_SQRT(lkk * lkk + v[k] * v[k]);
+    clgp_real c = r / lkk, s = v[k] / lkk, ci = lkk / r;
     L[k * ld + k] = r;
     for (i = k + 1; i < n; ++i) {
       L[i * ld + k] = (L[i * ld + k] + s * v[i]) * ci;
@@ -61,10 +61,10 @@ void clgp_chol_update(double *L, int n, int ld, double *v) {
 
 /* Cyclic Jacobi rotations: the symmetric n x n a (row-major) becomes diagonal, its diagonal
  * the eigenvalues, accurate to a few ulp of ||a|| (as LAPACK's dsyevd). */
-void clgp_sym_jacobi(double *a, int n) {
+void clgp_sym_jacobi(clgp_real *a, int n) {
   int i, j, k, sweep;
   for (sweep = 0; sweep < 60; ++sweep) {
-    double off = 0.0, diag = 0.0;
+    clgp_real off = 0.0, diag = 0.0;
     for (i = 0; i < n; ++i) {
       diag += a[i * n + i] * a[i * n + i];
       for (j = i + 1; j < n; ++j) off += a[i * n + j] * a[i * n + j];
@@ -72,21 +72,21 @@ void clgp_sym_jacobi(double *a, int n) {
     if (off <= 1e-36 * diag || off == 0.0) break;
     for (i = 0; i < n; ++i) {
       for (j = i + 1; j < n; ++j) {
-        double apq = a[i * n + j], app, aqq, theta, t, c, s;
+        clgp_real apq = a[i * n + j], app, aqq, theta, t, c, s;
         if (apq == 0.0) continue;
         app = a[i * n + i];
         aqq = a[j * n + j];
         theta = (aqq - app) / (2.0 * apq);
-        t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-        c = 1.0 / sqrt(t * t + 1.0);
+        t = (theta >= 0 ? 1.0 : -1.0) / (CLGP_FABS(theta) + CLGP_SQRT(theta * theta + 1.0));
+        c = 1.0 / CLGP_SQRT(t * t + 1.0);
         s = t * c;
         for (k = 0; k < n; ++k) { /* columns i, j */
-          double aki = a[k * n + i], akj = a[k * n + j];
+          clgp_real aki = a[k * n + i], akj = a[k * n + j];
           a[k * n + i] = c * aki - s * akj;
           a[k * n + j] = s * aki + c * akj;
         }
         for (k = 0; k < n; ++k) { /* rows i, j */
-          double aik = a[i * n + k], ajk = a[j * n + k];
+          clgp_real aik = a[i * n + k], ajk = a[j * n + k];
           a[i * n + k] = c * aik - s * ajk;
           a[j * n + k] = s * aik + c * ajk;
         }
@@ -98,7 +98,7 @@ void clgp_sym_jacobi(double *a, int n) {
 }
 
 /* Smallest and largest eigenvalue of the symmetric n x n matrix a (overwritten). */
-void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi) {
+void clgp_sym_eig_extremes(clgp_real *a, int n, clgp_real *lo, clgp_real *hi) {
   int i;
   clgp_sym_jacobi(a, n);
   *lo = *hi = a[0];

@@ -4,17 +4,19 @@
 #ifndef CLGP_LINALG_H
 #define CLGP_LINALG_H
 
+#include "clgp_real.h"
+
 /* A = L L^T in place (lower; the strict upper triangle zeroed); 0, or the 1-based first bad pivot. */
-int clgp_chol(double *A, int n, int ld);
+int clgp_chol(clgp_real *A, int n, int ld);
 /* b <- L^-1 b. */
-void clgp_solve_lower(const double *L, int n, int ld, double *b);
+void clgp_solve_lower(const clgp_real *L, int n, int ld, clgp_real *b);
 /* b <- L^-T b. */
-void clgp_solve_upper_t(const double *L, int n, int ld, double *b);
+void clgp_solve_upper_t(const clgp_real *L, int n, int ld, clgp_real *b);
 /* L L^T + v v^T = L+ L+^T in O(n^2) (v is overwritten). */
-void clgp_chol_update(double *L, int n, int ld, double *v);
+void clgp_chol_update(clgp_real *L, int n, int ld, clgp_real *v);
 /* Cyclic Jacobi: a (symmetric n x n, row-major) becomes diagonal; its diagonal the eigenvalues. */
-void clgp_sym_jacobi(double *a, int n);
+void clgp_sym_jacobi(clgp_real *a, int n);
 /* lambda_min and lambda_max of the symmetric n x n matrix a (overwritten), cyclic Jacobi. */
-void clgp_sym_eig_extremes(double *a, int n, double *lo, double *hi);
+void clgp_sym_eig_extremes(clgp_real *a, int n, clgp_real *lo, clgp_real *hi);
 
 #endif /* CLGP_LINALG_H */

@@ -9,8 +9,8 @@ static casadi_int iw_sim[CLGP_SIM_SZ_IW];
 static casadi_real w_sim[CLGP_SIM_SZ_W];
 
 static int call4(int (*f)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int),
-                 const double *a0, const double *a1, const double *a2, const double *a3, const double *a4,
-                 double *out) {
+                 const clgp_real *a0, const clgp_real *a1, const clgp_real *a2, const clgp_real *a3, const clgp_real *a4,
+                 clgp_real *out) {
   const casadi_real *arg[CLGP_SIM_SZ_ARG > 5 ? CLGP_SIM_SZ_ARG : 5];
   casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
   arg[0] = a0;
@@ -32,12 +32,12 @@ static void snapshot_stack(clgp_controller *c, clgp_run *run) {
 }
 
 int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
-  double x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u, a, ds, dt = CLGP_DT;
+  clgp_real x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u, a, ds, dt = CLGP_DT;
 #if CLGP_RUNTIME_REFERENCE
-  double r_ref[CLGP_NX + 1];
+  clgp_real r_ref[CLGP_NX + 1];
 #endif
 #if CLGP_SIM_DELAY > 0
-  double u_line[CLGP_SIM_DELAY]; /* the plant side's delay: u sent, not yet acting (0 before t = 0) */
+  clgp_real u_line[CLGP_SIM_DELAY]; /* the plant side's delay: u sent, not yet acting (0 before t = 0) */
 #endif
   clgp_u_gp_fn fn = c->u_gp_fn;
   void *ctx = c->u_gp_ctx;
@@ -60,7 +60,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
   if (run->W) memcpy(run->W, c->w, sizeof(c->w));
   snapshot_stack(c, run);
   for (k = 0; k < K; ++k) {
-    double u_prev = c->u_prev;
+    clgp_real u_prev = c->u_prev;
     if ((k & 1023) == 0 && run->stop) { /* asked to stop (Ctrl-C in the caller): end cleanly */
       run->status = CLGP_RUN_STOPPED;
       run->k_stop = k;
@@ -68,7 +68,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
     long fits = c->fits;
     clock_t c0;
-    t = (double)k * dt;
+    t = (clgp_real)k * dt;
     ds = (run->k_dist >= 0 && k >= run->k_dist) ? run->d_scale : 0.0;
     for (i = 0; i < CLGP_NX; ++i) xm[i] = x[i] + (run->noise ? run->noise[k * (CLGP_NX + 1) + i] : 0.0);
     if (call4(CLGP_MEASURE, x, xm, &u_prev, &t, &ds, &a)) a = NAN;
@@ -87,7 +87,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
 #if CLGP_SIM_DELAY > 0
     { /* the device's transport delay: the u sent at sample k acts from k + CLGP_SIM_DELAY */
-      double u_now = u_line[k % CLGP_SIM_DELAY];
+      clgp_real u_now = u_line[k % CLGP_SIM_DELAY];
       u_line[k % CLGP_SIM_DELAY] = u;
       u = u_now;
     }
@@ -98,9 +98,9 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
       c0 = clock();
       status = clgp_learn(c);
       if (c->fits != fits)
-        run->refit_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+        run->refit_seconds += (clgp_real)(clock() - c0) / CLOCKS_PER_SEC;
       else
-        run->update_seconds += (double)(clock() - c0) / CLOCKS_PER_SEC;
+        run->update_seconds += (clgp_real)(clock() - c0) / CLOCKS_PER_SEC;
     } else {
       status = clgp_learn(c);
     }
@@ -125,7 +125,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
     if (k + 1 == cfg->k_learn_end) snapshot_stack(c, run);
     for (i = 0; i < CLGP_NX; ++i)
-      if (!(fabs(x[i]) <= run->bound)) {
+      if (!(CLGP_FABS(x[i]) <= run->bound)) {
         run->status = CLGP_RUN_DIVERGED;
         run->k_stop = k + 1;
         return run->status;

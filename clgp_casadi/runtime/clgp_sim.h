@@ -35,26 +35,26 @@
 typedef struct {
   /* inputs */
   long K;               /* samples */
-  double d_scale;       /* the disturbance acts as d_scale d(x, t) from sample k_dist */
+  clgp_real d_scale;       /* the disturbance acts as d_scale d(x, t) from sample k_dist */
   long k_dist;          /* < 0: never */
-  double bound;         /* divergence bound on max |x_i| */
-  const double *x0;     /* NX */
-  const double *w0;     /* NW */
-  const double *noise;  /* K x (NX + 1), row-major, or NULL (exact sensors) */
+  clgp_real bound;         /* divergence bound on max |x_i| */
+  const clgp_real *x0;     /* NX */
+  const clgp_real *w0;     /* NW */
+  const clgp_real *noise;  /* K x (NX + 1), row-major, or NULL (exact sensors) */
   /* outputs (row-major); any may be NULL */
-  double *X;            /* (K + 1) x NX true states */
-  double *W;            /* (K + 1) x NW weights */
-  double *LOG;          /* K x CLGP_NLOG, clgp_step's log */
-  double *PHI;          /* K x NW, phi(x_meas) */
+  clgp_real *X;            /* (K + 1) x NX true states */
+  clgp_real *W;            /* (K + 1) x NW weights */
+  clgp_real *LOG;          /* K x CLGP_NLOG, clgp_step's log */
+  clgp_real *PHI;          /* K x NW, phi(x_meas) */
   long *ev_k;           /* stack events: sample k + 1 after which the stack changed */
-  double *ev_lam;       /* ... and lambda_min, lambda_max of Z^T Z then (2 per event) */
+  clgp_real *ev_lam;       /* ... and lambda_min, lambda_max of Z^T Z then (2 per event) */
   long ev_capacity;
   long ev_count;        /* written: events recorded (at most ev_capacity are stored) */
-  double *Z_end;        /* NSTACK x NW: the stack at the end of learning (or of the run) */
-  double *y_end;        /* NSTACK */
+  clgp_real *Z_end;        /* NSTACK x NW: the stack at the end of learning (or of the run) */
+  clgp_real *y_end;        /* NSTACK */
   long stack_end[3];    /* size, recorded, replaced at that time */
-  double refit_seconds; /* clock() time spent in clgp_learn on samples with a refit */
-  double update_seconds;/* ... and on the other samples */
+  clgp_real refit_seconds; /* clock() time spent in clgp_learn on samples with a refit */
+  clgp_real update_seconds;/* ... and on the other samples */
   long k_stop;          /* the sample the run stopped at (K when it completed) */
   int status;           /* CLGP_RUN_* */
   int fault_what;       /* CLGP_WHAT_* on CLGP_RUN_FAULT */

@@ -10,7 +10,7 @@
  * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
  * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI: row k =
  * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
- * learning; float64 little-endian) and run.json (the counters), which `clgp report DIR`
+ * learning; float64 little-endian, float32 with --real float) and run.json (the counters), which `clgp report DIR`
  * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
  * Exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 the loop diverged, 4 a fault
  * (a non-finite input or output of clgp_step; never printed as a number).
@@ -26,11 +26,11 @@
 #define K_MAX CLGP_SIM_K /* the compiled-in run: --T may shorten it */
 
 static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
-static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW];
+static clgp_real X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW];
 static long ev_k[K_MAX];
-static double ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
-static const double x0[CLGP_NX] = CLGP_SIM_X0;
-static const double w0[CLGP_NW] = CLGP_SIM_W0;
+static clgp_real ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
+static const clgp_real x0[CLGP_NX] = CLGP_SIM_X0;
+static const clgp_real w0[CLGP_NW] = CLGP_SIM_W0;
 static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
 static const double phase_hi[3] = CLGP_SIM_PHASE_HI;
 static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
@@ -38,7 +38,7 @@ static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
 static casadi_int iw_ref[CLGP_SIM_SZ_IW];
 static casadi_real w_ref[CLGP_SIM_SZ_W];
 
-static void reference(double t, double *r) {
+static void reference(clgp_real t, clgp_real *r) {
   const casadi_real *arg[CLGP_SIM_SZ_ARG > 1 ? CLGP_SIM_SZ_ARG : 1];
   casadi_real *res[CLGP_SIM_SZ_RES > 1 ? CLGP_SIM_SZ_RES : 1];
   arg[0] = &t;
@@ -46,8 +46,8 @@ static void reference(double t, double *r) {
   CLGP_REFERENCE(arg, res, iw_ref, w_ref, 0);
 }
 
-/* NumPy .npy v1.0: a 2-D float64 little-endian array, C order. 0 on success. */
-static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
+/* NumPy .npy v1.0: a 2-D clgp_real (float64, or float32) little-endian array, C order. 0 on success. */
+static int write_npy(const char *dir, const char *name, const clgp_real *a, long rows, long cols) {
   char path[4096], header[128];
   FILE *f;
   size_t len;
@@ -55,8 +55,8 @@ static int write_npy(const char *dir, const char *name, const double *a, long ro
   if (snprintf(path, sizeof(path), "%s/%s.npy", dir, name) >= (int)sizeof(path)) return -1;
   f = fopen(path, "wb");
   if (!f) return -1;
-  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f8', 'fortran_order': False, 'shape': (%ld, %ld), }",
-                         rows, cols);
+  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f%d', 'fortran_order': False, 'shape': (%ld, %ld), }",
+                         (int)sizeof(clgp_real), rows, cols);
   pad = (int)(64 - (10 + len + 1) % 64) % 64;
   fwrite("\x93NUMPY\x01\x00", 1, 8, f);
   fputc((int)((len + (size_t)pad + 1) & 0xff), f);
@@ -64,17 +64,17 @@ static int write_npy(const char *dir, const char *name, const double *a, long ro
   fwrite(header, 1, len, f);
   while (pad-- > 0) fputc(' ', f);
   fputc('\n', f);
-  fwrite(a, sizeof(double), (size_t)(rows * cols), f);
+  fwrite(a, sizeof(clgp_real), (size_t)(rows * cols), f);
   return fclose(f) == 0 ? 0 : -1;
 }
 
 /* The recorded run: the arrays as .npy, the counters as run.json. 0 on success. */
-static int write_run(const char *dir, const clgp_run *run, const double *summary, double wall) {
+static int write_run(const char *dir, const clgp_run *run, const clgp_real *summary, double wall) {
   char path[4096];
   FILE *f;
   long i, n_ev = run->ev_count < run->ev_capacity ? run->ev_count : run->ev_capacity;
   for (i = 0; i < n_ev; ++i) {
-    ev_rows[3 * i] = (double)ev_k[i];
+    ev_rows[3 * i] = (clgp_real)ev_k[i];
     ev_rows[3 * i + 1] = ev_lam[2 * i];
     ev_rows[3 * i + 2] = ev_lam[2 * i + 1];
   }
@@ -104,8 +104,10 @@ static void print_number(double v) {
 
 int main(int argc, char **argv) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
+  /* the run's bookkeeping and metrics in double whatever clgp_real is (the loop is clgp_real) */
   double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
-  double r[CLGP_NX + 1], t_end, summary[CLGP_NSUMMARY], wall;
+  double t_end, wall;
+  clgp_real r[CLGP_NX + 1], summary[CLGP_NSUMMARY];
   clock_t c0;
   const char *run_dir = 0;
   long k, n_ph[3] = {0, 0, 0};
@@ -165,7 +167,9 @@ int main(int argc, char **argv) {
   if (status == CLGP_RUN_LEARNER) {
     fprintf(stderr, "%s: error: %s at t = %g s\n", argv[0],
             run.learner_error == -2 ? "the GP refit needs >= 2 window points"
-                                    : "the GP refit failed (non-finite kernel matrix)",
+            : run.learner_error == CLGP_ERR_PRECISION
+                ? "the GP window cannot be factored in this precision (a Cholesky jitter above CLGP_JITTER_MAX)"
+                : "the GP refit failed (non-finite kernel matrix)",
             (double)run.k_stop * dt);
     return 1;
   }
@@ -177,9 +181,9 @@ int main(int argc, char **argv) {
   t_end = (double)run.K * dt;
   for (k = 0; k <= run.K; ++k) { /* the tracking error in %: 100 |r - x_1| / max |r| */
     double t = (double)k * dt, e;
-    reference(t, r);
+    reference((clgp_real)k * (clgp_real)CLGP_DT, r); /* r(t_k) as the loop computed it */
     if (fabs(r[0]) > amp) amp = fabs(r[0]);
-    e = fabs(r[0] - X[k * CLGP_NX]);
+    e = fabs((double)r[0] - (double)X[k * CLGP_NX]);
     e_all += e;
     for (ph = 0; ph < 3; ++ph)
       if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {

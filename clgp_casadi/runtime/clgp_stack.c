@@ -13,13 +13,13 @@
 
 void clgp_stack_init(clgp_stack *s) { memset(s, 0, sizeof(*s)); }
 
-/* ||phi - phi_last||^2 / ||phi|| (HUGE_VAL before the first point, 0 for phi = 0). */
-double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
-  double nrm = 0.0, d2 = 0.0;
+/* ||phi - phi_last||^2 / ||phi|| (CLGP_HUGE before the first point, 0 for phi = 0). */
+clgp_real clgp_stack_novelty(const clgp_stack *s, const clgp_real *phi) {
+  clgp_real nrm = 0.0, d2 = 0.0;
   int i;
-  if (!s->has_last) return HUGE_VAL;
+  if (!s->has_last) return CLGP_HUGE;
   for (i = 0; i < NW; ++i) nrm += phi[i] * phi[i];
-  nrm = sqrt(nrm);
+  nrm = CLGP_SQRT(nrm);
   if (nrm == 0.0) return 0.0;
   for (i = 0; i < NW; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
   return d2 / nrm;
@@ -27,9 +27,9 @@ double clgp_stack_novelty(const clgp_stack *s, const double *phi) {
 
 static void stack_eigen(clgp_stack *s) {
   if (!s->lam_valid) {
-    double lo = 0.0, hi = 0.0;
+    clgp_real lo = 0.0, hi = 0.0;
     if (s->size > 0) {
-      double a[NW * NW];
+      clgp_real a[NW * NW];
       memcpy(a, s->ZtZ, sizeof(a));
       clgp_sym_eig_extremes(a, NW, &lo, &hi);
     }
@@ -40,32 +40,34 @@ static void stack_eigen(clgp_stack *s) {
 }
 
 /* lambda_min(Z^T Z) (0 for an empty stack; clipped at 0). */
-double clgp_stack_lambda_min(clgp_stack *s) {
+clgp_real clgp_stack_lambda_min(clgp_stack *s) {
   stack_eigen(s);
   return s->lam_min;
 }
 
 /* lambda_max(Z^T Z) (0 for an empty stack). */
-double clgp_stack_lambda_max(clgp_stack *s) {
+clgp_real clgp_stack_lambda_max(clgp_stack *s) {
   stack_eigen(s);
   return s->lam_max;
 }
 
 /* The replacement rule, deterministic and explicit about rank deficiency (docs/theory.md,
- * "History stack"). Eigenvalues below the floor delta = 64 m eps lambda_max(B), B = Z^T Z +
+ * "History stack"). Eigenvalues below the floor delta = c m eps lambda_max(B), B = Z^T Z +
  * phi phi^T (every candidate's Gram matrix is below B), are round-off: numerically zero. A
  * Gram matrix scores (r, l): its numerical rank r and its smallest eigenvalue above delta (0
  * at rank 0); while the stack is rank-deficient, this maximizes the rank first, then the
  * smallest nonzero eigenvalue, instead of comparing eigenvalues that are all round-off. A
  * score beats another if its rank is higher, or the rank is equal and l is larger by more
- * than delta; ties (within delta) keep the lower index. */
-static void score(double *a, double floor_, int *rank, double *lam) {
+ * than delta; ties (within delta) keep the lower index. c = CLGP_EIG_FLOOR (clgp_real.h): 64 in
+ * double; 1 in float, the backward error of the Jacobi sweep itself, since 64 m eps is 3e-5
+ * lambda_max in float, the size of the single-replacement gains that raise lambda_min. */
+static void score(clgp_real *a, clgp_real floor_, int *rank, clgp_real *lam) {
   int i;
   clgp_sym_jacobi(a, NW);
   *rank = 0;
   *lam = 0.0;
   for (i = 0; i < NW; ++i) {
-    double d = a[i * NW + i];
+    clgp_real d = a[i * NW + i];
     if (d > floor_) {
       if (*rank == 0 || d < *lam) *lam = d;
       *rank += 1;
@@ -73,7 +75,7 @@ static void score(double *a, double floor_, int *rank, double *lam) {
   }
 }
 
-static int beats(int r1, double l1, int r0, double l0, double floor_) {
+static int beats(int r1, clgp_real l1, int r0, clgp_real l0, clgp_real floor_) {
   return r1 > r0 || (r1 == r0 && l1 > l0 + floor_);
 }
 
@@ -81,23 +83,23 @@ static int beats(int r1, double l1, int r0, double l0, double floor_) {
  * At full numerical rank the exact pre-test comes first: replacing z_j can exceed tau =
  * lambda_min(Z^T Z) + delta only if M = B - tau I > 0 and z_j^T M^-1 z_j < 1 (Schur
  * complement), one m x m Cholesky factor and p triangular solves. */
-static int best_replacement(clgp_stack *s, const double *phi) {
-  double B[NW * NW], M[NW * NW], v[NW], cand[NW * NW], lo, hi, floor_, l0, lbest = 0.0;
+static int best_replacement(clgp_stack *s, const clgp_real *phi) {
+  clgp_real B[NW * NW], M[NW * NW], v[NW], cand[NW * NW], lo, hi, floor_, l0, lbest = 0.0;
   int i, j, r, r0, rbest = -1, jbest = -1;
   for (i = 0; i < NW; ++i)
     for (j = 0; j < NW; ++j) B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
   memcpy(M, B, sizeof(M));
   clgp_sym_eig_extremes(M, NW, &lo, &hi);
-  floor_ = 64.0 * NW * DBL_EPSILON * (hi > 0.0 ? hi : 0.0);
+  floor_ = CLGP_EIG_FLOOR * NW * CLGP_EPSILON * (hi > 0.0 ? hi : 0.0);
   memcpy(M, s->ZtZ, sizeof(M));
   score(M, floor_, &r0, &l0);
   if (r0 == NW) {
-    double tau = l0 + floor_, qmin = HUGE_VAL;
+    clgp_real tau = l0 + floor_, qmin = CLGP_HUGE;
     for (i = 0; i < NW; ++i)
       for (j = 0; j < NW; ++j) M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
     if (clgp_chol(M, NW, NW) != 0) return -1;
     for (r = 0; r < NSTACK; ++r) {
-      double q = 0.0;
+      clgp_real q = 0.0;
       memcpy(v, s->Z + r * NW, sizeof(v));
       clgp_solve_lower(M, NW, NW, v);
       for (i = 0; i < NW; ++i) q += v[i] * v[i];
@@ -106,8 +108,8 @@ static int best_replacement(clgp_stack *s, const double *phi) {
     if (qmin >= 1.0 + 1e-9) return -1; /* the margin leaves near-ties to the full comparison */
   }
   for (r = 0; r < NSTACK; ++r) {
-    const double *z = s->Z + r * NW;
-    double l;
+    const clgp_real *z = s->Z + r * NW;
+    clgp_real l;
     int rk;
     for (i = 0; i < NW; ++i)
       for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
@@ -122,27 +124,27 @@ static int best_replacement(clgp_stack *s, const double *phi) {
 }
 
 /* Record (phi, y) if novel and useful; 1 if the stack changed. */
-int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec) {
+int clgp_stack_consider(clgp_stack *s, const clgp_real *phi, clgp_real y, clgp_real eps_rec) {
   int i, j, r;
   if (clgp_stack_novelty(s, phi) < eps_rec) return 0;
   if (s->size < NSTACK) {
-    memcpy(s->Z + s->size * NW, phi, sizeof(double) * NW);
+    memcpy(s->Z + s->size * NW, phi, sizeof(clgp_real) * NW);
     s->y[s->size] = y;
     s->size += 1;
   } else {
     r = best_replacement(s, phi);
     if (r < 0) return 0;
-    memcpy(s->Z + r * NW, phi, sizeof(double) * NW);
+    memcpy(s->Z + r * NW, phi, sizeof(clgp_real) * NW);
     s->y[r] = y;
     s->replaced += 1;
   }
-  memcpy(s->phi_last, phi, sizeof(double) * NW);
+  memcpy(s->phi_last, phi, sizeof(clgp_real) * NW);
   s->has_last = 1;
   s->recorded += 1;
   for (i = 0; i < NW; ++i) {
-    double b = 0.0;
+    clgp_real b = 0.0;
     for (j = 0; j < NW; ++j) {
-      double a = 0.0;
+      clgp_real a = 0.0;
       for (r = 0; r < s->size; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
       s->ZtZ[i * NW + j] = a;
     }

@@ -10,26 +10,27 @@
 #define CLGP_STACK_H
 
 #include "clgp_learner_config.h"
+#include "clgp_real.h"
 
 /* History stack: p = CLGP_NSTACK points. */
 typedef struct {
-  double Z[CLGP_NSTACK * CLGP_NW]; /* row j = phi_j */
-  double y[CLGP_NSTACK];
+  clgp_real Z[CLGP_NSTACK * CLGP_NW]; /* row j = phi_j */
+  clgp_real y[CLGP_NSTACK];
   int size;
-  double ZtZ[CLGP_NW * CLGP_NW];
-  double Zty[CLGP_NW];
-  double phi_last[CLGP_NW];
+  clgp_real ZtZ[CLGP_NW * CLGP_NW];
+  clgp_real Zty[CLGP_NW];
+  clgp_real phi_last[CLGP_NW];
   int has_last;
-  double lam_min, lam_max;
+  clgp_real lam_min, lam_max;
   int lam_valid;
   long recorded, replaced;
 } clgp_stack;
 
 void clgp_stack_init(clgp_stack *s);
-double clgp_stack_novelty(const clgp_stack *s, const double *phi);
-int clgp_stack_consider(clgp_stack *s, const double *phi, double y, double eps_rec);
-double clgp_stack_lambda_min(clgp_stack *s);
-double clgp_stack_lambda_max(clgp_stack *s);
+clgp_real clgp_stack_novelty(const clgp_stack *s, const clgp_real *phi);
+int clgp_stack_consider(clgp_stack *s, const clgp_real *phi, clgp_real y, clgp_real eps_rec);
+clgp_real clgp_stack_lambda_min(clgp_stack *s);
+clgp_real clgp_stack_lambda_max(clgp_stack *s);
 unsigned long clgp_sizeof_stack(void);
 
 #endif /* CLGP_STACK_H */

@@ -168,7 +168,8 @@ class Structure:
 
     ``functions`` are the generated Functions by component (``step_record``, ``cl_matrix``,
     ...); ``sim_functions`` those of the closed loop (``plant_step``, ``measure``, ``reference``),
-    empty when the project has no simulation.
+    empty when the project has no simulation; ``real`` the C type of every number
+    (``clgp_real`` of ``clgp_real.h`` and ``casadi_real``: double, or float).
     """
 
     prefix: str
@@ -184,6 +185,7 @@ class Structure:
     runtime_reference: bool
     functions: Mapping[str, ca.Function]
     sim_functions: Mapping[str, ca.Function]
+    real: str = "double"
 
 
 def _work_sizes(fns: Sequence[ca.Function]) -> dict[str, int]:
@@ -257,6 +259,7 @@ def config_header(st: Structure, default: Mapping[str, float | int | list], head
         f"#define CLGP_NSTACK {st.stack_capacity}  /* history-stack capacity p */",
         f"#define CLGP_QUEUE {QUEUE}  /* samples queued from clgp_step to clgp_learn */",
         f"#define CLGP_DT {_c(st.dt)}  /* sample time (s) */",
+        f"#define CLGP_REAL_FLOAT {int(st.real == 'float')}  /* 1: clgp_real is float (clgp_real.h) */",
         f"#define CLGP_RUNTIME_REFERENCE {int(st.runtime_reference)}  /* 1: clgp_step takes r_ref[n + 1], not t */",
         f"#define CLGP_ACCEL_ESTIMATED {int(st.accel_estimated)}  /* 1: no x_n' sensor: observer + integral CL */",
         f"#define CLGP_NSENSE {max(n_sense, 1)}  /* observer and integral-CL state */",

@@ -59,7 +59,7 @@ def stack_library(m: int, p: int, directory: Path | None = None) -> ctypes.CDLL:
     config = (f"/* the history stack's sizes */\n#ifndef CLGP_LEARNER_CONFIG_H\n#define CLGP_LEARNER_CONFIG_H\n"
               f"#define CLGP_NW {int(m)}\n#define CLGP_NSTACK {int(p)}\n#endif\n")
     files = {"clgp_learner_config.h": config.encode()}
-    for name in ("clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c"):
+    for name in ("clgp_real.h", "clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c"):
         files[name] = runtime_source(name).encode()
     path = compile_sources(files, ["clgp_linalg.c", "clgp_stack.c"], f"clgp_stack_{int(m)}_{int(p)}",
                            directory or default_cache_dir() / "runtime")
