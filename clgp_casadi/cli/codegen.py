@@ -1,6 +1,7 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
     clgp codegen PLANT --out DIR [--compile] [--force] [--gp-points 100] [--case e]
+                 [--target host|cortex-m4f|cortex-m7] [--real double|float]
                  [every option of clgp simulate: --T --dt --reference --gains/--poles/--lqr --gamma --rho
                   --robust-mode --stack-size --eps-rec --gp-target --disturbance-scale --x0 --accel --delta
                   --u-max --rate-max --delay ...]
@@ -17,7 +18,7 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from clgp_casadi.cli.args import Default, resolve_defaults
+from clgp_casadi.cli.args import Default, choices, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -81,6 +82,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     from clgp_casadi.cli.simulate import settings_from_args
     from clgp_casadi.codegen.controller import generate_controller
+    from clgp_casadi.codegen.deployment import Deployment
     from clgp_casadi.jit import CompileError
 
     check_output_dir("--out", args.out, inputs=[args.plant])  # empty, a link loop, a dangling link, the package
@@ -98,7 +100,8 @@ def cmd_codegen(args: argparse.Namespace) -> int:
             bar.stage(work)
             res = generate_controller(plant, args.out, design=des, law=law, reference=reference,
                                       compile=args.compile, force=args.force,
-                                      case=args.case, settings=settings)
+                                      case=args.case, settings=settings,
+                                      deployment=Deployment(target=args.target, real=args.real))
     except CompileError as exc:
         print(f"clgp: error: {exc}", file=sys.stderr)
         return EXIT_COMPILE_FAILED
@@ -113,7 +116,22 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     print(f"  build the standalone example: make -C {res.directory} && make -C {res.directory} run")
     if res.learner_files:
         print(f"  closed loop of case {args.case} in C: make -C {res.directory} sim && {res.sim}")
+    if args.target != "host":
+        _report_target(res.directory, plant.name, args.target, args.gp_points)
     return 0
+
+
+def _report_target(directory: Any, plant: str, target: str, n: int) -> None:
+    """Print the firmware's flash and RAM (``make mcu-size``), or why they were not measured."""
+    from clgp_casadi.codegen.targets import firmware_size
+
+    size = firmware_size(directory, plant)
+    if size is None:
+        print(f"  {target}: arm-none-eabi-gcc not found, flash and RAM not measured (make -C {directory} mcu-size)")
+    else:
+        print(f"  {target} firmware (controller + learner, N = {n}): flash {size.flash} bytes "
+              f"(text {size.text} + data {size.data}), RAM {size.ram} bytes (data + bss) plus the stack")
+    print(f"  on the emulated board: make -C {directory} mcu && make -C {directory} qemu")
 
 
 def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -148,6 +166,14 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     p.add_argument("--case", choices=list(CASES), default="e",
                    help="the case `make -C DIR sim` simulates in C (default %(default)s)")
+    from clgp_casadi.choices import Real, Target
+
+    p.add_argument("--target", choices=choices(Target), default="host",
+                   help="also build for a microcontroller: make mcu (arm-none-eabi-gcc ELF), make qemu "
+                   "(the sim on the emulated board), make mcu-size (default %(default)s)")
+    p.add_argument("--real", choices=choices(Real), default="double",
+                   help="C type of every generated number (default %(default)s; float for a "
+                   "single-precision FPU such as the Cortex-M4F)")
     from clgp_casadi.cli.simulate import add_simulation_options
 
     # every option of `clgp simulate`, with the same meaning: the compiled-in run (--T, --dt, the

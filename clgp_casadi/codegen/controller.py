@@ -25,6 +25,7 @@ from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, LearnerSettings, learner_texts
 from clgp_casadi.codegen.output import locked, write_files
+from clgp_casadi.codegen.targets import with_target
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
@@ -350,10 +351,11 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     with_learner = comp_fn is None  # the learner runs the online GP window
     plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else {}
     with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
-        c_private = generate_source(emitted, name, Path(private))
+        c_private = generate_source(emitted, name, Path(private), real=deployment.real)
         files = {c_private.name: c_private.read_bytes(), f"{name}.h": c_private.with_suffix(".h").read_bytes()}
         if with_learner:
-            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private))
+            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private),
+                                      real=deployment.real)
             files.update({c_plant.name: c_plant.read_bytes(),
                           f"{plant.name}_plant.h": c_plant.with_suffix(".h").read_bytes()})
     texts = {
@@ -368,11 +370,13 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix",
                                             *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
-        texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
+        texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns, real=deployment.real))
         spec = run_spec(source, plant, case_obj, des, ref, law, sim_settings)
         texts[SPEC_FILE] = json.dumps(spec, indent=1, allow_nan=False) + "\n"
         extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES,
                  SPEC_FILE)
+    texts, board = with_target(texts, deployment, plant.name, learner=with_learner, compile=compile)
+    extra += board
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
     c_file = out / f"{name}.c"
     result = CodegenResult(

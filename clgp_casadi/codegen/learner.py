@@ -89,7 +89,7 @@ def sim_values(law: ControlLaw, ls: LearnerSettings, w0: np.ndarray) -> SimValue
 
 
 def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, functions: dict[str, ca.Function],
-                  w0: np.ndarray, plant_fns: dict[str, ca.Function]) -> dict[str, str]:
+                  w0: np.ndarray, plant_fns: dict[str, ca.Function], real: str = "double") -> dict[str, str]:
     """The learner's and the simulation's C files by name: the config header and the runtime.
 
     Parameters
@@ -107,6 +107,8 @@ def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, function
         Initial weights w(0) of ``make sim``, shape (m,).
     plant_fns : dict of str to casadi.Function
         The true plant (:func:`~clgp_casadi.runtime.functions.plant_functions`).
+    real : {"double", "float"}, optional
+        The runtime's number type ``clgp_real`` (``CLGP_REAL_FLOAT`` in the header).
 
     Returns
     -------
@@ -117,7 +119,7 @@ def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, function
     st = Structure(prefix=p, n=law.n, m=law.m, gp_points=int(gp_points), stack_capacity=s.stack.capacity, dt=s.dt,
                    accel_estimated=s.sensors.accel == "estimated", icl_samples=samples(s.sensors.icl_window, s.dt),
                    actuated=not s.actuator.ideal, delay=int(s.actuator.delay),
-                   runtime_reference=ls.runtime_reference, functions=functions, sim_functions=plant_fns)
+                   runtime_reference=ls.runtime_reference, functions=functions, sim_functions=plant_fns, real=real)
     header = config_header(st, learner_config(law, ls), [f"{p}_controller.h", f"{p}_plant.h"],
                            sim_values(law, ls, w0))
     return {"clgp_learner_config.h": header, **{name: runtime_source(name) for name in PROJECT_RUNTIME_FILES}}
