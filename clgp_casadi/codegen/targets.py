@@ -43,6 +43,10 @@ BOARDS: dict[str, Board] = {
 }
 #: The board files every target copies (its linker script too).
 COMMON_BOARD_FILES: tuple[str, ...] = ("startup_cortex_m.c", "clgp_mcu_firmware.c")
+#: The header that maps the generated files' libm calls to float (``--real float``).
+FLOAT_MATH = "clgp_float_math.h"
+_FLOAT_NOTE = (" (where the text above says double, read float); the generated files are compiled with "
+               "`clgp_float_math.h`, so their libm calls are the float ones")
 #: The tools a target's make rules run.
 ARM_GCC, ARM_SIZE, QEMU = "arm-none-eabi-gcc", "arm-none-eabi-size", "qemu-system-arm"
 
@@ -66,25 +70,44 @@ def board_file(name: str) -> str:
 def target_files(deployment: Deployment, plant: str) -> dict[str, str]:
     """The files a target adds: board files by name, and ``"Makefile"``'s fragment to append.
 
+    ``real="float"`` appends ``c_templates/Makefile.float.in`` and adds ``clgp_float_math.h``,
+    force-included into CasADi's generated files, so their ``sin``, ``exp``, ... of a float are
+    ``sinf``, ``expf``: no double arithmetic, which a Cortex-M4F runs in software.
+
     Parameters
     ----------
     deployment : Deployment
-        Its ``target`` (``"host"`` adds nothing).
+        Its ``target`` (``"host"`` adds the rules of nothing but float) and ``real``.
     plant : str
         The plant's name (the file prefix).
 
     Returns
     -------
     dict of str to str
-        ``{}`` for the host; else the startup code, linker script and firmware main, and under
-        ``"Makefile"`` the rules ``mcu``, ``qemu``, ``mcu-size``.
+        ``{}`` for the host in double; else the startup code, linker script and firmware main,
+        and under ``"Makefile"`` the rules ``mcu``, ``qemu``, ``mcu-size`` (and float's flags).
     """
+    files = {}
+    if deployment.real == "float":
+        files = {"Makefile": render("Makefile.float.in", plant=plant), FLOAT_MATH: board_file(FLOAT_MATH)}
     if deployment.target == "host":
-        return {}
+        if files:
+            files["README.md"] = render("README.deploy.in", target="host", real="float", float_note=_FLOAT_NOTE,
+                                        target_text="")
+        return files
     board = BOARDS[deployment.target]
-    files = {name: board_file(name) for name in (*COMMON_BOARD_FILES, board.ldscript)}
-    files["Makefile"] = render("Makefile.mcu.in", plant=plant, target=deployment.target, core=board.core,
-                               arch=board.arch, machine=board.machine, ldscript=board.ldscript)
+    files.update({name: board_file(name) for name in (*COMMON_BOARD_FILES, board.ldscript)})
+    files["README.md"] = render(
+        "README.deploy.in", target=f"{board.core} ({deployment.target})", real=deployment.real,
+        float_note=_FLOAT_NOTE if deployment.real == "float" else "",
+        target_text=(f"\n`make mcu` builds `{plant}_sim.elf` with arm-none-eabi-gcc ({board.arch}), `make qemu` runs "
+                     f"it on the emulated {board.machine} board (qemu-system-arm, semihosting) and prints what "
+                     f"`make sim` prints; `make mcu-size` builds `{plant}_firmware.elf` (`clgp_mcu_firmware.c`: "
+                     "clgp_step in the SysTick interrupt, clgp_learn in the main loop) and prints its size. "
+                     f"Startup code and memory map: `startup_cortex_m.c`, `{board.ldscript}`.\n"))
+    files["Makefile"] = files.get("Makefile", "") + render(
+        "Makefile.mcu.in", plant=plant, target=deployment.target, core=board.core, arch=board.arch,
+        machine=board.machine, ldscript=board.ldscript)
     return files
 
 

@@ -50,9 +50,10 @@ void clgp_window_init(clgp_window *g) { memset(g, 0, sizeof(*g)); }
 
 /* L + (noise + j) I factorizable: the jitter loop of gp.regression.cholesky_with_jitter.
  * K holds the kernel matrix without noise (n x n, leading dimension NGP); the factor goes
- * to L. Returns 0 (jitter in *jitter), -1 for a non-finite K, or CLGP_ERR_PRECISION for one
- * that needs a jitter above CLGP_JITTER_MAX max diag K (clgp_real.h: 10 in double, 1 % in
- * float): a window that cannot be factored in clgp_real. */
+ * to L. Returns 0 (jitter in *jitter), -1 for a non-finite K, or CLGP_ERR_PRECISION for a
+ * window that cannot be factored in clgp_real: its largest kernel value is below CLGP_TINY
+ * (float: subnormal, no jitter is representable relative to it), or it needs a jitter above
+ * CLGP_JITTER_MAX max diag K (clgp_real.h: 10 in double, 1 % in float). */
 static int cholesky_with_jitter(const clgp_real *K, int n, clgp_real noise, clgp_real *L, clgp_real *jitter) {
   clgp_real scale = CLGP_TINY, j = *jitter > 0.0 ? *jitter : 0.0;
   int a, b;
@@ -60,6 +61,7 @@ static int cholesky_with_jitter(const clgp_real *K, int n, clgp_real noise, clgp
     if (!(CLGP_FABS(K[a * NGP + a]) < CLGP_HUGE)) return -1;
     if (CLGP_FABS(K[a * NGP + a]) > scale) scale = CLGP_FABS(K[a * NGP + a]);
   }
+  if (!(scale > CLGP_TINY)) return CLGP_ERR_PRECISION;
   for (;;) {
     for (a = 0; a < n; ++a)
       for (b = 0; b < n; ++b) L[a * NGP + b] = K[a * NGP + b] + (a == b ? noise + j : 0.0);

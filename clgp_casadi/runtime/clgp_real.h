@@ -5,6 +5,7 @@
  * goes through the single-precision libm (sqrtf, expf, ...). The double build is the
  * reference: every constant below is the one the runtime used before the type existed.
  *
+ *   CLGP_REAL_NAME     "double" or "float" (messages)
  *   CLGP_EPSILON       the unit round-off of clgp_real
  *   CLGP_TINY          a positive floor below every meaningful kernel diagonal
  *   CLGP_JITTER_STEP   smallest jitter of the Cholesky loop, relative to max diag K
@@ -26,6 +27,7 @@
 
 #if CLGP_REAL_FLOAT
 typedef float clgp_real;
+#define CLGP_REAL_NAME "float"
 #define CLGP_SQRT sqrtf
 #define CLGP_EXP expf
 #define CLGP_LOG logf
@@ -41,6 +43,7 @@ typedef float clgp_real;
 #define CLGP_EIG_FLOOR 1.0f
 #else
 typedef double clgp_real;
+#define CLGP_REAL_NAME "double"
 #define CLGP_SQRT sqrt
 #define CLGP_EXP exp
 #define CLGP_LOG log

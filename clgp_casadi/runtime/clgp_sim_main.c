@@ -168,7 +168,8 @@ int main(int argc, char **argv) {
     fprintf(stderr, "%s: error: %s at t = %g s\n", argv[0],
             run.learner_error == -2 ? "the GP refit needs >= 2 window points"
             : run.learner_error == CLGP_ERR_PRECISION
-                ? "the GP window cannot be factored in this precision (a Cholesky jitter above CLGP_JITTER_MAX)"
+                ? "the GP window cannot be factored in " CLGP_REAL_NAME " (kernel values below its normal range, "
+                  "or a Cholesky jitter above CLGP_JITTER_MAX of them)"
                 : "the GP refit failed (non-finite kernel matrix)",
             (double)run.k_stop * dt);
     return 1;
