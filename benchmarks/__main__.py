@@ -8,7 +8,8 @@ CasADi VM, numpy; achieved GFLOP/s), ``scaling`` (wall time vs T, n, m, N), ``me
 ``clgp reproduce`` vs the baseline as whole processes),
 ``interface`` (cost of noise, ``--accel estimated`` and the actuator options),
 ``loop`` (``simulate`` per sample, compiled runtime vs the Python loop of git ref 22a63bb, and
-the first-run compile overhead).
+the first-run compile overhead),
+``mcu`` (flash, RAM and instructions per clgp_step / refit on an emulated Cortex-M4F and M7).
 Every figure is a ratio against a baseline measured in the same run; nothing
 asserts a wall time. With ``--only``, the other sections of an existing results.json are
 kept, so a section can be rerun when the machine is quieter.
@@ -30,7 +31,7 @@ SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step"
             "scaling": "benchmarks.scaling", "memory": "benchmarks.memory", "learning": "benchmarks.learning_bench",
             "process": "benchmarks.process_bench",
             "codegen": "benchmarks.codegen_bench", "interface": "benchmarks.interface_bench",
-            "loop": "benchmarks.loop_bench"}
+            "loop": "benchmarks.loop_bench", "mcu": "benchmarks.mcu_bench"}
 RESULTS = Path(__file__).with_name("results.json")
 
 
