@@ -10,8 +10,10 @@ double) and GP window N = 25, 50, 100 on the paper's plant (chowdhary2010, case 
    window, counted by :file:`benchmarks/mcu_count.c` under ``qemu-system-arm -icount shift=0``
    (one instruction = 1 ns of virtual time, read from the board's 25 MHz CMSDK timer, so
    instructions = 40 ticks; calibrated on a loop of known length);
-3. the sample rate those imply at 168 MHz (M4F) and 480 MHz (M7), assuming one instruction per
-   cycle (time = instructions / clock): an estimate, not a cycle count -- QEMU does not model
+3. what those imply at 168 MHz (M4F) and 480 MHz (M7), assuming one instruction per cycle
+   (time = instructions / clock): the highest sample rate of ``clgp_step`` alone (the
+   interrupt's whole budget; the learner runs in the remaining time) and the seconds of one
+   refit (which must fit the refit period): an estimate, not a cycle count -- QEMU does not model
    pipelines, flash wait states or caches (the M7 dual-issues, the M4F's flash at 168 MHz
    has wait states behind its accelerator).
 
@@ -80,7 +82,8 @@ def measure(root: Path, tgt: str, real: str, window: int) -> dict[str, Any]:
     hz = board.part_hz
     return {"target": tgt, "real": real, "N": window, "flash": size.flash, "ram": size.ram, **counts,
             "part_mhz": hz / 1e6, "step_us": counts["step"] / hz * 1e6, "refit_ms": counts["refit"] / hz * 1e3,
-            "max_rate_khz": hz / (counts["step"] + counts["update"]) / 1e3}
+            "max_rate_khz": hz / counts["step"] / 1e3,
+            "refit_periods_s": counts["refit"] / hz}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -98,13 +101,15 @@ def run(quick: bool = False) -> dict[str, Any]:
                               ("flash", "flash B", "d"), ("ram", "RAM B", "d"), ("step", "insn/step", ".0f"),
                               ("update", "insn/update", ".0f"), ("refit", "insn/refit", ".3g"),
                               ("refit_evaluations", "LML evals", "d"), ("step_us", "step us", ".2f"),
-                              ("refit_ms", "refit ms", ".3g"), ("max_rate_khz", "max kHz", ".1f")]))
+                              ("refit_ms", "refit ms", ".3g"), ("max_rate_khz", "step kHz", ".1f")]))
     calib = [r["loop_instructions"] / r["loop_expected"] for r in rows]
     m4f = [r for r in rows if r["target"] == "cortex-m4f" and r["real"] == "float" and r["N"] == max(
         x["N"] for x in rows)]
     targets = [target("icount calibration: counted / known instructions of a loop", max(calib), 1.01,
                       higher_is_better=False)]
     if m4f:
-        targets.append(target(f"M4F float, N = {m4f[0]['N']}: sample rate at 168 MHz (kHz) for a 1 kHz loop",
-                              m4f[0]["max_rate_khz"], 1.0, unit="kHz"))
+        targets.append(target(f"M4F float, N = {m4f[0]['N']}: clgp_step's sample rate at 168 MHz (kHz), "
+                              "for a 1 kHz loop with half the budget left", m4f[0]["max_rate_khz"], 2.0, unit="kHz"))
+        targets.append(target(f"M4F float, N = {m4f[0]['N']}: one refit at 168 MHz (s), within the 1 s refit period",
+                              m4f[0]["refit_periods_s"], 1.0, higher_is_better=False, unit="s"))
     return {"rows": rows, "targets": targets}

@@ -135,7 +135,8 @@ def _numbers(obj: object, path: str = "") -> dict[str, object]:
 @needs_qemu
 @pytest.mark.parametrize(("target", "real"), [("cortex-m4f", "float"), ("cortex-m7", "double")])
 def test_qemu_prints_the_host_sim(tmp_path: Path, target: str, real: str) -> None:
-    # fixed hyperparameters: no optimizer, so the only host/board difference left is libm's
+    # fixed hyperparameters: no optimizer, so the only host/board difference left is libm's;
+    # every count (stack, window, fits, evaluations) is equal
     out = project(tmp_path, target, real, fixed=True)
     make(out, "sim", "mcu")
     host = json.loads(subprocess.run([str(out / "chowdhary2010_sim")], capture_output=True, text=True,
@@ -147,10 +148,14 @@ def test_qemu_prints_the_host_sim(tmp_path: Path, target: str, real: str) -> Non
     assert b.pop(".controller_bytes") < h.pop(".controller_bytes")  # type: ignore[operator]
     for key, v in h.items():
         if isinstance(v, float):
-            # float on the M4F: the same IEEE single operations and libm results -- every
-            # digit equal. double on the M7: newlib's sin/exp differ from glibc's in the last
-            # ulp at some arguments; over 6000 samples that stays below 1e-12 relative.
-            assert b[key] == pytest.approx(v, rel=0.0 if real == "float" else 1e-12, abs=1e-15), key
+            # the same IEEE operations on both (no contraction under -std=c99); what differs is
+            # libm. double on the M7: newlib's sin/exp differ from glibc's in the last ulp at
+            # some arguments, < 1e-12 relative after 6000 samples (measured 1e-15). float on the
+            # M4F: newlib's sinf/expf (the fdlibm ones, as newlib builds them for a core without
+            # a double FPU) differ from glibc's by an ulp more often; the loop carries that to
+            # 4e-4 relative on the smallest number printed (the last phase's error), 6e-6 on
+            # the average -- 1e-3 bounds it
+            assert b[key] == pytest.approx(v, rel=1e-3 if real == "float" else 1e-12, abs=1e-15), key
         else:
             assert b[key] == v, key
 

@@ -43,7 +43,8 @@ BOARDS: dict[str, Board] = {
 }
 #: The board files every target copies (its linker script too).
 COMMON_BOARD_FILES: tuple[str, ...] = ("startup_cortex_m.c", "clgp_mcu_firmware.c")
-#: The header that maps the generated files' libm calls to float (``--real float``).
+#: The header that maps the generated files' libm calls to float (``--real float``), beside the
+#: runtime (not one of its files: only float projects get it).
 FLOAT_MATH = "clgp_float_math.h"
 _FLOAT_NOTE = (" (where the text above says double, read float); the generated files are compiled with "
                "`clgp_float_math.h`, so their libm calls are the float ones")
@@ -89,7 +90,8 @@ def target_files(deployment: Deployment, plant: str) -> dict[str, str]:
     """
     files = {}
     if deployment.real == "float":
-        files = {"Makefile": render("Makefile.float.in", plant=plant), FLOAT_MATH: board_file(FLOAT_MATH)}
+        files = {"Makefile": render("Makefile.float.in", plant=plant),
+                 FLOAT_MATH: resources.files("clgp_casadi.runtime").joinpath(FLOAT_MATH).read_text(encoding="utf-8")}
     if deployment.target == "host":
         if files:
             files["README.md"] = render("README.deploy.in", target="host", real="float", float_note=_FLOAT_NOTE,
