@@ -52,20 +52,9 @@ _FLOAT_NOTE = (" (where the text above says double, read float); the generated f
 ARM_GCC, ARM_SIZE, QEMU = "arm-none-eabi-gcc", "arm-none-eabi-size", "qemu-system-arm"
 
 
-def board_file(name: str) -> str:
-    """The text of one file of ``codegen/boards`` (startup code, linker script, firmware main).
-
-    Parameters
-    ----------
-    name : str
-        The file name.
-
-    Returns
-    -------
-    str
-        Its contents, read with :mod:`importlib.resources`.
-    """
-    return resources.files("clgp_casadi.codegen").joinpath("boards", name).read_text(encoding="utf-8")
+def _package_file(package: str, name: str) -> str:
+    """A text file of the package (``importlib.resources``): a board file or the float header."""
+    return resources.files(package).joinpath(name).read_text(encoding="utf-8")
 
 
 def target_files(deployment: Deployment, plant: str) -> dict[str, str]:
@@ -91,14 +80,15 @@ def target_files(deployment: Deployment, plant: str) -> dict[str, str]:
     files = {}
     if deployment.real == "float":
         files = {"Makefile": render("Makefile.float.in", plant=plant),
-                 FLOAT_MATH: resources.files("clgp_casadi.runtime").joinpath(FLOAT_MATH).read_text(encoding="utf-8")}
+                 FLOAT_MATH: _package_file("clgp_casadi.runtime", FLOAT_MATH)}
     if deployment.target == "host":
         if files:
             files["README.md"] = render("README.deploy.in", target="host", real="float", float_note=_FLOAT_NOTE,
                                         target_text="")
         return files
     board = BOARDS[deployment.target]
-    files.update({name: board_file(name) for name in (*COMMON_BOARD_FILES, board.ldscript)})
+    for name in (*COMMON_BOARD_FILES, board.ldscript):
+        files[name] = _package_file("clgp_casadi.codegen", f"boards/{name}")
     files["README.md"] = render(
         "README.deploy.in", target=f"{board.core} ({deployment.target})", real=deployment.real,
         float_note=_FLOAT_NOTE if deployment.real == "float" else "",
