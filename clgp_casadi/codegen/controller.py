@@ -259,7 +259,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
-    and the Jacobians of :data:`JACOBIAN_COMPONENTS`, ``casadi_real = double``),
+    and the Jacobians of :data:`JACOBIAN_COMPONENTS`, ``casadi_real = double``, or float with
+    ``deployment.real``),
     ``{plant}_controller_sizes.h`` (dimensions and work sizes as macros), ``main.c`` (one
     fused step from numbers on stdin), ``Makefile``, ``example_input.txt`` and ``README.md``.
     The output is deterministic: the same arguments give byte-identical files.
@@ -293,7 +294,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
         refactors the window with these values (a budgeted online GP).
     deployment : how the project is packaged and built (:class:`Deployment`: FMUs, the
-        target, the precision of the generated numbers).
+        target, the precision of the generated numbers; a target adds ``make mcu``/``qemu``/
+        ``mcu-size`` and its board files, :mod:`clgp_casadi.codegen.targets`).
     runtime_reference : the learner's step (``{plant}_step_record``, so ``clgp_step``) takes
         ``r_ref = [r, r', ..., r^(n)]`` at the sample as an input instead of ``t`` with r(t)
         compiled in (the other exported functions keep r(t); ``make sim`` feeds r_ref from
