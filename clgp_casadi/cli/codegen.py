@@ -1,6 +1,7 @@
 """Argparse wiring of ``clgp codegen`` (registered by :mod:`clgp_casadi.cli`).
 
     clgp codegen PLANT --out DIR [--compile] [--compiler gcc] [--fmu] [--force] [--gp-points 100] [--case e]
+                 [--target host|cortex-m4f|cortex-m7] [--real double|float]
                  [every option of clgp simulate: --T --dt --reference --gains/--poles/--lqr --gamma --rho
                   --robust-mode --stack-size --eps-rec --gp-target --disturbance-scale --x0 --accel --delta
                   --u-max --rate-max --delay ...]
@@ -17,7 +18,7 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from clgp_casadi.cli.args import Default, resolve_defaults
+from clgp_casadi.cli.args import Default, choices, resolve_defaults
 from clgp_casadi.cli.common import EXIT_FAILED as EXIT_COMPILE_FAILED
 from clgp_casadi.cli.common import check_output_dir
 from clgp_casadi.errors import ClgpError
@@ -93,7 +94,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     inputs = settings_from_args(args)
     plant, des, law, settings, reference = (inputs[k] for k in ("plant", "design", "law", "settings", "reference"))
     settings = replace(settings, gp=replace(settings.gp, window=args.gp_points))  # the window N compiled in
-    deployment = Deployment(fmu=args.fmu, compiler=args.compiler)
+    deployment = Deployment(fmu=args.fmu, compiler=args.compiler, target=args.target, real=args.real)
     work = (f"generating and compiling C ({args.compiler} -O3), loading and checking it" if args.compile
             else "generating C") + (", building the FMUs" if args.fmu else "")
     try:
@@ -116,7 +117,22 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     print(f"  build the standalone example: make -C {res.directory} && make -C {res.directory} run")
     if res.learner_files:
         print(f"  closed loop of case {args.case} in C: make -C {res.directory} sim && {res.sim}")
+    if args.target != "host":
+        _report_target(res.directory, plant.name, args.target, args.gp_points)
     return 0
+
+
+def _report_target(directory: Any, plant: str, target: str, n: int) -> None:
+    """Print the firmware's flash and RAM (``make mcu-size``), or why they were not measured."""
+    from clgp_casadi.codegen.targets import firmware_size
+
+    size = firmware_size(directory, plant)
+    if size is None:
+        print(f"  {target}: arm-none-eabi-gcc not found, flash and RAM not measured (make -C {directory} mcu-size)")
+    else:
+        print(f"  {target} firmware (controller + learner, N = {n}): flash {size.flash} bytes "
+              f"(text {size.text} + data {size.data}), RAM {size.ram} bytes (data + bss) plus the stack")
+    print(f"  on the emulated board: make -C {directory} mcu && make -C {directory} qemu")
 
 
 def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -156,6 +172,14 @@ def add_codegen_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     p.add_argument("--case", choices=list(CASES), default="e",
                    help="the case `make -C DIR sim` simulates in C (default %(default)s)")
+    from clgp_casadi.choices import Real, Target
+
+    p.add_argument("--target", choices=choices(Target), default="host",
+                   help="also build for a microcontroller: make mcu (arm-none-eabi-gcc ELF), make qemu "
+                   "(the sim on the emulated board), make mcu-size (default %(default)s)")
+    p.add_argument("--real", choices=choices(Real), default="double",
+                   help="C type of every generated number (default %(default)s; float for a "
+                   "single-precision FPU such as the Cortex-M4F)")
     from clgp_casadi.cli.simulate import add_simulation_options
 
     # every option of `clgp simulate`, with the same meaning: the compiled-in run (--T, --dt, the

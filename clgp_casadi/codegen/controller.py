@@ -25,6 +25,7 @@ from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.fmu import fmu_files
 from clgp_casadi.codegen.learner import PROJECT_RUNTIME_FILES, given_once, learner_settings, learner_texts, sim_values
 from clgp_casadi.codegen.output import claim, locked, write_files
+from clgp_casadi.codegen.targets import with_target
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.controller import ControllerSymbols, plug_compensator
 from clgp_casadi.design import Design
@@ -261,7 +262,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     """Generate the C controller of ``plant`` into ``out_dir``; optionally compile it.
 
     Writes ``{plant}_controller.c/.h`` (every Function of :func:`controller_functions`
-    and the Jacobians of :data:`JACOBIAN_COMPONENTS`, ``casadi_real = double``),
+    and the Jacobians of :data:`JACOBIAN_COMPONENTS`, ``casadi_real = double``, or float with
+    ``deployment.real``),
     ``{plant}_controller_sizes.h`` (dimensions and work sizes as macros), ``main.c`` (one
     fused step from numbers on stdin), ``Makefile``, ``CMakeLists.txt``, ``example_input.txt``,
     ``README.md`` and with ``deployment.fmu`` the FMUs (:mod:`clgp_casadi.codegen.fmu`); one
@@ -297,7 +299,9 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     fixed_hyperparameters : ``(ell, sf2, sn2)``: no optimizer on the device, each refit only
         refactors the window with these values (a budgeted online GP).
     deployment : how the project is packaged and built (:class:`Deployment`: FMUs, the
-        target, the precision of the generated numbers, the host compiler and default ``CC``).
+        target, the precision of the generated numbers, the host compiler and default ``CC``; a
+        target adds ``make mcu``/``qemu``/``mcu-size`` and its board files,
+        :mod:`clgp_casadi.codegen.targets`).
     compiler : the same as ``deployment.compiler`` (give it in one of the two).
     runtime_reference : the learner's step (``{plant}_step_record``, so ``clgp_step``) takes
         ``r_ref = [r, r', ..., r^(n)]`` at the sample as an input instead of ``t`` with r(t)
@@ -361,10 +365,11 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         plant.require_true("the learner project's make sim")
     plant_fns = plant_functions(cl, dt, sim_settings.substeps) if with_learner else {}
     with tempfile.TemporaryDirectory(prefix="clgp-codegen-") as private:
-        c_private = generate_source(emitted, name, Path(private))
+        c_private = generate_source(emitted, name, Path(private), real=deployment.real)
         files = {c_private.name: c_private.read_bytes(), f"{name}.h": c_private.with_suffix(".h").read_bytes()}
         if with_learner:
-            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private))
+            c_plant = generate_source(list(plant_fns.values()), f"{plant.name}_plant", Path(private),
+                                      real=deployment.real)
             files.update({c_plant.name: c_plant.read_bytes(),
                           f"{plant.name}_plant.h": c_plant.with_suffix(".h").read_bytes()})
     texts = {
@@ -380,11 +385,13 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
         called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix",
                                             *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
-        texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns))
+        texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns, real=deployment.real))
         spec = run_spec(source, plant, case_obj, des, ref, law, sim_settings)
         texts[SPEC_FILE] = json.dumps(spec, indent=1, allow_nan=False) + "\n"
         extra = (f"{plant.name}_plant.c", f"{plant.name}_plant.h", "clgp_learner_config.h", *PROJECT_RUNTIME_FILES,
                  SPEC_FILE)
+    texts, board = with_target(texts, deployment, plant.name, learner=with_learner, compile=compile)
+    extra += board
     files.update({fname: text.encode("utf-8") for fname, text in texts.items()})
     if deployment.fmu:  # the controller and the plant as FMI 2.0 FMUs, built from these files
         sim = sim_values(cl, learner, case_obj.initial_weights(plant.w_star)) if with_learner else None

@@ -10,7 +10,7 @@
  * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
  * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI, XREF: row k =
  * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
- * learning; float64 little-endian) and run.json (the counters), which `clgp report DIR`
+ * learning; float64 little-endian, float32 with --real float) and run.json (the counters), which `clgp report DIR`
  * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
  * Exit status: 0 ok, 1 the learner failed, 2 bad arguments (one line on stderr: an unknown
  * argument, a missing or bad value, an unwritable --run DIR), 3 the loop diverged, 4 a fault
@@ -28,19 +28,20 @@
 #define K_MAX CLGP_SIM_K /* the compiled-in run: --T may shorten it */
 
 static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
-static double X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW],
+static clgp_real X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW],
     XREF[(K_MAX + 1) * CLGP_NX];
 static long ev_k[K_MAX];
-static double ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
-static const double x0[CLGP_NX] = CLGP_SIM_X0;
-static const double w0[CLGP_NW] = CLGP_SIM_W0;
+static clgp_real ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
+static const clgp_real x0[CLGP_NX] = CLGP_SIM_X0;
+static const clgp_real w0[CLGP_NW] = CLGP_SIM_W0;
 static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
 static const double phase_hi[3] = CLGP_SIM_PHASE_HI;
 static const char *phase_label[3] = CLGP_SIM_PHASE_LABELS;
 
-/* NumPy .npy v1.0: a 2-D float64 little-endian array, C order (or Fortran order: column-major
- * data, as clgp_sim_run writes LOG). 0 on success. */
-static int write_npy_order(const char *dir, const char *name, const double *a, long rows, long cols, int fortran) {
+/* NumPy .npy v1.0: a 2-D clgp_real (float64, or float32) little-endian array, C order (or Fortran
+ * order: column-major data, as clgp_sim_run writes LOG). 0 on success. */
+static int write_npy_order(const char *dir, const char *name, const clgp_real *a, long rows, long cols,
+                           int fortran) {
   char path[4096], header[128];
   FILE *f;
   size_t len;
@@ -48,8 +49,8 @@ static int write_npy_order(const char *dir, const char *name, const double *a, l
   if (snprintf(path, sizeof(path), "%s/%s.npy", dir, name) >= (int)sizeof(path)) return -1;
   f = fopen(path, "wb");
   if (!f) return -1;
-  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f8', 'fortran_order': %s, 'shape': (%ld, %ld), }",
-                         fortran ? "True" : "False", rows, cols);
+  len = (size_t)snprintf(header, sizeof(header), "{'descr': '<f%d', 'fortran_order': %s, 'shape': (%ld, %ld), }",
+                         (int)sizeof(clgp_real), fortran ? "True" : "False", rows, cols);
   pad = (int)(64 - (10 + len + 1) % 64) % 64;
   fwrite("\x93NUMPY\x01\x00", 1, 8, f);
   fputc((int)((len + (size_t)pad + 1) & 0xff), f);
@@ -57,21 +58,21 @@ static int write_npy_order(const char *dir, const char *name, const double *a, l
   fwrite(header, 1, len, f);
   while (pad-- > 0) fputc(' ', f);
   fputc('\n', f);
-  fwrite(a, sizeof(double), (size_t)(rows * cols), f);
+  fwrite(a, sizeof(clgp_real), (size_t)(rows * cols), f);
   return fclose(f) == 0 ? 0 : -1;
 }
 
-static int write_npy(const char *dir, const char *name, const double *a, long rows, long cols) {
+static int write_npy(const char *dir, const char *name, const clgp_real *a, long rows, long cols) {
   return write_npy_order(dir, name, a, rows, cols, 0);
 }
 
 /* The recorded run: the arrays as .npy, the counters as run.json. 0 on success. */
-static int write_run(const char *dir, const clgp_run *run, const double *summary, double wall) {
+static int write_run(const char *dir, const clgp_run *run, const clgp_real *summary, double wall) {
   char path[4096];
   FILE *f;
   long i, n_ev = run->ev_count < run->ev_capacity ? run->ev_count : run->ev_capacity;
   for (i = 0; i < n_ev; ++i) {
-    ev_rows[3 * i] = (double)ev_k[i];
+    ev_rows[3 * i] = (clgp_real)ev_k[i];
     ev_rows[3 * i + 1] = ev_lam[2 * i];
     ev_rows[3 * i + 2] = ev_lam[2 * i + 1];
   }
@@ -101,8 +102,10 @@ static void print_number(double v) {
 
 int main(int argc, char **argv) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
+  /* the run's bookkeeping and metrics in double whatever clgp_real is (the loop is clgp_real) */
   double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
-  double t_end, summary[CLGP_NSUMMARY], wall;
+  double t_end, wall;
+  clgp_real summary[CLGP_NSUMMARY];
   clock_t c0;
   const char *run_dir = 0;
   long k, n_ph[3] = {0, 0, 0};
@@ -176,7 +179,10 @@ int main(int argc, char **argv) {
   if (status == CLGP_RUN_LEARNER) {
     fprintf(stderr, "%s: error: %s at t = %g s\n", argv[0],
             run.learner_error == -2 ? "the GP refit needs >= 2 window points"
-                                    : "the GP refit failed (non-finite kernel matrix)",
+            : run.learner_error == CLGP_ERR_PRECISION
+                ? "the GP window cannot be factored in " CLGP_REAL_NAME " (kernel values below its normal range, "
+                  "or a Cholesky jitter above CLGP_JITTER_MAX of them)"
+                : "the GP refit failed (non-finite kernel matrix)",
             (double)run.k_stop * dt);
     return 1;
   }
@@ -187,9 +193,9 @@ int main(int argc, char **argv) {
   }
   t_end = (double)run.K * dt;
   for (k = 0; k <= run.K; ++k) { /* the tracking error in %: 100 |r - x_1| / max |r| */
-    double t = (double)k * dt, r = XREF[k * CLGP_NX], e;
+    double t = (double)k * dt, r = (double)XREF[k * CLGP_NX], e; /* r(t_k) as the loop computed it */
     if (fabs(r) > amp) amp = fabs(r);
-    e = fabs(r - X[k * CLGP_NX]);
+    e = fabs(r - (double)X[k * CLGP_NX]);
     e_all += e;
     for (ph = 0; ph < 3; ++ph)
       if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {
