@@ -90,8 +90,14 @@ static int beats(int r1, clgp_real l1, int r0, clgp_real l0, clgp_real floor_) {
   return r1 > r0 || (r1 == r0 && l1 > l0 + floor_);
 }
 
-/* The Schur pre-test margin: z_j^T M^-1 z_j >= 1 + SCHUR_MARGIN rules candidate j out. */
+/* The Schur pre-test margin: z_j^T M^-1 z_j >= 1 + SCHUR_MARGIN rules candidate j out. It
+ * leaves near-ties to the eigenvalue comparison: 1e-9 in double; in float (eps 1.2e-7, and M
+ * nearly singular by construction) 1e-3, below which q's round-off decided the float stack. */
+#if CLGP_REAL_FLOAT
+#define SCHUR_MARGIN 1e-3
+#else
 #define SCHUR_MARGIN 1e-9
+#endif
 
 /* The eligible stored point whose replacement by phi scores best, or -1. At full numerical
  * rank the exact pre-test comes first: replacing z_j can exceed tau = lambda_min(Z^T Z) +
