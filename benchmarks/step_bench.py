@@ -54,7 +54,7 @@ def _with_order8(cs: Any) -> Iterator[None]:
 
 
 def step_flops(plant_name: str, order: int, gp_points: int) -> dict[str, Any]:
-    """Flop count of ``{plant}_step`` as :func:`clgp_casadi.codegen.controller_functions` builds it."""
+    """Flop count of ``{plant}_step`` as :func:`clgp_casadi.codegen.functions.controller_functions` builds it."""
     from clgp_casadi import LawSettings, design, load_plant
     from clgp_casadi.control_law import ControlLaw
     from clgp_casadi.controller import ControllerSymbols

@@ -19,7 +19,8 @@ import pytest
 
 from clgp_casadi import ClgpError, SimulationSettings, bundled_models, design, load_plant, simulate
 from clgp_casadi.cli.codegen import add_codegen_parser
-from clgp_casadi.codegen.controller import COMPONENTS, JACOBIAN_COMPONENTS, generate_controller
+from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.codegen.functions import COMPONENTS, JACOBIAN_COMPONENTS
 from clgp_casadi.jit import CompileError, build_library, compile_library, find_compiler, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
@@ -149,7 +150,7 @@ def test_step_is_the_composition_of_the_components(built) -> None:
 def test_lyapunov_dot_is_the_error_dynamics_derivative(paper_plant) -> None:
     """V' = -e^T S e + 2 s r with r = w^T phi - a + u_GP + u_rob (numpy, from the design)."""
     des = design(paper_plant)
-    from clgp_casadi.codegen.controller import controller_functions
+    from clgp_casadi.codegen.functions import controller_functions
     from clgp_casadi.control_law import ControlLaw
     from clgp_casadi.reference import Reference
 
