@@ -507,6 +507,7 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_r
   res[9] = &u_fbl;
   res[10] = &u_sfb;
   res[11] = &u_ref;
+  res[12] = c->x_ref;
   if (CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
   if (!(CLGP_FABS(cmd) < CLGP_HUGE)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
   if (!all_finite(w_next, NW)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);

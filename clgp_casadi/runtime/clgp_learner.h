@@ -184,6 +184,7 @@ typedef struct {
   long k;
   clgp_real log[CLGP_NLOG];     /* the last step's terms (CLGP_LOG_*) */
   clgp_real phi[CLGP_NW];       /* the last step's phi(x_k) */
+  clgp_real x_ref[CLGP_NX];     /* the last step's reference state r, r', ..., r^(n-1) at t_k */
   clgp_real sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
   clgp_real u_prev;             /* the u acting over the last sample */
   clgp_real u_safe;             /* the last finite u sent (the held safe command) */

@@ -31,7 +31,8 @@ static void snapshot_stack(clgp_controller *c, clgp_run *run) {
   run->stack_end[2] = s->replaced;
 }
 
-/* Row k of run->XREF: r, r', ..., r^(n-1) at t_k (the reference Function gives r^(n) too). */
+/* Row k of run->XREF from the reference Function (r^(n) too, dropped): the last row, t_K, which
+ * no step evaluates (rows k < K are the steps' own x_ref). */
 static void record_reference(clgp_run *run, long k) {
   clgp_real dt = CLGP_DT, t = (clgp_real)k * dt, r[CLGP_NX + 1]; /* t_k as the loop forms it */
   if (!run->XREF) return;
@@ -83,12 +84,11 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     if (run->noise) a += run->noise[k * (CLGP_NX + 1) + CLGP_NX];
 #if CLGP_RUNTIME_REFERENCE
     call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r_ref);
-    if (run->XREF) memcpy(run->XREF + k * CLGP_NX, r_ref, CLGP_NX * sizeof(clgp_real));
     status = clgp_step(c, r_ref, xm, a, &u);
 #else
-    record_reference(run, k);
     status = clgp_step(c, t, xm, a, &u);
 #endif
+    if (run->XREF) memcpy(run->XREF + k * CLGP_NX, c->x_ref, sizeof(c->x_ref)); /* the step's x_ref(t_k) */
     if (status & (CLGP_FAULT_INPUT | CLGP_FAULT_OUTPUT)) {
       run->status = CLGP_RUN_FAULT;
       run->fault_what = c->fault_what;

@@ -31,7 +31,7 @@ from clgp_casadi.sampling import samples
 from clgp_casadi.sensing import SensorSettings, observer_step
 
 #: Outputs of ``{p}_step_record``, in order.
-RECORD_OUTPUTS: tuple[str, ...] = (*STEP_OUTPUTS, "phi", "w_phi", "u_fbl", "u_sfb", "u_ref")
+RECORD_OUTPUTS: tuple[str, ...] = (*STEP_OUTPUTS, "phi", "w_phi", "u_fbl", "u_sfb", "u_ref", "x_ref")
 
 
 def step_record_function(cl: ControlLaw, dt: float, name: str, runtime_reference: bool = False) -> ca.Function:
@@ -67,7 +67,7 @@ def step_record_function(cl: ControlLaw, dt: float, name: str, runtime_reference
         first_name = "r_ref"
     ctrl = ControllerSymbols(cl, dt, 1, window=False)
     outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, cl.s, cl.V, ctrl.m_next, cl.phi, ctrl.w_phi,
-                   cl.u_fbl, cl.u_sfb, cl.u_ref])
+                   cl.u_fbl, cl.u_sfb, cl.u_ref, cl.x_ref])
     first = free.xi if runtime_reference else ctrl.inputs[0]
     return ca.Function(name, [first, *ctrl.inputs[1:], ctrl.a_meas], [ca.densify(o) for o in outs],
                        [first_name, *ctrl.input_names[1:], "a_meas"], list(RECORD_OUTPUTS))

@@ -72,8 +72,8 @@ def controller_type(st: Structure) -> type[ctypes.Structure]:
                                        ("tmp", _D * N)])
     fields: list[tuple[str, type]] = [
         ("cfg", _config_type(n)), ("par", params * 2), ("active", _I), ("w", _D * m), ("m_rob", _D), ("k", _L),
-        ("log", _D * len(LOG_FIELDS)), ("phi", _D * m), ("sense", _D * max(n_sense, 1)), ("u_prev", _D),
-        ("u_safe", _D), ("saturated", _L), ("faults", _L), ("frozen", _I), ("fault_what", _I),
+        ("log", _D * len(LOG_FIELDS)), ("phi", _D * m), ("x_ref", _D * n), ("sense", _D * max(n_sense, 1)),
+        ("u_prev", _D), ("u_safe", _D), ("saturated", _L), ("faults", _L), ("frozen", _I), ("fault_what", _I),
         ("u_gp_fn", _VP), ("u_gp_ctx", _VP),
     ]
     if st.actuated:
