@@ -2,7 +2,9 @@
 
 The paper plant (``chowdhary2010``, case e, GP window N = 100) at 1 kHz: every period the loop
 reads the state, calls ``ctrl.step`` (``clgp_step`` and ``clgp_learn`` through ctypes, the
-learner's refits included), applies u and sleeps until the next deadline. The "sensor" is the
+learner's refits included), applies u and waits for the next deadline: it sleeps, and with
+``spin`` it stops sleeping that long before the deadline and busy-waits the rest (a core that
+idled through the period runs the next step 2-4 times slower: main() busy-waits it all). The "sensor" is the
 generated RK4 plant step, evaluated outside the timed call. Prints the median, p99 and max of
 the step time and the deadlines missed.
 
@@ -21,6 +23,10 @@ from clgp_casadi import Controller, SimulationSettings, load_plant
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.runtime.functions import plant_functions
 
+#: Busy-wait the whole 1 ms period (a core that idles, even for 0.7 ms of it, runs the next
+#: step about twice as slow on this machine: its clock and caches drop).
+SPIN = 1e-3
+
 
 def _buffered(f: ca.Function) -> tuple[list[np.ndarray], list[np.ndarray], Any]:
     """``f``'s inputs and outputs as arrays bound to ``f.buffer()``: a call is ``trigger()`` (about 1 us)."""
@@ -34,10 +40,12 @@ def _buffered(f: ca.Function) -> tuple[list[np.ndarray], list[np.ndarray], Any]:
     return args, outs, (buf, trigger)
 
 
-def run(seconds: float = 30.0, *, realtime: bool = True, case: str = "e", learn: str = "step") -> dict[str, Any]:
+def run(seconds: float = 30.0, *, realtime: bool = True, case: str = "e", learn: str = "step",
+        spin: float = 0.0) -> dict[str, Any]:
     """Run the loop for ``seconds`` of plant time; return the step times (s) and the summary.
 
     With ``realtime=False`` the loop does not sleep (the same steps, back to back). With
+    ``spin`` (s) it sleeps until that long before each deadline and busy-waits the rest. With
     ``learn="background"`` the loop calls ``ctrl.learn()`` after applying u, in its own
     thread (the ISR + main-loop split of ``clgp_learner.h``): the step no longer contains the
     stack and window updates, the loop's period still does (and a refit's whole time).
@@ -79,7 +87,10 @@ def run(seconds: float = 30.0, *, realtime: bool = True, case: str = "e", learn:
             deadline += dt
             slack = deadline - clock()
             if slack > 0:
-                time.sleep(slack)
+                if slack > spin:
+                    time.sleep(slack - spin)
+                while clock() < deadline:  # the last `spin` seconds: busy (the core stays warm)
+                    pass
             else:
                 missed += 1
     us = times * 1e6
@@ -92,7 +103,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     seconds = float(argv[0]) if argv else 30.0
     out = {}
     for learn in ("step", "background"):
-        r = out[learn] = run(seconds, learn=learn)
+        r = out[learn] = run(seconds, learn=learn, spin=SPIN)
         print(f"learn={learn}: {r['samples']} steps at 1 kHz (case e, N = 100, {r['fits']} refits): step median "
               f"{r['median_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.0f} us; deadlines missed: "
               f"{r['missed']}")
