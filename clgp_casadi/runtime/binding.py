@@ -27,6 +27,7 @@ from clgp_casadi.jit import compile_sources, default_cache_dir, generate_source
 from clgp_casadi.result import LOG_FIELDS  # the columns of CLGP_LOG_* in clgp_learner.h
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import CONFIG_FIELDS, Structure, config_header
+from clgp_casadi.runtime.layout import config_type
 
 #: ``clgp_run.status`` values.
 RUN_OK, RUN_LEARNER, RUN_DIVERGED, RUN_FAULT = 0, 1, 3, 4
@@ -35,13 +36,7 @@ FAULT_WHAT = {1: "the measured state x", 2: "the measured free acceleration a", 
               4: "the weights w"}
 
 _P = ctypes.POINTER
-_CTYPES = {"long": ctypes.c_long, "int": ctypes.c_int, "double": ctypes.c_double}
 _COMPENSATOR = ctypes.CFUNCTYPE(ctypes.c_double, _P(ctypes.c_double), ctypes.c_void_p)
-
-
-def _config_type(n: int) -> type[ctypes.Structure]:
-    fields = [(name, ctypes.c_double * n if ctype == "double[n]" else _CTYPES[ctype]) for name, ctype in CONFIG_FIELDS]
-    return type("clgp_config", (ctypes.Structure,), {"_fields_": fields})
 
 
 class _Run(ctypes.Structure):
@@ -142,7 +137,7 @@ class RuntimeLibrary:
         self.lib.clgp_sim_run.restype = ctypes.c_int
         for f in ("clgp_sizeof_controller", "clgp_sizeof_config", "clgp_sizeof_run"):
             getattr(self.lib, f).restype = ctypes.c_ulong
-        self.Config = _config_type(st.n)
+        self.Config = config_type(st.n)
         if (self.lib.clgp_sizeof_config() != ctypes.sizeof(self.Config)
                 or self.lib.clgp_sizeof_run() != ctypes.sizeof(_Run)):
             raise ClgpError("runtime", f"the binding's structs do not match {path.name} (rebuild the cache)")
@@ -256,8 +251,8 @@ class RuntimeLibrary:
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
         try:
-            while not done.wait(0.1):
-                pass
+            while not done.is_set():  # wake every 0.1 s: a Ctrl-C is taken within that
+                done.wait(0.1)
         except KeyboardInterrupt:
             run.stop = 1
             while not done.is_set():  # the loop writes into this call's arrays: never leave before it ends

@@ -5,7 +5,7 @@ Python oracles in tests/, numpy, scikit-learn): :class:`CStack` and :class:`CWin
 ``clgp_stack`` / ``clgp_window`` of a loaded :class:`~clgp_casadi.runtime.binding.RuntimeLibrary`
 (its sizes: m weights and p stack points, n inputs and N window points) and call
 ``clgp_stack_consider``, ``clgp_window_add``, ``clgp_window_refit``, ``clgp_gp_lml`` on it.
-The structs are mirrored field by field; their sizes are checked against the library's.
+The structs are the mirrors of :mod:`~clgp_casadi.runtime.layout`, checked against the library's sizes.
 """
 from __future__ import annotations
 
@@ -20,16 +20,10 @@ from clgp_casadi.errors import ClgpError
 from clgp_casadi.jit import compile_sources, default_cache_dir
 from clgp_casadi.runtime import runtime_source
 from clgp_casadi.runtime.binding import RuntimeLibrary
+from clgp_casadi.runtime.layout import check_size, stack_type, window_type, work_type
 
 _P = ctypes.POINTER
 _D, _I = ctypes.c_double, ctypes.c_int
-
-
-def _check(lib: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> None:
-    f = getattr(lib, f"clgp_sizeof_{name}")
-    f.restype = ctypes.c_ulong
-    if f() != ctypes.sizeof(struct):
-        raise ClgpError("runtime", f"clgp_{name} of {lib._name} does not match its mirror")
 
 
 _STACK_LIBS: dict[Path, ctypes.CDLL] = {}
@@ -77,13 +71,9 @@ class CStack:
     """
 
     def __init__(self, m: int, p: int, lib: ctypes.CDLL | None = None) -> None:
-        fields = [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)), ("Zty", _D * m),
-                  ("phi_last", _D * m), ("has_last", _I), ("eig", _D * m), ("lam_min", _D), ("lam_max", _D),
-                  ("lam_valid", _I),
-                  ("recorded", ctypes.c_long), ("replaced", ctypes.c_long)]
-        self._T = type("clgp_stack", (ctypes.Structure,), {"_fields_": fields})
+        self._T = stack_type(m, p)
         self.lib = lib if lib is not None else stack_library(m, p)
-        _check(self.lib, "stack", self._T)
+        check_size(self.lib, "stack", self._T)
         self.m, self.p = m, p
         self.s = self._T()
         self.lib.clgp_stack_init(ctypes.byref(self.s))
@@ -135,15 +125,10 @@ class CWindow:
 
     def __init__(self, lib: RuntimeLibrary) -> None:
         st = lib.structure
-        n, N, nt = st.n, st.gp_points, st.n + 2
-        wfields = [("X", _D * (N * n)), ("y", _D * N), ("size", _I), ("L", _D * (N * N)), ("factored", _I),
-                   ("ell", _D * n), ("sf2", _D), ("sn2", _D), ("jitter", _D), ("alpha", _D * N),
-                   ("theta", _D * nt), ("has_theta", _I)]
-        kfields = [("K", _D * (N * N)), ("A", _D * (N * N)), ("alpha", _D * N), ("tmp", _D * N)]
-        self._W = type("clgp_window", (ctypes.Structure,), {"_fields_": wfields})
-        self._K = type("clgp_refit_work", (ctypes.Structure,), {"_fields_": kfields})
-        _check(lib.lib, "window", self._W)
-        _check(lib.lib, "work", self._K)
+        n, N = st.n, st.gp_points
+        self._W, self._K = window_type(n, N), work_type(N)
+        check_size(lib.lib, "window", self._W)
+        check_size(lib.lib, "work", self._K)
         self.rt, self.lib, self.n, self.N = lib, lib.lib, n, N
         self.g, self.wk = self._W(), self._K()
         self.lib.clgp_window_init(ctypes.byref(self.g))

@@ -3,9 +3,9 @@
 :func:`stepper_library` loads the compiled runtime of one law (the library ``simulate``
 runs, :func:`~clgp_casadi.runtime.binding.runtime_library`, when the structure has the true
 plant's functions; for a control-only plant the same runtime files without ``clgp_sim.c``)
-and declares the calls of ``clgp_learner.h``. :func:`controller_type` mirrors the C struct
-``clgp_controller`` in ctypes, checked field by field against the sizes the library reports
-(``clgp_sizeof_*``), so Python reads the weights, the stack and the GP window by name and
+and declares the calls of ``clgp_learner.h``. The C struct ``clgp_controller`` is mirrored in
+ctypes (:func:`~clgp_casadi.runtime.layout.controller_type`), checked against the sizes the
+library reports (``clgp_sizeof_*``), so Python reads the weights, the stack and the GP window by name and
 can copy the learner's whole state as bytes (:func:`state_bytes`, :func:`restore_state`:
 the two pointer fields ``u_gp_fn``, ``u_gp_ctx`` are cleared in the copy and kept from the
 live struct on restore).
@@ -19,71 +19,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.integral_cl import IntegralCLState
 from clgp_casadi.jit import compile_sources, default_cache_dir
-from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
-from clgp_casadi.runtime.binding import _config_type, project_files, runtime_library
-from clgp_casadi.runtime.config import QUEUE, Structure
+from clgp_casadi.runtime.binding import project_files, runtime_library
+from clgp_casadi.runtime.config import Structure
+from clgp_casadi.runtime.layout import check_size, config_type, controller_type
 
-_D, _L, _I = ctypes.c_double, ctypes.c_long, ctypes.c_int
+_D, _I = ctypes.c_double, ctypes.c_int
 _VP = ctypes.c_void_p
 #: The pointer fields of ``clgp_controller``: not state, cleared in a saved copy.
 POINTER_FIELDS = ("u_gp_fn", "u_gp_ctx")
-
-
-def _struct(name: str, fields: list[tuple[str, type]]) -> type[ctypes.Structure]:
-    return type(name, (ctypes.Structure,), {"_fields_": fields})
-
-
-def controller_type(st: Structure) -> type[ctypes.Structure]:
-    """The ctypes mirror of ``clgp_controller`` (``clgp_learner.h``) for the sizes of ``st``.
-
-    The layout follows the header's declarations: ``cfg``, ``par[2]``, ``active``, the
-    step's state (``w``, ``m_rob``, ``k``, ``log``, ``phi``, ``sense``, ``u_prev``, ...), the
-    actuator's (with ``CLGP_ACTUATED``), the queue, ``stack``, ``win``, ``work`` and the
-    learner's counters.
-
-    Parameters
-    ----------
-    st : Structure
-        Sizes n, m, N, p and the sensing/actuator structure.
-
-    Returns
-    -------
-    type
-        A ``ctypes.Structure`` subclass; :class:`StepperLibrary` checks its size.
-    """
-    n, m, N, p = st.n, st.m, st.gp_points, st.stack_capacity
-    n_sense = 2 + IntegralCLState(m, st.icl_samples).size if st.accel_estimated else 0
-    sample = _struct("clgp_sample", [("k", _L), ("flags", _I), ("x", _D * n), ("phi", _D * m), ("a", _D),
-                                     ("target", _D)])
-    params = _struct("clgp_params", [("cl_M", _D * (m * m)), ("Zty", _D * m), ("phi_last", _D * m),
-                                     ("X_gp", _D * (N * n)), ("alpha_gp", _D * N), ("ell_gp", _D * n),
-                                     ("sf2_gp", _D), ("n_gp", _I)])
-    stack = _struct("clgp_stack", [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)),
-                                   ("Zty", _D * m), ("phi_last", _D * m), ("has_last", _I), ("eig", _D * m),
-                                   ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I), ("recorded", _L),
-                                   ("replaced", _L)])
-    window = _struct("clgp_window", [("X", _D * (N * n)), ("y", _D * N), ("size", _I), ("L", _D * (N * N)),
-                                     ("factored", _I), ("ell", _D * n), ("sf2", _D), ("sn2", _D), ("jitter", _D),
-                                     ("alpha", _D * N), ("theta", _D * (n + 2)), ("has_theta", _I)])
-    work = _struct("clgp_refit_work", [("K", _D * (N * N)), ("A", _D * (N * N)), ("alpha", _D * N),
-                                       ("tmp", _D * N)])
-    fields: list[tuple[str, type]] = [
-        ("cfg", _config_type(n)), ("par", params * 2), ("active", _I), ("w", _D * m), ("m_rob", _D), ("k", _L),
-        ("log", _D * len(LOG_FIELDS)), ("phi", _D * m), ("x_ref", _D * n), ("sense", _D * max(n_sense, 1)),
-        ("u_prev", _D), ("u_safe", _D), ("saturated", _L), ("faults", _L), ("frozen", _I), ("fault_what", _I),
-        ("u_gp_fn", _VP), ("u_gp_ctx", _VP),
-    ]
-    if st.actuated:
-        fields.append(("u_sent", _D))
-        if st.delay > 0:
-            fields += [("delay_u", _D * st.delay), ("delay_sat", _D * st.delay)]
-    fields += [("q", sample * QUEUE), ("head", _I), ("tail", _I), ("dropped", _L), ("stack", stack),
-               ("win", window), ("work", work), ("fits", _L), ("updates", _L), ("evaluations", _L),
-               ("iterations", _L), ("error", _I)]
-    return _struct("clgp_controller", fields)
 
 
 @dataclass
@@ -152,14 +97,11 @@ def stepper_library(st: Structure, directory: Path | None = None) -> StepperLibr
                                compiler=os.environ.get("CC") or "gcc")
     lib = ctypes.CDLL(str(path))
     _declare(lib, st)
-    ctl, cfg = controller_type(st), _config_type(st.n)
+    ctl, cfg = controller_type(st), config_type(st.n)
     names = {f[0]: f[1] for f in ctl._fields_}
-    for what, size in (("controller", ctypes.sizeof(ctl)), ("config", ctypes.sizeof(cfg)),
-                       ("window", ctypes.sizeof(names["win"])), ("work", ctypes.sizeof(names["work"])),
-                       ("stack", ctypes.sizeof(names["stack"]))):
-        if getattr(lib, f"clgp_sizeof_{what}")() != size:
-            raise ClgpError("runtime", f"the Controller's mirror of clgp_{what} does not match {path.name} "
-                            "(clgp_learner.h changed)")
+    for what, struct in (("controller", ctl), ("config", cfg), ("window", names["win"]), ("work", names["work"]),
+                         ("stack", names["stack"])):
+        check_size(lib, what, struct)
     text = "".join(runtime_source(f) for f in RUNTIME_FILES if f != "clgp_sim_main.c")
     digest = hashlib.sha256(f"{text}\n{ctypes.sizeof(ctl)}".encode()).hexdigest()
     return StepperLibrary(path=path, structure=st, lib=lib, Controller=ctl, Config=cfg, digest=digest)
@@ -171,7 +113,7 @@ def state_bytes(c: ctypes.Structure) -> bytes:
     Parameters
     ----------
     c : ctypes.Structure
-        A ``clgp_controller`` (:func:`controller_type`).
+        A ``clgp_controller`` (:func:`~clgp_casadi.runtime.layout.controller_type`).
 
     Returns
     -------
