@@ -58,6 +58,31 @@ def find_compiler(compiler: str = "gcc") -> str | None:
     return shutil.which(compiler)
 
 
+def require_compiler(compiler: str = "gcc") -> str:
+    """The path of ``compiler``, or the one-line error naming what is missing.
+
+    Parameters
+    ----------
+    compiler : str, optional
+        Command name or path (default gcc).
+
+    Returns
+    -------
+    str
+        The resolved path (:func:`find_compiler`).
+
+    Raises
+    ------
+    CompileError
+        If it is not found on PATH.
+    """
+    cc = find_compiler(compiler)
+    if cc is None:
+        raise CompileError(f"C compiler {compiler!r} not found on PATH (simulate and codegen --compile need one; "
+                           "install gcc, or set CC)")
+    return cc
+
+
 def generate_source(functions: Sequence[ca.Function], name: str, directory: Path, *,
                     with_jacobians: bool = False, real: str = "double") -> Path:
     """Write ``functions`` into ``directory/{name}.c`` and ``{name}.h``; return the C path.
@@ -388,10 +413,7 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
     """
     if not _C_NAME.match(name):
         raise ClgpError("name", f"must be a C identifier, got {name!r}")
-    cc = find_compiler(compiler)
-    if cc is None:
-        raise CompileError(f"C compiler {compiler!r} not found on PATH (simulate and codegen --compile need one; "
-                           "install gcc, or set CC)")
+    cc = require_compiler(compiler)
     flags = list(BASE_FLAGS) + [str(f) for f in extra_flags]
     blob = b"".join(k.encode() + b"\0" + files[k] + b"\0" for k in sorted(files))
     directory = Path(directory)

@@ -249,6 +249,10 @@ def test_cli_compile_end_to_end(tmp_path, capsys, monkeypatch) -> None:
     monkeypatch.setattr("clgp_casadi.jit.find_compiler", lambda compiler="gcc": None)
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gains", "6"]) == 1
     assert "not found" in capsys.readouterr().err
+    # ... named before anything is generated: a new directory is not even created
+    fresh = tmp_path / "never"
+    assert _cli(["codegen", "speed_drag", "--out", str(fresh), "--compile"]) == 1
+    assert "not found" in capsys.readouterr().err and not fresh.exists()
 
 
 @needs_gcc

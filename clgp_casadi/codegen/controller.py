@@ -41,6 +41,7 @@ from clgp_casadi.jit import (
     compile_library,
     generate_source,
     load_external,
+    require_compiler,
 )
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
@@ -234,6 +235,8 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if isinstance(gp_points, bool) or not isinstance(gp_points, (int, np.integer)) or gp_points < 1:
         raise ClgpError("gp_points", f"must be an integer >= 1, got {gp_points!r}")
     dt = positive_scalar("dt", dt)
+    if compile:  # a missing compiler is named before anything is generated or written
+        require_compiler(deployment.compiler)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ClgpError("out", f"is not a directory: {out}")
