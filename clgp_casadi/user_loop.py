@@ -197,18 +197,12 @@ class Controller:
             ``accel`` given in estimated mode or missing in measured mode; ``x`` or ``r`` of
             the wrong length, or ``r`` given without (or missing with) ``runtime_reference``.
         """
-        try:
-            self._xv[:] = x
-        except (ValueError, TypeError):
-            raise ClgpError("x", f"must be {self.plant.order} numbers, got {x!r}") from None
+        if not _fill(self._xv, x):
+            raise ClgpError("x", f"must be {self.plant.order} numbers, got {x!r}")
         if self.runtime_reference:
-            try:
-                if r is None:
-                    raise TypeError
-                self._rv[:] = r
-            except (ValueError, TypeError):
+            if r is None or not _fill(self._rv, r):
                 raise ClgpError("r", f"must be the {self.plant.order + 1} numbers [r, r', ...] (runtime_reference), "
-                                f"got {r!r}") from None
+                                f"got {r!r}")
         elif r is not None:
             raise ClgpError("r", "is only taken with runtime_reference=True (the reference is r(t) here)")
         if not self._started:
@@ -342,8 +336,11 @@ class Controller:
             ``settings``, ``runtime`` or ``clgp_casadi`` if it was made for another plant,
             law (design, reference, law settings), settings, runtime or package version.
         """
-        raw = Path(path).read_bytes() if Path(path).is_file() else None
-        if raw is None or not raw.startswith(_MAGIC) or len(raw) < len(_MAGIC) + 8:
+        try:
+            raw = Path(path).read_bytes()
+        except OSError as exc:
+            raise ClgpError("path", f"cannot read {path}: {exc.strerror or exc}") from None
+        if not raw.startswith(_MAGIC) or len(raw) < len(_MAGIC) + 8:
             raise ClgpError("path", f"{path} is not a Controller state file (Controller.save)")
         at = len(_MAGIC)
         (size,) = struct.unpack("<Q", raw[at:at + 8])
@@ -367,3 +364,16 @@ class Controller:
         ctrl._status = int(header["last_status"])
         ctrl._learn_error = int(header["learn_error"])
         return ctrl
+
+
+def _fill(buf: np.ndarray, value: Any) -> bool:
+    """Copy ``value`` into ``buf`` if it has exactly ``buf``'s length (no broadcasting of a
+    shorter sequence); False if it does not, or is not numbers."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (ValueError, TypeError):
+        return False
+    if v.shape != buf.shape:
+        return False
+    buf[:] = v
+    return True

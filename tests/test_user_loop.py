@@ -123,6 +123,17 @@ def test_load_refuses_another_plant_settings_or_file(tmp_path: Path) -> None:
     with pytest.raises(ClgpError) as e:
         Controller.load(tmp_path / "junk", plant, "b", settings=s)
     assert e.value.field == "path"
+    with pytest.raises(ClgpError, match="cannot read .*missing"):  # a missing file says so
+        Controller.load(tmp_path / "missing", plant, "b", settings=s)
+
+
+def test_step_refuses_a_state_of_another_length() -> None:
+    """A sequence of the wrong length is refused, not broadcast ([0.1] is not [0.1, 0.1])."""
+    ctrl = Controller(load_plant(PAPER), "b", settings=_settings())
+    for bad in ([0.1], [0.1, 0.0, 0.0], "ab", [[0.1, 0.0]]):
+        with pytest.raises(ClgpError) as e:
+            ctrl.step(0.0, bad, 0.0)
+        assert e.value.field == "x"
 
 
 def test_accel_must_match_the_sensor_setting() -> None:
