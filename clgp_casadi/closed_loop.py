@@ -47,7 +47,7 @@ class ClosedLoop:
     x_dot, e_dot : SX
         ``x' = A x + b (a + g u)`` and ``e' = de/dt`` along it.
     residual : SX
-        ``r = b^T (e' - A_cl e)``.
+        ``r = b^T (e' - A_cl e)`` (one per channel).
     chain_defect : SX
         ``(I - b b^T)(e' - A_cl e)``, the part of the error dynamics off the input
         channel; zero for a feedback-linearizing law (n entries).
@@ -61,17 +61,24 @@ class ClosedLoop:
     def __init__(self, law: ControlLaw) -> None:
         self.law = law
         plant, des = law.plant, law.design
-        self.a = ca.SX.sym("a")
-        self.d = ca.SX.sym("d")
+        nu = law.channels
+        self.a = ca.SX.sym("a", nu) if nu > 1 else ca.SX.sym("a")
+        self.d = ca.SX.sym("d", nu) if nu > 1 else ca.SX.sym("d")
         self.x_dot = plant.chain_rhs(law.x, law.u, self.a)
         self.e_dot = self.time_derivative(law.e)
         defect = self.e_dot - ca.DM(des.A_cl) @ law.e
         b = ca.DM(des.b)
-        self.residual = ca.dot(b, defect)
-        self.chain_defect = defect - b * self.residual
+        if nu == 1:
+            self.residual = ca.dot(b, defect)
+            self.chain_defect = defect - b * self.residual
+            w_phi = ca.dot(law.w, law.phi)
+        else:  # one residual per channel: r_i = b_i^T (e' - A_cl e)
+            self.residual = ca.mtimes(b.T, defect)
+            self.chain_defect = defect - ca.mtimes(b, self.residual)
+            w_phi = ca.mtimes(law.phi.T, law.w)
         self.V = law.V
         self.V_dot = self.time_derivative(law.V)
-        self.m_measured = robust_gain(self.a, ca.dot(law.w, law.phi), law.u_gp, law.settings.robust.rho)
+        self.m_measured = robust_gain(self.a, w_phi, law.u_gp, law.settings.robust.rho)
 
     def time_derivative(self, expr: ca.SX) -> ca.SX:
         """``d expr/dt = d expr/dt|_ref + (d expr/dx) x'`` with w, u_GP, m_rob held.

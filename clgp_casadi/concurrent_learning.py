@@ -44,9 +44,9 @@ def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: flo
     Parameters
     ----------
     phi : SX
-        phi(x), m x 1.
+        phi(x), m x 1 (m x channels for a multi-input plant).
     s : SX
-        b^T P e.
+        b^T P e (one per channel).
     w : SX
         The estimate, m x 1.
     ZtZ, Zty : SX
@@ -60,7 +60,8 @@ def cl_update(phi: ca.SX, s: ca.SX, w: ca.SX, ZtZ: ca.SX, Zty: ca.SX, gamma: flo
     SX
         w', m x 1.
     """
-    return -gamma * (phi * s + ZtZ @ w - Zty)
+    tracking = phi * s if s.is_scalar() else ca.mtimes(phi, s)  # channels: sum_i phi_i s_i
+    return -gamma * (tracking + ZtZ @ w - Zty)
 
 
 #: Discretization of the CL update over one sample (see the module docstring).

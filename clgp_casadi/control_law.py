@@ -4,6 +4,10 @@
     u_FBL = -w^T phi(x),  u_SFB = k e,  u_ref = r^(n)(t),  u_GP = mu(x),
     u_rob = -m sgn(b^T P e)                       e = x_ref(t) - x
 
+With channels (docs/theory.md section 9) every term is a vector, one entry per channel:
+``u = G(x)^-1 (-phi^T w + K e + u_ref - u_GP - u_rob)``, ``s = (P b)^T e`` and
+``w' = -Gamma (phi s + Z^T Z w - Z^T y)`` with phi the m x channels regressor.
+
 :class:`ControlLaw` holds only what the controller knows (the regressor structure phi,
 the design, the reference, the estimate w); the true plant (w*, d) is not in it.  The
 closed loop, its error dynamics, residual and V' are derived from this u and the
@@ -15,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import casadi as ca
+import numpy as np
 
 from clgp_casadi.concurrent_learning import CL_STEPS, CLStep, cl_update
 from clgp_casadi.design import Design
@@ -60,33 +65,48 @@ class ControlLaw:
 
     def __init__(self, plant: Plant, design: Design, reference: Reference | FreeReference,
                  settings: LawSettings = LawSettings()) -> None:
-        n, m = plant.order, plant.m
-        if design.n != n:
-            raise ValueError(f"design is for order {design.n}, plant has order {n}")
+        n, m, nu = plant.n, plant.m, plant.channels
+        if design.n != n or design.orders != plant.orders:
+            raise ValueError(f"design is for order {design.orders}, plant has order {plant.orders}")
+        if reference.channels != nu:
+            raise ClgpError("reference", f"needs one formula per channel ({nu}, separated by ';'), got "
+                            f"{reference.channels}: {reference.label!r}")
         self.plant, self.design, self.reference, self.settings = plant, design, reference, settings
-        self.n, self.m = n, m
+        self.n, self.m, self.channels = n, m, nu
         self.x = plant.x
         self.t = reference.t
         self.w = ca.SX.sym("w", m)
-        self.u_gp = ca.SX.sym("u_gp")
-        self.m_rob = ca.SX.sym("m_rob")
+        self.u_gp = ca.SX.sym("u_gp", nu) if nu > 1 else ca.SX.sym("u_gp")
+        self.m_rob = ca.SX.sym("m_rob", nu) if nu > 1 else ca.SX.sym("m_rob")
         self.ZtZ = ca.SX.sym("ZtZ", m, m)
         self.Zty = ca.SX.sym("Zty", m)
-        ders = reference.derivatives(n)
-        self.x_ref = ca.vertcat(*ders[:n])
-        self.u_ref = ders[n]
+        self.x_ref, self.u_ref = reference.targets(plant.orders)
         self.phi = plant.phi
         self.e = self.x_ref - self.x
         P = ca.DM(design.P)
-        self.s = ca.dot(ca.DM(design.Pb), self.e)
-        self.u_fbl = -ca.dot(self.w, self.phi)
-        self.u_sfb = ca.dot(ca.DM(design.k), self.e)
+        if nu == 1:
+            self.s = ca.dot(ca.DM(design.Pb), self.e)
+            self.u_fbl = -ca.dot(self.w, self.phi)
+            self.u_sfb = ca.dot(ca.DM(design.k), self.e)
+        else:  # per channel: s_i = b_i^T P e, u_FBL = -phi^T w, u_SFB,i = k_i^T e_i
+            self.s = ca.mtimes(ca.DM(design.Pb).T, self.e)
+            self.u_fbl = -ca.mtimes(self.phi.T, self.w)
+            self.u_sfb = ca.mtimes(ca.DM(design.K), self.e)
         self.u_rob = robust_term(self.s, self.m_rob, settings.robust)
         # v: the acceleration the law asks for; the known input gain turns it into u (g u = v)
         self.v = self.u_fbl + self.u_sfb + self.u_ref - self.u_gp - self.u_rob
-        self.u = self.v / plant.gain(self.x) if plant.has_input_gain else self.v
+        if not plant.has_input_gain:
+            self.u = self.v
+        elif nu == 1:
+            self.u = self.v / plant.gain(self.x)
+        else:
+            self.u = ca.solve(plant.gain(self.x), self.v)  # u = G(x)^-1 v
         self.w_dot = cl_update(self.phi, self.s, self.w, self.ZtZ, self.Zty, settings.gamma)
         self.V = ca.bilin(P, self.e, self.e)
+        #: V_i = e_i^T P_i e_i per channel (their sum is V; V itself for one channel)
+        self.V_channels = self.V if nu == 1 else ca.vertcat(*[
+            ca.bilin(ca.DM(d.P), self.e[i0:i0 + d.n], self.e[i0:i0 + d.n])
+            for d, i0 in zip(design.channel_designs, np.cumsum((0,) + design.orders[:-1]))])
 
     # -- Functions ---------------------------------------------------------------------
     def control_law_function(self) -> ca.Function:

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.linalg
 
 from clgp_casadi.errors import ClgpError, finite_vector
-from clgp_casadi.plant import Plant
+from clgp_casadi.plant import Plant, channel_orders
 
 if TYPE_CHECKING:
     import control as ct
@@ -178,16 +178,24 @@ def _positive_definite(name: str, M: object, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Design:
-    """Gains k, closed-loop matrix A_cl = A - b k, and the Lyapunov pair (P, S)."""
+    """Gains k, closed-loop matrix A_cl = A - b k, and the Lyapunov pair (P, S).
+
+    For a multi-input plant (``orders`` with several channels, docs/theory.md section 9) the
+    same fields hold the block-diagonal assembly of the channels' designs: k the channels'
+    gains one after the other (length n), b the n x channels input matrix (the last state of
+    each chain), A, A_cl, Q, S and P block-diagonal, R the channels' R_i; ``channel_designs``
+    holds the per-channel designs themselves.
+    """
 
     k: np.ndarray
     A: np.ndarray
     b: np.ndarray
     A_cl: np.ndarray
     Q: np.ndarray
-    R: float
+    R: float | tuple[float, ...]
     S: np.ndarray
     P: np.ndarray
+    channel_designs: tuple[Design, ...] = ()
 
     def __post_init__(self) -> None:
         # a value: private, read-only copies (a caller's later writes cannot change it)
@@ -195,7 +203,47 @@ class Design:
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        object.__setattr__(self, "R", float(self.R))
+        R = self.R
+        object.__setattr__(self, "R", float(R) if np.ndim(R) == 0 else tuple(float(v) for v in R))  # type: ignore[arg-type]
+
+    @classmethod
+    def block(cls, channels: Sequence[Design]) -> Design:
+        """The block-diagonal design of a multi-input plant from one design per channel.
+
+        ``A_cl = blkdiag(A_cl,i)``, ``P = blkdiag(P_i)`` (so ``A_cl^T P + P A_cl + S = 0``
+        holds block by block), ``b = blkdiag(b_i)``, ``k = [k_1, k_2, ..]``.
+
+        Parameters
+        ----------
+        channels : sequence of Design
+            One single-channel design per channel, in channel order.
+
+        Returns
+        -------
+        Design
+            The assembled design (``channel_designs`` = ``channels``).
+        """
+        cs = tuple(channels)
+        blk = scipy.linalg.block_diag
+        return cls(k=np.concatenate([c.k for c in cs]), A=blk(*[c.A for c in cs]), b=blk(*[c.b for c in cs]),
+                   A_cl=blk(*[c.A_cl for c in cs]), Q=blk(*[c.Q for c in cs]),
+                   R=tuple(float(c.R) for c in cs),  # type: ignore[arg-type]
+                   S=blk(*[c.S for c in cs]), P=blk(*[c.P for c in cs]), channel_designs=cs)
+
+    @property
+    def orders(self) -> tuple[int, ...]:
+        """The channels' orders (``(n,)`` for one channel)."""
+        return tuple(c.n for c in self.channel_designs) or (self.n,)
+
+    @property
+    def channels(self) -> int:
+        """The number of channels (columns of b)."""
+        return int(self.b.shape[1])
+
+    @property
+    def K(self) -> np.ndarray:
+        """The channels x n gain matrix of ``u_SFB = K e`` (row i: k_i on channel i's block)."""
+        return -(self.A_cl - self.A)[np.cumsum(self.orders) - 1, :]
 
     @classmethod
     def for_plant(cls, plant: Plant | SupportsInt, **options: Any) -> Design:
@@ -222,7 +270,7 @@ class Design:
 
     @property
     def n(self) -> int:
-        """The order n (length of k)."""
+        """The order n (length of k; the state dimension with channels)."""
         return int(self.k.size)
 
     @property
@@ -232,8 +280,9 @@ class Design:
 
     @property
     def Pb(self) -> np.ndarray:
-        """P b (the last column of P): b^T P e = (P b)^T e."""
-        return (self.P @ self.b).ravel()
+        """P b (the last column of P): b^T P e = (P b)^T e; n x channels with channels."""
+        Pb = self.P @ self.b
+        return Pb.ravel() if Pb.shape[1] == 1 else Pb
 
     def lyapunov_residual(self) -> float:
         """||A_cl^T P + P A_cl + S||_F."""
@@ -272,8 +321,8 @@ class Design:
 
 
 def design(
-    plant_or_order: Plant | SupportsInt,
-    gains: Sequence[float] | np.ndarray | None = None,
+    plant_or_order: Plant | SupportsInt | tuple[int, ...],
+    gains: Sequence[float] | Sequence[Sequence[float]] | np.ndarray | None = None,
     *,
     poles: Sequence[complex] | None = None,
     lqr: tuple[np.ndarray | None, float] | None = None,
@@ -293,10 +342,15 @@ def design(
     poles at -3 it grows like 13^n and reaches 3.5e7 at n = 8).  Explicit Q or R are used
     as given (the other one defaults to I or 1).
 
+    A multi-input plant (or a tuple of orders) gets one design per channel, each as above
+    for the channel's order, assembled block-diagonally (:meth:`Design.block`): ``gains``,
+    ``poles``, ``lqr``, ``Q`` and ``R`` are then one entry per channel (``gains=[[20, 20],
+    [12, 7]]``); None designs every channel by default.
+
     Parameters
     ----------
-    plant_or_order : Plant or int
-        The plant (its order n is used) or n itself.
+    plant_or_order : Plant, int or tuple of int
+        The plant (its order n is used), n itself, or the channels' orders.
     gains : sequence of float or (1, n) array, optional
         k = [k_1..k_n] of ``u_SFB = k e``; ``s^n + k_n s^(n-1) + ... + k_1`` must be Hurwitz.
         A (1, n) row, as ``ct.place(A, b, poles)`` and ``ct.lqr(A, b, Q, R)[0]`` return it for
@@ -319,8 +373,11 @@ def design(
         For gains that are not Hurwitz, Q or R not positive definite, or a P that is not
         positive definite or whose condition number exceeds :data:`MAX_P_CONDITION`.
     """
+    orders = _orders_of(plant_or_order)
+    if len(orders) > 1:
+        return _channel_design(orders, gains, poles, lqr, Q, R)
     if isinstance(plant_or_order, Plant):
-        n = plant_or_order.order
+        n = plant_or_order.n
     elif isinstance(plant_or_order, (int, np.integer)) and not isinstance(plant_or_order, bool):
         n = int(plant_or_order)
     elif isinstance(plant_or_order, (str, bytes)):
@@ -360,6 +417,40 @@ def design(
     S = Qm + Rv * np.outer(k, k)
     _check_P(P, A_cl, S, k)
     return Design(k=k, A=A, b=b, A_cl=A_cl, Q=Qm, R=Rv, S=S, P=P)
+
+
+def _orders_of(plant_or_order: object) -> tuple[int, ...]:
+    """The channels' orders of a plant, an order or a tuple of orders ((n,) for one channel)."""
+    if isinstance(plant_or_order, Plant):
+        return plant_or_order.orders
+    if isinstance(plant_or_order, tuple) and len(plant_or_order) > 1:
+        return channel_orders(plant_or_order)
+    return (0,)  # a single order: checked by design() itself
+
+
+def _per_channel(name: str, value: object, nu: int) -> list:
+    """One entry per channel of a multi-input design option (None: None for every channel)."""
+    if value is None:
+        return [None] * nu
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)) or len(value) != nu:
+        raise ClgpError(name, f"needs one entry per channel ({nu}) for a multi-input plant, got {value!r}")
+    return list(value)
+
+
+def _channel_design(orders: tuple[int, ...], gains: object, poles: object, lqr: object, Q: object,
+                    R: object) -> Design:
+    """design() of each channel (its order, its entry of every option), assembled by Design.block."""
+    nu = len(orders)
+    opts = [_per_channel(nm, v, nu) for nm, v in (("gains", gains), ("poles", poles), ("lqr", lqr), ("Q", Q),
+                                                   ("R", R))]
+    out = []
+    for i, ni in enumerate(orders):
+        g, p, lq, q, r = (o[i] for o in opts)
+        try:
+            out.append(design(ni, g, poles=p, lqr=lq, Q=q, R=r))
+        except ClgpError as exc:
+            raise ClgpError(exc.field, f"channel {i + 1}: {exc.problem}") from None
+    return Design.block(out)
 
 
 def _lyapunov(A_cl: np.ndarray, S: np.ndarray) -> np.ndarray:

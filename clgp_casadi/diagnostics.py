@@ -193,7 +193,7 @@ def _sensitivities(plant: Plant, x: np.ndarray, u: np.ndarray, w: np.ndarray) ->
     c = J.T @ ca.DM(w) + u_sym * ca.gradient(ca.SX(plant.gain(xs)), xs)
     f = ca.Function("noise_sensitivity", [xs, u_sym], [ca.vec(J), c]).map(x.shape[0])
     Jv, cv = f(x.T, np.asarray(u, dtype=float).reshape(1, -1))
-    m, n = plant.m, plant.order
+    m, n = plant.m, plant.n
     # ca.vec is column-major: row k of Jv.T holds J_k column by column
     return np.asarray(Jv).T.reshape(-1, n, m).transpose(0, 2, 1), np.asarray(cv).T
 
@@ -247,7 +247,7 @@ def noise_error(plant: Plant, x: np.ndarray, u: np.ndarray, w: np.ndarray, *, se
     NoiseError
         The residual's standard deviation and the two parts in %.
     """
-    n = plant.order
+    n = plant.n
     std = sensors.noise_std(n)
     w = np.asarray(w, dtype=float)
     scale = 100.0 / max(float(np.linalg.norm(w)), np.finfo(float).tiny)

@@ -120,7 +120,7 @@ class _Proxy:
     """phi(x_ref(t; a, omega)) on the learning-window grid, and the stack it records."""
 
     def __init__(self, plant: Plant, q: int, t_end: float, dt: float, gamma: float, stack_settings: Any) -> None:
-        n = plant.order
+        n = plant.n
         t, a, om = ca.SX.sym("t"), ca.SX.sym("a", q), ca.SX.sym("om", q)
         r = ca.dot(a, ca.sin(om * t))
         ders = [r]
@@ -253,7 +253,7 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
     if t_end <= 0:
         raise ClgpError("learning_end", "must be > 0 to design an exciting reference")
     ex = excitation
-    q, n = ex.sines, plant.order
+    q, n = ex.sines, plant.n
     if len(ex.state_limit) > n:
         raise ClgpError("state_limit", f"has {len(ex.state_limit)} values but plant {plant.name} has order {n}: "
                         f"at most {n} (bounds on |r|{', ' if n > 1 else ''}"

@@ -1,6 +1,11 @@
-"""The plant: an n-th order, linearly parameterized integrator chain.
+"""The plant: n-th order, linearly parameterized integrator chains (one per input channel).
 
     x_i' = x_{i+1}  (i < n),      x_n' = w*^T phi(x) + g(x) u + d(x, t)
+
+With channels (``order=(n_1, .., n_m)``, a square multi-input plant, docs/theory.md
+section 9) the state stacks the chains, x = (y_1, .., y_1^(n_1-1), y_2, ..), and
+``y_i^(n_i) = phi_i(x)^T w* + d_i(x, t) + [G(x) u]_i`` with the known, invertible G(x);
+``phi`` is then m x channels (column i is phi_i) and ``d`` a column.
 
 or, in matrix form, ``x' = A x + b (a + g u)`` with A the shift matrix, b = e_n and
 the free acceleration ``a = x_n' - g u = w*^T phi(x) + d(x, t)``; the known input gain
@@ -12,8 +17,7 @@ physics (:meth:`Plant.rhs`, :meth:`Plant.free_acceleration`): the controller
 """
 from __future__ import annotations
 
-import re
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Union, cast
 
@@ -21,6 +25,17 @@ import casadi as ca
 import numpy as np
 
 from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.plant_checks import (
+    NAME_MAX_LENGTH,
+    RESERVED_NAMES,
+    as_column,
+    as_matrix,
+    check_finite_on_box,
+    check_free_symbols,
+    MAX_GAIN_CONDITION,
+    channel_orders,
+    check_name,
+)
 
 if TYPE_CHECKING:
     import control as ct
@@ -28,112 +43,8 @@ if TYPE_CHECKING:
 RegressorSpec = Union[Callable[[ca.SX], Sequence[ca.SX]], ca.SX, Sequence[ca.SX]]
 DisturbanceSpec = Union[Callable[[ca.SX, ca.SX], ca.SX], ca.SX, float, None]
 GainSpec = Union[Callable[[ca.SX], ca.SX], ca.SX, float, None]
-
-#: Plant names: a letter, then letters and digits, single underscores between them (no
-#: leading, trailing or doubled ``_``), at most :data:`NAME_MAX_LENGTH` characters.  Generated
-#: C symbols and CasADi Functions are named ``{name}_...``; CasADi rejects doubled
-#: underscores and C99 guarantees only 63 significant characters of an identifier.
-_NAME = re.compile(r"[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*")
-NAME_MAX_LENGTH = 40
-#: Where phi and d must be finite at construction: x = 0 and points of [-1, 1]^n (fixed
-#: seed), t in [0, 30] s.  A NaN or an unbounded expression there (0/0, 1/x, sqrt(x),
-#: log(x)) would poison the first samples of every simulation (NaN * 0 is NaN).
-CHECK_POINTS = 64
-CHECK_BOX = 1.0
-CHECK_T_MAX = 30.0
-
-
-def _as_column(field_name: str, value: object) -> ca.SX:
-    """Turn a list of scalar SX expressions (or an SX vector) into an m x 1 SX column."""
-    if isinstance(value, (ca.MX, ca.DM)) and not isinstance(value, ca.SX):
-        if isinstance(value, ca.MX):
-            raise ClgpError(field_name, "must be built from SX symbols, got MX")
-        value = ca.SX(value)
-    if isinstance(value, ca.SX):
-        if value.is_empty():
-            raise ClgpError(field_name, "must have at least one entry, got an empty expression")
-        if not value.is_vector():
-            raise ClgpError(field_name, f"must be a vector, got shape {value.shape}")
-        return ca.vec(value)
-    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
-        return ca.SX(float(value))  # a constant
-    try:
-        items = list(cast(Iterable[Any], value))  # not iterable: TypeError, reported below
-    except TypeError:
-        raise ClgpError(field_name, f"must return a list of scalar expressions, got {type(value).__name__}") from None
-    if not items:
-        raise ClgpError(field_name, "must have at least one entry, got none")
-    entries = []
-    for i, item in enumerate(items):
-        try:
-            expr = ca.SX(item) if not isinstance(item, ca.SX) else item
-        except (NotImplementedError, TypeError, RuntimeError):
-            raise ClgpError(field_name, f"entry {i} is not a CasADi expression or number: {item!r}") from None
-        if not expr.is_scalar():
-            raise ClgpError(field_name, f"entry {i} must be scalar, got shape {expr.shape}")
-        entries.append(expr)
-    return ca.vertcat(*entries)
-
-
-def _check_free_symbols(field_name: str, expr: ca.SX, allowed: Sequence[ca.SX]) -> None:
-    """Raise unless every symbol in ``expr`` is one of ``allowed`` (the state, time)."""
-    ok = {s.name() for a in allowed for s in ca.symvar(a)}
-    free = [s.name() for s in ca.symvar(expr) if s.name() not in ok]
-    if free:
-        raise ClgpError(field_name, f"depends on unknown symbols {free}; use only the state (and time)")
-
-
-def check_name(name: object) -> str:
-    """Raise a :class:`ClgpError` unless ``name`` is a valid plant name (see :data:`_NAME`).
-
-    Parameters
-    ----------
-    name : object
-        The candidate name.
-
-    Returns
-    -------
-    str
-        ``name``.
-
-    Raises
-    ------
-    ClgpError
-        ``name``, if it is not a string, is longer than ``NAME_MAX_LENGTH`` characters, or does
-        not start with a letter and hold only letters, digits and single inner underscores.
-    """
-    if not isinstance(name, str):
-        raise ClgpError("name", f"must be a string, got {type(name).__name__}")
-    if len(name) > NAME_MAX_LENGTH:
-        raise ClgpError("name", f"must have at most {NAME_MAX_LENGTH} characters, got {len(name)}")
-    if not _NAME.fullmatch(name):
-        raise ClgpError("name", "must start with a letter and hold only letters, digits and single "
-                        f"underscores between them (no leading, trailing or doubled _), got {name!r}")
-    if name.lower() in RESERVED_NAMES or name.lower().startswith(tuple(f"{r}_" for r in RESERVED_NAMES)):
-        raise ClgpError("name", f"{name!r} collides with the generated C's own symbols ({', '.join(RESERVED_NAMES)} "
-                        "and their _ prefixes belong to the runtime and CasADi: clgp_step, casadi_sq, ...); "
-                        "choose another name")
-    return name
-
-
-#: Plant names (and ``name_`` prefixes) that would collide with the runtime's and CasADi's C symbols.
-RESERVED_NAMES: tuple[str, ...] = ("clgp", "casadi", "jac")
-
-
-def _check_finite_on_box(field_name: str, expr: ca.SX, x: ca.SX, t: ca.SX, n: int) -> None:
-    """Raise unless ``expr(x, t)`` is finite at x = 0 and :data:`CHECK_POINTS` points of the box."""
-    rng = np.random.default_rng(0)
-    X = np.hstack([np.zeros((n, 1)), rng.uniform(-CHECK_BOX, CHECK_BOX, (n, CHECK_POINTS))])
-    T = np.hstack([[[0.0]], rng.uniform(0.0, CHECK_T_MAX, (1, CHECK_POINTS))])
-    f = ca.Function("check", [x, t], [expr]).map(X.shape[1])
-    with np.errstate(all="ignore"):
-        vals = np.asarray(f(X, T))
-    bad = ~np.isfinite(vals).all(axis=0)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ClgpError(field_name, f"is not finite at x = {np.round(X[:, i], 4).tolist()}, t = {T[0, i]:.4g} "
-                        f"(value {vals[:, i].tolist()}); it must be defined (finite) for every state in "
-                        f"[-{CHECK_BOX:g}, {CHECK_BOX:g}]^n and t >= 0")
+OrderSpec = Union[int, Sequence[int]]
+__all__ = ["NAME_MAX_LENGTH", "RESERVED_NAMES", "Plant", "check_name", "channel_orders"]
 
 
 @dataclass(frozen=True)
@@ -176,7 +87,7 @@ class Plant:
     """
 
     name: str
-    order: int
+    order: OrderSpec
     regressor: RegressorSpec
     w_true: Sequence[float] | None
     disturbance: DisturbanceSpec = None
@@ -193,38 +104,38 @@ class Plant:
     _gain: ca.Function | None = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, with x and t optional (test_plant checks it matches)
-        def __init__(self, name: str, order: int, regressor: RegressorSpec, w_true: Sequence[float] | None,
+        def __init__(self, name: str, order: OrderSpec, regressor: RegressorSpec, w_true: Sequence[float] | None,
                      disturbance: DisturbanceSpec = None, x: ca.SX | None = None, t: ca.SX | None = None,
                      description: str = "", input_gain: GainSpec = None) -> None: ...
 
     def __post_init__(self) -> None:
         check_name(self.name)
-        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
-            raise ClgpError("order", f"must be an integer, got {self.order!r}")
-        if self.order < 1:
-            raise ClgpError("order", f"must be >= 1, got {self.order}")
-        n = int(self.order)
+        orders = channel_orders(self.order)
+        n, nu = sum(orders), len(orders)
         x = self.x if self.x is not None else ca.SX.sym("x", n)
         t = self.t if self.t is not None else ca.SX.sym("t")
         if not isinstance(x, ca.SX) or x.shape != (n, 1) or not x.is_valid_input():
             raise ClgpError("x", f"must be a purely symbolic SX column of length {n}")
         if not isinstance(t, ca.SX) or not t.is_scalar() or not t.is_valid_input():
             raise ClgpError("t", "must be a scalar SX symbol")
-        phi = _as_column("regressor", self._call("regressor", self.regressor, x))
-        _check_free_symbols("regressor", phi, [x])
+        spec = self._call("regressor", self.regressor, x)
+        # phi: m x nu, column i the regressor of channel i (phi^T is the issue's Phi(x))
+        phi = as_column("regressor", spec) if nu == 1 else as_matrix("regressor", spec, nu).T
+        check_free_symbols("regressor", phi, [x])
         if self.disturbance is None:
-            d = ca.SX(0)
+            d = ca.SX.zeros(nu, 1) if nu > 1 else ca.SX(0)
         elif isinstance(self.disturbance, (int, float, np.number)) and not isinstance(self.disturbance, bool):
-            d = ca.SX(float(self.disturbance))  # a constant disturbance
+            d = ca.SX.ones(nu, 1) * float(self.disturbance) if nu > 1 else ca.SX(float(self.disturbance))
         else:
-            d = _as_column("disturbance", self._call("disturbance", self.disturbance, x, t))
-            if d.numel() != 1:
-                raise ClgpError("disturbance", f"must be a scalar expression, got {d.numel()} entries")
-            _check_free_symbols("disturbance", d, [x, t])
-        w = None if self.w_true is None else finite_vector("w_true", self.w_true, length=phi.numel())
-        _check_finite_on_box("regressor", phi, x, t, n)
-        _check_finite_on_box("disturbance", d, x, t, n)
-        object.__setattr__(self, "order", n)
+            d = as_column("disturbance", self._call("disturbance", self.disturbance, x, t))
+            if d.numel() != nu:
+                what = "a scalar expression" if nu == 1 else f"{nu} expressions (one per channel)"
+                raise ClgpError("disturbance", f"must be {what}, got {d.numel()} entries")
+            check_free_symbols("disturbance", d, [x, t])
+        w = None if self.w_true is None else finite_vector("w_true", self.w_true, length=phi.size1())
+        check_finite_on_box("regressor", ca.vec(phi), x, t, n)
+        check_finite_on_box("disturbance", d, x, t, n)
+        object.__setattr__(self, "order", orders[0] if nu == 1 else orders)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "phi", phi)
@@ -233,26 +144,36 @@ class Plant:
         free = None
         if w is not None:
             d_scale = ca.SX.sym("d_scale")
-            a = ca.dot(ca.DM(w), phi) + d_scale * d
+            a = (ca.dot(ca.DM(w), phi) if nu == 1 else ca.mtimes(phi.T, ca.DM(w))) + d_scale * d
             free = ca.Function(f"{self.name}_free_acceleration", [t, x, d_scale], [a], ["t", "x", "d_scale"], ["a"])
         object.__setattr__(self, "_free_acceleration", free)
         object.__setattr__(self, "_gain", self._gain_function(x))
 
     def _gain_function(self, x: ca.SX) -> ca.Function | None:
-        """``g(x)`` as a Function (None for the default g = 1), validated."""
+        """``g(x)`` (or the channels' G(x)) as a Function (None for the default 1 or I), validated."""
         if self.input_gain is None:
             return None
+        nu = self.channels
         spec = self._call("input_gain", self.input_gain, x)
-        g = _as_column("input_gain", [spec] if isinstance(spec, (int, float, np.number)) else spec)
-        if g.numel() != 1:
-            raise ClgpError("input_gain", f"must be a scalar expression, got {g.numel()} entries")
-        _check_free_symbols("input_gain", g, [x])
+        if nu == 1:
+            g = as_column("input_gain", [spec] if isinstance(spec, (int, float, np.number)) else spec)
+            if g.numel() != 1:
+                raise ClgpError("input_gain", f"must be a scalar expression, got {g.numel()} entries")
+        else:
+            g = as_matrix("input_gain", spec, nu)
+            if g.size2() != nu:
+                raise ClgpError("input_gain", f"must be {nu} x {nu} (one row and column per channel), got {g.shape}")
+        check_free_symbols("input_gain", g, [x])
         if g.is_zero():
             raise ClgpError("input_gain", "is identically zero: the input has no effect on x_n'")
         fn = ca.Function(f"{self.name}_input_gain", [x], [g], ["x"], ["g"])
-        g0 = float(fn(np.zeros(x.numel())))
-        if not np.isfinite(g0) or g0 == 0.0:
-            raise ClgpError("input_gain", f"must be finite and nonzero at x = 0, got g(0) = {g0}")
+        G0 = np.atleast_2d(np.asarray(fn(np.zeros(x.numel())), dtype=float))
+        cond = np.linalg.cond(G0) if np.all(np.isfinite(G0)) else np.inf
+        if nu == 1 and (not np.isfinite(G0[0, 0]) or G0[0, 0] == 0.0):
+            raise ClgpError("input_gain", f"must be finite and nonzero at x = 0, got g(0) = {G0[0, 0]}")
+        if nu > 1 and not cond <= MAX_GAIN_CONDITION:
+            raise ClgpError("input_gain", f"must be finite and invertible at x = 0, got G(0) = {G0.tolist()} "
+                            f"(condition number {cond:.3g})")
         return fn
 
     @staticmethod
@@ -295,8 +216,28 @@ class Plant:
 
     @property
     def m(self) -> int:
-        """Number of regressor entries (unknown weights)."""
-        return int(self.phi.numel())
+        """Number of unknown weights (regressor entries of each channel)."""
+        return int(self.phi.size1())
+
+    @property
+    def orders(self) -> tuple[int, ...]:
+        """The relative degree n_i of each channel (``(n,)`` for a single-input plant)."""
+        return channel_orders(self.order)
+
+    @property
+    def channels(self) -> int:
+        """The number of inputs (and outputs y_i = the first state of each chain)."""
+        return len(self.orders)
+
+    @property
+    def n(self) -> int:
+        """The state dimension n = sum of the channels' orders."""
+        return sum(self.orders)
+
+    @property
+    def last_states(self) -> list[int]:
+        """Index of y_i^(n_i - 1), the last state of each channel's chain, in x."""
+        return list(np.cumsum(self.orders) - 1)
 
     def free_acceleration(self, t: Any, x: Any, d_scale: Any = 1.0) -> Any:
         """The free acceleration ``a = x_n' - g u = w*^T phi(x) + d_scale d(x, t)``.
@@ -340,10 +281,16 @@ class Plant:
         float, SX, MX or DM
             1.0 for the default; otherwise g(x), of the type of ``x`` (CasADi Function call).
         """
-        return 1.0 if self._gain is None else self._gain(x)
+        if self._gain is None:
+            return 1.0 if self.channels == 1 else ca.DM.eye(self.channels)
+        return self._gain(x)
 
     def check_input_gain(self, points: np.ndarray, where: str = "at the given states") -> None:
         """Raise unless g(x) is finite, nonzero and of one sign at every column of ``points``.
+
+        With channels: unless G(x) is finite with condition number at most
+        :data:`MAX_GAIN_CONDITION` and det G(x) of one sign (a sign change means a singular
+        G between two points).
 
         A sign change between two points means a zero between them (g is continuous), so
         it is an error too, even if no point hits the zero.
@@ -362,7 +309,10 @@ class Plant:
         """
         if self._gain is None:
             return
-        pts = np.asarray(points, dtype=float).reshape(self.order, -1)
+        pts = np.asarray(points, dtype=float).reshape(self.n, -1)
+        if self.channels > 1:
+            self._check_gain_matrix(pts, where)
+            return
         g = np.asarray(self._gain.map(pts.shape[1])(pts)).ravel()
         bad = ~np.isfinite(g) | (np.abs(g) <= 1e-12 * max(float(np.nanmax(np.abs(g))), 1e-300))
         if bad.any():
@@ -374,25 +324,56 @@ class Plant:
             raise ClgpError("input_gain", f"changes sign {where} (so it vanishes between x = {pts[:, i].tolist()} "
                             f"and x = {pts[:, j].tolist()}): the law divides by g; shrink the region")
 
+    def _check_gain_matrix(self, pts: np.ndarray, where: str) -> None:
+        G = np.asarray(cast(ca.Function, self._gain).map(pts.shape[1])(pts), dtype=float)
+        nu = self.channels
+        Gs = G.reshape(nu, pts.shape[1], nu).transpose(1, 0, 2)  # map stacks the N matrices side by side
+        finite = np.isfinite(Gs).all(axis=(1, 2))
+        cond = np.full(pts.shape[1], np.inf)
+        cond[finite] = np.linalg.cond(Gs[finite])
+        bad = ~(cond <= MAX_GAIN_CONDITION)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ClgpError("input_gain", f"is singular or ill-conditioned {where}: cond G = {cond[i]:.3g} at x = "
+                            f"{pts[:, i].tolist()} (at most {MAX_GAIN_CONDITION:.0e}); the law solves G u = v; "
+                            "shrink the region")
+        det = np.linalg.det(Gs)
+        if det.min() < 0 < det.max():
+            i, j = int(np.argmin(det)), int(np.argmax(det))
+            raise ClgpError("input_gain", f"det G changes sign {where} (so G is singular between x = "
+                            f"{pts[:, i].tolist()} and x = {pts[:, j].tolist()}): the law solves G u = v; "
+                            "shrink the region")
+
     def chain_rhs(self, x: Any, u: Any, a: Any) -> Any:
-        """``x' = A x + b (a + g u)``: the integrator chain driven by free acceleration ``a``.
+        """``x' = A x + b (a + g u)``: the integrator chains driven by free acceleration ``a``.
+
+        With channels, each chain ``y_i^(n_i) = a_i + [G(x) u]_i`` (A block-diagonal shifts,
+        b the last state of each chain).
 
         Parameters
         ----------
         x : SX or MX
             The state (length n).
         u : SX or MX
-            The input.
+            The input (one per channel).
         a : SX or MX
-            The free acceleration ``x_n' - g u`` (:meth:`free_acceleration`, or a value).
+            The free acceleration ``x_n' - g u`` (:meth:`free_acceleration`, or a value; one
+            per channel).
 
         Returns
         -------
         SX or MX
             x', length n.
         """
-        last = a + self.gain(x) * u
-        return ca.vertcat(x[1:], last) if self.order > 1 else last
+        if self.channels == 1:
+            last = a + self.gain(x) * u
+            return ca.vertcat(x[1:], last) if self.order > 1 else last
+        drive = a + ca.mtimes(self.gain(x), u) if self._gain is not None else a + u
+        parts, i = [], 0
+        for c, ni in enumerate(self.orders):
+            parts += [x[i + 1:i + ni], drive[c]] if ni > 1 else [drive[c]]
+            i += ni
+        return ca.vertcat(*parts)
 
     def rhs(self, t: Any, x: Any, u: Any, d_scale: Any = 1.0) -> Any:
         """The true right-hand side ``x' = A x + b (w*^T phi(x) + g u + d_scale d(x, t))``.
@@ -436,10 +417,11 @@ class Plant:
         return plant_nlsys(self, dt)
 
     def input_gain_function(self) -> ca.Function:
-        """``input_gain(x) -> g(x)`` as a CasADi Function (constant 1 without ``input_gain``)."""
+        """``input_gain(x) -> g(x)`` (G(x) with channels) as a CasADi Function (1 or I without ``input_gain``)."""
         if self._gain is not None:
             return self._gain
-        return ca.Function(f"{self.name}_input_gain", [self.x], [ca.SX(1)], ["x"], ["g"])
+        one = ca.SX(1) if self.channels == 1 else ca.SX.eye(self.channels)
+        return ca.Function(f"{self.name}_input_gain", [self.x], [one], ["x"], ["g"])
 
     def regressor_function(self) -> ca.Function:
         """``regressor(x) -> phi(x)`` as a CasADi Function."""

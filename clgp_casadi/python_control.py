@@ -162,7 +162,7 @@ def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSyst
     ClgpError
         ``dt`` not a positive number.
     """
-    n = plant.order
+    n = plant.n
     t, x, u, s = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("u"), ca.SX.sym("d_scale")
     rhs = plant.rhs(t, x, u, s)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Union
 
@@ -14,9 +14,11 @@ import casadi as ca
 import numpy as np
 
 from clgp_casadi.errors import ClgpError, positive_scalar
+from clgp_casadi.free_reference import FreeReference
 
 # Operations whose derivative CasADi returns without the Dirac / jump terms: a reference
 # built from them is not differentiable there, so it may not appear below order n.
+__all__ = ["CHECK_CHUNK", "FreeReference", "Reference", "ReferenceSpec", "as_reference"]
 _NONSMOOTH_OPS = {
     getattr(ca, name): name.removeprefix("OP_").lower()
     for name in ("OP_FABS", "OP_SIGN", "OP_FLOOR", "OP_CEIL", "OP_FMIN", "OP_FMAX", "OP_FMOD",
@@ -40,7 +42,9 @@ def _nonsmooth_ops(expr: ca.SX, t: ca.SX) -> list[str]:
 class Reference:
     """A reference output r(t), a CasADi SX expression in the scalar symbol ``t``.
 
-    ``Reference.sinusoid(A, omega)`` gives the paper's r(t) = A sin(omega t).
+    ``Reference.sinusoid(A, omega)`` gives the paper's r(t) = A sin(omega t).  For a
+    multi-input plant ``expr`` is a column, one r_i(t) per channel (``parse`` of formulas
+    separated by ``;``); :meth:`targets` gives the channels' x_ref and u_ref.
     """
 
     expr: ca.SX
@@ -55,8 +59,8 @@ class Reference:
             expr = ca.SX(expr)
         except (NotImplementedError, TypeError, RuntimeError):
             raise ClgpError("reference", f"must be a CasADi expression in t, got {self.expr!r}") from None
-        if not expr.is_scalar():
-            raise ClgpError("reference", f"must be scalar, got shape {expr.shape}")
+        if not expr.is_column() or expr.is_empty():
+            raise ClgpError("reference", f"must be scalar (or one entry per channel), got shape {expr.shape}")
         free = [s.name() for s in ca.symvar(expr) if not ca.is_equal(s, self.t)]
         if free:
             raise ClgpError("reference", f"may depend on t only, found symbols {free}")
@@ -94,7 +98,8 @@ class Reference:
         Parameters
         ----------
         text : str
-            The formula; its label is the text with whitespace runs collapsed.
+            The formula; its label is the text with whitespace runs collapsed.  Formulas
+            separated by ``;`` give one r_i(t) per channel of a multi-input plant.
 
         Returns
         -------
@@ -111,6 +116,10 @@ class Reference:
         from clgp_casadi.expression import parse_expression
 
         t = ca.SX.sym("t")
+        if ";" in text:  # one formula per channel
+            parts = [cls.parse(part) for part in text.split(";")]
+            expr = ca.vertcat(*[ca.substitute(r.expr, r.t, t) for r in parts])
+            return cls(expr, t, label="; ".join(r.label for r in parts))
         ref = cls(parse_expression(text, t), t, label=" ".join(text.split()))
         if ref.expr.is_zero() and "t" in {n.id for n in ast.walk(ast.parse(text.strip(), mode="eval"))
                                           if isinstance(n, ast.Name)}:
@@ -156,7 +165,81 @@ class Reference:
                             f"(r^({j})(0) = {at_zero[j]}); runs start at t = 0")
         return out
 
-    def check_over(self, T: float, dt: float, order: int) -> None:
+    @property
+    def channels(self) -> int:
+        """The number of channels (entries of ``expr``)."""
+        return int(self.expr.numel())
+
+    def channel(self, i: int) -> Reference:
+        """Channel i's r_i(t), a one-channel Reference on the same ``t``.
+
+        Parameters
+        ----------
+        i : int
+            The channel (0-based).
+
+        Returns
+        -------
+        Reference
+            ``expr[i]``, labelled with its own formula where the label has one per channel.
+        """
+        labels = self.label.split("; ")
+        return Reference(self.expr[i], self.t, labels[i] if len(labels) == self.channels else self.label)
+
+    def _orders(self, order: int | Sequence[int]) -> tuple[int, ...]:
+        orders = tuple(int(v) for v in order) if isinstance(order, (tuple, list)) else (int(order),)
+        if len(orders) != self.channels:
+            raise ClgpError("reference", f"needs one formula per channel ({len(orders)}, separated by ';'), got "
+                            f"{self.channels}: {self.label!r}")
+        return orders
+
+    def targets(self, orders: Sequence[int]) -> tuple[ca.SX, ca.SX]:
+        """``(x_ref, u_ref)``: per channel [r_i .. r_i^(n_i - 1)] stacked, and the r_i^(n_i).
+
+        Parameters
+        ----------
+        orders : sequence of int
+            The channels' orders.
+
+        Returns
+        -------
+        x_ref, u_ref : SX
+            n and channels entries; for one channel ``[r .. r^(n-1)]`` and ``r^(n)``.
+
+        Raises
+        ------
+        ClgpError
+            ``reference``: not one formula per channel, or as :meth:`derivatives`.
+        """
+        orders = self._orders(tuple(orders))
+        if len(orders) == 1:
+            ders = self.derivatives(orders[0])
+            return ca.vertcat(*ders[:orders[0]]), ders[orders[0]]
+        xs, us = [], []
+        for i, ni in enumerate(orders):
+            ders = self.channel(i).derivatives(ni)
+            xs += ders[:ni]
+            us.append(ders[ni])
+        return ca.vertcat(*xs), ca.vertcat(*us)
+
+    def stacked(self, orders: Sequence[int]) -> ca.SX:
+        """``r_ref``: per channel [r_i, r_i', .., r_i^(n_i)], channel after channel (n + channels).
+
+        Parameters
+        ----------
+        orders : sequence of int
+            The channels' orders.
+
+        Returns
+        -------
+        SX
+            For one channel ``[r, r', .., r^(n)]``.
+        """
+        orders = self._orders(tuple(orders))
+        return ca.vertcat(*[d for i, ni in enumerate(orders)
+                            for d in (self.channel(i) if len(orders) > 1 else self).derivatives(ni)])
+
+    def check_over(self, T: float, dt: float, order: int | Sequence[int]) -> None:
         """Raise unless r, r', ..., r^(order) are finite at every sample t_k = k dt of [0, T].
 
         A run evaluates x_ref = [r .. r^(n-1)] and u_ref = r^(n) at each t_k, k = 0 .. K,
@@ -171,8 +254,8 @@ class Reference:
             Duration of the run in s.
         dt : float
             Sample time in s.
-        order : int
-            The plant order n: r^(0..n) are checked.
+        order : int or sequence of int
+            The plant order n: r^(0..n) are checked (channel i's r_i^(0..n_i) with orders).
 
         Raises
         ------
@@ -183,6 +266,11 @@ class Reference:
             non-positive or non-finite value.
         """
         T, dt = positive_scalar("T", T), positive_scalar("dt", dt)
+        if self.channels > 1 or not isinstance(order, int):
+            orders = self._orders(order)
+            for i, ni in enumerate(orders):
+                self.channel(i).check_over(T, dt, ni)
+            return
         ders = self.derivatives(order)
         K = int(round(T / dt))
         chunk = min(K + 1, CHECK_CHUNK)
@@ -233,71 +321,6 @@ class Reference:
         """
         ders = self.derivatives(n)
         return ca.Function("reference", [self.t], [ca.vertcat(*ders[:n]), ders[n]], ["t"], ["x_ref", "u_ref"])
-
-
-class FreeReference:
-    """The reference at one instant, its derivatives free symbols (for verification).
-
-    ``xi = [r, r', ..., r^(n)]`` is an SX symbol of length n + 1; :meth:`derivatives`
-    returns its entries and :meth:`time_derivative` applies the chain
-    ``d/dt = d/dt|_xi + sum_{j<n} xi_{j+1} d/d xi_j``, exact for every expression of
-    ``xi_0..xi_{n-1}`` (such as the tracking error ``e = x_ref - x``).  Sampling ``xi``
-    covers every reference at once.
-    """
-
-    label = "free"
-
-    def __init__(self, order: int) -> None:
-        self.order = int(order)
-        self.t = ca.SX.sym("t")
-        self.xi = ca.SX.sym("xi", self.order + 1)
-
-    def derivatives(self, n: int) -> list[ca.SX]:
-        """[xi_0, ..., xi_n] (n must be the order given at construction).
-
-        Parameters
-        ----------
-        n : int
-            The plant order.
-
-        Returns
-        -------
-        list of SX
-            The n + 1 entries of ``xi`` (r, r', ..., r^(n)).
-
-        Raises
-        ------
-        ValueError
-            If ``n`` differs from the order given at construction.
-        """
-        if n != self.order:
-            raise ValueError(f"free reference is of order {self.order}, asked for {n}")
-        return [self.xi[j] for j in range(n + 1)]
-
-    def time_derivative(self, expr: ca.SX) -> ca.SX:
-        """``d expr / dt`` along ``xi_j' = xi_{j+1}``.
-
-        ``d/dt = d/dt|_xi + sum_{j<n} xi_{j+1} d/d xi_j``.
-
-        Parameters
-        ----------
-        expr : SX
-            An expression of ``t`` and ``xi_0 .. xi_{n-1}`` (and other symbols held fixed).
-
-        Returns
-        -------
-        SX
-            The total time derivative.
-
-        Raises
-        ------
-        ValueError
-            If ``expr`` depends on ``xi_n`` = r^(n), whose derivative r^(n+1) is not a symbol.
-        """
-        n = self.order
-        if ca.depends_on(expr, self.xi[n]):
-            raise ValueError("expression depends on r^(n); its time derivative needs r^(n+1)")
-        return ca.jacobian(expr, self.t) + ca.jtimes(expr, self.xi[:n], self.xi[1:])
 
 
 ReferenceSpec = Union[Reference, str, Callable[[ca.SX], ca.SX], None]

@@ -112,7 +112,7 @@ def simulate(
     plant.require_true("simulate")
     if ablation not in ("none", "gp-only", "robust-only"):
         raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
-    settings.check_size(plant.order, plant.m)
+    settings.check_size(plant.n, plant.m)
     if backend not in get_args(Backend):
         raise ClgpError("backend", f"must be 'compiled' (the loop runs the compiled runtime), got {backend!r}")
     if isinstance(case, Case):
@@ -127,7 +127,7 @@ def simulate(
         if not case_obj.gp:
             raise ClgpError("compensator", f"case {case_obj.name} has no u_GP slot (gp=False); "
                             "use a case with GP compensation (d, e) or ablation='gp-only'")
-        comp = compensator_function(compensator, plant.order)
+        comp = compensator_function(compensator, plant.n)
     with single_threaded_blas():
         return _simulate(plant, case_obj, design=design, reference=reference, law=law, settings=settings,
                          w0=w0, compensator=comp)
@@ -139,9 +139,9 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
               compensator: ca.Function | None) -> SimulationResult:
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
-    settings.sensors.noise_std(plant.order)  # a noise list of the wrong count is refused, even all zeros
+    settings.sensors.noise_std(plant.n)  # a noise list of the wrong count is refused, even all zeros
     cl = ControlLaw(plant, des, ref, law)
-    n, m = plant.order, plant.m
+    n, m = plant.n, plant.m
     sched = Schedule.of(case, settings)
     wall0 = time.perf_counter()
     x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
@@ -163,7 +163,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
         # r, ..., r^(n) enter every sample's command: a run that completed used a finite reference
         # at each of them; one that stopped may have met a non-finite one -- then name its first
         # bad time (the check costs a pass over the grid, so it runs only here)
-        ref.check_over(settings.T, settings.dt, plant.order)
+        ref.check_over(settings.T, settings.dt, plant.n)
     return result_of_run(plant, case, design=des, reference=ref, law=law, settings=settings, run=run,
                          wall_s=wall, online_gp=compensator is None, noisy=noise is not None)
 

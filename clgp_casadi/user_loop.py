@@ -117,7 +117,7 @@ class Controller:
         self.case = case if isinstance(case, Case) else get_case(case)
         self.design = design if design is not None else Design.for_plant(plant)
         self.reference = as_reference(reference)
-        n, m = plant.order, plant.m
+        n, m = plant.n, plant.m
         if w0 is not None:
             self._w0 = finite_vector("w0", w0, length=m)
         elif self.case.learning:
@@ -198,10 +198,10 @@ class Controller:
             the wrong length, or ``r`` given without (or missing with) ``runtime_reference``.
         """
         if not _fill(self._xv, x):
-            raise ClgpError("x", f"must be {self.plant.order} numbers, got {x!r}")
+            raise ClgpError("x", f"must be {self.plant.n} numbers, got {x!r}")
         if self.runtime_reference:
             if r is None or not _fill(self._rv, r):
-                raise ClgpError("r", f"must be the {self.plant.order + 1} numbers [r, r', ...] (runtime_reference), "
+                raise ClgpError("r", f"must be the {self.plant.n + 1} numbers [r, r', ...] (runtime_reference), "
                                 f"got {r!r}")
         elif r is not None:
             raise ClgpError("r", "is only taken with runtime_reference=True (the reference is r(t) here)")
@@ -272,7 +272,7 @@ class Controller:
     @property
     def gp(self) -> dict[str, Any]:
         """The GP window: size, capacity N, hyperparameters (ell, sf2, sn2), fits, published size."""
-        n = self.plant.order
+        n = self.plant.n
         out = (ctypes.c_double * (11 + n))()
         self._rt.lib.clgp_summary(self._cp, out)
         s = summary_of(list(out), n)

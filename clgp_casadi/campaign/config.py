@@ -191,7 +191,7 @@ def parse_config(data: dict[str, Any], base: Path | None = None) -> CampaignConf
     plant_size = c["plant_size"]
     base_settings, box = _simulation_and_box(data)
     gains_entries, poles, laws, settings, amps, omegas = _sweep_values(sweep, base_settings)
-    orders = {plant.order for _, plant in plants}
+    orders = {plant.n for _, plant in plants}
     for entry in gains_entries:
         if isinstance(entry, list) and len(entry) not in orders:
             raise ClgpError("sweep.gains", f"{entry} has {len(entry)} entries but the plants have order "
@@ -244,7 +244,7 @@ def _campaign_options(camp: dict[str, Any], plants: list[tuple[str, Plant]]) -> 
     n_verify = camp.get("verify_samples", 10_000)
     if isinstance(n_verify, bool) or not isinstance(n_verify, int) or n_verify < 1:
         raise ClgpError("campaign.verify_samples", f"must be an integer >= 1, got {n_verify!r}")
-    plant_size = (max(p.order for _, p in plants), max(p.m for _, p in plants))
+    plant_size = (max(p.n for _, p in plants), max(p.m for _, p in plants))
     _wrap("campaign.verify_samples", check_samples_memory, n_verify, *plant_size)
     traj = camp.get("verify_trajectories", True)
     if not isinstance(traj, bool):
@@ -316,15 +316,15 @@ def _gain_list(plant: Plant, entries: list[Any], poles: list[float],
         if g == "default":
             out.append(tuple(_wrap("sweep.gains", design, plant).k.tolist()))
         elif isinstance(g, list):
-            if len(g) == plant.order:
+            if len(g) == plant.n:
                 k = _numbers("sweep.gains", g)
                 out.append(tuple(_wrap("sweep.gains", design, plant, gains=k).k.tolist()))
         else:
             raise ClgpError("sweep.gains", f"entries must be \"default\" or a list of numbers, got {g!r}")
     for p in poles:
-        out.append(tuple(_wrap("sweep.poles", design, plant, poles=[p] * plant.order).k.tolist()))
+        out.append(tuple(_wrap("sweep.poles", design, plant, poles=[p] * plant.n).k.tolist()))
     if not out:
-        raise ClgpError("sweep.gains", f"no entry fits plant {plant.name} of order {plant.order}")
+        raise ClgpError("sweep.gains", f"no entry fits plant {plant.name} of order {plant.n}")
     return list(dict.fromkeys(out))
 
 

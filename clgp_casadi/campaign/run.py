@@ -88,7 +88,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
         row["plant"] = plant.name  # by name; a plant file's path is plant_source
         des = design(plant, gains=list(spec.gains))
         rng = np.random.default_rng(spec.seed)
-        x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.order)) if spec.x0_spread > 0 else None
+        x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.n)) if spec.x0_spread > 0 else None
         settings = replace(spec.settings, x0=x0)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

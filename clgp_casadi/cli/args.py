@@ -249,7 +249,7 @@ def design_from_args(plant: Any, args: argparse.Namespace) -> Any:
     lqr = getattr(args, "lqr", None)
     weights = None
     if lqr is not None:
-        n = plant.order
+        n = plant.n
         if len(lqr) != n + 1:
             raise ClgpError("lqr", f"needs n + 1 = {n + 1} numbers Q1,..,Q{n},R for order {n}, got {len(lqr)}")
         if not all(0 < v < np.inf for v in lqr):

@@ -54,7 +54,7 @@ def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
     plant = load_plant(args.plant)
     des = design_from_args(plant, args)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
-    sensors.noise_std(plant.order)  # the count is checked even when every value is 0 (then nothing is drawn)
+    sensors.noise_std(plant.n)  # the count is checked even when every value is 0 (then nothing is drawn)
     check_delta_mode(args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
                                                               delta=_delta(args.delta, des, sensors)),
@@ -205,7 +205,7 @@ def checked(reference: Any, plant: Any, settings: Any) -> Any:
         ``reference``, at the first sample of [0, T] where some r^(j) is not finite, or for a
         reference identically 0 by underflow.
     """
-    reference.check_over(settings.T, settings.dt, plant.order)
+    reference.check_over(settings.T, settings.dt, plant.n)
     return reference
 
 

@@ -243,12 +243,12 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference)
     cl = ControlLaw(plant, des, ref, law)
-    comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.order)
+    comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.n)
     learner = learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
                                 bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
     if isinstance(ref, Reference):  # a compiled-in r(t): finite with its derivatives over the whole run
-        ref.check_over(sim_settings.T, sim_settings.dt, plant.order)
+        ref.check_over(sim_settings.T, sim_settings.dt, plant.n)
     functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
     if comp_fn is None and sim_settings.sensors.accel == "estimated":  # no x_n' sensor
         functions.update(sense_functions(cl, sim_settings.sensors, dt))
@@ -261,7 +261,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     name = f"{plant.name}_controller"
     step = functions["step"]
     inputs = example_inputs(step)
-    info = tpl.ControllerInfo(plant=plant.name, n=plant.order, m=plant.m, gp_points=int(gp_points),
+    info = tpl.ControllerInfo(plant=plant.name, n=plant.n, m=plant.m, gp_points=int(gp_points),
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
                               law=law, casadi_version=ca.CasadiMeta.version())
     with_learner = comp_fn is None  # the learner runs the online GP window

@@ -205,15 +205,15 @@ def learner_settings(plant: Plant, case: Any, settings: SimulationSettings | Non
     fixed = None
     if fixed_hyperparameters is not None:
         f_ell, f_sf2, f_sn2 = fixed_hyperparameters
-        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.order,))
+        ell_v = np.broadcast_to(np.asarray(f_ell, dtype=float), (plant.n,))
         if not np.all(np.isfinite(ell_v) & (ell_v > 0)):
-            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.order} positive numbers, got {f_ell!r}")
+            raise ClgpError("fixed_hyperparameters", f"ell must be {plant.n} positive numbers, got {f_ell!r}")
         fixed = (tuple(float(v) for v in ell_v), positive_scalar("sf2", f_sf2), positive_scalar("sn2", f_sn2))
     fit = sim_settings.gp.fit
     if fit.isotropic or fit.n_restarts > 0:
         raise ClgpError("settings", "the C refit fits one length scale per input from the data-derived "
                         "start (isotropic=False, n_restarts=0)")
     if fixed is None and not fit.optimize:  # GPSettings(optimize=False): its values, in C too
-        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.order,))),
+        fixed = (tuple(float(v) for v in np.broadcast_to(np.asarray(fit.ell, dtype=float), (plant.n,))),
                  float(fit.sf2), float(fit.sn2))  # type: ignore[arg-type]
     return LearnerSettings(case_obj, sim_settings, int(refit_maxiter), fixed, runtime_reference)

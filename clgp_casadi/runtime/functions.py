@@ -62,12 +62,13 @@ def step_record_function(cl: ControlLaw, dt: float, name: str, runtime_reference
     """
     first_name = "t"
     if runtime_reference:
-        free = FreeReference(cl.n)
+        free = FreeReference(cl.plant.orders)
         cl = ControlLaw(cl.plant, cl.design, free, cl.settings)
         first_name = "r_ref"
     ctrl = ControllerSymbols(cl, dt, 1, window=False)
-    outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, cl.s, cl.V, ctrl.m_next, cl.phi, ctrl.w_phi,
-                   cl.u_fbl, cl.u_sfb, cl.u_ref, cl.x_ref])
+    # with channels: V per channel (V_i = e_i^T P_i e_i) and phi as the channels x m matrix Phi
+    outs = ca.cse([ctrl.u, ctrl.w_next, ctrl.u_gp, ctrl.u_rob, cl.s, cl.V_channels, ctrl.m_next,
+                   cl.phi if cl.channels == 1 else cl.phi.T, ctrl.w_phi, cl.u_fbl, cl.u_sfb, cl.u_ref, cl.x_ref])
     first = free.xi if runtime_reference else ctrl.inputs[0]
     return ca.Function(name, [first, *ctrl.inputs[1:], ctrl.a_meas], [ca.densify(o) for o in outs],
                        [first_name, *ctrl.input_names[1:], "a_meas"], list(RECORD_OUTPUTS))
@@ -208,19 +209,19 @@ def plant_functions(cl: ControlLaw, dt: float, substeps: int = 1) -> dict[str, c
     ClgpError
         If the law's reference is not a :class:`~clgp_casadi.reference.Reference` (a free one).
     """
-    p, plant = cl.plant.name, cl.plant
-    x, xm, u, t, ds = (ca.SX.sym("x", cl.n), ca.SX.sym("x_meas", cl.n), ca.SX.sym("u"), ca.SX.sym("t"),
-                       ca.SX.sym("d_scale"))
-    u_prev = ca.SX.sym("u_prev")
+    p, plant, nu = cl.plant.name, cl.plant, cl.channels
+    x, xm, t, ds = ca.SX.sym("x", cl.n), ca.SX.sym("x_meas", cl.n), ca.SX.sym("t"), ca.SX.sym("d_scale")
+    u, u_prev = (ca.SX.sym("u"), ca.SX.sym("u_prev")) if nu == 1 else (ca.SX.sym("u", nu), ca.SX.sym("u_prev", nu))
     f = ca.Function("plant", [t, x, u, ds], [plant.rhs(t, x, u, ds)])
     if not isinstance(cl.reference, Reference):
         raise ClgpError("reference", "the closed loop needs a reference r(t) (a Reference), not a free one")
-    ref = cl.reference.function(cl.n)
-    a = plant.free_acceleration(t, x, ds) + (plant.gain(x) - plant.gain(xm)) * u_prev
+    gain_error = plant.gain(x) - plant.gain(xm)
+    a = plant.free_acceleration(t, x, ds) + (gain_error * u_prev if nu == 1 else ca.mtimes(gain_error, u_prev))
     return {
         "plant_step": ca.Function(f"{p}_plant_step", [x, u, t, ds], [rk4(f, t, x, u, dt, substeps, ds)],
                                   ["x", "u", "t", "d_scale"], ["x_next"]),
         "measure": ca.Function(f"{p}_measure", [x, xm, u_prev, t, ds], [ca.densify(a)],
                                ["x", "x_meas", "u_prev", "t", "d_scale"], ["a"]),
-        "reference": ca.Function(f"{p}_reference", [t], [ca.densify(ca.vertcat(*ref(t)))], ["t"], ["r_ref"]),
+        "reference": ca.Function(f"{p}_reference", [t], [ca.densify(ca.substitute(
+            cl.reference.stacked(plant.orders), cl.reference.t, t))], ["t"], ["r_ref"]),
     }

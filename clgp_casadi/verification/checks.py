@@ -208,14 +208,14 @@ def verify(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ClgpError("seed", f"must be an integer >= 0, got {seed!r}")
     if trajectories:
-        settings.check_size(plant.order, plant.m)
+        settings.check_size(plant.n, plant.m)
         if reference is not None:  # every sample of the runs, before any work (Reference.check_over)
-            as_reference(reference).check_over(settings.T, settings.dt, plant.order)
+            as_reference(reference).check_over(settings.T, settings.dt, plant.n)
     note = progress if progress is not None else (lambda _: None)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
-    if des.n != plant.order:
-        raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.order}")
+    if des.n != plant.n:
+        raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.n}")
     note("static checks")
     static = static_checks(des)
     note(f"pointwise check, {samples} samples")
@@ -235,6 +235,6 @@ def verify(
             "sampled_tolerance": sampled_tolerance, "gains": des.k.tolist(),
             "reference": as_reference(reference).label if trajectories else None,
             "law": plain_json(law), "box": box.to_json(), "simulation": plain_json(settings)}
-    return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
+    return VerificationReport(plant=plant.name, order=plant.n, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
                               wall_s=time.perf_counter() - t0, sampled_loop=sampled, settings=used, warnings=shown)

@@ -31,7 +31,7 @@ def verification_loop(plant: Plant, design: Design, law: LawSettings = LawSettin
     ClosedLoop
         Of ``ControlLaw(plant, design, FreeReference(n), law)``.
     """
-    return ClosedLoop(ControlLaw(plant, design, FreeReference(plant.order), law))
+    return ClosedLoop(ControlLaw(plant, design, FreeReference(plant.orders), law))
 
 
 def vdot_function(loop: ClosedLoop) -> ca.Function:
