@@ -32,7 +32,8 @@ class ControllerSymbols:
     """Symbols and expressions of one controller step.
 
     The u_GP slot is either the online GP's window of N points (``window=True``, inputs
-    ``X_gp, alpha_gp, ell_gp, sf2_gp``: u_GP = mu(x)) or, for a compensator given as a
+    ``X_gp, alpha_gp, ell_gp, sf2_gp``: u_GP = mu(x); with channels one window per channel on
+    the same X, alpha N x channels, ell n x channels, sf2 per channel) or, for a compensator given as a
     Function, an input ``u_gp_in`` (``window=False``; :func:`plug_compensator` then
     replaces it by ``C(x)``).
     """
@@ -42,7 +43,16 @@ class ControllerSymbols:
         self.law, self.dt, self.N = law, dt, N
         self.learn = ca.SX.sym("learn")
         self.a_meas = ca.SX.sym("a_meas", nu) if nu > 1 else ca.SX.sym("a_meas")
-        if window:
+        if window and nu > 1:  # one window per channel on the same inputs X: alpha, ell and sf2 per channel
+            self.X_gp = ca.SX.sym("X_gp", N, n)
+            self.alpha_gp = ca.SX.sym("alpha_gp", N, nu)
+            self.ell_gp = ca.SX.sym("ell_gp", n, nu)
+            self.sf2_gp = ca.SX.sym("sf2_gp", nu)
+            mu = ca.vertcat(*[gp_mean_expression(law.x, self.X_gp, self.alpha_gp[:, i], self.ell_gp[:, i],
+                                                 self.sf2_gp[i]) for i in range(nu)])
+            self.slot_inputs = [self.X_gp, self.alpha_gp, self.ell_gp, self.sf2_gp]
+            self.slot_names = ["X_gp", "alpha_gp", "ell_gp", "sf2_gp"]
+        elif window:
             self.X_gp = ca.SX.sym("X_gp", N, n)
             self.alpha_gp = ca.SX.sym("alpha_gp", N)
             self.ell_gp = ca.SX.sym("ell_gp", n)

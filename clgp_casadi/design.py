@@ -243,7 +243,12 @@ class Design:
     @property
     def K(self) -> np.ndarray:
         """The channels x n gain matrix of ``u_SFB = K e`` (row i: k_i on channel i's block)."""
-        return -(self.A_cl - self.A)[np.cumsum(self.orders) - 1, :]
+        if not self.channel_designs:
+            return self.k.reshape(1, -1)
+        K = np.zeros((self.channels, self.n))
+        for c, (d, i0) in enumerate(zip(self.channel_designs, np.cumsum((0,) + self.orders[:-1]))):
+            K[c, i0:i0 + d.n] = d.k
+        return K
 
     @classmethod
     def for_plant(cls, plant: Plant | SupportsInt, **options: Any) -> Design:

@@ -115,3 +115,28 @@ class FreeReference:
             raise ValueError("expression depends on some r_i^(n_i); its time derivative needs r_i^(n_i+1)")
         lower = self.xi[self._lower]
         return ca.jacobian(expr, self.t) + ca.jtimes(expr, lower, self.xi[[i + 1 for i in self._lower]])
+
+    def pack(self, x_ref: ca.SX, u_ref: ca.SX) -> ca.SX:
+        """The value of ``xi`` for a reference state ``x_ref`` (n) and top derivatives ``u_ref``.
+
+        Parameters
+        ----------
+        x_ref : SX
+            Per channel [r_i .. r_i^(n_i - 1)], stacked (n entries).
+        u_ref : SX
+            The r_i^(n_i) (one per channel).
+
+        Returns
+        -------
+        SX
+            n + channels entries in the order of ``xi``.
+        """
+        if self.channels == 1:
+            return ca.vertcat(x_ref, u_ref)
+        out = [None] * (self.order + self.channels)
+        for j, i in enumerate(self._lower):
+            out[i] = x_ref[j]
+        for c, i in enumerate(self._top):
+            out[i] = u_ref[c]
+        return ca.vertcat(*out)
+

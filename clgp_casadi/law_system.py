@@ -57,10 +57,10 @@ def law_nlsys(plant: Plant, w: Any = None, *, design: Design | None = None, refe
     from clgp_casadi.python_control import static_nlsys
 
     des = design if design is not None else Design.for_plant(plant)
-    if des.n != plant.n:
+    if des.orders != plant.orders:
         raise ClgpError("design", f"is for order {des.n}, the plant has order {plant.n}")
     w_fixed = CASES["a"].initial_weights(plant.w_star) if w is None else finite_vector("w", w, length=plant.m)
-    law = ControlLaw(plant, des, as_reference(reference))
+    law = ControlLaw(plant, des, as_reference(reference, plant.channels))
     u = ca.substitute(law.u, ca.vertcat(law.w, law.u_gp, law.m_rob), ca.DM(np.concatenate([w_fixed, [0.0, 0.0]])))
     fn = ca.Function(f"{plant.name}_fixed_law", [law.t, law.x], [u], ["t", "x"], ["u"])
     return static_nlsys(fn, plant.n, f"{plant.name}_law", dt)

@@ -21,7 +21,7 @@ from clgp_casadi.diagnostics import InputGainWarning, NoiseError, SaturationWarn
 from clgp_casadi.errors import ClgpError, SimulationDiverged
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference
-from clgp_casadi.result import LOG_FIELDS, GPHyperparameters, GPMetrics, SimulationResult
+from clgp_casadi.result import LOG_FIELDS, GPHyperparameters, GPMetrics, SimulationResult, log_terms
 from clgp_casadi.run_report import LearningMonitor, gain_sign_note, learning_diagnostics, saturation_note
 from clgp_casadi.runtime.binding import RUN_FAULT, RUN_LEARNER, RunArrays, summary_of
 from clgp_casadi.runtime.config import Schedule
@@ -64,9 +64,10 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
     for k, (lo, hi) in zip(run.events_k, run.events_lambda):
         monitor.stack_changed(k * dt, float(lo), float(hi))
     if run.status != 0:
-        _raise_stopped(run, monitor, noisy, dt, settings)
+        _raise_stopped(run, monitor, noisy, dt, settings, plant.channels)
     size, recorded, replaced = run.stack_end
-    stack_info = stack_summary(run.Z_end[:size], recorded, replaced, law.gamma)
+    rows = size * plant.channels  # a stored sample holds one row per channel
+    stack_info = stack_summary(run.Z_end[:rows], recorded, replaced, law.gamma)
     log = WarningLog()
     if case.learning:
         K = Schedule.of(case, settings).K
@@ -78,7 +79,7 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
                                     sensors=settings.sensors, dt=dt, lambda_min=float(stack_info["lambda_min"]),
                                     size=size, ZtZ=Z.T @ Z).pct
         stack_info = learning_diagnostics(stack_info, monitor, law, settings, K, m, log, noise_pct)
-    msg = saturation_note(run.LOG, dt)
+    msg = saturation_note(log_terms(run.LOG, plant.channels)["saturated"], dt)
     if msg:
         log.warn(SaturationWarning, msg, stacklevel=3)
     msg = gain_sign_note(plant, run.X, dt)
@@ -93,6 +94,9 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
         gp = {"fits": s["fits"], "window_updates": s["window_updates"], "fit_time_s": run.refit_seconds,
               "update_time_s": run.update_seconds, "window_size": s["window_size"],
               "likelihood_evaluations": s["likelihood_evaluations"], "hyperparameters": hyper}
+        if plant.channels > 1:  # one window per channel, each with its own hyperparameters
+            gp["hyperparameters_by_channel"] = ([{"ell": list(c["ell"]), "sf2": float(c["sf2"]), "sn2": float(c["sn2"])}
+                                                 for c in s.get("channels", [])] or None) if s["fits"] else None
     return SimulationResult.build(
         plant=plant, case=case, design=design, reference=reference, settings=settings, law=law,
         X=run.X, W=run.W, LOG=run.LOG, PHI=run.PHI, XREF=run.XREF, stack=stack_info, gp=gp, wall_s=wall_s,
@@ -135,13 +139,13 @@ def load_run(directory: Path) -> RunArrays:
 
 
 def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noisy: bool, dt: float,
-                   settings: SimulationSettings) -> None:
+                   settings: SimulationSettings, channels: int) -> None:
     """The one error of a run that stopped early: divergence, a fault or the learner's failure."""
     k = run.k_stop
     if run.status == RUN_LEARNER:
         raise ClgpError("gp window", f"the online GP refit failed at t = {k * dt:g} s "
                         "(fewer than 2 window points, or a kernel matrix that is not finite)")
-    notes = [saturation_note(run.LOG[:k], dt)]
+    notes = [saturation_note(log_terms(run.LOG[:k], channels)["saturated"], dt)]
     fault = ""
     if run.status == RUN_FAULT:
         cause = "the plant or the reference" if not noisy else "the measurement noise, the plant or the reference"

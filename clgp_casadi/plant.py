@@ -26,14 +26,14 @@ import numpy as np
 
 from clgp_casadi.errors import ClgpError, finite_vector
 from clgp_casadi.plant_checks import (
+    MAX_GAIN_CONDITION,
     NAME_MAX_LENGTH,
     RESERVED_NAMES,
     as_column,
     as_matrix,
+    channel_orders,
     check_finite_on_box,
     check_free_symbols,
-    MAX_GAIN_CONDITION,
-    channel_orders,
     check_name,
 )
 
@@ -424,8 +424,9 @@ class Plant:
         return ca.Function(f"{self.name}_input_gain", [self.x], [one], ["x"], ["g"])
 
     def regressor_function(self) -> ca.Function:
-        """``regressor(x) -> phi(x)`` as a CasADi Function."""
-        return ca.Function(f"{self.name}_regressor", [self.x], [self.phi], ["x"], ["phi"])
+        """``regressor(x) -> phi(x)`` as a CasADi Function (with channels the channels x m Phi(x) = phi^T)."""
+        out = self.phi if self.channels == 1 else self.phi.T
+        return ca.Function(f"{self.name}_regressor", [self.x], [out], ["x"], ["phi"])
 
     def disturbance_function(self) -> ca.Function:
         """``disturbance(x, t) -> d(x, t)`` as a CasADi Function."""

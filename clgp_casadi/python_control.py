@@ -104,9 +104,10 @@ def error_statespace(design: DesignLike) -> ct.StateSpace:
     control.StateSpace
         Input ``v``, states and outputs ``e[0]..e[n-1]``.
     """
-    n = design.n
+    n, nu = design.n, design.b.shape[1]
     names = _names("e", n)
-    return ct.ss(design.A_cl, design.b, np.eye(n), np.zeros((n, 1)), inputs=["v"], outputs=names,
+    inputs = ["v"] if nu == 1 else _names("v", nu)  # channels: v[i] enters the last state of chain i
+    return ct.ss(design.A_cl, design.b, np.eye(n), np.zeros((n, nu)), inputs=inputs, outputs=names,
                  states=names, name="error_dynamics")
 
 

@@ -18,7 +18,8 @@ from clgp_casadi.free_reference import FreeReference
 
 # Operations whose derivative CasADi returns without the Dirac / jump terms: a reference
 # built from them is not differentiable there, so it may not appear below order n.
-__all__ = ["CHECK_CHUNK", "FreeReference", "Reference", "ReferenceSpec", "as_reference"]
+__all__ = ["CHANNEL_OMEGAS", "CHECK_CHUNK", "FreeReference", "Reference", "ReferenceSpec", "as_reference",
+           "default_reference"]
 _NONSMOOTH_OPS = {
     getattr(ca, name): name.removeprefix("OP_").lower()
     for name in ("OP_FABS", "OP_SIGN", "OP_FLOOR", "OP_CEIL", "OP_FMIN", "OP_FMAX", "OP_FMOD",
@@ -326,14 +327,47 @@ class Reference:
 ReferenceSpec = Union[Reference, str, Callable[[ca.SX], ca.SX], None]
 
 
-def as_reference(spec: ReferenceSpec) -> Reference:
+#: The default reference of channel i (0-based) of a multi-input plant: 0.5 sin(omega_i t) with
+#: these frequencies (rad/s), distinct so that the channels excite different directions of phi.
+CHANNEL_OMEGAS = (1.0, 1.3, 1.7, 2.1, 2.6, 3.1)
+
+
+def default_reference(channels: int = 1) -> Reference:
+    """The paper's r(t) = 0.5 sin t, or per channel 0.5 sin(omega_i t), omega of :data:`CHANNEL_OMEGAS`.
+
+    Parameters
+    ----------
+    channels : int, optional
+        The plant's channels (default 1).
+
+    Returns
+    -------
+    Reference
+        One formula per channel.
+
+    Raises
+    ------
+    ClgpError
+        ``reference``: more channels than :data:`CHANNEL_OMEGAS` has frequencies (give one).
+    """
+    if channels == 1:
+        return Reference.sinusoid()
+    if channels > len(CHANNEL_OMEGAS):
+        raise ClgpError("reference", f"has no default for {channels} channels; give one formula per channel")
+    return Reference.parse("; ".join(f"0.5*sin({w:g}*t)" if w != 1.0 else "0.5*sin(t)"
+                                     for w in CHANNEL_OMEGAS[:channels]))
+
+
+def as_reference(spec: ReferenceSpec, channels: int = 1) -> Reference:
     """Default reference (0.5 sin t), a :class:`Reference`, a formula in t (:meth:`Reference.parse`)
     or a callable t -> expression.
 
     Parameters
     ----------
     spec : Reference, str, callable or None
-        As above.
+        As above (None: :func:`default_reference` of ``channels``).
+    channels : int, optional
+        The plant's channels (default 1).
 
     Returns
     -------
@@ -345,7 +379,7 @@ def as_reference(spec: ReferenceSpec) -> Reference:
         A formula or expression that is not a scalar expression in t.
     """
     if spec is None:
-        return Reference.sinusoid()
+        return default_reference(channels)
     if isinstance(spec, Reference):
         return spec
     if isinstance(spec, str):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict, cast
 
 import numpy as np
 
@@ -18,6 +18,28 @@ from clgp_casadi.versions import plain_json
 #: Per-sample quantities logged by the simulation step, in this order.
 LOG_FIELDS = ("u", "u_fbl", "u_sfb", "u_ref", "u_gp", "u_rob", "s", "V", "a", "gp_target", "novelty", "m_next",
               "u_applied", "saturated", "stack_y")
+
+
+def log_terms(LOG: np.ndarray, channels: int = 1) -> dict[str, np.ndarray]:
+    """The logged terms by name: column ``i`` of ``LOG`` is ``LOG_FIELDS[i]`` (one channel), or
+    columns ``i*channels .. i*channels + channels - 1`` its channels.
+
+    Parameters
+    ----------
+    LOG : numpy.ndarray
+        K x (len(LOG_FIELDS) channels), column-major as the run records it.
+    channels : int, optional
+        The plant's channels (default 1).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Views, not copies: length K for one channel, K x channels otherwise (``V`` is then the
+        channels' V_i; ``novelty`` repeats the one value in every column).
+    """
+    if channels == 1:
+        return {name: LOG[:, i] for i, name in enumerate(LOG_FIELDS)}
+    return {name: LOG[:, i * channels:(i + 1) * channels] for i, name in enumerate(LOG_FIELDS)}
 
 
 class StackMetrics(TypedDict):
@@ -49,6 +71,7 @@ class GPMetrics(TypedDict):
     window_size: int
     likelihood_evaluations: int
     hyperparameters: GPHyperparameters | None
+    hyperparameters_by_channel: NotRequired[list[GPHyperparameters] | None]
 
 
 class RunSettingsMetrics(TypedDict):
@@ -58,7 +81,7 @@ class RunSettingsMetrics(TypedDict):
 
     T: float
     dt: float
-    gains: list[float]
+    gains: list[float] | list[list[float]]
     gamma: float
     cl_step: str
     rho: float
@@ -81,13 +104,17 @@ class RunSettingsMetrics(TypedDict):
 
 class Metrics(TypedDict):
     """The metrics of one run: the simulate JSON of docs/reference/json.md (without
-    ``versions``, which :meth:`SimulationResult.to_json` adds)."""
+    ``versions``, which :meth:`SimulationResult.to_json` adds).  A multi-input plant adds the
+    ``_by_channel`` keys; ``avg_tracking_error_pct`` and ``phase_tracking_error_pct`` are then
+    the means over channels."""
 
     plant: str
     case: str
-    order: int
+    order: int | tuple[int, ...]
     avg_tracking_error_pct: float
     phase_tracking_error_pct: dict[str, float | None]
+    avg_tracking_error_pct_by_channel: NotRequired[list[float]]
+    phase_tracking_error_pct_by_channel: NotRequired[list[dict[str, float | None]]]
     w_final: list[float]
     w_true: list[float]
     param_error_pct_end_of_learning: float
@@ -141,8 +168,9 @@ class SimulationResult:
 
     @property
     def V(self) -> np.ndarray:
-        """The Lyapunov function V_k = e_k^T P e_k at every sample (length K)."""
-        return self.terms["V"]
+        """The Lyapunov function V_k = e_k^T P e_k at every sample (length K; the sum of the channels' V_i)."""
+        V = self.terms["V"]
+        return V if V.ndim == 1 else V.sum(axis=1)
 
     def to_json(self) -> dict[str, Any]:
         """The simulate JSON (docs/reference/json.md) (plain Python types only): the metrics and
@@ -209,25 +237,38 @@ class SimulationResult:
         t = np.arange(K + 1) * dt
         x_ref = XREF
         e = x_ref - X
+        nu = plant.channels
         # views of the columns (contiguous: the run records LOG column-major), not copies
-        terms = {name: LOG[:, i] for i, name in enumerate(LOG_FIELDS)}
-        amplitude = float(np.max(np.abs(x_ref[:, 0]))) or 1.0
-        track = 100.0 * np.abs(e[:, 0]) / amplitude
+        terms = log_terms(LOG, nu)
+        outputs = np.cumsum((0,) + plant.orders[:-1])  # y_i: the first state of each chain
         t_end = t[-1]
         phases = settings.phases()  # "20-30" for T <= 30
         last_end = phases[-1][1]
-        phase_err: dict[str, float | None] = {}
-        for a, b in phases:
-            sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < last_end else (t <= b + 1e-12))
-            phase_err[_phase_label(a, b)] = float(np.mean(track[sel])) if sel.any() and a < t_end else None
+        by_channel: list[dict[str, float | None]] = []
+        avg_by_channel: list[float] = []
+        for j in outputs:
+            amplitude = float(np.max(np.abs(x_ref[:, j]))) or 1.0
+            track = 100.0 * np.abs(e[:, j]) / amplitude
+            avg_by_channel.append(float(np.mean(track)))
+            phase_j: dict[str, float | None] = {}
+            for a, b in phases:
+                sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < last_end else (t <= b + 1e-12))
+                phase_j[_phase_label(a, b)] = float(np.mean(track[sel])) if sel.any() and a < t_end else None
+            by_channel.append(phase_j)
+        # the mean over channels (one channel: its own numbers)
+        phase_err: dict[str, float | None] = {
+            label: (None if any(c[label] is None for c in by_channel)
+                    else float(np.mean([cast(float, c[label]) for c in by_channel])))
+            for label in by_channel[0]} if nu > 1 else by_channel[0]
         last = (t[:-1] >= settings.gp.compensate_start - 1e-12)
         k_learn = min(int(round(settings.learning_end / dt)), K) if case.learning else 0
         w_end = W[k_learn]
         w_star = plant.w_star
         nrm = float(np.linalg.norm(w_star)) or 1.0
+        gains = design.k.tolist() if nu == 1 else [c.k.tolist() for c in design.channel_designs]
         metrics: Metrics = {
             "plant": plant.name, "case": case.name, "order": plant.order,
-            "avg_tracking_error_pct": float(np.mean(track)),
+            "avg_tracking_error_pct": float(np.mean(avg_by_channel)) if nu > 1 else avg_by_channel[0],
             "phase_tracking_error_pct": phase_err,
             "w_final": W[-1].tolist(), "w_true": w_star.tolist(),
             "param_error_pct_end_of_learning": 100.0 * float(np.linalg.norm(w_end - w_star)) / nrm,
@@ -243,7 +284,8 @@ class SimulationResult:
             "mean_abs_u_gp_last_phase": float(np.mean(np.abs(terms["u_gp"][last]))) if last.any() else 0.0,
             "mean_abs_u_rob_last_phase": float(np.mean(np.abs(terms["u_rob"][last]))) if last.any() else 0.0,
             "wall_s": float(wall_s),
-            "settings": {"T": settings.T, "dt": dt, "gains": design.k.tolist(), "gamma": law.gamma,
+            "settings": {"T": settings.T, "dt": dt, "gains": gains,
+                         "gamma": law.gamma,
                          "cl_step": law.cl_step,
                          "rho": law.robust.rho, "robust_mode": law.robust.mode, "delta": law.robust.delta,
                          "reference": reference.label,
@@ -258,6 +300,9 @@ class SimulationResult:
             # fraction of samples where the actuator applied something else than the (delayed) command
             "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
         }
+        if nu > 1:
+            metrics["avg_tracking_error_pct_by_channel"] = avg_by_channel
+            metrics["phase_tracking_error_pct_by_channel"] = by_channel
         return cls(plant=plant, case=case, design=design, t=t, x=X, x_ref=x_ref, e=e, w=W, terms=terms,
                    phi=PHI, phases=phases, metrics=metrics, law=law, settings=settings, reference=reference)
 

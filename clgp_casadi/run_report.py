@@ -25,7 +25,6 @@ from clgp_casadi.diagnostics import (
     predicted_error_pct,
 )
 from clgp_casadi.plant import Plant
-from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.sampling import samples
 from clgp_casadi.settings import SimulationSettings
 
@@ -177,7 +176,11 @@ def gain_sign_note(plant: Plant, X: np.ndarray, dt: float) -> str:
     """
     if not plant.has_input_gain:
         return ""
-    g = np.asarray(plant.input_gain_function().map(X.shape[0])(X.T)).ravel()
+    g = np.asarray(plant.input_gain_function().map(X.shape[0])(X.T))
+    if plant.channels > 1:  # det G(x): a sign change means G was singular in between
+        nu = plant.channels
+        g = np.linalg.det(g.reshape(nu, X.shape[0], nu).transpose(1, 0, 2))
+    g = g.ravel()
     flipped = np.sign(g) != np.sign(g[0])
     if not flipped.any():
         return ""
@@ -190,7 +193,7 @@ def gain_sign_note(plant: Plant, X: np.ndarray, dt: float) -> str:
 HELD_LIMIT = 0.5
 
 
-def saturation_note(LOG: np.ndarray, dt: float) -> str:
+def saturation_note(saturated: np.ndarray, dt: float) -> str:
     """The saturation warning for the samples logged so far ("" if the actuator never limited u).
 
     It also says so when the actuator is saturated in more than half of the last second: then
@@ -199,8 +202,9 @@ def saturation_note(LOG: np.ndarray, dt: float) -> str:
 
     Parameters
     ----------
-    LOG : numpy.ndarray
-        The per-sample log (K x len(LOG_FIELDS)).
+    saturated : numpy.ndarray
+        The logged ``saturated`` flag per sample (K; K x channels: a sample counts if any
+        channel was limited).
     dt : float
         Sample time [s].
 
@@ -209,7 +213,7 @@ def saturation_note(LOG: np.ndarray, dt: float) -> str:
     str
         The warning, or "".
     """
-    saturated = LOG[:, LOG_FIELDS.index("saturated")]
+    saturated = saturated if saturated.ndim == 1 else saturated.any(axis=1).astype(float)
     if not saturated.any():
         return ""
     msg = (f"actuator limited u in {100 * float(saturated.mean()):.1f} % of the samples "

@@ -113,6 +113,7 @@ def simulate(
     if ablation not in ("none", "gp-only", "robust-only"):
         raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
     settings.check_size(plant.n, plant.m)
+    settings.check_channels(plant.channels)
     if backend not in get_args(Backend):
         raise ClgpError("backend", f"must be 'compiled' (the loop runs the compiled runtime), got {backend!r}")
     if isinstance(case, Case):
@@ -127,6 +128,8 @@ def simulate(
         if not case_obj.gp:
             raise ClgpError("compensator", f"case {case_obj.name} has no u_GP slot (gp=False); "
                             "use a case with GP compensation (d, e) or ablation='gp-only'")
+        if plant.channels > 1:
+            raise ClgpError("compensator", "is single-input for now: a multi-input plant uses the online GP")
         comp = compensator_function(compensator, plant.n)
     with single_threaded_blas():
         return _simulate(plant, case_obj, design=design, reference=reference, law=law, settings=settings,
@@ -138,7 +141,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
               law: LawSettings, settings: SimulationSettings, w0: np.ndarray | None,
               compensator: ca.Function | None) -> SimulationResult:
     des = design if design is not None else Design.for_plant(plant)
-    ref = as_reference(reference)
+    ref = as_reference(reference, plant.channels)
     settings.sensors.noise_std(plant.n)  # a noise list of the wrong count is refused, even all zeros
     cl = ControlLaw(plant, des, ref, law)
     n, m = plant.n, plant.m
@@ -163,7 +166,7 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
         # r, ..., r^(n) enter every sample's command: a run that completed used a finite reference
         # at each of them; one that stopped may have met a non-finite one -- then name its first
         # bad time (the check costs a pass over the grid, so it runs only here)
-        ref.check_over(settings.T, settings.dt, plant.n)
+        ref.check_over(settings.T, settings.dt, plant.orders)
     return result_of_run(plant, case, design=des, reference=ref, law=law, settings=settings, run=run,
                          wall_s=wall, online_gp=compensator is None, noisy=noise is not None)
 

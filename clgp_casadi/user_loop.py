@@ -116,7 +116,7 @@ class Controller:
         self.plant, self.law_settings, self.settings = plant, law, settings
         self.case = case if isinstance(case, Case) else get_case(case)
         self.design = design if design is not None else Design.for_plant(plant)
-        self.reference = as_reference(reference)
+        self.reference = as_reference(reference, plant.channels)
         n, m = plant.n, plant.m
         if w0 is not None:
             self._w0 = finite_vector("w0", w0, length=m)

@@ -23,6 +23,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from clgp_casadi import bundled_models, load_plant
 
 MODELS = bundled_models()
+#: The single-input models (the per-plant tests of the SISO method; tests/test_mimo_* cover the others)
+SISO_MODELS = [m for m in MODELS if load_plant(m).channels == 1]
 
 CONVERGENCE = "ignore::clgp_casadi.diagnostics.ConvergenceWarning"
 SATURATION = "ignore::clgp_casadi.diagnostics.SaturationWarning"
@@ -160,7 +162,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                     item.add_marker(pytest.mark.filterwarnings(f))
 
 
-@pytest.fixture(params=MODELS)
+@pytest.fixture(params=SISO_MODELS)
 def plant(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
     return load_plant(request.param)
 

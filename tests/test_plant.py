@@ -15,7 +15,7 @@ def test_bundled_models_are_complete() -> None:
     names = bundled_models()
     assert {"chowdhary2010", "wing_rock"} <= set(names)
     orders = {load_plant(n).order for n in names}
-    assert {2, 3, 4} <= orders
+    assert {2, 3, 4, (2, 2), (1, 2)} <= orders
 
 
 def test_bundled_model_is_valid(plant: Plant) -> None:

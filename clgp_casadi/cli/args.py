@@ -138,6 +138,26 @@ def float_list(field: str, count: int | None = None) -> Any:
     return parse
 
 
+def per_channel(parse: Callable[[str], list[Any]]) -> Callable[[str], list[Any]]:
+    """argparse type: ``parse`` of one group, or of each ``;``-separated group (one per channel).
+
+    Parameters
+    ----------
+    parse : callable
+        The parser of one comma-separated group (:func:`float_list`, :func:`complex_list`).
+
+    Returns
+    -------
+    Callable[[str], list]
+        ``"20,20"`` -> ``[20.0, 20.0]``; ``"20,20;12,7"`` -> ``[[20.0, 20.0], [12.0, 7.0]]``.
+    """
+    def parse_groups(text: str) -> list[Any]:
+        if ";" not in text:
+            return parse(text)
+        return [parse(group) for group in text.split(";")]
+    return parse_groups
+
+
 def complex_list(text: str) -> list[complex]:
     """argparse type for poles: ``"-2,-3"`` or ``"-1+2j,-1-2j"``.
 
@@ -172,11 +192,13 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
         The subcommand parser the options are added to.
     """
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--gains", type=float_list("gains"), default=None,
-                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3)")
-    g.add_argument("--poles", type=complex_list, default=None,
-                   help="closed-loop poles, e.g. --poles -2,-3,-4 or -1+2j,-1-2j (complex ones in conjugate pairs)")
-    g.add_argument("--lqr", type=float_list("lqr"), default=None, metavar="Q1,..,Qn,R",
+    g.add_argument("--gains", type=per_channel(float_list("gains")), default=None,
+                   help="k_1,...,k_n (default: 20,20 for order 2, else all poles at -3); per channel of a "
+                   "multi-input plant separated by ';' (20,20;12,7)")
+    g.add_argument("--poles", type=per_channel(complex_list), default=None,
+                   help="closed-loop poles, e.g. --poles -2,-3,-4 or -1+2j,-1-2j (complex ones in conjugate pairs); "
+                   "per channel separated by ';' (-3,-3;-2,-4)")
+    g.add_argument("--lqr", type=per_channel(float_list("lqr")), default=None, metavar="Q1,..,Qn,R",
                    help="gains from python-control's lqr on the integrator chain: Q = diag(Q1..Qn), R "
                    "(n + 1 positive numbers)")
     law = "clgp_casadi.control_law:LawSettings"
@@ -246,13 +268,23 @@ def design_from_args(plant: Any, args: argparse.Namespace) -> Any:
     from clgp_casadi.design import design
     from clgp_casadi.errors import ClgpError
 
-    lqr = getattr(args, "lqr", None)
-    weights = None
-    if lqr is not None:
-        n = plant.n
+    orders = plant.orders
+    options = {"gains": args.gains, "poles": args.poles, "lqr": getattr(args, "lqr", None)}
+    for name, value in options.items():  # one group per channel (';'), a plain list for one channel
+        grouped = bool(value) and isinstance(value[0], list)
+        if value is not None and grouped != (len(orders) > 1):
+            raise ClgpError(name, f"needs one group per channel separated by ';' ({len(orders)} channels)"
+                            if len(orders) > 1 else "has groups separated by ';' but the plant has one channel")
+        if grouped and len(value) != len(orders):
+            raise ClgpError(name, f"needs one group per channel ({len(orders)}), got {len(value)}")
+
+    def weights(lqr: list[float], n: int) -> tuple[np.ndarray, float]:
         if len(lqr) != n + 1:
             raise ClgpError("lqr", f"needs n + 1 = {n + 1} numbers Q1,..,Q{n},R for order {n}, got {len(lqr)}")
         if not all(0 < v < np.inf for v in lqr):
             raise ClgpError("lqr", f"Q1..Qn and R must be positive and finite, got {lqr}")
-        weights = (np.diag(lqr[:n]), lqr[n])
-    return design(plant, gains=args.gains, poles=args.poles, lqr=weights)
+        return np.diag(lqr[:n]), lqr[n]
+    lqr = options["lqr"]
+    if lqr is not None:
+        lqr = [weights(q, ni) for q, ni in zip(lqr, orders)] if len(orders) > 1 else weights(lqr, orders[0])
+    return design(plant, gains=args.gains, poles=args.poles, lqr=lqr)

@@ -23,7 +23,8 @@ def cmd_models(args: argparse.Namespace) -> int:
     print(f"{'name':<20} {'order':>5} {'m':>3}  description")
     for name in bundled_models():
         p = load_plant(name)
-        print(f"{p.name:<20} {p.order:>5} {p.m:>3}  {p.description}")
+        order = str(p.order) if p.channels == 1 else ",".join(map(str, p.orders))  # per channel: 2,2
+        print(f"{p.name:<20} {order:>5} {p.m:>3}  {p.description}")
     return 0
 
 

@@ -157,7 +157,23 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
             from clgp_casadi.errors import ClgpError
 
             raise ClgpError("state-limit", "applies only with --reference auto")
+        if plant.channels > 1:  # one sinusoid per channel (default_reference), scaled by --amplitude/--omega
+            from clgp_casadi.reference import CHANNEL_OMEGAS
+
+            if plant.channels > len(CHANNEL_OMEGAS):
+                from clgp_casadi.errors import ClgpError
+
+                raise ClgpError("reference", f"has no default for {plant.channels} channels; give one formula per "
+                                "channel (--reference 'r_1; r_2; ...')")
+            a, w = float(args.amplitude), float(args.omega)
+            text = "; ".join(f"{a:g}*sin({w * wi:g}*t)" for wi in CHANNEL_OMEGAS[:plant.channels])
+            return checked(Reference.parse(text), plant, settings)
         return checked(Reference.sinusoid(args.amplitude, args.omega), plant, settings)
+    if args.reference.strip() == "auto" and plant.channels > 1:
+        from clgp_casadi.errors import ClgpError
+
+        raise ClgpError("reference", "auto (the designed reference) is single-input for now; give one formula per "
+                        "channel (--reference 'r_1; r_2')")
     if args.reference.strip() != "auto":
         if args.state_limit is not None:
             from clgp_casadi.errors import ClgpError
@@ -205,7 +221,7 @@ def checked(reference: Any, plant: Any, settings: Any) -> Any:
         ``reference``, at the first sample of [0, T] where some r^(j) is not finite, or for a
         reference identically 0 by underflow.
     """
-    reference.check_over(settings.T, settings.dt, plant.n)
+    reference.check_over(settings.T, settings.dt, plant.orders)
     return reference
 
 

@@ -241,14 +241,14 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     if out.exists() and not out.is_dir():
         raise ClgpError("out", f"is not a directory: {out}")
     des = design if design is not None else Design.for_plant(plant)
-    ref = as_reference(reference)
+    ref = as_reference(reference, plant.channels)
     cl = ControlLaw(plant, des, ref, law)
     comp_fn = None if compensator is None else _codegen_compensator(compensator, plant.n)
     learner = learner_settings(plant, case, settings, dt, int(gp_points), refit_maxiter, fixed_hyperparameters,
                                 bool(runtime_reference))
     case_obj, sim_settings = learner.case, learner.settings
     if isinstance(ref, Reference):  # a compiled-in r(t): finite with its derivatives over the whole run
-        ref.check_over(sim_settings.T, sim_settings.dt, plant.n)
+        ref.check_over(sim_settings.T, sim_settings.dt, plant.orders)
     functions = controller_functions(cl, dt, int(gp_points), comp_fn, bool(runtime_reference))
     if comp_fn is None and sim_settings.sensors.accel == "estimated":  # no x_n' sensor
         functions.update(sense_functions(cl, sim_settings.sensors, dt))

@@ -69,8 +69,8 @@ class VerificationBox:
         if not float(self.small_e_decades) >= 0.0:
             raise ClgpError("box small_e_decades", f"must be >= 0, got {self.small_e_decades}")
 
-    def sample(self, n: int, m: int, N: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp, u_ref`` (1 x N).
+    def sample(self, n: int, m: int, N: int, rng: np.random.Generator, channels: int = 1) -> dict[str, np.ndarray]:
+        """N samples: ``e, x`` (n x N), ``w_tilde`` (m x N), ``d, u_gp, u_ref`` (channels x N).
 
         Each coordinate is uniform in its box (``|e_i| <= e``, ``|x_i| <= x``, ``|w~_j| <=
         w_tilde``, the (low, high) ranges of d, u_GP, r^(n)); a ``small_e_fraction`` of the e
@@ -86,6 +86,8 @@ class VerificationBox:
             Number of samples.
         rng : numpy.random.Generator
             The random source.
+        channels : int, optional
+            The plant's channels (rows of d, u_gp and u_ref; default 1).
 
         Returns
         -------
@@ -105,9 +107,9 @@ class VerificationBox:
             "e": e,
             "x": rng.uniform(-1.0, 1.0, (n, N)) * bx[:, None],
             "w_tilde": rng.uniform(-1.0, 1.0, (m, N)) * bw[:, None],
-            "d": rng.uniform(*_interval("d", self.d), (1, N)),
-            "u_gp": rng.uniform(*_interval("u_gp", self.u_gp), (1, N)),
-            "u_ref": rng.uniform(*_interval("u_ref", self.u_ref), (1, N)),
+            "d": rng.uniform(*_interval("d", self.d), (channels, N)),
+            "u_gp": rng.uniform(*_interval("u_gp", self.u_gp), (channels, N)),
+            "u_ref": rng.uniform(*_interval("u_ref", self.u_ref), (channels, N)),
         }
 
     def x_grid(self, n: int, per_axis: int = 11, max_points: int = 100_000) -> np.ndarray:

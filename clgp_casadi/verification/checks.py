@@ -70,7 +70,7 @@ class VerificationReport:
     """Static, pointwise and trajectory evidence for one plant, design and law."""
 
     plant: str
-    order: int
+    order: int | tuple[int, ...]
     gains: tuple[float, ...]
     law: LawSettings
     box: VerificationBox
@@ -210,12 +210,12 @@ def verify(
     if trajectories:
         settings.check_size(plant.n, plant.m)
         if reference is not None:  # every sample of the runs, before any work (Reference.check_over)
-            as_reference(reference).check_over(settings.T, settings.dt, plant.n)
+            as_reference(reference, plant.channels).check_over(settings.T, settings.dt, plant.orders)
     note = progress if progress is not None else (lambda _: None)
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
-    if des.n != plant.n:
-        raise ClgpError("design", f"is for order {des.n}, plant {plant.name} has order {plant.n}")
+    if des.orders != plant.orders:
+        raise ClgpError("design", f"is for order {des.orders}, plant {plant.name} has order {plant.orders}")
     note("static checks")
     static = static_checks(des)
     note(f"pointwise check, {samples} samples")
@@ -233,8 +233,8 @@ def verify(
     used = {"seed": seed, "samples": int(samples), "T": settings.T, "dt": settings.dt, "trajectories": trajectories,
             "cases": list(cases) if trajectories else [], "floor_factor": floor_factor,
             "sampled_tolerance": sampled_tolerance, "gains": des.k.tolist(),
-            "reference": as_reference(reference).label if trajectories else None,
+            "reference": as_reference(reference, plant.channels).label if trajectories else None,
             "law": plain_json(law), "box": box.to_json(), "simulation": plain_json(settings)}
-    return VerificationReport(plant=plant.name, order=plant.n, gains=tuple(float(v) for v in des.k),
+    return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
                               wall_s=time.perf_counter() - t0, sampled_loop=sampled, settings=used, warnings=shown)

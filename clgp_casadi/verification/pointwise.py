@@ -65,22 +65,23 @@ def vdot_function(loop: ClosedLoop) -> ca.Function:
     ref = law.reference
     if not isinstance(ref, FreeReference):
         raise TypeError("vdot_function needs a loop built on a FreeReference (see verification_loop)")
-    n, m = law.n, law.m
+    n, m, nu = law.n, law.m, law.channels
     e = ca.SX.sym("e", n)
     wt = ca.SX.sym("w_tilde", m)
-    u_gp, u_ref = ca.SX.sym("u_gp"), ca.SX.sym("u_ref")
+    u_gp, u_ref = ca.SX.sym("u_gp", nu), ca.SX.sym("u_ref", nu)
     w_star = ca.DM(law.plant.w_star)
 
     def sampled(expr: ca.SX, m_rob: ca.SX) -> ca.SX:
         expr = ca.substitute(expr, law.m_rob, m_rob)
         expr = loop.truth(expr)
         return ca.substitute([expr], [ref.xi, law.w, law.u_gp, law.t],
-                             [ca.vertcat(e + law.x, u_ref), w_star + wt, u_gp, ca.SX(0)])[0]
+                             [ref.pack(e + law.x, u_ref), w_star + wt, u_gp, ca.SX(0)])[0]
 
-    m_rob = sampled(loop.m_measured, ca.SX(0))
+    zero = ca.SX.zeros(nu) if nu > 1 else ca.SX(0)
+    m_rob = sampled(loop.m_measured, zero)
     vdot = sampled(loop.V_dot, m_rob)
-    r0 = sampled(loop.residual, ca.SX(0))
-    s = sampled(law.s, ca.SX(0))
+    r0 = sampled(loop.residual, zero)
+    s = sampled(law.s, zero)
     return ca.Function("vdot", [e, law.x, wt, loop.d, u_gp, u_ref], [vdot, ca.dot(e, e), s, r0],
                        ["e", "x", "w_tilde", "d", "u_gp", "u_ref"], ["vdot", "e2", "s", "r0"])
 
@@ -168,11 +169,13 @@ def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
     check_samples_memory(int(samples), law.n, law.m)
     t0 = time.perf_counter()
     N = int(samples)
-    data = box.sample(law.n, law.m, N, np.random.default_rng(seed))
+    data = box.sample(law.n, law.m, N, np.random.default_rng(seed), channels=law.channels)
     law.plant.check_input_gain(np.hstack([data["x"], box.x_grid(law.n)]), "in the verification box")
     F = vdot_function(loop).map(N)
-    vdot, e2, s, r0 = (np.asarray(v).ravel() for v in
-                       F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"], data["u_ref"]))
+    vdot, e2, s2, r2 = (np.asarray(v) for v in
+                        F(data["e"], data["x"], data["w_tilde"], data["d"], data["u_gp"], data["u_ref"]))
+    vdot, e2 = vdot.ravel(), e2.ravel()
+    s, r0 = (s2.ravel(), r2.ravel()) if law.channels == 1 else (s2, r2)  # channels x N with channels
     nonzero = e2 > 0
     ratios = vdot[nonzero] / e2[nonzero]
     bad = (vdot >= 0) & nonzero
@@ -180,7 +183,8 @@ def pointwise_check(loop: ClosedLoop, *, samples: int = 100_000,
         raise ClgpError("box", "V' is not finite at some samples: the regressor overflows in this box")
     worst_i = int(np.flatnonzero(nonzero)[np.argmax(ratios)]) if ratios.size else 0
     worst = {"vdot": float(vdot[worst_i]), "vdot_over_e2": float(vdot[worst_i] / e2[worst_i]) if e2[worst_i] else None,
-             "s": float(s[worst_i]), "residual": float(r0[worst_i]),
+             "s": float(s[worst_i]) if s.ndim == 1 else s[:, worst_i].tolist(),
+             "residual": float(r0[worst_i]) if r0.ndim == 1 else r0[:, worst_i].tolist(),
              **{k: v[:, worst_i].tolist() if v.shape[0] > 1 else float(v[0, worst_i]) for k, v in data.items()}}
     return PointwiseCheck(
         samples=N, violations=int(bad.sum()),

@@ -90,7 +90,8 @@ def trajectory_check(result: SimulationResult, gamma: float, learning_end: float
     e_norm = np.linalg.norm(result.e[:K], axis=1)
     w_t = result.w[:K] - result.plant.w_star
     composite = V + np.sum(w_t ** 2, axis=1) / gamma
-    floor = floor_factor * dt * (1.0 + np.abs(result.terms["u_rob"][:K]))
+    u_rob = np.abs(result.terms["u_rob"][:K])
+    floor = floor_factor * dt * (1.0 + (u_rob if u_rob.ndim == 1 else u_rob.max(axis=1)))  # channels: the largest
     dec_V = np.diff(V) < 0
     dec_C = np.diff(composite) < 0
     above = (e_norm > floor)[:-1]
