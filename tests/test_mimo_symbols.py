@@ -121,8 +121,10 @@ def test_block_design_solves_each_channel_and_matches_python_control():
     np.testing.assert_allclose(des.Pb.T @ e, [des.P[1, :2] @ e[:2], des.P[4, 2:] @ e[2:]])
 
 
-@pytest.mark.parametrize("kw, field", [({"gains": [20.0, 20.0]}, "gains"), ({"gains": [[20, 20]]}, "gains"),
-                                       ({"poles": [[-1, -2], [1, -2]]}, "poles"), ({"gains": [[1, -1], None]}, "gains")])
+@pytest.mark.parametrize("kw, field", [
+    ({"gains": [20.0, 20.0]}, "gains"), ({"gains": [[20, 20]]}, "gains"),
+    ({"poles": [[-1, -2], [1, -2]]}, "poles"), ({"gains": [[1, -1], None]}, "gains"),
+])
 def test_block_design_errors_name_the_channel(kw, field):
     with pytest.raises(ClgpError) as err:
         design((2, 2), **kw)
