@@ -59,10 +59,10 @@ def test_surface_vessel_mixes_orders():
     assert plant.orders == (1, 2) and plant.n == 3
     x, u = np.array([0.4, 0.3, -0.2]), np.array([1.0, -0.5])
     xdot = np.asarray(plant.rhs(0.0, ca.DM(x), ca.DM(u), 0.0)).ravel()
-    w = [0.5, 0.8, 0.4, 1.2, 0.6]
+    w = [0.8, 0.4, 1.2, 0.6]
     G = np.array([[0.5, -0.05], [0.0, 2.0]])
     v, r = x[0], x[2]
-    expect = [-w[0] * v - w[1] * abs(v) * v + w[2] * r**2 + (G @ u)[0], r, -w[3] * r - w[4] * abs(r) * r + (G @ u)[1]]
+    expect = [-w[0] * abs(v) * v + w[1] * r**2 + (G @ u)[0], r, -w[2] * r - w[3] * v * r + (G @ u)[1]]
     np.testing.assert_allclose(xdot, expect, rtol=1e-14, atol=1e-15)  # the same few flops
 
 
@@ -225,7 +225,7 @@ def test_statespace_of_a_block_design_is_the_derived_error_dynamics():
                     [loop.truth(law.e), loop.truth(loop.e_dot), loop.truth(loop.residual)])
     for _ in range(10):
         e, e_dot, v = (np.asarray(a, dtype=float).ravel() for a in f(
-            RNG.uniform(0, 10), RNG.uniform(-1, 1, 3), RNG.uniform(-2, 2, 5), RNG.uniform(-1, 1, 2),
+            RNG.uniform(0, 10), RNG.uniform(-1, 1, 3), RNG.uniform(-2, 2, 4), RNG.uniform(-1, 1, 2),
             RNG.uniform(0, 2, 2), RNG.uniform(-1, 1, 2)))
         # e' = A_cl e + B v with v the per-channel residual (rounding of O(max |k|) products)
         np.testing.assert_allclose(sys.A @ e + sys.B @ v, e_dot, rtol=1e-10, atol=1e-11 * 21)
