@@ -332,13 +332,15 @@ ReferenceSpec = Union[Reference, str, Callable[[ca.SX], ca.SX], None]
 CHANNEL_OMEGAS = (1.0, 1.3, 1.7, 2.1, 2.6, 3.1)
 
 
-def default_reference(channels: int = 1) -> Reference:
-    """The paper's r(t) = 0.5 sin t, or per channel 0.5 sin(omega_i t), omega of :data:`CHANNEL_OMEGAS`.
+def default_reference(channels: int = 1, amplitude: float = 0.5, omega: float = 1.0) -> Reference:
+    """The paper's r(t) = A sin(omega t), or per channel A sin(omega omega_i t), omega_i of :data:`CHANNEL_OMEGAS`.
 
     Parameters
     ----------
     channels : int, optional
         The plant's channels (default 1).
+    amplitude, omega : float, optional
+        A and omega (the paper's 0.5 and 1 rad/s).
 
     Returns
     -------
@@ -351,11 +353,12 @@ def default_reference(channels: int = 1) -> Reference:
         ``reference``: more channels than :data:`CHANNEL_OMEGAS` has frequencies (give one).
     """
     if channels == 1:
-        return Reference.sinusoid()
+        return Reference.sinusoid(amplitude, omega)
+    a, w = positive_scalar("amplitude", amplitude), positive_scalar("omega", omega)
     if channels > len(CHANNEL_OMEGAS):
         raise ClgpError("reference", f"has no default for {channels} channels; give one formula per channel")
-    return Reference.parse("; ".join(f"0.5*sin({w:g}*t)" if w != 1.0 else "0.5*sin(t)"
-                                     for w in CHANNEL_OMEGAS[:channels]))
+    return Reference.parse("; ".join(f"{a:g}*sin({w * wi:g}*t)" if w * wi != 1.0 else f"{a:g}*sin(t)"
+                                     for wi in CHANNEL_OMEGAS[:channels]))
 
 
 def as_reference(spec: ReferenceSpec, channels: int = 1) -> Reference:

@@ -51,9 +51,17 @@ def run_spec(plant_source: str | None, plant: Plant, case: Case, design: Design,
         Plain JSON values.
     """
     return {"plant": plant_source, "plant_name": plant.name, "case": asdict(case),
-            "design": {"gains": design.k.tolist(), "Q": design.Q.tolist(), "R": design.R},
+            "design": _design_spec(design),
             "reference": reference.label, "law": plain_json(law), "settings": plain_json(settings),
             "versions": versions()}
+
+
+def _design_spec(design: Design) -> dict[str, Any]:
+    """Gains, Q and R; per channel (lists of the channels' values) for a multi-input design."""
+    if not design.channel_designs:
+        return {"gains": design.k.tolist(), "Q": design.Q.tolist(), "R": design.R}
+    cs = design.channel_designs
+    return {"gains": [c.k.tolist() for c in cs], "Q": [c.Q.tolist() for c in cs], "R": [c.R for c in cs]}
 
 
 def objects_of_spec(spec: dict[str, Any], plant: Plant | None = None) -> dict[str, Any]:
@@ -88,5 +96,5 @@ def objects_of_spec(spec: dict[str, Any], plant: Plant | None = None) -> dict[st
     d = spec["design"]
     return {"plant": plant, "case": case,
             "design": Design.for_plant(plant, gains=d["gains"], Q=d["Q"], R=d["R"]),
-            "reference": as_reference(spec["reference"]), "law": from_plain(LawSettings, spec["law"]),
+            "reference": as_reference(spec["reference"], plant.channels), "law": from_plain(LawSettings, spec["law"]),
             "settings": from_plain(SimulationSettings, spec["settings"])}

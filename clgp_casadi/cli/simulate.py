@@ -157,17 +157,10 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
             from clgp_casadi.errors import ClgpError
 
             raise ClgpError("state-limit", "applies only with --reference auto")
-        if plant.channels > 1:  # one sinusoid per channel (default_reference), scaled by --amplitude/--omega
-            from clgp_casadi.reference import CHANNEL_OMEGAS
+        if plant.channels > 1:  # one sinusoid per channel, scaled by --amplitude/--omega
+            from clgp_casadi.reference import default_reference
 
-            if plant.channels > len(CHANNEL_OMEGAS):
-                from clgp_casadi.errors import ClgpError
-
-                raise ClgpError("reference", f"has no default for {plant.channels} channels; give one formula per "
-                                "channel (--reference 'r_1; r_2; ...')")
-            a, w = float(args.amplitude), float(args.omega)
-            text = "; ".join(f"{a:g}*sin({w * wi:g}*t)" for wi in CHANNEL_OMEGAS[:plant.channels])
-            return checked(Reference.parse(text), plant, settings)
+            return checked(default_reference(plant.channels, args.amplitude, args.omega), plant, settings)
         return checked(Reference.sinusoid(args.amplitude, args.omega), plant, settings)
     if args.reference.strip() == "auto" and plant.channels > 1:
         from clgp_casadi.errors import ClgpError
