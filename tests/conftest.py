@@ -61,7 +61,8 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
 #: Files whose tests are all slow (C builds, the paper's 30 s runs, verification, campaigns,
 #: examples), except the cheap ones in :data:`QUICK_IN_SLOW_FILES`.
 SLOW_FILES = (
-    "tests/test_campaign.py", "tests/test_codegen.py", "tests/test_codegen_sim.py", "tests/test_codegen_standalone.py",
+    "tests/test_campaign.py", "tests/test_campaign_scheduler.py",  # campaigns (the second on a real Dask cluster)
+    "tests/test_codegen.py", "tests/test_codegen_sim.py", "tests/test_codegen_standalone.py",
     "tests/test_examples.py", "tests/test_parallel_reproduce.py", "tests/test_reproduction.py",
     "tests/test_sampled_loop.py", "tests/test_verification.py",
     "tests/test_fmu.py", "tests/test_cmake.py",  # FMU, CMake and make builds
