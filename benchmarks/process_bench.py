@@ -6,9 +6,9 @@
   of Figure 3) against ``python -m benchmarks.baseline`` (the numpy / Python RK4 /
   scikit-learn baseline, five cases, no figures); target >= 10x.
 
-Each command runs ``repeats`` times, interleaved; the medians of wall time and of the
-child's CPU time (user + sys, less sensitive to other load on a shared machine) are
-compared. ``--tree DIR`` (``python -m benchmarks.process_bench --tree DIR``) runs the
+Each command runs ``repeats`` times, interleaved; the medians (and the minima) of wall time
+and of the child's CPU time (user + sys, less sensitive to other load on a shared machine)
+are compared. ``--tree DIR`` (``python -m benchmarks.process_bench --tree DIR``) runs the
 clgp commands on another checkout (PYTHONPATH=DIR), e.g. an older commit, in the same run.
 """
 from __future__ import annotations
@@ -55,7 +55,14 @@ def _medians(cmds: dict[str, tuple[list[str], dict[str, str]]], repeats: int) ->
             w, c = _run(cmd, env)
             walls[k].append(w)
             cpus[k].append(c)
-    return {k: {"wall_s": statistics.median(walls[k]), "cpu_s": statistics.median(cpus[k])} for k in cmds}
+    return {k: {"wall_s": statistics.median(walls[k]), "cpu_s": statistics.median(cpus[k]),
+                "wall_s_min": min(walls[k]), "cpu_s_min": min(cpus[k])} for k in cmds}
+
+
+def _ratios(base: dict[str, float], cand: dict[str, float]) -> dict[str, float]:
+    """base / cand of the medians and of the minima, wall and CPU."""
+    return {"wall": base["wall_s"] / cand["wall_s"], "cpu": base["cpu_s"] / cand["cpu_s"],
+            "wall_min": base["wall_s_min"] / cand["wall_s_min"], "cpu_min": base["cpu_s_min"] / cand["cpu_s_min"]}
 
 
 def _envs(tree: Path | None) -> tuple[dict[str, str], dict[str, str]]:
@@ -76,25 +83,25 @@ def run(quick: bool = False, tree: Path | None = None) -> dict[str, Any]:
     floor = startup["import casadi"]
     out: dict[str, Any] = {"tree": str(tree) if tree else None, "startup": startup, "targets": []}
     for name in ("clgp --help", "clgp models"):
-        r_wall = startup[name]["wall_s"] / floor["wall_s"]
-        r_cpu = startup[name]["cpu_s"] / floor["cpu_s"]
+        ratios = _ratios(startup[name], floor)
+        r_wall, r_cpu = ratios["wall"], ratios["cpu"]
         print(f"{name}: wall {startup[name]['wall_s']:.3f} s, CPU {startup[name]['cpu_s']:.3f} s; "
               f"import casadi: wall {floor['wall_s']:.3f} s, CPU {floor['cpu_s']:.3f} s -> "
               f"{r_wall:.2f}x wall, {r_cpu:.2f}x CPU")
-        out[f"{name} ratio"] = {"wall": r_wall, "cpu": r_cpu}
+        out[f"{name} ratio"] = ratios
         out["targets"].append(target(f"{name} / import casadi (wall)", r_wall, TARGET_STARTUP,
                                      higher_is_better=False))
     with tempfile.TemporaryDirectory() as tmp:
         whole = _medians({"baseline": ([py, "-m", "benchmarks.baseline"], base_env),
                           "clgp reproduce": ([*clgp, "reproduce", "--out", tmp], clgp_env)},
                          repeats=1 if quick else 3)
-    r_wall = whole["baseline"]["wall_s"] / whole["clgp reproduce"]["wall_s"]
-    r_cpu = whole["baseline"]["cpu_s"] / whole["clgp reproduce"]["cpu_s"]
+    whole_ratio = _ratios(whole["baseline"], whole["clgp reproduce"])
+    r_wall, r_cpu = whole_ratio["wall"], whole_ratio["cpu"]
     pkg = whole["clgp reproduce"]
     print(f"clgp reproduce: wall {pkg['wall_s']:.2f} s, CPU {pkg['cpu_s']:.2f} s; "
           f"baseline process: wall {whole['baseline']['wall_s']:.2f} s, CPU {whole['baseline']['cpu_s']:.2f} s -> "
           f"{r_wall:.2f}x wall, {r_cpu:.2f}x CPU")
-    out.update(whole=whole, whole_ratio={"wall": r_wall, "cpu": r_cpu})
+    out.update(whole=whole, whole_ratio=whole_ratio)
     out["targets"].append(target("baseline process / clgp reproduce process (wall)", r_wall, TARGET_WHOLE))
     for t in out["targets"]:
         print(format_target(t))
