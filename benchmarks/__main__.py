@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in chosen:
         for t in results["sections"][name].get("targets", []):
             print(f"[{name}] " + format_target(t))
-    print(f"\nwrote {args.out} ({time.perf_counter() - t_all:.0f} s)")
+    print(f"\nwrote {args.out} ({time.perf_counter() - t_all:.0f} s); docs/performance.md: python -m benchmarks.report")
     return 0
 
 
