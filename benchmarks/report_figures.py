@@ -10,6 +10,7 @@ the ratio of the minima and of the medians.
 from __future__ import annotations
 
 import statistics
+from collections.abc import Callable
 from typing import Any
 
 from benchmarks.__main__ import SECTIONS
@@ -32,23 +33,30 @@ def _min_median(values: Node) -> tuple[float, float]:
 # --- the whole file --------------------------------------------------------------------------------
 
 
+def _per_section(results: Node, rows_of: Callable[[str, Node], list[list[str]]], width: int) -> list[list[str]]:
+    """The rows of every section the benchmarks know, in their order; an absent one as not measured."""
+    sections, rows = results["sections"], []
+    for name in SECTIONS:
+        rows += rows_of(name, sections[name]) if name in sections else [[name, NOT_MEASURED, *[""] * (width - 2)]]
+    return rows
+
+
+def _target_rows(name: str, s: Node) -> list[list[str]]:
+    rows = []
+    for t in s["targets"]:
+        unit = t["unit"]
+        fmt = (lambda x, u=unit: times(x) if u == "x" else f"{num(x)}{' ' + u if u else ''}")  # noqa: E731
+        verdict = "yes" if t["met"] else "no"
+        if "missing_factor" in t:
+            verdict += f", by {t.number('missing_factor'):.2f}x"
+        rows.append([name, t["target"], fmt(t["measured"]), f"{t['comparison']} {fmt(t['goal'])}", verdict])
+    return rows
+
+
 @figure("targets")
 def targets(results: Node) -> str:
     """Every target of every section; the sections results.json lacks, as not measured."""
-    sections = results["sections"]
-    rows = []
-    for name in SECTIONS:
-        if name not in sections:
-            rows.append([name, "(every target of the section)", NOT_MEASURED, "", ""])
-            continue
-        for t in sections[name]["targets"]:
-            unit = t["unit"]
-            fmt = (lambda x, u=unit: times(x) if u == "x" else f"{num(x)}{' ' + u if u else ''}")  # noqa: E731
-            verdict = "yes" if t["met"] else "no"
-            if "missing_factor" in t:
-                verdict += f", by {t.number('missing_factor'):.2f}x"
-            rows.append([name, t["target"], fmt(t["measured"]), f"{t['comparison']} {fmt(t['goal'])}", verdict])
-    return table(["section", "target", "measured", "goal", "met?"], rows)
+    return table(["section", "target", "measured", "goal", "met?"], _per_section(results, _target_rows, 5))
 
 
 @figure("machine")
@@ -62,19 +70,15 @@ def machine(results: Node) -> str:
                             ["CasADi, scikit-learn", f"{m['casadi']}, {m['scikit-learn']}"], ["BLAS", blas]])
 
 
+def _run_row(name: str, s: Node) -> list[list[str]]:
+    load = f"{num(s['loadavg_start'], '.2f')}-{num(s['loadavg_end'], '.2f')}"
+    return [[name, s["date"], s["machine"]["cpu"], load, f"{s.number('wall_s'):.0f} s", "yes" if s["quick"] else "no"]]
+
+
 @figure("runs")
 def runs(results: Node) -> str:
     """When and where each section ran: date, CPU, load, wall time, quick mode."""
-    sections = results["sections"]
-    rows = []
-    for name in SECTIONS:
-        if name not in sections:
-            rows.append([name, NOT_MEASURED, "", "", "", ""])
-            continue
-        s = sections[name]
-        rows.append([name, s["date"], s["machine"]["cpu"], f"{num(s['loadavg_start'], '.2f')}-"
-                     f"{num(s['loadavg_end'], '.2f')}", f"{s.number('wall_s'):.0f} s", "yes" if s["quick"] else "no"])
-    return table(["section", "run", "CPU", "load (1 min)", "wall", "--quick"], rows)
+    return table(["section", "run", "CPU", "load (1 min)", "wall", "--quick"], _per_section(results, _run_row, 6))
 
 
 # --- mcu ----------------------------------------------------------------------------------------------

@@ -20,35 +20,17 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from test_campaign import CONFIG as CAMPAIGN_CONFIG  # tests/ is on sys.path (no tests/__init__.py)
 
 from clgp_casadi.campaign.config import TIMING_COLUMNS
 
 pytest.importorskip("distributed", reason="dask.distributed is not installed (the 'distributed' extra)")
 
-# Three short runs (T = 2 s, the paper's phases compressed as in tests/test_campaign.py): two
-# seeds of case e on the paper plant and one run of another plant, so both workers get work.
-CONFIG = """
-[campaign]
-name = "scheduler"
-plants = ["chowdhary2010"]
-cases = ["e"]
-seeds = [0, 1, 2]
-x0_spread = 0.1
-verify_samples = 1000
-
-[simulation]
-T = 2.0
-dt = 1e-3
-learning_end = 1.0
-disturbance_start = 1.0
-
-[simulation.gp]
-data_start = 1.0
-sample_period = 0.02
-compensate_start = 1.5
-window = 20
-refit_period = 0.25
-"""
+# Three short runs of the campaign tests' compressed schedule (T = 2 s, tests/test_campaign.py):
+# case e of the paper plant, three seeds, one rho, so both workers get work.
+CONFIG = CAMPAIGN_CONFIG.replace("CASE", "e").replace('plants = ["chowdhary2010", "speed_drag"]',
+                                                      'plants = ["chowdhary2010"]')
+CONFIG = CONFIG.replace("seeds = [0, 1]", "seeds = [0, 1, 2]").replace("rho = [0.01, -0.5]", "rho = [0.01]")
 
 #: Seconds for the cluster to come up (two Python processes importing distributed on a shared
 #: 2-core machine take a few seconds) and for one CLI campaign of three 2 s runs.

@@ -87,7 +87,7 @@ def test_an_absent_section_is_not_measured_not_an_error() -> None:
     page = report.render(trimmed, TEMPLATE)
     gp = page.split("## 2. Gaussian-process fit")[1].split("## 3.")[0]
     assert gp.count(NOT_MEASURED) == 4  # fit, profile, prediction, window: each says so
-    assert "| gp | (every target of the section) | " + NOT_MEASURED in page
+    assert "| gp | " + NOT_MEASURED + " |" in page  # its targets, too
 
 
 def test_tables_are_the_rows_of_results_json() -> None:
