@@ -9,6 +9,7 @@ fixture's finalizer, also when the test fails or a step times out.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -44,17 +45,22 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _signal_group(p: subprocess.Popen[bytes], sig: signal.Signals) -> None:
+    with contextlib.suppress(ProcessLookupError):  # the whole group has exited already
+        os.killpg(p.pid, sig)
+
+
 def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
     """SIGTERM each process group we started (a worker's nanny has a child), then SIGKILL what is left."""
     for p in reversed(procs):  # workers before the scheduler
         if p.poll() is None:
-            os.killpg(p.pid, signal.SIGTERM)
+            _signal_group(p, signal.SIGTERM)
     deadline = time.monotonic() + 10
     for p in procs:
         try:
             p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
+            _signal_group(p, signal.SIGKILL)
             p.wait(timeout=5)
 
 
@@ -92,7 +98,12 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, dic
             procs.append(subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
                                            "--no-dashboard", "--local-directory", str(tmp / f"w{i}")],
                                           env=env, cwd=tmp, stdout=log, stderr=log, start_new_session=True))
-        _wait_for_workers(address, 2, procs)
+        try:
+            _wait_for_workers(address, 2, procs)
+        except (OSError, TimeoutError, RuntimeError) as exc:
+            log.flush()
+            raise RuntimeError(f"the cluster did not come up ({exc}); its log:\n"
+                               f"{(tmp / 'cluster.log').read_text()[-3000:]}") from exc
         yield address, env, tmp
     finally:
         _stop(procs)
