@@ -58,9 +58,11 @@ def law_nlsys(plant: Plant, w: Any = None, *, design: Design | None = None, refe
 
     des = design if design is not None else Design.for_plant(plant)
     if des.orders != plant.orders:
-        raise ClgpError("design", f"is for order {des.n}, the plant has order {plant.n}")
+        raise ClgpError("design", f"is for order {des.n if des.channels == 1 else des.orders}, "
+                        f"the plant has order {plant.order}")
     w_fixed = CASES["a"].initial_weights(plant.w_star) if w is None else finite_vector("w", w, length=plant.m)
     law = ControlLaw(plant, des, as_reference(reference, plant.channels))
-    u = ca.substitute(law.u, ca.vertcat(law.w, law.u_gp, law.m_rob), ca.DM(np.concatenate([w_fixed, [0.0, 0.0]])))
+    u = ca.substitute(law.u, ca.vertcat(law.w, law.u_gp, law.m_rob),
+                      ca.DM(np.concatenate([w_fixed, np.zeros(2 * plant.channels)])))
     fn = ca.Function(f"{plant.name}_fixed_law", [law.t, law.x], [u], ["t", "x"], ["u"])
     return static_nlsys(fn, plant.n, f"{plant.name}_law", dt)

@@ -156,15 +156,16 @@ def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSyst
     Returns
     -------
     control.NonlinearIOSystem
-        Input ``u``, states and outputs ``x[0]..x[n-1]`` (y = x), named after the plant.
+        Input ``u`` (``u[0]..u[m-1]`` with channels), states and outputs ``x[0]..x[n-1]`` (y = x),
+        named after the plant.
 
     Raises
     ------
     ClgpError
         ``dt`` not a positive number.
     """
-    n = plant.n
-    t, x, u, s = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("u"), ca.SX.sym("d_scale")
+    n, nu = plant.n, plant.channels
+    t, x, u, s = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("u", nu), ca.SX.sym("d_scale")
     rhs = plant.rhs(t, x, u, s)
 
     def switch(t: float, params: dict[str, Any]) -> float:
@@ -175,7 +176,7 @@ def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSyst
         f = ca.Function(f"{plant.name}_rhs", [t, x, u, s], [rhs])
 
         def updfcn(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
-            return np.asarray(f(t, x, u[0], switch(t, params)), dtype=float).ravel()
+            return np.asarray(f(t, x, u[:nu], switch(t, params)), dtype=float).ravel()
     else:
         h = positive_scalar("dt", dt)
         tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
@@ -184,10 +185,11 @@ def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSyst
                              0.0, h, {"abstol": ZOH_ABSTOL, "reltol": ZOH_RELTOL})
 
         def updfcn(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
-            p = np.array([u[0], t, switch(t, params)])
+            p = np.concatenate([np.asarray(u, dtype=float).ravel()[:nu], [t, switch(t, params)]])
             return np.asarray(flow(x0=x, p=p)["xf"], dtype=float).ravel()
     names = _names("x", n)
-    return ct.nlsys(updfcn, None, inputs=["u"], states=names, outputs=names, dt=0 if dt is None else dt,
+    return ct.nlsys(updfcn, None, inputs=["u"] if nu == 1 else _names("u", nu), states=names, outputs=names,
+                    dt=0 if dt is None else dt,
                     params={"disturbance_scale": 1.0, "disturbance_start": 0.0}, name=plant.name)
 
 
@@ -220,4 +222,6 @@ def static_nlsys(fn: ca.Function, n: int, name: str, dt: float | None = None) ->
 
     if dt is not None:
         positive_scalar("dt", dt)
-    return ct.nlsys(None, outfcn, inputs=_names("x", n), outputs=["u"], dt=0 if dt is None else dt, name=name)
+    nu = fn.numel_out(0)
+    return ct.nlsys(None, outfcn, inputs=_names("x", n), outputs=["u"] if nu == 1 else _names("u", nu),
+                    dt=0 if dt is None else dt, name=name)

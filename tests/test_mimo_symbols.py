@@ -275,3 +275,26 @@ def test_vdot_matches_finite_difference_along_the_coupled_loop():
         # central difference: O(h^2) truncation ~1e-9 and round-off eps V / h ~1e-10; sgn(s) is
         # constant over [-h, h] away from s = 0
         assert abs(fd - vdot) <= 1e-6 * (1 + abs(vdot)), (fd, vdot)
+
+
+def test_python_control_closes_the_arm_loop_like_the_law():
+    """Plant.to_nlsys and the fixed-weight law as python-control systems, interconnected and run by
+    python-control's own integrator, track like the case-a law (w fixed) on the true arm."""
+    ct = pytest.importorskip("control")
+    from clgp_casadi.law_system import law_nlsys
+
+    plant = load_plant("two_link_arm")
+    sys_p = plant.to_nlsys()
+    assert sys_p.input_labels == ["u[0]", "u[1]"] and sys_p.nstates == 4
+    law = law_nlsys(plant, w=plant.w_star)  # the true weights: FBL cancels the known part exactly
+    assert law.output_labels == ["u[0]", "u[1]"]
+    loop = ct.interconnect([sys_p, law], inplist=[], outlist=[f"x[{i}]" for i in range(4)],
+                           connections=[*[[f"{law.name}.x[{i}]", f"{plant.name}.x[{i}]"] for i in range(4)],
+                                        *[[f"{plant.name}.u[{i}]", f"{law.name}.u[{i}]"] for i in range(2)]])
+    T = np.linspace(0, 6, 601)
+    resp = ct.input_output_response(loop, T, 0, X0=np.zeros(4), params={"disturbance_scale": 0.0},
+                                    solve_ivp_kwargs={"rtol": 1e-9, "atol": 1e-11})
+    q1, q2 = resp.outputs[0], resp.outputs[2]
+    # exact cancellation: e obeys e'' + 20 e' + 20 e = 0 from e(0) = (0, -r'(0)); after 6 s (slowest
+    # mode exp(-1.06 t)) the error is below 0.5 * 0.002 of the amplitude
+    assert abs(q1[-1] - 0.5 * np.sin(T[-1])) < 2e-3 and abs(q2[-1] - 0.5 * np.sin(1.3 * T[-1])) < 2e-3

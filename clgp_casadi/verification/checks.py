@@ -215,7 +215,8 @@ def verify(
     t0 = time.perf_counter()
     des = design if design is not None else Design.for_plant(plant)
     if des.orders != plant.orders:
-        raise ClgpError("design", f"is for order {des.orders}, plant {plant.name} has order {plant.orders}")
+        raise ClgpError("design", f"is for order {des.n if des.channels == 1 else des.orders}, "
+                        f"plant {plant.name} has order {plant.order}")
     note("static checks")
     static = static_checks(des)
     note(f"pointwise check, {samples} samples")
