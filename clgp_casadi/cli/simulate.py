@@ -255,6 +255,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     phases = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -"
                        for k, v in m["phase_tracking_error_pct"].items())
     print(f"{m['plant']} case {m['case']}: average tracking error {m['avg_tracking_error_pct']:.3f} % ({phases})")
+    for i, (avg, ph) in enumerate(zip(m.get("avg_tracking_error_pct_by_channel", []),
+                                      m.get("phase_tracking_error_pct_by_channel", []))):
+        per = ", ".join(f"{k} s: {v:.3f} %" if v is not None else f"{k} s: -" for k, v in ph.items())
+        print(f"  channel {i + 1}: {avg:.3f} % ({per})")
     print(f"  w_final = [{', '.join(f'{v:.4f}' for v in m['w_final'])}], w* = {m['w_true']}, "
           f"parameter error at end of learning {m['param_error_pct_end_of_learning']:.3f} %")
     print(f"  per-weight error at end of learning [{', '.join(f'{v:.3g}' for v in m['param_error_per_weight_pct'])}] %")
