@@ -116,7 +116,7 @@ int main(int argc, char **argv) {{
   /* stdin: N + 1 points (x_1..x_n, y), the window and one more; argv[1]: refits to time */
   int reps = argc > 1 ? atoi(argv[1]) : 3, i, j, r;
   long ev = 0, it = 0, k;
-  double t0, t_refit, t_add, t_step, x[CLGP_NX], u, w0[CLGP_NW] = {{0}};
+  double t0, t_refit, t_add, t_step, x[CLGP_NX], u, a = 0.1, w0[CLGP_NW] = {{0}};
   for (i = 0; i <= CLGP_NGP; ++i) {{
     for (j = 0; j < CLGP_NX; ++j) if (scanf("%lf", &X[i * CLGP_NX + j]) != 1) return 1;
     if (scanf("%lf", &y[i]) != 1) return 1;
@@ -137,7 +137,7 @@ int main(int argc, char **argv) {{
   clgp_init(&c, w0, x);
   for (j = 0; j < CLGP_NX; ++j) x[j] = 0.1;
   t0 = now();
-  for (k = 0; k < 200000; ++k) {{ c.k = 20000; clgp_step(&c, 1e-3 * k, x, 0.1, &u); c.tail = c.head; }}
+  for (k = 0; k < 200000; ++k) {{ c.k = 20000; clgp_step(&c, 1e-3 * k, x, &a, &u); c.tail = c.head; }}
   t_step = (now() - t0) / 200000;
   printf("{{\"refit_ms\": %.6g, \"evaluations\": %g, \"iterations\": %g, \"add_us\": %.6g, \"step_ns\": %.6g, "
          "\"controller_bytes\": %lu, \"sn2\": %.17g, \"sf2\": %.17g}}\n", 1e3 * t_refit, (double)ev / reps,

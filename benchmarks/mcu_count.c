@@ -56,9 +56,9 @@ int main(void) {
   run.x0 = x0;
   run.w0 = w0;
   rc = clgp_sim_run(&ctl, &cfg, &run);
-  if (rc != CLGP_RUN_OK || ctl.fits < 1 || ctl.win.size != CLGP_NGP) {
+  if (rc != CLGP_RUN_OK || ctl.fits < 1 || ctl.win[0].size != CLGP_NGP) {
     printf("{\"error\": \"the run did not fill and fit the window (status %d, fits %ld, size %d)\"}\n", rc,
-           ctl.fits, ctl.win.size);
+           ctl.fits, ctl.win[0].size);
     return 1;
   }
   for (i = 0; i < CLGP_NX; ++i) x[i] = 0.05 * (clgp_real)(i + 1);
@@ -69,23 +69,23 @@ int main(void) {
 #if CLGP_RUNTIME_REFERENCE
     {
       clgp_real r[CLGP_NX + 1] = {0};
-      clgp_step(&copy, r, x, a, &u);
+      clgp_step(&copy, r, x, &a, &u);
     }
 #else
-    clgp_step(&copy, t, x, a, &u);
+    clgp_step(&copy, t, x, &a, &u);
 #endif
     t1 = now();
     step_ticks += t0 - t1 - empty;
     memcpy(&copy, &ctl, sizeof(ctl));
     t0 = now();
-    clgp_window_add(&copy.win, &copy.work, x, 0.01 * (clgp_real)i);
-    clgp_window_alpha(&copy.win);
+    clgp_window_add(&copy.win[0], &copy.work, x, 0.01 * (clgp_real)i);
+    clgp_window_alpha(&copy.win[0]);
     t1 = now();
     update_ticks += t0 - t1 - empty;
   }
   memcpy(&copy, &ctl, sizeof(ctl));
   t0 = now();
-  rc = clgp_window_refit(&copy.win, &copy.work, &copy.cfg, &ev, &it);
+  rc = clgp_window_refit(&copy.win[0], &copy.work, &copy.cfg, &ev, &it);
   t1 = now();
   refit_ticks = t0 - t1 - empty;
   printf("{\"loop_instructions\": %.0f, \"loop_expected\": %ld, \"step\": %.1f, \"update\": %.1f, "

@@ -140,6 +140,8 @@ class Controller:
         self._xv = np.ctypeslib.as_array(self._x)
         self._u = ctypes.c_double(0.0)
         self._ubyref = ctypes.byref(self._u)
+        self._a = ctypes.c_double(0.0)  # clgp_step's a (one channel)
+        self._abyref = ctypes.byref(self._a)
         self._measured = settings.sensors.accel == "measured"
         gain = plant.input_gain_function()
         self._gain = None if not plant.has_input_gain else gain
@@ -218,7 +220,9 @@ class Controller:
                 raise ClgpError("accel", "must be None: settings.sensors.accel is 'estimated' (the observer)")
             a = 0.0
         lib = self._rt.lib
-        self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, a, self._ubyref)
+        self._a.value = a
+        self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, self._abyref,
+                                     self._ubyref)
         if self._learn_in_step:
             self._learn_error = lib.clgp_learn(self._cp) or self._learn_error
         return self._u.value

@@ -264,7 +264,7 @@ def test_clgp_step_fault_path(paper_runtime, safe: int) -> None:  # type: ignore
     plant, rt = paper_runtime
     lib = rt.lib
     D = ctypes.c_double
-    lib.clgp_step.argtypes = [ctypes.c_void_p, D, ctypes.POINTER(D), D, ctypes.POINTER(D)]
+    lib.clgp_step.argtypes = [ctypes.c_void_p, D, ctypes.POINTER(D), ctypes.POINTER(D), ctypes.POINTER(D)]
     cfg = rt.Config()
     for name, v in config_values(get_case("e"), SimulationSettings(), 2, safe_command=safe).items():
         if isinstance(v, list):
@@ -277,7 +277,7 @@ def test_clgp_step_fault_path(paper_runtime, safe: int) -> None:  # type: ignore
     u = D()
 
     def step(t: float, x: tuple[float, float], a: float) -> int:
-        return int(lib.clgp_step(ctrl, t, (D * 2)(*x), a, ctypes.byref(u)))
+        return int(lib.clgp_step(ctrl, t, (D * 2)(*x), ctypes.byref(D(a)), ctypes.byref(u)))  # a: one channel
 
     assert step(0.0, (0.01, 0.02), 0.1) == 0
     good = u.value

@@ -19,7 +19,7 @@ from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.plant import Plant
 from clgp_casadi.runtime import RUNTIME_FILES, runtime_source
-from clgp_casadi.runtime.config import Schedule, SimValues, Structure, config_header, config_values
+from clgp_casadi.runtime.config import Schedule, SimValues, Structure, channels_of, config_header, config_values
 from clgp_casadi.sampling import samples
 from clgp_casadi.settings import SimulationSettings
 
@@ -119,10 +119,12 @@ def learner_texts(law: ControlLaw, ls: LearnerSettings, gp_points: int, function
         ``clgp_learner_config.h`` and the runtime files (:data:`PROJECT_RUNTIME_FILES`).
     """
     p, s = law.plant.name, ls.settings
+    nu, orders = channels_of(functions, law.plant.order)
     st = Structure(prefix=p, n=law.n, m=law.m, gp_points=int(gp_points), stack_capacity=s.stack.capacity, dt=s.dt,
                    accel_estimated=s.sensors.accel == "estimated", icl_samples=samples(s.sensors.icl_window, s.dt),
                    actuated=not s.actuator.ideal, delay=int(s.actuator.delay),
-                   runtime_reference=ls.runtime_reference, functions=functions, sim_functions=plant_fns, real=real)
+                   runtime_reference=ls.runtime_reference, functions=functions, sim_functions=plant_fns, real=real,
+                   nu=nu, orders=orders)
     header = config_header(st, learner_config(law, ls), [f"{p}_controller.h", f"{p}_plant.h"],
                            sim_values(law, ls, w0))
     return {"clgp_learner_config.h": header, **{name: runtime_source(name) for name in PROJECT_RUNTIME_FILES}}

@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypedDict
+from typing import NotRequired, TypedDict
 
 import casadi as ca
 import numpy as np
@@ -36,7 +36,8 @@ FAULT_WHAT = {1: "the measured state x", 2: "the measured free acceleration a", 
               4: "the weights w"}
 
 _P = ctypes.POINTER
-_COMPENSATOR = ctypes.CFUNCTYPE(ctypes.c_double, _P(ctypes.c_double), ctypes.c_void_p)
+#: ``clgp_u_gp_fn``: f(x, ctx, u_gp) writes the nu values u_gp.
+_COMPENSATOR = ctypes.CFUNCTYPE(None, _P(ctypes.c_double), ctypes.c_void_p, _P(ctypes.c_double))
 
 
 class _Run(ctypes.Structure):
@@ -61,13 +62,15 @@ def _ptr(a: np.ndarray | None, ctype: type = ctypes.c_double) -> ctypes._Pointer
 class RunArrays:
     """What one closed-loop run recorded (row k is sample k; ``k_stop`` rows are valid).
 
-    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS),
-    column-major),
-    ``PHI`` (K x m) phi(x_meas), ``XREF`` (K+1 x n) the reference state x_ref(t_k); stack
-    events ``events_k`` (the sample after which the stack changed) with ``events_lambda``
-    (lambda_min, lambda_max of Z^T Z then); the stack at the end of learning
-    ``Z_end``/``y_end`` (its first ``stack_end[0]`` rows) with ``stack_end = (size, recorded,
-    replaced)``; the learner's counters ``summary``.
+    ``X`` (K+1 x n) true states, ``W`` (K+1 x m) weights, ``LOG`` (K x len(LOG_FIELDS) nu,
+    column-major; column j nu + i is term j of channel i), ``PHI`` (K x nu m) Phi(x_meas)
+    (each row the nu x m matrix column-major: entry (i, j) at j nu + i), ``XREF`` (K+1 x n)
+    the reference state x_ref(t_k); stack events ``events_k`` (the sample after which the
+    stack changed) with ``events_lambda`` (lambda_min, lambda_max of Z^T Z then); the stack
+    at the end of learning ``Z_end``/``y_end`` (its rows, sample-major: the first
+    ``stack_end[0] * nu``) with ``stack_end = (size, recorded, replaced)``; the learner's
+    counters ``summary``. ``nu`` is the number of channels; with one every shape is the
+    single-input one (``PHI`` K x m, ``Z_end`` p x m, ``y_end`` p).
     """
 
     X: np.ndarray
@@ -87,10 +90,23 @@ class RunArrays:
     k_stop: int
     fault: str
     wall_s: float = 0.0
+    nu: int = 1
+
+
+class ChannelHyper(TypedDict):
+    """One channel's GP hyperparameters (``clgp_summary``'s tail)."""
+
+    sf2: float
+    sn2: float
+    ell: list[float]
 
 
 class LearnerSummary(TypedDict):
-    """The learner's counters and hyperparameters after a run (``clgp_summary``)."""
+    """The learner's counters and hyperparameters after a run (``clgp_summary``).
+
+    ``sf2``, ``sn2``, ``ell`` and ``window_size`` are channel 0's window; with several
+    channels ``channels`` lists every channel's hyperparameters (channel 0 first).
+    """
 
     fits: int
     window_updates: int
@@ -103,29 +119,57 @@ class LearnerSummary(TypedDict):
     saturated: int
     faults: int
     ell: list[float]
+    channels: NotRequired[list[ChannelHyper]]
 
 
-def summary_of(values: list[float], n: int) -> LearnerSummary:
+def summary_size(n: int, nu: int = 1) -> int:
+    """``CLGP_NSUMMARY``: 11 + n numbers, and n + 2 more per further channel.
+
+    Parameters
+    ----------
+    n : int
+        The state dimension.
+    nu : int, optional
+        Channels (default 1).
+
+    Returns
+    -------
+    int
+        ``11 + n + (nu - 1) (n + 2)``.
+    """
+    return 11 + n + (nu - 1) * (n + 2)
+
+
+def summary_of(values: list[float], n: int, nu: int = 1) -> LearnerSummary:
     """The learner's counters by name from ``clgp_summary``'s array (``CLGP_NSUMMARY`` numbers).
 
     Parameters
     ----------
     values : list of float
         ``[fits, window updates, LML evaluations, iterations, window size, sf2, sn2, dropped,
-        saturated, faults, stack size, ell_1..ell_n]``.
+        saturated, faults, stack size, ell_1..ell_n]`` (channel 0's window), then ``[sf2, sn2,
+        ell_1..ell_n]`` of each channel 1..nu-1.
     n : int
         The state dimension (length of ell).
+    nu : int, optional
+        Channels (default 1: no ``channels`` key).
 
     Returns
     -------
     LearnerSummary
-        The same by name.
+        The same by name; with nu > 1 ``channels`` holds every channel's sf2, sn2 and ell.
     """
     s = values
-    return {"fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
-            "iterations": int(s[3]), "window_size": int(s[4]), "sf2": float(s[5]), "sn2": float(s[6]),
-            "dropped": int(s[7]), "saturated": int(s[8]), "faults": int(s[9]),
-            "ell": [float(v) for v in s[11:11 + n]]}
+    out: LearnerSummary = {
+        "fits": int(s[0]), "window_updates": int(s[1]), "likelihood_evaluations": int(s[2]),
+        "iterations": int(s[3]), "window_size": int(s[4]), "sf2": float(s[5]), "sn2": float(s[6]),
+        "dropped": int(s[7]), "saturated": int(s[8]), "faults": int(s[9]),
+        "ell": [float(v) for v in s[11:11 + n]]}
+    if nu > 1:
+        tail = [s[11 + n + j * (n + 2):11 + n + (j + 1) * (n + 2)] for j in range(nu - 1)]
+        out["channels"] = [{"sf2": out["sf2"], "sn2": out["sn2"], "ell": list(out["ell"])}] + [
+            {"sf2": float(t[0]), "sn2": float(t[1]), "ell": [float(v) for v in t[2:]]} for t in tail]
+    return out
 
 
 class RuntimeLibrary:
@@ -164,10 +208,10 @@ class RuntimeLibrary:
         bound : float
             Divergence bound on max |x_i|.
         noise : numpy.ndarray, optional
-            K x (n + 1) measurement noise (states, then x_n'), or None.
+            K x (n + nu) measurement noise (states, then each channel's a), or None.
         compensator : callable, optional
-            ``x_meas -> u_gp`` called from C at every sample from the schedule's
-            compensation start (replaces the online window).
+            ``x_meas -> u_gp`` (a number, or nu numbers) called from C at every sample from
+            the schedule's compensation start (replaces the online windows).
 
         Returns
         -------
@@ -175,7 +219,7 @@ class RuntimeLibrary:
             The recorded run.
         """
         st = self.structure
-        n, m, p = st.n, st.m, st.stack_capacity
+        n, m, p, nu = st.n, st.m, st.stack_capacity, st.nu
         cfg = self.Config()
         for name, _ in CONFIG_FIELDS:
             v = config[name]
@@ -185,10 +229,10 @@ class RuntimeLibrary:
                 setattr(cfg, name, v)
         X, W = np.zeros((K + 1, n)), np.zeros((K + 1, m))
         # LOG column-major, as clgp_sim_run writes it: each term is a contiguous column
-        LOG, PHI, XREF = np.zeros((K, len(LOG_FIELDS)), order="F"), np.zeros((K, m)), np.zeros((K + 1, n))
+        LOG, PHI, XREF = np.zeros((K, len(LOG_FIELDS) * nu), order="F"), np.zeros((K, nu * m)), np.zeros((K + 1, n))
         cap = max(int(config["k_learn_end"]), 1)  # type: ignore[arg-type]
         ev_k, ev_lam = np.zeros(cap, dtype=np.int_), np.zeros((cap, 2))
-        Z_end, y_end = np.zeros((p, m)), np.zeros(p)
+        Z_end, y_end = np.zeros((p * nu, m)), np.zeros(p * nu)
         x0 = np.ascontiguousarray(x0, dtype=float)
         w0 = np.ascontiguousarray(w0, dtype=float)
         noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
@@ -199,21 +243,24 @@ class RuntimeLibrary:
         raised: list[BaseException] = []
         callback = None
         if compensator is not None:
-            def _call(x: ctypes._Pointer, _ctx: int) -> float:
+            def _call(x: ctypes._Pointer, _ctx: int, u_gp: ctypes._Pointer) -> None:
                 try:
-                    return float(compensator(np.ctypeslib.as_array(x, shape=(n,)).copy()))
+                    v = compensator(np.ctypeslib.as_array(x, shape=(n,)).copy())
+                    for i, e in enumerate(np.broadcast_to(np.asarray(v, dtype=float).ravel(), (nu,))):
+                        u_gp[i] = float(e)
                 except BaseException as exc:  # re-raised below: C cannot unwind Python
                     raised.append(exc)
-                    return float("nan")
+                    for i in range(nu):
+                        u_gp[i] = float("nan")
             callback = _COMPENSATOR(_call)
             self.lib.clgp_set_compensator(ctrl, callback, None)
         with self._lock:
             status = self._run_interruptibly(ctrl, cfg, run)
         if raised:
             raise raised[0]
-        out = (ctypes.c_double * (11 + n))()
+        out = (ctypes.c_double * summary_size(n, nu))()
         self.lib.clgp_summary(ctrl, out)
-        summary = summary_of(list(out), n)
+        summary = summary_of(list(out), n, nu)
         n_ev = min(int(run.ev_count), cap)
         return RunArrays(X=X, W=W, LOG=LOG, PHI=PHI, XREF=XREF, events_k=ev_k[:n_ev].astype(int),
                          events_lambda=ev_lam[:n_ev],
@@ -221,7 +268,7 @@ class RuntimeLibrary:
                                                               int(run.stack_end[2])),
                          summary=summary, refit_seconds=float(run.refit_seconds),
                          update_seconds=float(run.update_seconds), status=int(status), k_stop=int(run.k_stop),
-                         fault=FAULT_WHAT.get(int(run.fault_what), ""))
+                         fault=FAULT_WHAT.get(int(run.fault_what), ""), nu=nu)
 
 
     def _run_interruptibly(self, ctrl: ctypes.Array, cfg: ctypes.Structure, run: _Run) -> int:

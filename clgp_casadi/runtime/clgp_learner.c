@@ -8,6 +8,7 @@
 
 #define NX CLGP_NX
 #define NW CLGP_NW
+#define NU CLGP_NU
 #define NGP CLGP_NGP
 #define NTHETA (NX + 2)
 
@@ -412,10 +413,10 @@ void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const clgp_rea
   (void)x0;
 #endif
   for (i = 0; i < NW; ++i) c->w[i] = w0[i];
-  for (i = 0; i < NX; ++i) c->par[0].ell_gp[i] = c->par[1].ell_gp[i] = 1.0;
-  c->par[0].sf2_gp = c->par[1].sf2_gp = 1.0;
+  for (i = 0; i < NU * NX; ++i) c->par[0].ell_gp[i] = c->par[1].ell_gp[i] = 1.0;
+  for (i = 0; i < NU; ++i) c->par[0].sf2_gp[i] = c->par[1].sf2_gp[i] = 1.0;
   clgp_stack_init(&c->stack);
-  clgp_window_init(&c->win);
+  for (i = 0; i < NU; ++i) clgp_window_init(&c->win[i]);
   stack_matrix(c->stack.ZtZ, c->par[0].cl_M); /* the empty stack's (all-zero Z^T Z) */
   memcpy(c->par[1].cl_M, c->par[0].cl_M, sizeof(c->par[1].cl_M));
 }
@@ -427,35 +428,43 @@ static int all_finite(const clgp_real *v, int n) {
   return 1;
 }
 
-/* The fault path: the safe command, learning frozen, the fault counted. */
+/* The fault path: the safe command on every channel, learning frozen, the fault counted. */
 static int fault(clgp_controller *c, int status, int what, clgp_real *u) {
+  int i;
   if (!c->frozen) c->fault_what = what;
-  *u = c->cfg.safe_command == CLGP_SAFE_ZERO ? 0.0 : c->u_safe;
+  for (i = 0; i < NU; ++i) {
+    u[i] = c->cfg.safe_command == CLGP_SAFE_ZERO ? 0.0 : c->u_safe[i];
+    c->m_rob[i] = 0.0;
+  }
   c->frozen = 1;
   c->faults += 1;
-  c->m_rob = 0.0;
   c->k += 1;
   return status;
 }
 
-/* One sample: u_k from the generated step with the published parameters. */
-int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_real a_meas, clgp_real *u) {
+/* One sample: u_k (CLGP_NU commands) from the generated step with the published parameters. */
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, const clgp_real *a_meas, clgp_real *u) {
   const casadi_real *arg[CLGP_SZ_ARG];
   casadi_real *res[CLGP_SZ_RES];
   const clgp_config *cfg = &c->cfg;
   const clgp_params *p;
   clgp_real learn = (c->k < cfg->k_learn_end && !c->frozen) ? 1.0 : 0.0;
-  clgp_real w_next[NW], phi[NW], s, V, m_next, w_phi, u_gp = 0.0, u_rob, u_fbl, u_sfb, u_ref, cmd, sat = 0.0;
+  clgp_real w_next[NW], phi[NU * NW], s[NU], V[NU], m_next[NU], w_phi[NU], u_gp[NU], u_rob[NU], u_fbl[NU];
+  clgp_real u_sfb[NU], u_ref[NU], cmd[NU], sat[NU], a[NU], zrow[NU * NW], zy[NU];
   clgp_real novelty = 0.0;
-  int flags = 0, status = CLGP_OK, i;
+  int flags = 0, status = CLGP_OK, i, j;
   long k = c->k;
-  const clgp_real *zphi = phi;
-  clgp_real zy;
+  const clgp_real *zphi = phi; /* the stack regressor as the step gives it (column-major) */
 #if CLGP_ACCEL_ESTIMATED
-  clgp_real sense_next[CLGP_NSENSE], stack_phi[NW];
+  clgp_real sense_next[CLGP_NSENSE], stack_phi[NU * NW];
 #endif
   if (!all_finite(x, NX)) return fault(c, CLGP_FAULT_INPUT, 1, u);
-  if (!(CLGP_FABS(a_meas) < CLGP_HUGE)) return fault(c, CLGP_FAULT_INPUT, 2, u);
+  if (!all_finite(a_meas, NU)) return fault(c, CLGP_FAULT_INPUT, 2, u);
+  memcpy(a, a_meas, sizeof(a));
+  for (i = 0; i < NU; ++i) {
+    u_gp[i] = 0.0;
+    sat[i] = 0.0;
+  }
 #if CLGP_ACCEL_ESTIMATED
   { /* no x_n' sensor: a from the observer, the stack pair from integral CL (a_meas unused) */
     const casadi_real *sarg[CLGP_SZ_ARG];
@@ -463,24 +472,24 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_r
     sarg[0] = c->sense;
     sarg[1] = x;
     sarg[2] = c->w;
-    sarg[3] = &c->u_prev;
+    sarg[3] = c->u_prev;
     sres[0] = sense_next;
-    sres[1] = &a_meas;
+    sres[1] = a;
     sres[2] = stack_phi;
-    sres[3] = &zy;
-    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0) || !(CLGP_FABS(a_meas) < CLGP_HUGE))
-      return fault(c, CLGP_FAULT_OUTPUT, 2, u);
+    sres[3] = zy;
+    if (CLGP_SENSE(sarg, sres, iw_step, w_step, 0) || !all_finite(a, NU)) return fault(c, CLGP_FAULT_OUTPUT, 2, u);
     zphi = stack_phi;
   }
 #else
-  zy = a_meas;
+  memcpy(zy, a, sizeof(zy));
 #endif
   p = &c->par[c->active];
   CLGP_ACQUIRE_FENCE();
   if (c->u_gp_fn) {
-    if (k >= cfg->k_gp_comp) u_gp = c->u_gp_fn(x, c->u_gp_ctx);
-  } else if (p->n_gp > 0) {
-    u_gp = clgp_window_mean(p->X_gp, p->alpha_gp, p->n_gp, p->ell_gp, p->sf2_gp, x);
+    if (k >= cfg->k_gp_comp) c->u_gp_fn(x, c->u_gp_ctx, u_gp);
+  } else if (p->n_gp > 0) { /* each channel's window: its own alpha and hyperparameters, the shared inputs */
+    for (i = 0; i < NU; ++i)
+      u_gp[i] = clgp_window_mean(p->X_gp, p->alpha_gp + i * NGP, p->n_gp, p->ell_gp + i * NX, p->sf2_gp[i], x);
   }
 #if CLGP_RUNTIME_REFERENCE
   arg[0] = r_ref;
@@ -492,63 +501,70 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_r
   arg[3] = p->cl_M;
   arg[4] = p->Zty;
   arg[5] = &learn;
-  arg[6] = &c->m_rob;
-  arg[7] = &u_gp;
-  arg[8] = &a_meas;
-  res[0] = &cmd;
+  arg[6] = c->m_rob;
+  arg[7] = u_gp;
+  arg[8] = a;
+  res[0] = cmd;
   res[1] = w_next;
-  res[2] = &u_gp;
-  res[3] = &u_rob;
-  res[4] = &s;
-  res[5] = &V;
-  res[6] = &m_next;
+  res[2] = u_gp;
+  res[3] = u_rob;
+  res[4] = s;
+  res[5] = V;
+  res[6] = m_next;
   res[7] = phi;
-  res[8] = &w_phi;
-  res[9] = &u_fbl;
-  res[10] = &u_sfb;
-  res[11] = &u_ref;
+  res[8] = w_phi;
+  res[9] = u_fbl;
+  res[10] = u_sfb;
+  res[11] = u_ref;
   res[12] = c->x_ref;
   if (CLGP_STEP_RECORD(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
-  if (!(CLGP_FABS(cmd) < CLGP_HUGE)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
+  if (!all_finite(cmd, NU)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
   if (!all_finite(w_next, NW)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
-  *u = cmd;
+  memcpy(u, cmd, sizeof(cmd));
 #if CLGP_ACTUATED
-  { /* the generated actuator: limit the command; pause CL where the acting u is limited */
-    clgp_real u_act, w_gated[NW];
-    arg[0] = &cmd;
-    arg[1] = &c->u_sent;
+  { /* the generated actuator: limit the commands; pause CL where an acting u is limited */
+    clgp_real u_act[NU], w_gated[NW];
+    int any = 0;
+    arg[0] = cmd;
+    arg[1] = c->u_sent;
     res[0] = u;
-    res[1] = &sat;
+    res[1] = sat;
     if (CLGP_ACTUATOR(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 3, u);
-    c->u_sent = *u;
-    u_act = *u;
+    memcpy(c->u_sent, u, sizeof(c->u_sent));
+    memcpy(u_act, u, sizeof(u_act));
 #if CLGP_DELAY > 0
     { /* what acts now was sent CLGP_DELAY samples ago (zeros before) */
-      int j = (int)(k % CLGP_DELAY);
-      clgp_real s_now = sat;
-      u_act = c->delay_u[j];
-      sat = c->delay_sat[j];
-      c->delay_u[j] = *u;
-      c->delay_sat[j] = s_now;
+      int d = (int)(k % CLGP_DELAY) * NU;
+      for (i = 0; i < NU; ++i) {
+        clgp_real s_now = sat[i];
+        u_act[i] = c->delay_u[d + i];
+        sat[i] = c->delay_sat[d + i];
+        c->delay_u[d + i] = u[i];
+        c->delay_sat[d + i] = s_now;
+      }
     }
 #endif
     arg[0] = c->w;
     arg[1] = w_next;
-    arg[2] = &sat;
+    arg[2] = sat;
     res[0] = w_gated;
     if (CLGP_GATE(arg, res, iw_step, w_step, 0)) return fault(c, CLGP_FAULT_OUTPUT, 4, u);
     memcpy(w_next, w_gated, sizeof(w_gated));
-    if (sat != 0.0) c->saturated += 1;
-    c->u_prev = u_act;
+    for (i = 0; i < NU; ++i) any |= sat[i] != 0.0;
+    if (any) c->saturated += 1;
+    memcpy(c->u_prev, u_act, sizeof(u_act));
   }
 #else
-  c->u_prev = *u;
+  memcpy(c->u_prev, u, sizeof(c->u_prev));
 #endif
-  { /* novelty against the published phi_last (0 for phi = 0) */
+  /* the stack regressor row-major (the stack's rows: channel i's regressor row is row i) */
+  for (i = 0; i < NU; ++i)
+    for (j = 0; j < NW; ++j) zrow[i * NW + j] = zphi[j * NU + i];
+  { /* novelty ||Phi - Phi_last||_F^2 / ||Phi||_F against the published Phi_last (0 for Phi = 0) */
     clgp_real nrm = 0.0, d2 = 0.0;
-    for (i = 0; i < NW; ++i) {
-      nrm += zphi[i] * zphi[i];
-      d2 += (zphi[i] - p->phi_last[i]) * (zphi[i] - p->phi_last[i]);
+    for (i = 0; i < NU * NW; ++i) {
+      nrm += zrow[i] * zrow[i];
+      d2 += (zrow[i] - p->phi_last[i]) * (zrow[i] - p->phi_last[i]);
     }
     nrm = CLGP_SQRT(nrm);
     novelty = nrm > 0.0 ? d2 / nrm : 0.0;
@@ -569,88 +585,102 @@ int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_r
       q->k = k;
       q->flags = flags;
       memcpy(q->x, x, sizeof(q->x));
-      memcpy(q->phi, zphi, sizeof(q->phi));
-      q->a = zy;
-      q->target = cfg->gp_sign * (a_meas - w_phi);
+      memcpy(q->phi, zrow, sizeof(q->phi));
+      memcpy(q->a, zy, sizeof(q->a));
+      for (i = 0; i < NU; ++i) q->target[i] = cfg->gp_sign * (a[i] - w_phi[i]);
       CLGP_PUBLISH_FENCE();
       c->head = nh;
     }
   }
-  c->m_rob = cfg->robust_on ? m_next : 0.0;
+  for (i = 0; i < NU; ++i) c->m_rob[i] = cfg->robust_on ? m_next[i] : 0.0;
 #if CLGP_ACCEL_ESTIMATED
   memcpy(c->sense, sense_next, sizeof(sense_next));
 #endif
   memcpy(c->w, w_next, sizeof(w_next));
   memcpy(c->phi, phi, sizeof(phi));
-  c->log[CLGP_LOG_U] = cmd;
-  c->log[CLGP_LOG_U_FBL] = u_fbl;
-  c->log[CLGP_LOG_U_SFB] = u_sfb;
-  c->log[CLGP_LOG_U_REF] = u_ref;
-  c->log[CLGP_LOG_U_GP] = u_gp;
-  c->log[CLGP_LOG_U_ROB] = u_rob;
-  c->log[CLGP_LOG_S] = s;
-  c->log[CLGP_LOG_V] = V;
-  c->log[CLGP_LOG_A] = a_meas;
-  c->log[CLGP_LOG_GP_TARGET] = cfg->gp_sign * (a_meas - w_phi);
-  c->log[CLGP_LOG_NOVELTY] = novelty;
-  c->log[CLGP_LOG_M_NEXT] = c->m_rob;
-  c->log[CLGP_LOG_U_APPLIED] = c->u_prev;
-  c->log[CLGP_LOG_SATURATED] = sat != 0.0 ? 1.0 : 0.0;
-  c->log[CLGP_LOG_STACK_Y] = zy;
-  c->u_safe = *u;
+  for (i = 0; i < NU; ++i) {
+    clgp_real *lg = c->log + i;
+    lg[CLGP_LOG_U * NU] = cmd[i];
+    lg[CLGP_LOG_U_FBL * NU] = u_fbl[i];
+    lg[CLGP_LOG_U_SFB * NU] = u_sfb[i];
+    lg[CLGP_LOG_U_REF * NU] = u_ref[i];
+    lg[CLGP_LOG_U_GP * NU] = u_gp[i];
+    lg[CLGP_LOG_U_ROB * NU] = u_rob[i];
+    lg[CLGP_LOG_S * NU] = s[i];
+    lg[CLGP_LOG_V * NU] = V[i];
+    lg[CLGP_LOG_A * NU] = a[i];
+    lg[CLGP_LOG_GP_TARGET * NU] = cfg->gp_sign * (a[i] - w_phi[i]);
+    lg[CLGP_LOG_NOVELTY * NU] = novelty;
+    lg[CLGP_LOG_M_NEXT * NU] = c->m_rob[i];
+    lg[CLGP_LOG_U_APPLIED * NU] = c->u_prev[i];
+    lg[CLGP_LOG_SATURATED * NU] = sat[i] != 0.0 ? 1.0 : 0.0;
+    lg[CLGP_LOG_STACK_Y * NU] = zy[i];
+  }
+  memcpy(c->u_safe, u, sizeof(c->u_safe));
   c->k = k + 1;
   return status;
 }
 
 /* Write the inactive parameter set from the learner's state and publish it. */
 static void publish(clgp_controller *c) {
-  int next = 1 - c->active;
+  int next = 1 - c->active, i;
   clgp_params *p = &c->par[next];
-  const clgp_window *g = &c->win;
+  const clgp_window *g = &c->win[0]; /* every channel's window holds the same inputs x_k */
   stack_matrix(c->stack.ZtZ, p->cl_M);
   memcpy(p->Zty, c->stack.Zty, sizeof(p->Zty));
   memcpy(p->phi_last, c->stack.phi_last, sizeof(p->phi_last));
   if (g->factored) {
     memcpy(p->X_gp, g->X, sizeof(clgp_real) * (size_t)(g->size * NX));
-    memcpy(p->alpha_gp, g->alpha, sizeof(clgp_real) * (size_t)g->size);
-    memcpy(p->ell_gp, g->ell, sizeof(p->ell_gp));
-    p->sf2_gp = g->sf2;
+    for (i = 0; i < NU; ++i) {
+      memcpy(p->alpha_gp + i * NGP, c->win[i].alpha, sizeof(clgp_real) * (size_t)g->size);
+      memcpy(p->ell_gp + i * NX, c->win[i].ell, sizeof(clgp_real) * NX);
+      p->sf2_gp[i] = c->win[i].sf2;
+    }
     p->n_gp = g->size;
   } else {
     const clgp_params *q = &c->par[c->active];
     memcpy(p->X_gp, q->X_gp, sizeof(p->X_gp));
     memcpy(p->alpha_gp, q->alpha_gp, sizeof(p->alpha_gp));
     memcpy(p->ell_gp, q->ell_gp, sizeof(p->ell_gp));
-    p->sf2_gp = q->sf2_gp;
+    memcpy(p->sf2_gp, q->sf2_gp, sizeof(p->sf2_gp));
     p->n_gp = q->n_gp;
   }
   CLGP_PUBLISH_FENCE();
   c->active = next;
 }
 
-/* Consume the queued samples (history stack, GP window and refits). Returns 0, or -1 if a
- * refit failed (c->error set), -2 if a refit found < 2 points and CLGP_ERR_PRECISION if the
- * window cannot be factored in clgp_real. */
+/* Consume the queued samples (history stack, GP windows and refits). Returns 0, or -1 if a
+ * refit failed (c->error set), -2 if a refit found < 2 points and CLGP_ERR_PRECISION if a
+ * window cannot be factored in clgp_real. Every channel's window takes the same inputs x_k
+ * with its own target and is refitted at the same samples, each with its own
+ * hyperparameters: the channels' disturbances differ in scale (a shoulder's load torque is
+ * not an elbow's) and in how fast they vary with x, so one shared sf2 and ell would fit
+ * neither; independent outputs also keep each refit the SISO one (docs/theory.md,
+ * "Multi-input plants"). */
 int clgp_learn(clgp_controller *c) {
   while (c->tail != c->head) {
     clgp_sample *q = &c->q[c->tail];
-    int changed = 0, rc;
+    int changed = 0, rc, i;
     CLGP_ACQUIRE_FENCE();
     if ((q->flags & CLGP_SAMPLE_STACK) && clgp_stack_consider(&c->stack, q->phi, q->a, c->cfg.eps_rec))
       changed = 1;
     if (q->flags & CLGP_SAMPLE_GP_DATA) {
-      rc = clgp_window_add(&c->win, &c->work, q->x, q->target);
-      if (rc != 0) return c->error = rc;
+      for (i = 0; i < NU; ++i) {
+        rc = clgp_window_add(&c->win[i], &c->work, q->x, q->target[i]);
+        if (rc != 0) return c->error = rc;
+      }
       c->updates += 1;
       if (c->fits > 0) {
-        clgp_window_alpha(&c->win);
+        for (i = 0; i < NU; ++i) clgp_window_alpha(&c->win[i]);
         changed = 1;
       }
     }
     if (q->flags & CLGP_SAMPLE_REFIT) {
-      rc = clgp_window_refit(&c->win, &c->work, &c->cfg, &c->evaluations, &c->iterations);
-      if (rc != 0) return c->error = rc;
-      clgp_window_alpha(&c->win);
+      for (i = 0; i < NU; ++i) {
+        rc = clgp_window_refit(&c->win[i], &c->work, &c->cfg, &c->evaluations, &c->iterations);
+        if (rc != 0) return c->error = rc;
+        clgp_window_alpha(&c->win[i]);
+      }
       c->fits += 1;
       changed = 1;
     }
@@ -670,21 +700,28 @@ void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx) {
   c->u_gp_ctx = ctx;
 }
 
-/* The learner's counters and the GP window's hyperparameters, for a binding:
+/* The learner's counters and the GP windows' hyperparameters, for a binding:
  * out = [fits, window updates, LML evaluations, iterations, window size, sf2, sn2,
- *        dropped, saturated, faults, stack size, ell_1..ell_n] (CLGP_NSUMMARY numbers). */
+ *        dropped, saturated, faults, stack size, ell_1..ell_n] for channel 0, then
+ *        [sf2, sn2, ell_1..ell_n] of each channel 1..CLGP_NU-1 (CLGP_NSUMMARY numbers). */
 void clgp_summary(const clgp_controller *c, clgp_real *out) {
-  int i;
+  int i, j;
   out[0] = (clgp_real)c->fits;
   out[1] = (clgp_real)c->updates;
   out[2] = (clgp_real)c->evaluations;
   out[3] = (clgp_real)c->iterations;
-  out[4] = (clgp_real)c->win.size;
-  out[5] = c->win.sf2;
-  out[6] = c->win.sn2;
+  out[4] = (clgp_real)c->win[0].size;
+  out[5] = c->win[0].sf2;
+  out[6] = c->win[0].sn2;
   out[7] = (clgp_real)c->dropped;
   out[8] = (clgp_real)c->saturated;
   out[9] = (clgp_real)c->faults;
   out[10] = (clgp_real)c->stack.size;
-  for (i = 0; i < NX; ++i) out[11 + i] = c->win.ell[i];
+  for (i = 0; i < NX; ++i) out[11 + i] = c->win[0].ell[i];
+  for (j = 1; j < NU; ++j) {
+    clgp_real *o = out + 11 + NX + (j - 1) * (NX + 2);
+    o[0] = c->win[j].sf2;
+    o[1] = c->win[j].sn2;
+    for (i = 0; i < NX; ++i) o[2 + i] = c->win[j].ell[i];
+  }
 }

@@ -12,8 +12,10 @@
  *   clgp_init_config(&c, &cfg, w0, x0);         with settings of the caller's (x0: the first
  *                                               measured state, used without an x_n' sensor)
  *   every sample, in the control interrupt:
- *     status = clgp_step(&c, t_k, x_k, a_k, &u_k);
- *                                               a_k = measured x_n' - g(x_k) u_(k-1); apply u_k
+ *     status = clgp_step(&c, t_k, x_k, a_k, u_k);
+ *                                               a_k[i] = measured y_i^(n_i) - [G(x_k) u_(k-1)]_i,
+ *                                               one per channel (CLGP_NU; one channel: &a);
+ *                                               apply u_k[0..CLGP_NU-1]
  *                                               (r_ref_k instead of t_k: see CLGP_REFERENCE_ARG)
  *   in the background (main loop or a low-priority task), as often as possible:
  *     clgp_learn(&c);                           history stack, GP window, refits; returns
@@ -24,7 +26,7 @@
  *   CLGP_FAULT_OUTPUT  the generated step failed or gave a non-finite u_k or w_k+1;
  *   CLGP_DROPPED       the queue to clgp_learn was full: this sample was not queued (u_k is
  *                      valid; the learner falls behind, see c.dropped).
- * On a fault (INPUT or OUTPUT) u_k is the safe command -- the last finite u (cfg.safe_command
+ * On a fault (INPUT or OUTPUT) every u_k[i] is the safe command -- the last finite u (cfg.safe_command
  * = CLGP_SAFE_HOLD, default) or 0 (CLGP_SAFE_ZERO) -- the weights keep their last finite
  * values, learning is frozen for the rest of the run (c.frozen, nothing more is queued) and
  * c.faults counts the faulty samples. A fault never lets a non-finite number reach u_k.
@@ -57,6 +59,13 @@
 #include "clgp_real.h"
 #include "clgp_stack.h"
 
+/* Channels (inputs) of a square multi-input plant (docs/theory.md, "Multi-input plants"):
+ * every per-channel quantity (u, a, u_GP, u_rob, s, V, m_rob, the log's terms) is CLGP_NU
+ * wide; the weights w are shared. */
+#ifndef CLGP_NU
+#define CLGP_NU 1
+#endif
+
 #ifndef CLGP_PUBLISH_FENCE
 #define CLGP_PUBLISH_FENCE() ((void)0)
 #endif
@@ -83,18 +92,19 @@
 #define CLGP_SAMPLE_GP_DATA 2 /* a GP training point (x_k, y_k) */
 #define CLGP_SAMPLE_REFIT 4   /* the GP hyperparameters are due for a refit after this sample */
 
-/* The per-sample log of clgp_step (c.log), in this order. */
+/* The per-sample log of clgp_step (c.log): term j of channel i at c.log[j * CLGP_NU + i], the
+ * terms in this order (novelty, one number per sample, is written into every channel's slot). */
 #define CLGP_LOG_U 0          /* the law's command (before the actuator) */
 #define CLGP_LOG_U_FBL 1
 #define CLGP_LOG_U_SFB 2
 #define CLGP_LOG_U_REF 3
 #define CLGP_LOG_U_GP 4
 #define CLGP_LOG_U_ROB 5
-#define CLGP_LOG_S 6          /* b^T P e */
-#define CLGP_LOG_V 7          /* e^T P e */
+#define CLGP_LOG_S 6          /* b_i^T P_i e_i */
+#define CLGP_LOG_V 7          /* e_i^T P_i e_i (V is the sum over channels) */
 #define CLGP_LOG_A 8          /* the free acceleration used (measured or observed) */
 #define CLGP_LOG_GP_TARGET 9  /* gp_sign (a - w^T phi) */
-#define CLGP_LOG_NOVELTY 10   /* ||phi - phi_last||^2 / ||phi|| */
+#define CLGP_LOG_NOVELTY 10   /* ||Phi - Phi_last||_F^2 / ||Phi||_F */
 #define CLGP_LOG_M_NEXT 11    /* the robust gain of the next sample */
 #define CLGP_LOG_U_APPLIED 12 /* the u acting over this sample (after limits and delay) */
 #define CLGP_LOG_SATURATED 13 /* 1 if the acting u was limited */
@@ -130,20 +140,22 @@ typedef struct {
   long k;
   int flags;
   clgp_real x[CLGP_NX];
-  clgp_real phi[CLGP_NW]; /* the stack regressor: phi(x_k), or the integral-CL average */
-  clgp_real a;            /* the stack target: measured a_k, or the integral-CL y_k */
-  clgp_real target;       /* GP target y_k = gp_sign (a_k - w_k^T phi(x_k)) */
+  clgp_real phi[CLGP_NU * CLGP_NW]; /* the stack regressor Phi (row-major, NU x NW): Phi(x_k), or the
+                                       integral-CL average */
+  clgp_real a[CLGP_NU];      /* the stack target: measured a_k, or the integral-CL y_k */
+  clgp_real target[CLGP_NU]; /* GP targets y_k,i = gp_sign (a_k,i - [Phi(x_k) w_k]_i) */
 } clgp_sample;
 
 /* The parameters clgp_step reads (one published set). */
 typedef struct {
   clgp_real cl_M[CLGP_NW * CLGP_NW]; /* the CL step's stack matrix cl_matrix(Z^T Z), column-major */
   clgp_real Zty[CLGP_NW];
-  clgp_real phi_last[CLGP_NW];        /* last recorded regressor (novelty test) */
-  clgp_real X_gp[CLGP_NGP * CLGP_NX]; /* GP window, row-major N x n (the first n_gp rows) */
-  clgp_real alpha_gp[CLGP_NGP];
-  clgp_real ell_gp[CLGP_NX];
-  clgp_real sf2_gp;
+  clgp_real phi_last[CLGP_NU * CLGP_NW]; /* last recorded regressor (novelty test), row-major */
+  clgp_real X_gp[CLGP_NGP * CLGP_NX]; /* GP window, row-major N x n (the first n_gp rows; the
+                                         channels' windows share their inputs x_k) */
+  clgp_real alpha_gp[CLGP_NU * CLGP_NGP]; /* channel i's from i * CLGP_NGP */
+  clgp_real ell_gp[CLGP_NU * CLGP_NX];    /* channel i's from i * CLGP_NX */
+  clgp_real sf2_gp[CLGP_NU];
   int n_gp; /* 0: no GP compensation yet (before the first fit) */
 } clgp_params;
 
@@ -169,9 +181,9 @@ typedef struct {
   clgp_real tmp[CLGP_NGP];
 } clgp_refit_work;
 
-/* A compensator in the u_GP slot instead of the online window: u_gp = f(x, ctx), from
- * sample cfg.k_gp_comp on (c.u_gp_fn; NULL: the window). */
-typedef clgp_real (*clgp_u_gp_fn)(const clgp_real *x, void *ctx);
+/* A compensator in the u_GP slot instead of the online window: f(x, ctx, u_gp) writes the
+ * CLGP_NU values u_gp, from sample cfg.k_gp_comp on (c.u_gp_fn; NULL: the windows). */
+typedef void (*clgp_u_gp_fn)(const clgp_real *x, void *ctx, clgp_real *u_gp);
 
 typedef struct {
   clgp_config cfg;
@@ -180,14 +192,14 @@ typedef struct {
   volatile sig_atomic_t active;
   /* owned by clgp_step */
   clgp_real w[CLGP_NW];
-  clgp_real m_rob;
+  clgp_real m_rob[CLGP_NU];
   long k;
-  clgp_real log[CLGP_NLOG];     /* the last step's terms (CLGP_LOG_*) */
-  clgp_real phi[CLGP_NW];       /* the last step's phi(x_k) */
+  clgp_real log[CLGP_NLOG * CLGP_NU]; /* the last step's terms (CLGP_LOG_*, channel-minor) */
+  clgp_real phi[CLGP_NU * CLGP_NW];   /* the last step's Phi(x_k), column-major NU x NW */
   clgp_real x_ref[CLGP_NX];     /* the last step's reference state r, r', ..., r^(n-1) at t_k */
   clgp_real sense[CLGP_NSENSE]; /* CLGP_ACCEL_ESTIMATED: observer and integral-CL state */
-  clgp_real u_prev;             /* the u acting over the last sample */
-  clgp_real u_safe;             /* the last finite u sent (the held safe command) */
+  clgp_real u_prev[CLGP_NU];    /* the u acting over the last sample */
+  clgp_real u_safe[CLGP_NU];    /* the last finite u sent (the held safe command) */
   long saturated;            /* samples on which the acting u was limited (CLGP_ACTUATED) */
   long faults;               /* samples with a fault status */
   int frozen;                /* 1 after a fault: no more learning */
@@ -195,9 +207,10 @@ typedef struct {
   clgp_u_gp_fn u_gp_fn;
   void *u_gp_ctx;
 #if CLGP_ACTUATED
-  clgp_real u_sent; /* the last u sent (the rate limit's reference) */
+  clgp_real u_sent[CLGP_NU]; /* the last u sent (the rate limit's reference) */
 #if CLGP_DELAY > 0
-  clgp_real delay_u[CLGP_DELAY], delay_sat[CLGP_DELAY]; /* sent, not yet acting: u and its flag */
+  clgp_real delay_u[CLGP_DELAY * CLGP_NU], delay_sat[CLGP_DELAY * CLGP_NU]; /* sent, not yet acting: u and its
+                                                                            flag, slot j's at j * CLGP_NU */
 #endif
 #endif
   /* the queue: clgp_step writes q[head], clgp_learn reads q[tail] */
@@ -206,14 +219,15 @@ typedef struct {
   long dropped;
   /* owned by clgp_learn */
   clgp_stack stack;
-  clgp_window win;
+  clgp_window win[CLGP_NU]; /* one GP window per channel */
   clgp_refit_work work;
   long fits, updates, evaluations, iterations;
   int error; /* nonzero: a refit failed (see clgp_learn) */
 } clgp_controller;
 
 /* The reference: compiled in (t, the time in s) or, generated with runtime_reference,
- * r_ref = [r, r', ..., r^(n)] at the sample (CLGP_NX + 1 numbers). */
+ * r_ref = [r_i, r_i', ..., r_i^(n_i)] at the sample, channel after channel (CLGP_NX + CLGP_NU
+ * numbers). */
 #if CLGP_RUNTIME_REFERENCE
 #define CLGP_REFERENCE_ARG const clgp_real *r_ref
 #else
@@ -222,7 +236,7 @@ typedef struct {
 
 void clgp_init(clgp_controller *c, const clgp_real *w0, const clgp_real *x0);
 void clgp_init_config(clgp_controller *c, const clgp_config *cfg, const clgp_real *w0, const clgp_real *x0);
-int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, clgp_real a_meas, clgp_real *u);
+int clgp_step(clgp_controller *c, CLGP_REFERENCE_ARG, const clgp_real *x, const clgp_real *a_meas, clgp_real *u);
 int clgp_learn(clgp_controller *c);
 
 /* The pieces, also usable alone. */
@@ -240,7 +254,7 @@ clgp_real clgp_gp_lml(const clgp_window *g, const clgp_real *theta, clgp_real *g
 void clgp_set_compensator(clgp_controller *c, clgp_u_gp_fn fn, void *ctx);
 
 /* Counters and hyperparameters (see clgp_learner.c), CLGP_NSUMMARY numbers. */
-#define CLGP_NSUMMARY (11 + CLGP_NX)
+#define CLGP_NSUMMARY (11 + CLGP_NX + (CLGP_NU - 1) * (CLGP_NX + 2))
 void clgp_summary(const clgp_controller *c, clgp_real *out);
 
 /* Sizes of the structs, for a binding to check its layout against. */

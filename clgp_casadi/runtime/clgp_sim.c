@@ -5,6 +5,9 @@
 
 #include "clgp_sim.h"
 
+#define NU CLGP_NU
+#define NA (CLGP_NX + NU) /* a noise row: the states, then the channels' a */
+
 static casadi_int iw_sim[CLGP_SIM_SZ_IW];
 static casadi_real w_sim[CLGP_SIM_SZ_W];
 
@@ -31,22 +34,28 @@ static void snapshot_stack(clgp_controller *c, clgp_run *run) {
   run->stack_end[2] = s->replaced;
 }
 
-/* Row k of run->XREF from the reference Function (r^(n) too, dropped): the last row, t_K, which
- * no step evaluates (rows k < K are the steps' own x_ref). */
+/* Row k of run->XREF from the reference Function (each channel's r_i^(n_i) dropped): the last
+ * row, t_K, which no step evaluates (rows k < K are the steps' own x_ref). */
 static void record_reference(clgp_run *run, long k) {
-  clgp_real dt = CLGP_DT, t = (clgp_real)k * dt, r[CLGP_NX + 1]; /* t_k as the loop forms it */
+  static const int orders[NU] = CLGP_ORDERS;
+  clgp_real dt = CLGP_DT, t = (clgp_real)k * dt, r[NA]; /* t_k as the loop forms it */
+  int c, from = 0, to = 0;
   if (!run->XREF) return;
   if (call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r)) r[0] = NAN;
-  memcpy(run->XREF + k * CLGP_NX, r, CLGP_NX * sizeof(clgp_real));
+  for (c = 0; c < NU; ++c) {
+    memcpy(run->XREF + k * CLGP_NX + to, r + from, (size_t)orders[c] * sizeof(clgp_real));
+    to += orders[c];
+    from += orders[c] + 1;
+  }
 }
 
 int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
-  clgp_real x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u, a, ds, dt = CLGP_DT;
+  clgp_real x[CLGP_NX], xm[CLGP_NX + 1], xn[CLGP_NX], t, u[NU], a[NU], ds, dt = CLGP_DT;
 #if CLGP_RUNTIME_REFERENCE
-  clgp_real r_ref[CLGP_NX + 1];
+  clgp_real r_ref[NA];
 #endif
 #if CLGP_SIM_DELAY > 0
-  clgp_real u_line[CLGP_SIM_DELAY]; /* the plant side's delay: u sent, not yet acting (0 before t = 0) */
+  clgp_real u_line[CLGP_SIM_DELAY * NU]; /* the plant side's delay: u sent, not yet acting (0 before t = 0) */
 #endif
   clgp_u_gp_fn fn = c->u_gp_fn;
   void *ctx = c->u_gp_ctx;
@@ -69,7 +78,7 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
   if (run->W) memcpy(run->W, c->w, sizeof(c->w));
   snapshot_stack(c, run);
   for (k = 0; k < K; ++k) {
-    clgp_real u_prev = c->u_prev;
+    clgp_real u_prev[NU];
     if ((k & 1023) == 0 && run->stop) { /* asked to stop (Ctrl-C in the caller): end cleanly */
       run->status = CLGP_RUN_STOPPED;
       run->k_stop = k;
@@ -77,16 +86,19 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
     long fits = c->fits;
     clock_t c0;
+    memcpy(u_prev, c->u_prev, sizeof(u_prev));
     t = (clgp_real)k * dt;
     ds = (run->k_dist >= 0 && k >= run->k_dist) ? run->d_scale : 0.0;
-    for (i = 0; i < CLGP_NX; ++i) xm[i] = x[i] + (run->noise ? run->noise[k * (CLGP_NX + 1) + i] : 0.0);
-    if (call4(CLGP_MEASURE, x, xm, &u_prev, &t, &ds, &a)) a = NAN;
-    if (run->noise) a += run->noise[k * (CLGP_NX + 1) + CLGP_NX];
+    for (i = 0; i < CLGP_NX; ++i) xm[i] = x[i] + (run->noise ? run->noise[k * NA + i] : 0.0);
+    if (call4(CLGP_MEASURE, x, xm, u_prev, &t, &ds, a))
+      for (i = 0; i < NU; ++i) a[i] = NAN;
+    if (run->noise)
+      for (i = 0; i < NU; ++i) a[i] += run->noise[k * NA + CLGP_NX + i];
 #if CLGP_RUNTIME_REFERENCE
     call4(CLGP_REFERENCE, &t, 0, 0, 0, 0, r_ref);
-    status = clgp_step(c, r_ref, xm, a, &u);
+    status = clgp_step(c, r_ref, xm, a, u);
 #else
-    status = clgp_step(c, t, xm, a, &u);
+    status = clgp_step(c, t, xm, a, u);
 #endif
     if (run->XREF) memcpy(run->XREF + k * CLGP_NX, c->x_ref, sizeof(c->x_ref)); /* the step's x_ref(t_k) */
     if (status & (CLGP_FAULT_INPUT | CLGP_FAULT_OUTPUT)) {
@@ -97,12 +109,15 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
 #if CLGP_SIM_DELAY > 0
     { /* the device's transport delay: the u sent at sample k acts from k + CLGP_SIM_DELAY */
-      clgp_real u_now = u_line[k % CLGP_SIM_DELAY];
-      u_line[k % CLGP_SIM_DELAY] = u;
-      u = u_now;
+      clgp_real *slot = u_line + (k % CLGP_SIM_DELAY) * NU;
+      for (i = 0; i < NU; ++i) {
+        clgp_real u_now = slot[i];
+        slot[i] = u[i];
+        u[i] = u_now;
+      }
     }
 #endif
-    call4(CLGP_PLANT_STEP, x, &u, &t, &ds, 0, xn);
+    call4(CLGP_PLANT_STEP, x, u, &t, &ds, 0, xn);
     memcpy(x, xn, sizeof(x));
     if (c->tail != c->head) { /* something queued: time the learner (clock() only then) */
       c0 = clock();
@@ -116,9 +131,9 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
     }
     if (run->X) memcpy(run->X + (k + 1) * CLGP_NX, x, sizeof(x));
     if (run->W) memcpy(run->W + (k + 1) * CLGP_NW, c->w, sizeof(c->w));
-    if (run->LOG) /* column-major: each term contiguous over the run */
-      for (i = 0; i < CLGP_NLOG; ++i) run->LOG[i * K + k] = c->log[i];
-    if (run->PHI) memcpy(run->PHI + k * CLGP_NW, c->phi, sizeof(c->phi));
+    if (run->LOG) /* column-major: each term's channel contiguous over the run */
+      for (i = 0; i < CLGP_NLOG * NU; ++i) run->LOG[i * K + k] = c->log[i];
+    if (run->PHI) memcpy(run->PHI + k * NU * CLGP_NW, c->phi, sizeof(c->phi));
     if (status != 0) {
       run->status = CLGP_RUN_LEARNER;
       run->learner_error = status;

@@ -5,8 +5,8 @@
  * (t_k = k dt, zero-order hold):
  *
  *   x_meas = x_k + noise_k[0..n-1]
- *   a_k    = x_n'(t_k^-) + noise_k[n] - g(x_meas) u_(k-1)      ({plant}_measure)
- *   status = clgp_step(c, t_k, x_meas, a_k, &u_k)              (or r_ref(t_k): runtime reference)
+ *   a_k    = y^(n)(t_k^-) + noise_k[n..n+NU-1] - G(x_meas) u_(k-1)   ({plant}_measure; NU values)
+ *   status = clgp_step(c, t_k, x_meas, a_k, u_k)               (or r_ref(t_k): runtime reference)
  *   x_k+1  = RK4 of the true plant over [t_k, t_k + dt] with the acting u ({plant}_plant_step)
  *   clgp_learn(c)                                              (no learning latency)
  *
@@ -20,6 +20,11 @@
 #define CLGP_SIM_H
 
 #include "clgp_learner.h"
+
+/* The channels' orders n_i, channel i's states from sum_{j<i} n_j (one channel: n). */
+#ifndef CLGP_ORDERS
+#define CLGP_ORDERS {CLGP_NX}
+#endif
 
 #define CLGP_RUN_OK 0
 #define CLGP_RUN_LEARNER 1  /* clgp_learn failed (run->learner_error) */
@@ -41,19 +46,21 @@ typedef struct {
   clgp_real bound;         /* divergence bound on max |x_i| */
   const clgp_real *x0;     /* NX */
   const clgp_real *w0;     /* NW */
-  const clgp_real *noise;  /* K x (NX + 1), row-major, or NULL (exact sensors) */
+  const clgp_real *noise;  /* K x (NX + NU), row-major, or NULL (exact sensors): states, then a */
   /* outputs (row-major); any may be NULL */
   clgp_real *X;            /* (K + 1) x NX true states */
   clgp_real *W;            /* (K + 1) x NW weights */
-  clgp_real *LOG;          /* K x CLGP_NLOG column-major (term i of sample k at i K + k), clgp_step's log */
-  clgp_real *PHI;          /* K x NW, phi(x_meas) */
+  clgp_real *LOG;          /* K x (CLGP_NLOG NU) column-major (term i of channel c, sample k at
+                              (i NU + c) K + k), clgp_step's log */
+  clgp_real *PHI;          /* K x (NU NW), Phi(x_meas), each row column-major NU x NW */
   clgp_real *XREF;         /* (K + 1) x NX, the reference r, r', ..., r^(n-1) at t_k */
   long *ev_k;           /* stack events: sample k + 1 after which the stack changed */
   clgp_real *ev_lam;       /* ... and lambda_min, lambda_max of Z^T Z then (2 per event) */
   long ev_capacity;
   long ev_count;        /* written: events recorded (at most ev_capacity are stored) */
-  clgp_real *Z_end;        /* NSTACK x NW: the stack at the end of learning (or of the run) */
-  clgp_real *y_end;        /* NSTACK */
+  clgp_real *Z_end;        /* (NSTACK NU) x NW: the stack's rows at the end of learning (or of the
+                              run), sample-major */
+  clgp_real *y_end;        /* NSTACK NU */
   long stack_end[3];    /* size, recorded, replaced at that time */
   clgp_real refit_seconds; /* clock() time spent in clgp_learn on samples with a refit */
   clgp_real update_seconds;/* ... and on the other samples */

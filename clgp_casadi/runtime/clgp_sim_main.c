@@ -6,11 +6,13 @@
  *
  *   ./<plant>_sim [--T seconds] [--run DIR] [--help]
  *
- * stdout: one JSON object: avg_tracking_error_pct, phase_tracking_error_pct, w_final, the
- * stack and GP counts, saturated_fraction, dropped_samples, faults, controller_bytes. With
- * --run DIR the recorded run is also written as NumPy .npy files (X, W, LOG, PHI, XREF: row k =
- * sample k; EV: the stack events k, lambda_min, lambda_max; Z, Y: the stack at the end of
- * learning; float64 little-endian, float32 with --real float) and run.json (the counters), which `clgp report DIR`
+ * stdout: one JSON object: avg_tracking_error_pct (with several channels the mean of the
+ * channels'), phase_tracking_error_pct, w_final, the stack and GP counts (channel 0's
+ * window), saturated_fraction, dropped_samples, faults, controller_bytes. With --run DIR the
+ * recorded run is also written as NumPy .npy files (X, W, LOG (K x CLGP_NLOG NU, column
+ * j NU + i: term j of channel i), PHI (K x NU NW): row k = sample k; EV: the stack events k,
+ * lambda_min, lambda_max; Z, Y: the stack's rows at the end of learning, NSTACK NU of them;
+ * float64 little-endian, float32 with --real float) and run.json (the counters), which `clgp report DIR`
  * turns into exactly the JSON of `clgp simulate --json` for the same case and settings.
  * Exit status: 0 ok, 1 the learner failed, 2 bad arguments (one line on stderr: an unknown
  * argument, a missing or bad value, an unwritable --run DIR), 3 the loop diverged, 4 a fault
@@ -28,10 +30,12 @@
 #define K_MAX CLGP_SIM_K /* the compiled-in run: --T may shorten it */
 
 static clgp_controller ctl; /* static (its size is printed as controller_bytes), no malloc */
-static clgp_real X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG], PHI[K_MAX * CLGP_NW],
-    XREF[(K_MAX + 1) * CLGP_NX];
+#define NU CLGP_NU
+static clgp_real X[(K_MAX + 1) * CLGP_NX], W[(K_MAX + 1) * CLGP_NW], LOG[K_MAX * CLGP_NLOG * NU],
+    PHI[K_MAX * NU * CLGP_NW], XREF[(K_MAX + 1) * CLGP_NX];
 static long ev_k[K_MAX];
-static clgp_real ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * CLGP_NW], y_end[CLGP_NSTACK];
+static clgp_real ev_lam[2 * K_MAX], ev_rows[3 * K_MAX], Z_end[CLGP_NSTACK * NU * CLGP_NW], y_end[CLGP_NSTACK * NU];
+static const int orders[NU] = CLGP_ORDERS;
 static const clgp_real x0[CLGP_NX] = CLGP_SIM_X0;
 static const clgp_real w0[CLGP_NW] = CLGP_SIM_W0;
 static const double phase_lo[3] = CLGP_SIM_PHASE_LO;
@@ -77,9 +81,10 @@ static int write_run(const char *dir, const clgp_run *run, const clgp_real *summ
     ev_rows[3 * i + 2] = ev_lam[2 * i + 1];
   }
   if (write_npy(dir, "X", X, run->K + 1, CLGP_NX) || write_npy(dir, "W", W, run->K + 1, CLGP_NW) ||
-      write_npy_order(dir, "LOG", LOG, run->K, CLGP_NLOG, 1) || write_npy(dir, "PHI", PHI, run->K, CLGP_NW) ||
-      write_npy(dir, "XREF", XREF, run->K + 1, CLGP_NX) || write_npy(dir, "EV", ev_rows, n_ev, 3) ||
-      write_npy(dir, "Z", Z_end, CLGP_NSTACK, CLGP_NW) || write_npy(dir, "Y", y_end, CLGP_NSTACK, 1))
+      write_npy_order(dir, "LOG", LOG, run->K, CLGP_NLOG * NU, 1) ||
+      write_npy(dir, "PHI", PHI, run->K, NU * CLGP_NW) || write_npy(dir, "XREF", XREF, run->K + 1, CLGP_NX) ||
+      write_npy(dir, "EV", ev_rows, n_ev, 3) || write_npy(dir, "Z", Z_end, CLGP_NSTACK * NU, CLGP_NW) ||
+      write_npy(dir, "Y", y_end, CLGP_NSTACK * NU, 1))
     return -1;
   if (snprintf(path, sizeof(path), "%s/run.json", dir) >= (int)sizeof(path)) return -1;
   f = fopen(path, "w");
@@ -103,13 +108,13 @@ static void print_number(double v) {
 int main(int argc, char **argv) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   /* the run's bookkeeping and metrics in double whatever clgp_real is (the loop is clgp_real) */
-  double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, amp = 0.0, e_all = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
+  double T = (double)K_MAX * CLGP_DT, dt = CLGP_DT, avg = 0.0, e_ph[3] = {0.0, 0.0, 0.0};
   double t_end, wall;
   clgp_real summary[CLGP_NSUMMARY];
   clock_t c0;
   const char *run_dir = 0;
   long k, n_ph[3] = {0, 0, 0};
-  int i, ph, status;
+  int i, ph, status, ch, y0 = 0;
   clgp_run run;
   for (i = 1; i < argc; ++i) {
     if (strcmp(argv[i], "--T") == 0 && i + 1 < argc) {
@@ -130,7 +135,8 @@ int main(int argc, char **argv) {
              "saturated_fraction, dropped_samples, faults, controller_bytes.\n\n"
              "  --T seconds  run this long, in [dt, %g] (default: the whole compiled-in run)\n"
              "  --run DIR    also write the recorded run into the existing directory DIR: X, W, LOG,\n"
-             "               PHI, XREF, EV, Z, Y as .npy (float64, row k = sample k) and run.json;\n"
+             "               PHI, XREF, EV, Z, Y as .npy (float64, row k = sample k; LOG and PHI\n"
+             "               channel-minor, Z, Y the stack's rows) and run.json;\n"
              "               `clgp report .` turns it into the JSON of clgp simulate --json\n"
              "  --help       this text\n\n"
              "exit status: 0 ok, 1 the learner failed, 2 bad arguments, 3 diverged, 4 a clgp_step fault\n"
@@ -192,27 +198,35 @@ int main(int argc, char **argv) {
     return 2;
   }
   t_end = (double)run.K * dt;
-  for (k = 0; k <= run.K; ++k) { /* the tracking error in %: 100 |r - x_1| / max |r| */
-    double t = (double)k * dt, r = (double)XREF[k * CLGP_NX], e; /* r(t_k) as the loop computed it */
-    if (fabs(r) > amp) amp = fabs(r);
-    e = fabs(r - (double)X[k * CLGP_NX]);
-    e_all += e;
+  for (ch = 0; ch < NU; ++ch) { /* the tracking error in %: 100 |r_i - y_i| / max |r_i|, mean over channels */
+    double amp = 0.0, e_all = 0.0, e_c[3] = {0.0, 0.0, 0.0};
+    for (ph = 0; ph < 3; ++ph) n_ph[ph] = 0;
+    for (k = 0; k <= run.K; ++k) {
+      double t = (double)k * dt, r = (double)XREF[k * CLGP_NX + y0], e; /* r_i(t_k) as the loop computed it */
+      if (fabs(r) > amp) amp = fabs(r);
+      e = fabs(r - (double)X[k * CLGP_NX + y0]);
+      e_all += e;
+      for (ph = 0; ph < 3; ++ph)
+        if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {
+          e_c[ph] += e;
+          n_ph[ph] += 1;
+        }
+    }
+    if (amp == 0.0) amp = 1.0;
+    avg += 100.0 * e_all / (double)(run.K + 1) / amp / NU;
     for (ph = 0; ph < 3; ++ph)
-      if (t >= phase_lo[ph] - 1e-12 && (ph < 2 ? t < phase_hi[ph] - 1e-12 : t <= phase_hi[ph] + 1e-12)) {
-        e_ph[ph] += e;
-        n_ph[ph] += 1;
-      }
+      if (n_ph[ph] > 0) e_ph[ph] += 100.0 * e_c[ph] / (double)n_ph[ph] / amp / NU;
+    y0 += orders[ch];
   }
-  if (amp == 0.0) amp = 1.0;
   printf("{\"plant\": \"%s\", \"case\": \"%s\", \"T\": ", CLGP_SIM_PLANT, CLGP_SIM_CASE);
   print_number(t_end);
   printf(",\n \"avg_tracking_error_pct\": ");
-  print_number(100.0 * e_all / (double)(run.K + 1) / amp);
+  print_number(avg);
   printf(",\n \"phase_tracking_error_pct\": {");
   for (ph = 0; ph < 3; ++ph) {
     printf("%s\"%s\": ", ph ? ", " : "", phase_label[ph]);
     if (n_ph[ph] > 0 && phase_lo[ph] < t_end)
-      print_number(100.0 * e_ph[ph] / (double)n_ph[ph] / amp);
+      print_number(e_ph[ph]);
     else
       printf("null");
   }
@@ -226,7 +240,7 @@ int main(int argc, char **argv) {
   printf(", \"recorded\": %ld, \"replaced\": %ld},\n", run.stack_end[1], run.stack_end[2]);
   printf(" \"gp\": {\"fits\": %ld, \"window_updates\": %ld, \"likelihood_evaluations\": %ld, "
          "\"iterations\": %ld, \"window_size\": %d},\n",
-         ctl.fits, ctl.updates, ctl.evaluations, ctl.iterations, ctl.win.size);
+         ctl.fits, ctl.updates, ctl.evaluations, ctl.iterations, ctl.win[0].size);
   printf(" \"saturated_fraction\": ");
   print_number(run.K ? (double)ctl.saturated / (double)run.K : 0.0);
   printf(",\n \"dropped_samples\": %ld, \"faults\": %ld, \"controller_bytes\": %lu}\n", ctl.dropped, ctl.faults,

@@ -7,21 +7,23 @@
 #include "clgp_stack.h"
 
 #define NW CLGP_NW
+#define NU CLGP_NU
 #define NSTACK CLGP_NSTACK
+#define NS (NU * NW) /* numbers in one sample's regressor */
 
 /* ---- history stack (docs/theory.md, "History stack") ------------------------------------- */
 
 void clgp_stack_init(clgp_stack *s) { memset(s, 0, sizeof(*s)); }
 
-/* ||phi - phi_last||^2 / ||phi|| (CLGP_HUGE before the first point, 0 for phi = 0). */
+/* ||Phi - Phi_last||_F^2 / ||Phi||_F (CLGP_HUGE before the first sample, 0 for Phi = 0). */
 clgp_real clgp_stack_novelty(const clgp_stack *s, const clgp_real *phi) {
   clgp_real nrm = 0.0, d2 = 0.0;
   int i;
   if (!s->has_last) return CLGP_HUGE;
-  for (i = 0; i < NW; ++i) nrm += phi[i] * phi[i];
+  for (i = 0; i < NS; ++i) nrm += phi[i] * phi[i];
   nrm = CLGP_SQRT(nrm);
   if (nrm == 0.0) return 0.0;
-  for (i = 0; i < NW; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
+  for (i = 0; i < NS; ++i) d2 += (phi[i] - s->phi_last[i]) * (phi[i] - s->phi_last[i]);
   return d2 / nrm;
 }
 
@@ -61,8 +63,8 @@ clgp_real clgp_stack_lambda_max(clgp_stack *s) {
 }
 
 /* The replacement rule, deterministic and explicit about rank deficiency (docs/theory.md,
- * "History stack"). With B = Z^T Z + phi phi^T, eigenvalues below the floor delta = c m eps
- * (lambda_max(Z^T Z) + ||phi||^2) -- Weyl's bound on lambda_max(B), above every candidate's
+ * "History stack"). With B = Z^T Z + Phi^T Phi, eigenvalues below the floor delta = c m eps
+ * (lambda_max(Z^T Z) + ||Phi||_F^2) -- Weyl's bound on lambda_max(B), above every candidate's
  * Gram matrix -- are round-off: numerically zero. A Gram matrix scores (r, l): its numerical
  * rank r and its smallest eigenvalue above delta (0 at rank 0). A score beats another if its
  * rank is higher, or the rank is equal and l is larger by more than delta. The candidates
@@ -99,16 +101,21 @@ static int beats(int r1, clgp_real l1, int r0, clgp_real l0, clgp_real floor_) {
 #define SCHUR_MARGIN 1e-9
 #endif
 
-/* The eligible stored point whose replacement by phi scores best, or -1. At full numerical
- * rank the exact pre-test comes first: replacing z_j can exceed tau = lambda_min(Z^T Z) +
- * delta only if M = B - tau I > 0 and q_j = z_j^T M^-1 z_j < 1 (Schur complement), one m x m
- * Cholesky factor and one triangular solve per point; only the points it leaves (q_j below
- * 1 + a margin for round-off, usually none or a few) are scored by their eigenvalues. */
+/* The eligible stored sample whose replacement by Phi scores best, or -1. At full numerical
+ * rank the exact pre-test comes first. Replacing sample j (rows Z_j, NU x m) gives B - Z_j^T
+ * Z_j, which can exceed tau = lambda_min(Z^T Z) + delta only if M = B - tau I > 0 (the
+ * candidate is below B) and M - Z_j^T Z_j > 0, i.e. (Schur complement of the block matrix
+ * [[M, Z_j^T], [Z_j, I]]) I - Z_j M^-1 Z_j^T > 0, i.e. lambda_max(Z_j M^-1 Z_j^T) < 1. That
+ * lambda_max is at least every diagonal entry q_ji = ||L^-1 z_ji||^2 (z_ji: row i of Z_j, M =
+ * L L^T), so q_j = max_i q_ji >= 1 rules sample j out; with one channel q_j is z_j^T M^-1 z_j
+ * and the test is exact. One m x m Cholesky factor and NU triangular solves per sample; only
+ * the samples it leaves (q_j below 1 + a margin for round-off, usually none or a few) are
+ * scored by their eigenvalues. */
 static int best_replacement(clgp_stack *s, const clgp_real *phi) {
   clgp_real B[NW * NW], M[NW * NW], dinv[NW], cand[NW * NW], q[NSTACK], floor_, l0 = 0.0, lbest = 0.0, pp = 0.0;
-  int i, j, k, r, r0 = 0, rbest = -1, jbest = -1, full;
+  int i, j, k, r, c, r0 = 0, rbest = -1, jbest = -1, full;
   stack_eigen(s);
-  for (i = 0; i < NW; ++i) pp += phi[i] * phi[i];
+  for (i = 0; i < NS; ++i) pp += phi[i] * phi[i];
   floor_ = CLGP_EIG_FLOOR * NW * CLGP_EPSILON * (s->lam_max + pp);
   for (i = 0; i < NW; ++i)
     if (s->eig[i] > floor_) {
@@ -116,7 +123,11 @@ static int best_replacement(clgp_stack *s, const clgp_real *phi) {
       r0 += 1;
     }
   for (i = 0; i < NW; ++i)
-    for (j = 0; j < NW; ++j) B[i * NW + j] = s->ZtZ[i * NW + j] + phi[i] * phi[j];
+    for (j = 0; j < NW; ++j) {
+      clgp_real b = s->ZtZ[i * NW + j];
+      for (c = 0; c < NU; ++c) b += phi[c * NW + i] * phi[c * NW + j];
+      B[i * NW + j] = b;
+    }
   full = r0 == NW;
   if (full) {
     clgp_real tau = l0 + floor_, qmin = CLGP_HUGE;
@@ -124,27 +135,34 @@ static int best_replacement(clgp_stack *s, const clgp_real *phi) {
       for (j = 0; j < NW; ++j) M[i * NW + j] = B[i * NW + j] - (i == j ? tau : 0.0);
     if (clgp_chol(M, NW, NW) != 0) return -1;
     for (i = 0; i < NW; ++i) dinv[i] = 1.0 / M[i * NW + i];
-    for (r = 0; r < NSTACK; ++r) { /* q_r = ||L^-1 z_r||^2, forward substitution */
-      const clgp_real *z = s->Z + r * NW;
-      clgp_real v[NW], qr = 0.0;
-      for (i = 0; i < NW; ++i) {
-        clgp_real acc = z[i];
-        for (k = 0; k < i; ++k) acc -= M[i * NW + k] * v[k];
-        v[i] = acc * dinv[i];
-        qr += v[i] * v[i];
+    for (r = 0; r < NSTACK; ++r) { /* q_r = max_c ||L^-1 z_rc||^2, forward substitution */
+      q[r] = 0.0;
+      for (c = 0; c < NU; ++c) {
+        const clgp_real *z = s->Z + (r * NU + c) * NW;
+        clgp_real v[NW], qr = 0.0;
+        for (i = 0; i < NW; ++i) {
+          clgp_real acc = z[i];
+          for (k = 0; k < i; ++k) acc -= M[i * NW + k] * v[k];
+          v[i] = acc * dinv[i];
+          qr += v[i] * v[i];
+        }
+        if (c == 0 || qr > q[r]) q[r] = qr;
       }
-      q[r] = qr;
-      if (qr < qmin) qmin = qr;
+      if (q[r] < qmin) qmin = q[r];
     }
     if (qmin >= 1.0 + SCHUR_MARGIN) return -1;
   }
   for (r = 0; r < NSTACK; ++r) {
-    const clgp_real *z = s->Z + r * NW;
+    const clgp_real *z = s->Z + r * NS;
     clgp_real l;
     int rk;
     if (full && q[r] >= 1.0 + SCHUR_MARGIN) continue; /* cannot beat the current stack */
     for (i = 0; i < NW; ++i)
-      for (j = 0; j < NW; ++j) cand[i * NW + j] = B[i * NW + j] - z[i] * z[j];
+      for (j = 0; j < NW; ++j) {
+        clgp_real b = B[i * NW + j];
+        for (c = 0; c < NU; ++c) b -= z[c * NW + i] * z[c * NW + j];
+        cand[i * NW + j] = b;
+      }
     score(cand, floor_, &rk, &l);
     if (!beats(rk, l, r0, l0, floor_)) continue;
     if (jbest < 0 || beats(rk, l, rbest, lbest, floor_)) {
@@ -156,32 +174,33 @@ static int best_replacement(clgp_stack *s, const clgp_real *phi) {
   return jbest;
 }
 
-/* Record (phi, y) if novel and useful; 1 if the stack changed. */
-int clgp_stack_consider(clgp_stack *s, const clgp_real *phi, clgp_real y, clgp_real eps_rec) {
-  int i, j, r;
+/* Record (Phi, y) if novel and useful; 1 if the stack changed. */
+int clgp_stack_consider(clgp_stack *s, const clgp_real *phi, const clgp_real *y, clgp_real eps_rec) {
+  int i, j, r, rows;
   if (clgp_stack_novelty(s, phi) < eps_rec) return 0;
   if (s->size < NSTACK) {
-    memcpy(s->Z + s->size * NW, phi, sizeof(clgp_real) * NW);
-    s->y[s->size] = y;
+    memcpy(s->Z + s->size * NS, phi, sizeof(clgp_real) * NS);
+    memcpy(s->y + s->size * NU, y, sizeof(clgp_real) * NU);
     s->size += 1;
   } else {
     r = best_replacement(s, phi);
     if (r < 0) return 0;
-    memcpy(s->Z + r * NW, phi, sizeof(clgp_real) * NW);
-    s->y[r] = y;
+    memcpy(s->Z + r * NS, phi, sizeof(clgp_real) * NS);
+    memcpy(s->y + r * NU, y, sizeof(clgp_real) * NU);
     s->replaced += 1;
   }
-  memcpy(s->phi_last, phi, sizeof(clgp_real) * NW);
+  memcpy(s->phi_last, phi, sizeof(clgp_real) * NS);
   s->has_last = 1;
   s->recorded += 1;
+  rows = s->size * NU; /* Z^T Z and Z^T y over every stored row */
   for (i = 0; i < NW; ++i) {
     clgp_real b = 0.0;
     for (j = 0; j < NW; ++j) {
       clgp_real a = 0.0;
-      for (r = 0; r < s->size; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
+      for (r = 0; r < rows; ++r) a += s->Z[r * NW + i] * s->Z[r * NW + j];
       s->ZtZ[i * NW + j] = a;
     }
-    for (r = 0; r < s->size; ++r) b += s->Z[r * NW + i] * s->y[r];
+    for (r = 0; r < rows; ++r) b += s->Z[r * NW + i] * s->y[r];
     s->Zty[i] = b;
   }
   s->lam_valid = 0;

@@ -169,7 +169,9 @@ class Structure:
     ``functions`` are the generated Functions by component (``step_record``, ``cl_matrix``,
     ...); ``sim_functions`` those of the closed loop (``plant_step``, ``measure``, ``reference``),
     empty when the project has no simulation; ``real`` the C type of every number
-    (``clgp_real`` of ``clgp_real.h`` and ``casadi_real``: double, or float).
+    (``clgp_real`` of ``clgp_real.h`` and ``casadi_real``: double, or float); ``nu`` the
+    channels (inputs) of a square multi-input plant and ``orders`` their relative degrees
+    n_i (sum n; empty: one channel of order n).
     """
 
     prefix: str
@@ -186,6 +188,28 @@ class Structure:
     functions: Mapping[str, ca.Function]
     sim_functions: Mapping[str, ca.Function]
     real: str = "double"
+    nu: int = 1
+    orders: tuple[int, ...] = ()
+
+
+def channels_of(functions: Mapping[str, ca.Function], order: int | Sequence[int]) -> tuple[int, tuple[int, ...]]:
+    """The channels of a law: nu = len(u_k) of its generated step and the channels' orders.
+
+    Parameters
+    ----------
+    functions : mapping of str to casadi.Function
+        The generated Functions (``step_record``'s first output is u, one entry per channel).
+    order : int or sequence of int
+        The plant's order (an int: one channel) or the channels' relative degrees n_i.
+
+    Returns
+    -------
+    tuple of int and tuple of int
+        ``nu`` and the orders n_i (empty when they do not name nu channels: one of order n).
+    """
+    nu = int(functions["step_record"].numel_out(0))
+    orders = tuple(int(o) for o in order) if isinstance(order, (tuple, list)) else (int(order),)
+    return nu, orders if len(orders) == nu else ()
 
 
 def _work_sizes(fns: Sequence[ca.Function]) -> dict[str, int]:
@@ -255,12 +279,14 @@ def config_header(st: Structure, default: Mapping[str, float | int | list], head
         *[f'#include "{h}"' for h in headers], "",
         f"#define CLGP_NX {st.n}  /* state dimension n */",
         f"#define CLGP_NW {st.m}  /* regressor length m */",
+        f"#define CLGP_NU {st.nu}  /* channels (inputs) */",
+        f"#define CLGP_ORDERS {{{', '.join(str(o) for o in (st.orders or (st.n,)))}}}  /* each channel's order n_i */",
         f"#define CLGP_NGP {st.gp_points}  /* GP window N */",
         f"#define CLGP_NSTACK {st.stack_capacity}  /* history-stack capacity p */",
         f"#define CLGP_QUEUE {QUEUE}  /* samples queued from clgp_step to clgp_learn */",
         f"#define CLGP_DT {_c(st.dt)}  /* sample time (s) */",
         f"#define CLGP_REAL_FLOAT {int(st.real == 'float')}  /* 1: clgp_real is float (clgp_real.h) */",
-        f"#define CLGP_RUNTIME_REFERENCE {int(st.runtime_reference)}  /* 1: clgp_step takes r_ref[n + 1], not t */",
+        f"#define CLGP_RUNTIME_REFERENCE {int(st.runtime_reference)}  /* 1: clgp_step takes r_ref[n + nu], not t */",
         f"#define CLGP_ACCEL_ESTIMATED {int(st.accel_estimated)}  /* 1: no x_n' sensor: observer + integral CL */",
         f"#define CLGP_NSENSE {max(n_sense, 1)}  /* observer and integral-CL state */",
         f"#define CLGP_ACTUATED {int(st.actuated)}  /* 1: clgp_step limits u, pauses CL if saturated */",

@@ -24,6 +24,12 @@ def _struct(name: str, fields: list[tuple[str, type]]) -> type[ctypes.Structure]
     return type(name, (ctypes.Structure,), {"_fields_": fields})
 
 
+def _per_channel(nu: int, size: int = 1) -> type:
+    """``clgp_real x[size * CLGP_NU]``: a plain double for one channel (the one-channel mirror
+    reads as before: ``c.u_prev`` is a float), else an array (same bytes either way)."""
+    return _D if nu * size == 1 else _D * (nu * size)
+
+
 def config_type(n: int) -> type[ctypes.Structure]:
     """``clgp_config`` for n states (:data:`~clgp_casadi.runtime.config.CONFIG_FIELDS`).
 
@@ -41,23 +47,26 @@ def config_type(n: int) -> type[ctypes.Structure]:
                                    for name, ctype in CONFIG_FIELDS])
 
 
-def stack_type(m: int, p: int) -> type[ctypes.Structure]:
-    """``clgp_stack``: p points of m regressors, Z^T Z, Z^T y, the spectrum and the counters.
+def stack_type(m: int, p: int, nu: int = 1) -> type[ctypes.Structure]:
+    """``clgp_stack``: p samples of nu x m regressors, Z^T Z, Z^T y, the spectrum and the counters.
 
     Parameters
     ----------
     m : int
         Regressor length.
     p : int
-        Capacity.
+        Capacity (samples).
+    nu : int, optional
+        Rows per sample (channels; default 1).
 
     Returns
     -------
     type
         A ``ctypes.Structure`` subclass.
     """
-    return _struct("clgp_stack", [("Z", _D * (p * m)), ("y", _D * p), ("size", _I), ("ZtZ", _D * (m * m)),
-                                  ("Zty", _D * m), ("phi_last", _D * m), ("has_last", _I), ("eig", _D * m),
+    return _struct("clgp_stack", [("Z", _D * (p * nu * m)), ("y", _D * (p * nu)), ("size", _I),
+                                  ("ZtZ", _D * (m * m)), ("Zty", _D * m), ("phi_last", _D * (nu * m)),
+                                  ("has_last", _I), ("eig", _D * m),
                                   ("lam_min", _D), ("lam_max", _D), ("lam_valid", _I), ("recorded", _L),
                                   ("replaced", _L)])
 
@@ -105,7 +114,9 @@ def controller_type(st: Structure) -> type[ctypes.Structure]:
     The layout follows the header's declarations: ``cfg``, ``par[2]``, ``active``, the
     step's state (``w``, ``m_rob``, ``k``, ``log``, ``phi``, ``x_ref``, ``sense``, ``u_prev``,
     ...), the actuator's (with ``CLGP_ACTUATED``), the queue, ``stack``, ``win``, ``work`` and
-    the learner's counters.
+    the learner's counters. The per-channel fields (``m_rob``, ``u_prev``, ...) are one
+    double with one channel and ``st.nu`` doubles else; ``win`` is one window per channel
+    (a plain struct with one).
 
     Parameters
     ----------
@@ -117,25 +128,27 @@ def controller_type(st: Structure) -> type[ctypes.Structure]:
     type
         A ``ctypes.Structure`` subclass.
     """
-    n, m, N, p = st.n, st.m, st.gp_points, st.stack_capacity
+    n, m, N, p, nu = st.n, st.m, st.gp_points, st.stack_capacity, st.nu
     n_sense = 2 + IntegralCLState(m, st.icl_samples).size if st.accel_estimated else 0
-    sample = _struct("clgp_sample", [("k", _L), ("flags", _I), ("x", _D * n), ("phi", _D * m), ("a", _D),
-                                     ("target", _D)])
-    params = _struct("clgp_params", [("cl_M", _D * (m * m)), ("Zty", _D * m), ("phi_last", _D * m),
-                                     ("X_gp", _D * (N * n)), ("alpha_gp", _D * N), ("ell_gp", _D * n),
-                                     ("sf2_gp", _D), ("n_gp", _I)])
+    ch = _per_channel
+    sample = _struct("clgp_sample", [("k", _L), ("flags", _I), ("x", _D * n), ("phi", _D * (nu * m)),
+                                     ("a", ch(nu)), ("target", ch(nu))])
+    params = _struct("clgp_params", [("cl_M", _D * (m * m)), ("Zty", _D * m), ("phi_last", _D * (nu * m)),
+                                     ("X_gp", _D * (N * n)), ("alpha_gp", _D * (nu * N)), ("ell_gp", _D * (nu * n)),
+                                     ("sf2_gp", ch(nu)), ("n_gp", _I)])
     fields: list[tuple[str, type]] = [
-        ("cfg", config_type(n)), ("par", params * 2), ("active", _I), ("w", _D * m), ("m_rob", _D), ("k", _L),
-        ("log", _D * len(LOG_FIELDS)), ("phi", _D * m), ("x_ref", _D * n), ("sense", _D * max(n_sense, 1)),
-        ("u_prev", _D), ("u_safe", _D), ("saturated", _L), ("faults", _L), ("frozen", _I), ("fault_what", _I),
-        ("u_gp_fn", _VP), ("u_gp_ctx", _VP),
+        ("cfg", config_type(n)), ("par", params * 2), ("active", _I), ("w", _D * m), ("m_rob", ch(nu)), ("k", _L),
+        ("log", _D * (len(LOG_FIELDS) * nu)), ("phi", _D * (nu * m)), ("x_ref", _D * n),
+        ("sense", _D * max(n_sense, 1)), ("u_prev", ch(nu)), ("u_safe", ch(nu)), ("saturated", _L), ("faults", _L),
+        ("frozen", _I), ("fault_what", _I), ("u_gp_fn", _VP), ("u_gp_ctx", _VP),
     ]
     if st.actuated:
-        fields.append(("u_sent", _D))
+        fields.append(("u_sent", ch(nu)))
         if st.delay > 0:
-            fields += [("delay_u", _D * st.delay), ("delay_sat", _D * st.delay)]
-    fields += [("q", sample * QUEUE), ("head", _I), ("tail", _I), ("dropped", _L), ("stack", stack_type(m, p)),
-               ("win", window_type(n, N)), ("work", work_type(N)), ("fits", _L), ("updates", _L),
+            fields += [("delay_u", _D * (st.delay * nu)), ("delay_sat", _D * (st.delay * nu))]
+    win = window_type(n, N)
+    fields += [("q", sample * QUEUE), ("head", _I), ("tail", _I), ("dropped", _L), ("stack", stack_type(m, p, nu)),
+               ("win", win if nu == 1 else win * nu), ("work", work_type(N)), ("fits", _L), ("updates", _L),
                ("evaluations", _L), ("iterations", _L), ("error", _I)]
     return _struct("clgp_controller", fields)
 

@@ -20,7 +20,7 @@ import casadi as ca
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.jit import default_cache_dir
 from clgp_casadi.runtime.binding import RuntimeLibrary, runtime_library
-from clgp_casadi.runtime.config import Structure
+from clgp_casadi.runtime.config import Structure, channels_of
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions
 from clgp_casadi.sampling import samples
 from clgp_casadi.settings import SimulationSettings
@@ -47,15 +47,19 @@ def structure_of(cl: ControlLaw, settings: SimulationSettings, *, runtime_refere
     Returns
     -------
     Structure
-        Sizes, structure flags and the generated Functions.
+        Sizes, structure flags and the generated Functions; the channels ``nu`` are the
+        length of the generated step's command (``step_record``'s first output), the
+        orders those of ``cl.plant.order`` (an int: one channel).
     """
     s = settings
+    functions = runtime_functions(cl, s.dt, s.sensors, s.actuator, runtime_reference)
+    nu, orders = channels_of(functions, cl.plant.order)
     return Structure(
         prefix=cl.plant.name, n=cl.n, m=cl.m, gp_points=s.gp.window, stack_capacity=s.stack.capacity, dt=s.dt,
         accel_estimated=s.sensors.accel == "estimated", icl_samples=samples(s.sensors.icl_window, s.dt),
         actuated=not s.actuator.ideal, delay=int(s.actuator.delay), runtime_reference=runtime_reference,
-        functions=runtime_functions(cl, s.dt, s.sensors, s.actuator, runtime_reference),
-        sim_functions=plant_functions(cl, s.dt, s.substeps) if with_plant else {},
+        functions=functions, sim_functions=plant_functions(cl, s.dt, s.substeps) if with_plant else {},
+        nu=nu, orders=orders,
     )
 
 

@@ -30,20 +30,22 @@ _STACK_LIBS: dict[Path, ctypes.CDLL] = {}
 _STACK_LOCK = threading.Lock()
 
 
-def stack_library(m: int, p: int, directory: Path | None = None) -> ctypes.CDLL:
-    """The history stack alone (``clgp_stack.c``, ``clgp_linalg.c``) for m weights and p points.
+def stack_library(m: int, p: int, directory: Path | None = None, nu: int = 1) -> ctypes.CDLL:
+    """The history stack alone (``clgp_stack.c``, ``clgp_linalg.c``) for m weights and p samples.
 
-    Plant-independent: only the sizes are compiled in (a config header of two macros), so
-    one small library per (m, p) serves every plant; cached by content like the runtime.
+    Plant-independent: only the sizes are compiled in (a config header of three macros), so
+    one small library per (m, p, nu) serves every plant; cached by content like the runtime.
 
     Parameters
     ----------
     m : int
         Regressor length.
     p : int
-        Stack capacity.
+        Stack capacity (samples).
     directory : Path, optional
         Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+    nu : int, optional
+        Rows per sample (channels; default 1).
 
     Returns
     -------
@@ -51,11 +53,12 @@ def stack_library(m: int, p: int, directory: Path | None = None) -> ctypes.CDLL:
         The loaded library.
     """
     config = (f"/* the history stack's sizes */\n#ifndef CLGP_LEARNER_CONFIG_H\n#define CLGP_LEARNER_CONFIG_H\n"
-              f"#define CLGP_NW {int(m)}\n#define CLGP_NSTACK {int(p)}\n#endif\n")
+              f"#define CLGP_NW {int(m)}\n#define CLGP_NSTACK {int(p)}\n"
+              + (f"#define CLGP_NU {int(nu)}\n" if nu != 1 else "") + "#endif\n")
     files = {"clgp_learner_config.h": config.encode()}
     for name in ("clgp_real.h", "clgp_linalg.h", "clgp_linalg.c", "clgp_stack.h", "clgp_stack.c"):
         files[name] = runtime_source(name).encode()
-    path = compile_sources(files, ["clgp_linalg.c", "clgp_stack.c"], f"clgp_stack_{int(m)}_{int(p)}",
+    path = compile_sources(files, ["clgp_linalg.c", "clgp_stack.c"], f"clgp_stack_{int(m)}_{int(p)}_{int(nu)}",
                            directory or default_cache_dir() / "runtime")
     with _STACK_LOCK:
         if path not in _STACK_LIBS:
@@ -64,31 +67,31 @@ def stack_library(m: int, p: int, directory: Path | None = None) -> ctypes.CDLL:
 
 
 class CStack:
-    """A ``clgp_stack`` (p points of m regressors) and its routines.
+    """A ``clgp_stack`` (p samples of nu x m regressors) and its routines.
 
     ``CStack(m, p)`` uses :func:`stack_library`; ``CStack(m, p, lib)`` a loaded runtime
-    library of those sizes.
+    library of those sizes; ``nu`` rows per sample (channels, default 1).
     """
 
-    def __init__(self, m: int, p: int, lib: ctypes.CDLL | None = None) -> None:
-        self._T = stack_type(m, p)
-        self.lib = lib if lib is not None else stack_library(m, p)
+    def __init__(self, m: int, p: int, lib: ctypes.CDLL | None = None, nu: int = 1) -> None:
+        self._T = stack_type(m, p, nu)
+        self.lib = lib if lib is not None else stack_library(m, p, nu=nu)
         check_size(self.lib, "stack", self._T)
-        self.m, self.p = m, p
+        self.m, self.p, self.nu = m, p, nu
         self.s = self._T()
         self.lib.clgp_stack_init(ctypes.byref(self.s))
         for f in ("clgp_stack_lambda_min", "clgp_stack_lambda_max", "clgp_stack_novelty"):
             getattr(self.lib, f).restype = _D
 
-    def consider(self, phi: np.ndarray, y: float, eps_rec: float) -> bool:
-        """``clgp_stack_consider``: record (phi, y) if novel and useful; True if the stack changed.
+    def consider(self, phi: np.ndarray, y: float | np.ndarray, eps_rec: float) -> bool:
+        """``clgp_stack_consider``: record (Phi, y) if novel and useful; True if the stack changed.
 
         Parameters
         ----------
         phi : numpy.ndarray
-            The regressor (m).
-        y : float
-            Its target.
+            The regressor Phi (nu x m; m with one channel).
+        y : float or numpy.ndarray
+            Its targets (nu).
         eps_rec : float
             The novelty threshold.
 
@@ -97,19 +100,20 @@ class CStack:
         bool
             True if the point was appended or replaced one.
         """
-        v = np.ascontiguousarray(phi, dtype=float)
-        return bool(self.lib.clgp_stack_consider(ctypes.byref(self.s), v.ctypes.data_as(_P(_D)), _D(y),
-                                                 _D(eps_rec)))
+        v = np.ascontiguousarray(np.reshape(phi, (self.nu * self.m,)), dtype=float)
+        t = np.ascontiguousarray(np.reshape(y, (self.nu,)), dtype=float)
+        return bool(self.lib.clgp_stack_consider(ctypes.byref(self.s), v.ctypes.data_as(_P(_D)),
+                                                 t.ctypes.data_as(_P(_D)), _D(eps_rec)))
 
     @property
     def Z(self) -> np.ndarray:
-        """The stored regressors, size x m."""
-        return np.array(self.s.Z).reshape(self.p, self.m)[: self.s.size]
+        """The stored rows, size nu x m (sample-major)."""
+        return np.array(self.s.Z).reshape(self.p * self.nu, self.m)[: self.s.size * self.nu]
 
     @property
     def y(self) -> np.ndarray:
-        """The stored targets."""
-        return np.array(self.s.y)[: self.s.size]
+        """The stored targets (size nu)."""
+        return np.array(self.s.y)[: self.s.size * self.nu]
 
     def lambda_min(self) -> float:
         """``clgp_stack_lambda_min``: lambda_min(Z^T Z) (Jacobi), clipped at 0."""

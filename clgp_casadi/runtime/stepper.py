@@ -50,7 +50,7 @@ class StepperLibrary:
 def _declare(lib: ctypes.CDLL, st: Structure) -> None:
     P = ctypes.POINTER
     first = P(_D) if st.runtime_reference else _D
-    lib.clgp_step.argtypes = [_VP, first, P(_D), _D, P(_D)]
+    lib.clgp_step.argtypes = [_VP, first, P(_D), P(_D), P(_D)]  # a and u: nu values each
     lib.clgp_step.restype = _I
     lib.clgp_learn.argtypes = [_VP]
     lib.clgp_learn.restype = _I

@@ -6,6 +6,10 @@
  * arm-none-eabi-size reports for this image. CLGP_CPU_HZ is the core clock (-DCLGP_CPU_HZ=). */
 #include "clgp_learner.h"
 
+#if CLGP_NU != 1
+#error "the firmware reads one channel (clgp_a_meas, clgp_u_cmd); clgp codegen refuses --target for a multi-input plant"
+#endif
+
 #ifndef CLGP_CPU_HZ
 #define CLGP_CPU_HZ 25000000UL /* the MPS2 boards' clock */
 #endif
@@ -24,7 +28,7 @@ volatile clgp_real clgp_r_ref[CLGP_NX + 1];
 void SysTick_Handler(void);
 
 void SysTick_Handler(void) {
-  clgp_real x[CLGP_NX], u = 0.0;
+  clgp_real x[CLGP_NX], a = clgp_a_meas, u = 0.0;
   int i;
 #if CLGP_RUNTIME_REFERENCE
   clgp_real r[CLGP_NX + 1];
@@ -33,7 +37,7 @@ void SysTick_Handler(void) {
   clgp_real r = (clgp_real)ctl.k * CLGP_DT;
 #endif
   for (i = 0; i < CLGP_NX; ++i) x[i] = clgp_x_meas[i];
-  clgp_status = clgp_step(&ctl, r, x, clgp_a_meas, &u);
+  clgp_status = clgp_step(&ctl, r, x, &a, &u);
   clgp_u_cmd = u;
 }
 

@@ -21,6 +21,10 @@
 #include "clgp_fmi.h"
 #include "clgp_learner.h"
 
+#if CLGP_NU != 1
+#error "the controller FMU has one input channel (a, u); clgp codegen refuses --fmu for a multi-input plant"
+#endif
+
 #define VR_A CLGP_NX
 #define VR_U (CLGP_NX + 1)
 #define VR_W (CLGP_NX + 2)
@@ -66,9 +70,9 @@ static void step(model *m, double t) {
   arg[0] = &t;
   res[0] = r_ref;
   CLGP_REFERENCE(arg, res, iw_ref, w_ref, 0);
-  m->status = clgp_step(&m->c, r_ref, m->x, m->a, &m->u);
+  m->status = clgp_step(&m->c, r_ref, m->x, &m->a, &m->u);
 #else
-  m->status = clgp_step(&m->c, t, m->x, m->a, &m->u);
+  m->status = clgp_step(&m->c, t, m->x, &m->a, &m->u);
 #endif
   m->stepped = 1;
 }
