@@ -99,7 +99,8 @@ def stepper_library(st: Structure, directory: Path | None = None) -> StepperLibr
     _declare(lib, st)
     ctl, cfg = controller_type(st), config_type(st.n)
     names = {f[0]: f[1] for f in ctl._fields_}
-    for what, struct in (("controller", ctl), ("config", cfg), ("window", names["win"]), ("work", names["work"]),
+    win = getattr(names["win"], "_type_", names["win"])  # one window per channel: an array of them
+    for what, struct in (("controller", ctl), ("config", cfg), ("window", win), ("work", names["work"]),
                          ("stack", names["stack"])):
         check_size(lib, what, struct)
     text = "".join(runtime_source(f) for f in RUNTIME_FILES if f != "clgp_sim_main.c")

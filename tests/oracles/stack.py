@@ -2,7 +2,9 @@
 
 Kept in the tests only (the package runs the C stack); the same rule -- novelty test,
 append, the replacement that most raises lambda_min(Z^T Z) with the exact Schur pre-test --
-written with numpy/scipy, so each C routine is checked against it.
+written with numpy/scipy, so each C routine is checked against it. A sample is a regressor
+phi (m) with a target y, or, with ``nu`` channels, a matrix Phi (nu x m) with targets y (nu):
+its rows are stacked into Z (docs/theory.md, "Multi-input plants").
 """
 from __future__ import annotations
 
@@ -21,11 +23,11 @@ class HistoryStack:
     if any does.  ``ZtZ`` and ``Zty`` are kept current for :func:`cl_update`.
     """
 
-    def __init__(self, m: int, settings: StackSettings = StackSettings()) -> None:
+    def __init__(self, m: int, settings: StackSettings = StackSettings(), nu: int = 1) -> None:
         self.settings = settings
-        self.m = m
-        self.Z = np.zeros((settings.capacity, m))
-        self.y = np.zeros(settings.capacity)
+        self.m, self.nu = m, nu
+        self.Z = np.zeros((settings.capacity * nu, m))  # sample j's rows from row j nu
+        self.y = np.zeros(settings.capacity * nu)
         self.size = 0
         self.ZtZ = np.zeros((m, m))
         self.Zty = np.zeros(m)
@@ -50,7 +52,8 @@ class HistoryStack:
         """
         if self.phi_last is None:
             return float("inf")
-        norm = float(np.linalg.norm(phi))
+        phi = np.ravel(phi)
+        norm = float(np.linalg.norm(phi))  # Frobenius for a matrix sample
         if norm == 0.0:
             return 0.0
         d = phi - self.phi_last
@@ -78,23 +81,24 @@ class HistoryStack:
         """
         if self.novelty(phi) < self.settings.eps_rec:
             return False
-        p = self.settings.capacity
+        p, nu = self.settings.capacity, self.nu
+        rows, ys = np.reshape(phi, (nu, self.m)), np.reshape(y, (nu,))
         if self.size < p:
-            self.Z[self.size] = phi
-            self.y[self.size] = y
+            j = self.size
             self.size += 1
         else:
-            j = self._best_replacement(phi)
-            if j is None:
+            jr = self._best_replacement(rows)
+            if jr is None:
                 return False
-            self.Z[j] = phi
-            self.y[j] = y
+            j = jr
             self.replaced += 1
-        self.phi_last = np.array(phi, dtype=float)
+        self.Z[j * nu:(j + 1) * nu] = rows
+        self.y[j * nu:(j + 1) * nu] = ys
+        self.phi_last = np.array(rows, dtype=float).ravel()
         self.recorded += 1
-        Z = self.Z[: self.size]
+        Z = self.Z[: self.size * nu]
         self.ZtZ = Z.T @ Z
-        self.Zty = Z.T @ self.y[: self.size]
+        self.Zty = Z.T @ self.y[: self.size * nu]
         self._eig_cache = None
         return True
 
@@ -109,10 +113,11 @@ class HistoryStack:
         rank the exact Schur pre-test (``M = B - (lambda_min + delta) I > 0`` and
         ``z_j^T M^-1 z_j < 1``) rules candidates out first.
         """
-        m = self.m
-        base = self.ZtZ + np.outer(phi, phi)
+        m, nu = self.m, self.nu
+        rows = np.reshape(phi, (nu, m))
+        base = self.ZtZ + rows.T @ rows
         lam = np.linalg.eigvalsh(self.ZtZ) if self.size else np.zeros(m)
-        floor = 64.0 * m * np.finfo(float).eps * (max(float(lam[-1]), 0.0) + float(phi @ phi))
+        floor = 64.0 * m * np.finfo(float).eps * (max(float(lam[-1]), 0.0) + float(np.sum(rows * rows)))
 
         def score(ev: np.ndarray) -> tuple[int, float]:
             above = np.sort(ev[ev > floor])
@@ -129,12 +134,16 @@ class HistoryStack:
             if info != 0:
                 return None  # M is not positive definite: no replacement can beat tau
             V, _ = sla.lapack.dtrtrs(L, self.Z.T, lower=1)
-            q = np.einsum("ij,ij->j", V, V)
+            # replacing sample j can beat tau only if I - Z_j M^-1 Z_j^T > 0 (Schur complement):
+            # lambda_max of Q_j = (L^-1 Z_j^T)^T (L^-1 Z_j^T) below 1 (one channel: z_j^T M^-1 z_j)
+            q = [float(np.linalg.eigvalsh(V[:, j * nu:(j + 1) * nu].T @ V[:, j * nu:(j + 1) * nu])[-1])
+                 for j in candidates]
             candidates = [j for j in candidates if q[j] < 1.0 + 1e-9]
         best: tuple[int, float] | None = None
         jbest = -1
         for j in candidates:
-            s = score(np.linalg.eigvalsh(base - np.outer(self.Z[j], self.Z[j])))
+            Zj = self.Z[j * nu:(j + 1) * nu]
+            s = score(np.linalg.eigvalsh(base - Zj.T @ Zj))
             if not beats(s, current):
                 continue
             if best is None or beats(s, best):
@@ -162,7 +171,7 @@ class HistoryStack:
         """Numerical rank of Z (the rank condition needs rank = m)."""
         if self.size == 0:
             return 0
-        return int(np.linalg.matrix_rank(self.Z[: self.size]))
+        return int(np.linalg.matrix_rank(self.Z[: self.size * self.nu]))
 
     def time_constant(self, gamma: float) -> float:
         """Expected parameter time constant 1 / (Gamma_W lambda_min) in seconds (inf if rank-deficient).
