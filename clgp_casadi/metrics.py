@@ -124,14 +124,15 @@ def load_run(directory: Path) -> RunArrays:
         meta = json.loads((d / "run.json").read_text())
     except (OSError, ValueError) as exc:
         raise ClgpError("run", f"cannot read the run in {d}: {exc}") from None
-    summary = summary_of(list(meta["summary"]), a["X"].shape[1])
+    nu = max(int(a["LOG"].shape[1]) // len(LOG_FIELDS), 1)  # the channels: LOG has CLGP_NLOG columns per channel
+    summary = summary_of(list(meta["summary"]), a["X"].shape[1], nu)
     ev = a["EV"].reshape(-1, 3)
     return RunArrays(X=a["X"], W=a["W"], LOG=a["LOG"], PHI=a["PHI"], XREF=a["XREF"], events_k=ev[:, 0].astype(int),
                      events_lambda=ev[:, 1:], Z_end=a["Z"], y_end=a["Y"].ravel(),
                      stack_end=tuple(int(v) for v in meta["stack_end"]),  # type: ignore[arg-type]
                      summary=summary, refit_seconds=float(meta["refit_seconds"]),
                      update_seconds=float(meta["update_seconds"]), status=int(meta["status"]),
-                     k_stop=int(meta["k_stop"]), fault="", wall_s=float(meta.get("wall_s", 0.0)))
+                     k_stop=int(meta["k_stop"]), fault="", wall_s=float(meta.get("wall_s", 0.0)), nu=nu)
 
 
 def _raise_stopped(run: RunArrays, monitor: LearningMonitor, noisy: bool, dt: float,

@@ -381,3 +381,34 @@ def test_float_build_runs(tmp_path: Path, lib: RuntimeLibrary) -> None:
     pct = [100 * np.mean(np.abs(R[:, j] - X[:, j])) / np.max(np.abs(R[:, j])) for j in (0, 2)]
     assert out["avg_tracking_error_pct"] == pytest.approx(np.mean(pct), rel=1e-2)  # float: 1 %
     assert json.loads((run_dir / "run.json").read_text())["summary"].__len__() == summary_size(NX, NU)
+
+
+def test_compensator_writes_every_channel(lib: RuntimeLibrary) -> None:
+    """A Python compensator in the u_GP slot gives NU values: each channel's u_GP from k_gp_comp on."""
+    cfg = config(fixed=True)
+    seen: list[np.ndarray] = []
+
+    def comp(x: np.ndarray) -> np.ndarray:
+        seen.append(x)
+        return np.array([0.01 * x[0], -0.02 * x[2]])
+
+    run = lib.run(cfg, K=300, x0=X0, w0=W0, d_scale=1.0, k_dist=-1, bound=50.0, compensator=comp)
+    u_gp = log_term(run.LOG, "u_gp")
+    k0 = int(cfg["k_gp_comp"])
+    assert np.all(u_gp[:k0] == 0.0)
+    # the C loop feeds x_meas = x_k (exact sensors): the values written are comp(x_k), per channel
+    np.testing.assert_array_equal(u_gp[k0:, 0], 0.01 * run.X[k0:300, 0])
+    np.testing.assert_array_equal(u_gp[k0:, 1], -0.02 * run.X[k0:300, 2])
+    assert len(seen) == 300 - k0 and run.summary["fits"] == 0  # the windows are replaced
+
+
+def test_codegen_refuses_fmu_and_target_for_several_channels() -> None:
+    from clgp_casadi.codegen.controller import _refuse_multi_input
+    from clgp_casadi.codegen.deployment import Deployment
+    from clgp_casadi.errors import ClgpError
+
+    for dep, field in ((Deployment(fmu=True), "fmu"), (Deployment(target="cortex-m4f"), "target")):
+        with pytest.raises(ClgpError, match=f"^{field}: .*this plant has 2"):
+            _refuse_multi_input(2, dep)
+        _refuse_multi_input(1, dep)  # one channel: generated as before
+    _refuse_multi_input(2, Deployment())  # the host project (make sim) takes several channels

@@ -345,7 +345,7 @@ def readme(info: ControllerInfo, functions: Sequence[ca.Function], step: ca.Func
             "",
             "`clgp_learner.c` does steps 1-4 with fixed memory (one `clgp_controller`, statically "
             "allocated): `clgp_init(&c, w0, x0)` once; each sample in the interrupt "
-            "`clgp_step(&c, t_k, x_k, a_k, &u_k)`; in the background `clgp_learn(&c)`, which records "
+            "`clgp_step(&c, t_k, x_k, &a_k, &u_k)`; in the background `clgp_learn(&c)`, which records "
             "the history stack, updates the GP window (O(N^2)), refits the hyperparameters when due "
             "and publishes the new parameters with one store, never blocking `clgp_step`. "
             "`make sim` builds `" + p + "_sim`: the closed loop of the chosen case in C (plant from "
