@@ -23,6 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from oracles.stack import HistoryStack
 
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.gp.kernel import se_kernel_function
@@ -34,7 +35,6 @@ from clgp_casadi.runtime.config import CONFIG_FIELDS, SimValues, Structure, conf
 from clgp_casadi.runtime.functions import kernel_gradient_function
 from clgp_casadi.runtime.routines import CStack
 from clgp_casadi.runtime.stepper import stepper_library
-from oracles.stack import HistoryStack
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None, reason="a C compiler (gcc) is needed")
 
@@ -245,7 +245,8 @@ def test_closed_loop_matches_numpy(lib: RuntimeLibrary) -> None:
     assert run.LOG.shape == (K, len(LOG_FIELDS) * NU) and run.PHI.shape == (K, NU * NW)
     assert run.Z_end.shape == (P * NU, NW) and run.y_end.shape == (P * NU,)
     # every part acted: the stack filled and replaced samples, the GP compensated on both channels
-    assert ref["size"] == P and ref["replaced"] > 0 and run.summary["fits"] == 1 + (K - 100) // 50  # refits at k + 1 = 100, 150, ...
+    # (refits at k + 1 = 100, 150, ...)
+    assert ref["size"] == P and ref["replaced"] > 0 and run.summary["fits"] == 1 + (K - 100) // 50
     assert np.all(np.abs(ref["u_gp"][-1]) > 0)
     # 1e-10: the two loops differ in round-off only (numpy's LAPACK solves and Cholesky vs the
     # generated C and the window's rank-one updates), ~1e-14 per sample over 700 stable samples

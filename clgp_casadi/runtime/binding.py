@@ -167,8 +167,9 @@ def summary_of(values: list[float], n: int, nu: int = 1) -> LearnerSummary:
         "ell": [float(v) for v in s[11:11 + n]]}
     if nu > 1:
         tail = [s[11 + n + j * (n + 2):11 + n + (j + 1) * (n + 2)] for j in range(nu - 1)]
-        out["channels"] = [{"sf2": out["sf2"], "sn2": out["sn2"], "ell": list(out["ell"])}] + [
-            {"sf2": float(t[0]), "sn2": float(t[1]), "ell": [float(v) for v in t[2:]]} for t in tail]
+        channels: list[ChannelHyper] = [{"sf2": out["sf2"], "sn2": out["sn2"], "ell": list(out["ell"])}]
+        channels += [{"sf2": float(t[0]), "sn2": float(t[1]), "ell": [float(v) for v in t[2:]]} for t in tail]
+        out["channels"] = channels
     return out
 
 

@@ -208,7 +208,7 @@ def channels_of(functions: Mapping[str, ca.Function], order: int | Sequence[int]
         ``nu`` and the orders n_i (empty when they do not name nu channels: one of order n).
     """
     nu = int(functions["step_record"].numel_out(0))
-    orders = tuple(int(o) for o in order) if isinstance(order, (tuple, list)) else (int(order),)
+    orders = tuple(int(o) for o in np.atleast_1d(np.asarray(order, dtype=int)))
     return nu, orders if len(orders) == nu else ()
 
 
