@@ -67,7 +67,7 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
         _raise_stopped(run, monitor, noisy, dt, settings, plant.channels)
     size, recorded, replaced = run.stack_end
     rows = size * plant.channels  # a stored sample holds one row per channel
-    stack_info = stack_summary(run.Z_end[:rows], recorded, replaced, law.gamma)
+    stack_info = {**stack_summary(run.Z_end[:rows], recorded, replaced, law.gamma), "size": size}  # samples
     log = WarningLog()
     if case.learning:
         K = Schedule.of(case, settings).K

@@ -134,14 +134,20 @@ class Controller:
         self._config = config_values(self.case, settings, n)
         self._c = self._rt.Controller()
         self._cp = ctypes.addressof(self._c)
+        nu = self._nu = plant.channels
         self._x = (ctypes.c_double * n)()
-        self._r = (ctypes.c_double * (n + 1))()
+        self._r = (ctypes.c_double * (n + nu))()
         self._rv = np.ctypeslib.as_array(self._r)
         self._xv = np.ctypeslib.as_array(self._x)
-        self._u = ctypes.c_double(0.0)
-        self._ubyref = ctypes.byref(self._u)
-        self._a = ctypes.c_double(0.0)  # clgp_step's a (one channel)
-        self._abyref = ctypes.byref(self._a)
+        if nu == 1:  # clgp_step's a and u: one channel, plain doubles (the 1 kHz loop's fast path)
+            self._u = ctypes.c_double(0.0)
+            self._a = ctypes.c_double(0.0)
+            self._ubyref, self._abyref = ctypes.byref(self._u), ctypes.byref(self._a)
+        else:  # one per channel
+            self._ua, self._aa = (ctypes.c_double * nu)(), (ctypes.c_double * nu)()
+            self._ubyref, self._abyref = self._ua, self._aa
+            self._av = np.ctypeslib.as_array(self._aa)
+            self._accel = np.zeros(nu)
         self._measured = settings.sensors.accel == "measured"
         gain = plant.input_gain_function()
         self._gain = None if not plant.has_input_gain else gain
@@ -168,7 +174,7 @@ class Controller:
         self._rt.lib.clgp_init_config(self._cp, ctypes.addressof(cfg), w0, self._x)
         self._started = True
 
-    def step(self, t: float, x: Any, accel: float | None = None, *, r: Any = None) -> float:
+    def step(self, t: float, x: Any, accel: Any = None, *, r: Any = None) -> Any:
         """One sample of the learning controller: the command u_k to apply over [t_k, t_k + dt).
 
         ``a_k = accel - g(x_k) u_(k-1)`` (measured x_n'; with ``settings.sensors.accel =
@@ -183,15 +189,18 @@ class Controller:
             The time of the sample (the reference r(t) is evaluated there).
         x : array of n floats
             The measured state.
-        accel : float, optional
-            The measured x_n' at t (before u_k acts), required with measured acceleration.
+        accel : float or array, optional
+            The measured x_n' at t (before u_k acts), required with measured acceleration;
+            for a multi-input plant each channel's y_i^(n_i) (then ``a_k = accel - G(x_k) u_(k-1)``).
         r : array of n + 1 floats, optional
-            ``[r, r', ..., r^(n)]`` at t, required with ``runtime_reference`` (else refused).
+            ``[r, r', ..., r^(n)]`` at t, required with ``runtime_reference`` (else refused);
+            with channels each channel's ``[r_i, .., r_i^(n_i)]`` in turn (n + channels numbers).
 
         Returns
         -------
-        float
-            u_k; on a fault (non-finite x or accel) the safe command (the last finite u).
+        float or numpy.ndarray
+            u_k (one per channel for a multi-input plant); on a fault (non-finite x or accel)
+            the safe command (the last finite u).
 
         Raises
         ------
@@ -203,7 +212,7 @@ class Controller:
             raise ClgpError("x", f"must be {self.plant.n} numbers, got {x!r}")
         if self.runtime_reference:
             if r is None or not _fill(self._rv, r):
-                raise ClgpError("r", f"must be the {self.plant.n + 1} numbers [r, r', ...] (runtime_reference), "
+                raise ClgpError("r", f"must be the {self.plant.n + self._nu} numbers [r, r', ...] (runtime_reference), "
                                 f"got {r!r}")
         elif r is not None:
             raise ClgpError("r", "is only taken with runtime_reference=True (the reference is r(t) here)")
@@ -213,19 +222,35 @@ class Controller:
         if self._measured:
             if accel is None:
                 raise ClgpError("accel", "is required: settings.sensors.accel is 'measured' (pass x_n' at t)")
-            g = 1.0 if self._gain is None else float(self._gain(self._xv))
-            a = float(accel) - g * c.u_prev
-        else:
-            if accel is not None:
-                raise ClgpError("accel", "must be None: settings.sensors.accel is 'estimated' (the observer)")
-            a = 0.0
+        elif accel is not None:
+            raise ClgpError("accel", "must be None: settings.sensors.accel is 'estimated' (the observer)")
         lib = self._rt.lib
-        self._a.value = a
+        if self._nu > 1:
+            return self._step_channels(t, accel)
+        if self._measured:
+            g = 1.0 if self._gain is None else float(self._gain(self._xv))
+            self._a.value = float(accel) - g * c.u_prev  # type: ignore[arg-type]
+        else:
+            self._a.value = 0.0
         self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, self._abyref,
                                      self._ubyref)
         if self._learn_in_step:
             self._learn_error = lib.clgp_learn(self._cp) or self._learn_error
         return self._u.value
+
+    def _step_channels(self, t: float, accel: Any) -> np.ndarray:
+        """:meth:`step` of a multi-input plant: a_k = accel - G(x_k) u_(k-1), u_k one per channel."""
+        if not _fill(self._accel, accel):
+            raise ClgpError("accel", f"must be {self._nu} numbers (y_i^(n_i) of each channel), got {accel!r}")
+        u_prev = np.array(self._c.u_prev[:])
+        G = np.eye(self._nu) if self._gain is None else np.asarray(self._gain(self._xv), dtype=float)
+        self._av[:] = self._accel - G @ u_prev
+        lib = self._rt.lib
+        self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, self._abyref,
+                                     self._ubyref)
+        if self._learn_in_step:
+            self._learn_error = lib.clgp_learn(self._cp) or self._learn_error
+        return np.array(self._ua[:])
 
     def learn(self) -> int:
         """Run ``clgp_learn`` once: consume the queued samples (stack, GP window, due refits).

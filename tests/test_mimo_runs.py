@@ -1,0 +1,109 @@
+"""Multi-input plants in closed loop (docs/theory.md section 9): the paper's cases on the two-link
+arm and the surface vessel, the user-loop Controller against simulate, verify, and the refusals."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from clgp_casadi import ClgpError, Controller, SimulationSettings, simulate
+from clgp_casadi.control_law import ControlLaw
+from clgp_casadi.gp.schedule import GPSchedule
+from clgp_casadi.loading import load_plant
+from clgp_casadi.runtime.functions import plant_functions
+from clgp_casadi.sensing import SensorSettings
+
+GP_SOON = GPSchedule(data_start=0.2, sample_period=0.05, compensate_start=1.5, refit_period=0.5)
+SHORT = SimulationSettings(T=3.0, learning_end=2.0, disturbance_start=1.0, gp=GP_SOON)
+
+
+@pytest.fixture(scope="module")
+def arm_cases() -> dict[str, dict]:
+    plant = load_plant("two_link_arm")
+    return {c: simulate(plant, c).metrics for c in "bce"}
+
+
+def test_arm_learns_the_weights_and_the_gp_cancels_the_payload(arm_cases) -> None:
+    b, c, e = arm_cases["b"], arm_cases["c"], arm_cases["e"]
+    assert b["order"] == (2, 2) and len(b["avg_tracking_error_pct_by_channel"]) == 2
+    assert b["param_error_pct_end_of_learning"] < 1.0  # the issue's target: below 1 %
+    assert b["stack"]["rank"] == 5 and b["stack"]["size"] == SimulationSettings().stack.capacity  # samples
+    last = "20-30"
+    assert e["phase_tracking_error_pct"][last] * 5 <= c["phase_tracking_error_pct"][last]  # at least 5x below c
+    # the means over channels are the means of the per-channel numbers
+    for m in (b, c, e):
+        assert m["avg_tracking_error_pct"] == pytest.approx(np.mean(m["avg_tracking_error_pct_by_channel"]), rel=1e-12)
+        for label, v in m["phase_tracking_error_pct"].items():
+            per = [ch[label] for ch in m["phase_tracking_error_pct_by_channel"]]
+            assert v == pytest.approx(np.mean(per), rel=1e-12)
+    hyper = e["gp"]["hyperparameters_by_channel"]
+    assert len(hyper) == 2 and hyper[0]["sf2"] != hyper[1]["sf2"]  # one window per channel, each its own fit
+
+
+def test_vessel_of_mixed_orders_learns_and_compensates() -> None:
+    plant = load_plant("surface_vessel")
+    b = simulate(plant, "b").metrics
+    assert b["param_error_pct_end_of_learning"] < 1.0 and not b["warnings"]
+    e, c = simulate(plant, "e").metrics, simulate(plant, "c").metrics
+    assert e["phase_tracking_error_pct"]["20-30"] * 5 <= c["phase_tracking_error_pct"]["20-30"]
+
+
+def _drive(ctrl: Controller, plant, settings: SimulationSettings) -> tuple[np.ndarray, np.ndarray]:
+    """clgp_sim.c's loop with ``ctrl`` in place of the C calls (see tests/test_user_loop.py's drive):
+    the generated RK4 plant step; each channel's y_i^(n_i) measured from plant.rhs at t_k^-."""
+    cl = ControlLaw(plant, ctrl.design, ctrl.reference, ctrl.law_settings)
+    step = plant_functions(cl, settings.dt, settings.substeps)["plant_step"]
+    k_dist = int(round(settings.disturbance_start / settings.dt)) if ctrl.case.disturbance else -1
+    x, u_prev = np.zeros(plant.n), np.zeros(plant.channels)
+    X, W = [], []
+    for k in range(settings.steps()):
+        t = k * settings.dt
+        ds = settings.disturbance_scale if 0 <= k_dist <= k else 0.0
+        accel = np.asarray(plant.rhs(t, x, u_prev, ds)).ravel()[plant.last_states]
+        u = ctrl.step(t, x, accel)
+        assert u.shape == (plant.channels,)
+        x = np.asarray(step(x, u, t, ds)).ravel()
+        u_prev = u
+        X.append(x)
+        W.append(ctrl.w)
+    return np.array(X), np.array(W)
+
+
+@pytest.mark.parametrize(("case", "tol"), [
+    # the same C step and learner; Python forms a = y^(n) - G u_(k-1) from y^(n) = a + G u (a 2 x 2
+    # product: a few roundings, 1e-16): 1e-12 over 3000 samples without a refit...
+    ("b", 1e-12),
+    # ...and after the refits, whose optimizer stops at its tolerance (see test_user_loop)
+    ("e", 1e-10),
+])
+def test_controller_on_the_arm_reproduces_simulate(case: str, tol: float) -> None:
+    plant = load_plant("two_link_arm")
+    res = simulate(plant, case, settings=SHORT)
+    ctrl = Controller(plant, case, settings=SHORT)
+    X, W = _drive(ctrl, plant, SHORT)
+    assert np.abs(X - res.x[1:]).max() <= tol
+    # w ~ 15: the stack sums 100 samples of targets that differ by that rounding (relative 1e-12)
+    assert np.abs(W - res.w[1:]).max() <= tol * np.abs(plant.w_star).max()
+    with pytest.raises(ClgpError, match="accel"):
+        ctrl.step(3.0, np.zeros(4), [0.0])  # one number for two channels
+
+
+def test_verify_two_link_arm(tmp_path) -> None:
+    from clgp_casadi.cli import main
+
+    out = tmp_path / "v.json"
+    # the whole 30 s: the sampled-loop bound is certified on the last phase, with GP compensation
+    assert main(["verify", "two_link_arm", "--box-x", "1.5", "--samples", "20000", "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    assert rep["passed"] and rep["order"] == [2, 2] and rep["pointwise"]["violations"] == 0
+
+
+@pytest.mark.parametrize(("settings", "field"), [
+    (SimulationSettings(T=1.0, sensors=SensorSettings(accel="estimated")), "accel"),
+    (SimulationSettings(T=1.0, sensors=SensorSettings(meas_noise=(0.01,))), "meas_noise"),
+])
+def test_single_input_options_are_refused_for_two_channels(settings, field) -> None:
+    with pytest.raises(ClgpError) as err:
+        simulate(load_plant("two_link_arm"), "e", settings=settings)
+    assert err.value.field == field
