@@ -35,6 +35,7 @@ nav:
       - Define a plant: tutorials/define-a-plant.md
       - "From the ideal loop to a real one": tutorials/real-loop.md
       - "The controller in your own loop": tutorials/user-loop.md
+      - "Plants with several inputs (robot arms, vessels)": tutorials/multi-input.md
       - Reproduce the paper: reproduction.md
       - Generate and embed C: codegen.md
       - "Make, CMake and a bare-metal target": deploy.md

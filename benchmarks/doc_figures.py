@@ -248,12 +248,32 @@ def codegen_other_sizes() -> list[float]:
     return [_generated_sizes(p)[0] / 1000 for p in ("speed_drag", "dc_motor_pendulum", "flexible_joint")]
 
 
+@cache
+def _mimo_cases() -> dict[tuple[str, str], dict]:
+    from clgp_casadi import load_plant
+
+    return {(name, c): _quiet_simulate(load_plant(name), c).metrics
+            for name in ("two_link_arm", "surface_vessel") for c in "abcde"}
+
+
+def mimo_row(case: str) -> Callable[[], list[float]]:
+    """docs/tutorials/multi-input.md's table row of ``case``: average and 20-30 s error of both plants."""
+    def row() -> list[float]:
+        m = _mimo_cases()
+        return [v for name in ("two_link_arm", "surface_vessel")
+                for v in (m[(name, case)]["avg_tracking_error_pct"], m[(name, case)]["phase_tracking_error_pct"]["20-30"])]
+    return row
+
+
 V = "docs/verification.md"
 T = "docs/theory.md"
 # tolerances: a deterministic simulation reproduces to round-off, but the stack's replacement
 # ties and the GP's optimizer can move a small error by tens of % (docs/theory.md, "Concurrent
 # learning"); ratios of large errors are stable to a few %.
 FIGURES = [
+    *[Figure(f"multi-input case {c}", "docs/tutorials/multi-input.md",
+             rf"\| {c} \| " + NUM + r" \| " + NUM + r" \| " + NUM + r" \| " + NUM + r" \|", mimo_row(c), 0.01,
+             "multi-input") for c in "abcde"],
     Figure("readme ratios", "README.md", r"Concurrent learning \(b\) cuts the fixed-model error \(a\) " + NUM
            + r"x;.*?keep the error " + NUM + r"x below", readme_ratios, 0.1, "paper"),
     Figure("gamma divergence README", "README.md", r"gamma = 1e7 diverges at t = " + NUM + " s", divergence_time,
