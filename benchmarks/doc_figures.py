@@ -260,8 +260,8 @@ def mimo_row(case: str) -> Callable[[], list[float]]:
     """docs/tutorials/multi-input.md's table row of ``case``: average and 20-30 s error of both plants."""
     def row() -> list[float]:
         m = _mimo_cases()
-        return [v for name in ("two_link_arm", "surface_vessel")
-                for v in (m[(name, case)]["avg_tracking_error_pct"], m[(name, case)]["phase_tracking_error_pct"]["20-30"])]
+        runs = [m[(name, case)] for name in ("two_link_arm", "surface_vessel")]
+        return [v for r in runs for v in (r["avg_tracking_error_pct"], r["phase_tracking_error_pct"]["20-30"])]
     return row
 
 
