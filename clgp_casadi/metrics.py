@@ -72,7 +72,8 @@ def result_of_run(plant: Plant, case: Case, *, design: Design, reference: Refere
     if case.learning:
         K = Schedule.of(case, settings).K
         noise_pct = 0.0
-        if settings.sensors.noisy and size:  # the noise floor of the stack's estimate (docs/theory.md)
+        # the noise floor of the stack's estimate (docs/theory.md; its prediction is single-input)
+        if settings.sensors.noisy and size and plant.channels == 1:
             k = min(settings.index(settings.learning_end), K)
             Z = run.Z_end[:size]
             noise_pct = noise_error(plant, run.X[:k], run.LOG[:k, LOG_FIELDS.index("u_applied")], run.W[k],

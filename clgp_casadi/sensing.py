@@ -18,6 +18,7 @@ actuators".
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -72,36 +73,43 @@ class SensorSettings:
         """True when some measurement has a positive noise standard deviation."""
         return any(v > 0 for v in self.meas_noise)
 
-    def noise_std(self, n: int) -> np.ndarray:
-        """Standard deviations of [x_1 .. x_n, x_n'] (length n + 1).
+    def noise_std(self, n: int, last: Sequence[int] | None = None) -> np.ndarray:
+        """Standard deviations of [x_1 .. x_n, x_n'] (length n + 1); with channels of
+        [x_1 .. x_n, y_1^(n_1) .. y_m^(n_m)] (length n + m).
 
         Parameters
         ----------
         n : int
-            Plant order.
+            Plant order (state dimension).
+        last : sequence of int, optional
+            Index in x of each channel's last state y_i^(n_i - 1) (default ``[n - 1]``: one channel).
 
         Returns
         -------
         numpy.ndarray
-            ``sigma_1 .. sigma_n, sigma_a``: one value repeated, n values with x_n' given sigma_n,
-            or the n + 1 values as given.
+            ``sigma_1 .. sigma_n, sigma_a``: one value repeated, n values with each channel's
+            acceleration given the sigma of its last state, or the n + m values as given.
 
         Raises
         ------
         ClgpError
-            ``meas-noise`` when it has neither 1, n nor n + 1 values.
+            ``meas-noise`` when it has neither 1, n nor n + m values.
         """
+        lasts = [n - 1] if last is None else [int(i) for i in last]
+        c = len(lasts)
         s = self.meas_noise
         if len(s) == 1:
-            return np.full(n + 1, s[0])
+            return np.full(n + c, s[0])
         if len(s) == n:
-            return np.array([*s, s[-1]])
-        if len(s) == n + 1:
+            return np.array([*s, *(s[i] for i in lasts)])
+        if len(s) == n + c:
             return np.array(s)
-        raise ClgpError("meas-noise", f"needs 1, {n} (one per state) or {n + 1} (and x_n') values, got {len(s)}")
+        what = "x_n'" if c == 1 else "each channel's y_i^(n_i)"
+        raise ClgpError("meas-noise", f"needs 1, {n} (one per state) or {n + c} (and {what}) values, got {len(s)}")
 
-    def noise_samples(self, K: int, n: int) -> np.ndarray:
-        """K x (n + 1) noise of [x, x_n'] per sample, from ``numpy.random.default_rng(seed)``.
+    def noise_samples(self, K: int, n: int, last: Sequence[int] | None = None) -> np.ndarray:
+        """K x (n + m) noise of [x, the channels' accelerations] per sample, from
+        ``numpy.random.default_rng(seed)`` (m = 1: [x, x_n']).
 
         Parameters
         ----------
@@ -109,19 +117,21 @@ class SensorSettings:
             Number of samples.
         n : int
             Plant order.
+        last : sequence of int, optional
+            As :meth:`noise_std`.
 
         Returns
         -------
         numpy.ndarray
-            Shape (K, n + 1): standard normal draws times :meth:`noise_std` column-wise.
+            Shape (K, n + m): standard normal draws times :meth:`noise_std` column-wise.
 
         Raises
         ------
         ClgpError
             As :meth:`noise_std`.
         """
-        std = self.noise_std(n)
-        return np.random.default_rng(self.seed).standard_normal((K, n + 1)) * std
+        std = self.noise_std(n, last)
+        return np.random.default_rng(self.seed).standard_normal((K, std.size)) * std
 
 
 def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:

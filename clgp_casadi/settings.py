@@ -153,9 +153,9 @@ class SimulationSettings:
     def check_channels(self, channels: int) -> None:
         """Raise a :class:`ClgpError` for a setting a multi-input run does not offer yet.
 
-        With channels > 1 the x_n' sensors must be exact and present and the actuator ideal:
-        the acceleration observer with integral CL, measurement noise and actuator limits are
-        single-input (docs/theory.md section 9).
+        With channels > 1 the accelerations must be measured and the actuator ideal: the
+        acceleration observer with integral CL and actuator limits are single-input
+        (docs/theory.md section 9).
 
         Parameters
         ----------
@@ -165,15 +165,13 @@ class SimulationSettings:
         Raises
         ------
         ClgpError
-            ``accel``, ``meas_noise`` or ``u_max`` (naming the setting) for channels > 1.
+            ``accel`` or ``u_max`` (naming the setting) for channels > 1.
         """
         if channels == 1:
             return
         if self.sensors.accel != "measured":
             raise ClgpError("accel", f"'{self.sensors.accel}' is single-input for now: a multi-input plant "
                             "needs the measured accelerations (accel='measured')")
-        if self.sensors.noisy:
-            raise ClgpError("meas_noise", "is single-input for now: a multi-input run uses exact sensors")
         if not self.actuator.ideal:
             raise ClgpError("u_max", "actuator limits (u_max, rate_max, delay) are single-input for now: a "
                             "multi-input run uses an ideal actuator")

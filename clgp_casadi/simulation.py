@@ -142,14 +142,14 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
               compensator: ca.Function | None) -> SimulationResult:
     des = design if design is not None else Design.for_plant(plant)
     ref = as_reference(reference, plant.channels)
-    settings.sensors.noise_std(plant.n)  # a noise list of the wrong count is refused, even all zeros
+    settings.sensors.noise_std(plant.n, plant.last_states)  # a noise list of the wrong count is refused, even all zeros
     cl = ControlLaw(plant, des, ref, law)
     n, m = plant.n, plant.m
     sched = Schedule.of(case, settings)
     wall0 = time.perf_counter()
     x0 = np.zeros(n) if settings.x0 is None else finite_vector("x0", settings.x0, length=n)
     w_init = case.initial_weights(plant.w_star) if w0 is None else finite_vector("w0", w0, length=m)
-    noise = settings.sensors.noise_samples(sched.K, n) if settings.sensors.noisy else None
+    noise = settings.sensors.noise_samples(sched.K, n, plant.last_states) if settings.sensors.noisy else None
     config = config_values(case, settings, n)
     _check_first_fit(case, compensator, sched)
     callback = None

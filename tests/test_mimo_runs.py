@@ -3,6 +3,7 @@ arm and the surface vessel, the user-loop Controller against simulate, verify, a
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -99,9 +100,22 @@ def test_verify_two_link_arm(tmp_path) -> None:
     assert rep["passed"] and rep["order"] == [2, 2] and rep["pointwise"]["violations"] == 0
 
 
+def test_measurement_noise_per_state_and_channel() -> None:
+    plant = load_plant("two_link_arm")
+    noisy = SimulationSettings(T=12.0, sensors=SensorSettings(meas_noise=(1e-3,)))
+    m = simulate(plant, "b", settings=noisy).metrics
+    exact = simulate(plant, "b", settings=replace(noisy, sensors=SensorSettings())).metrics
+    # noise 1e-3 on q, q' and the accelerations: the weights stay within 1 % (exact: 1e-4 %), and
+    # the tracking error grows but stays far below case a's 126 %
+    assert exact["param_error_pct_end_of_learning"] < m["param_error_pct_end_of_learning"] < 1.0
+    assert exact["avg_tracking_error_pct"] < m["avg_tracking_error_pct"] < 1.0
+    with pytest.raises(ClgpError, match="or 6 .and each channel's") as err:  # n + channels values
+        simulate(plant, "b", settings=SimulationSettings(T=1.0, sensors=SensorSettings(meas_noise=(0.1,) * 5)))
+    assert err.value.field == "meas-noise"
+
+
 @pytest.mark.parametrize(("settings", "field"), [
     (SimulationSettings(T=1.0, sensors=SensorSettings(accel="estimated")), "accel"),
-    (SimulationSettings(T=1.0, sensors=SensorSettings(meas_noise=(0.01,))), "meas_noise"),
 ])
 def test_single_input_options_are_refused_for_two_channels(settings, field) -> None:
     with pytest.raises(ClgpError) as err:
