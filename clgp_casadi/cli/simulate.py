@@ -54,7 +54,7 @@ def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
     plant = load_plant(args.plant)
     des = design_from_args(plant, args)
     sensors = SensorSettings(meas_noise=tuple(args.meas_noise), seed=args.seed, accel=args.accel)
-    sensors.noise_std(plant.n, plant.last_states)  # the count is checked even when every value is 0 (then nothing is drawn)
+    sensors.noise_std(plant.n, plant.last_states)  # the count is checked even when every value is 0
     check_delta_mode(args)
     law = LawSettings(gamma=args.gamma, robust=RobustSettings(rho=args.rho, mode=args.robust_mode,
                                                               delta=_delta(args.delta, des, sensors)),
