@@ -39,11 +39,19 @@ class IntegralCLState:
 
     m: int
     N: int
+    channels: int = 1
+
+    @property
+    def block(self) -> int:
+        """Length of one channel's block: 2 m + 1 + channels + N (m + 2) (I_phi, I_gu, phi_prev, the
+        channel's row of G at the last sample, then N ring rows [I_phi, I_gu, x_n])."""
+        return 2 * self.m + 1 + self.channels + self.N * (self.m + 2)
 
     @property
     def size(self) -> int:
-        """Length 2 m + 2 + N (m + 2): I_phi, I_gu, phi_prev, g_prev, then N ring rows [I_phi, I_gu, x_n]."""
-        return 2 * self.m + 2 + self.N * (self.m + 2)
+        """Length 2 m + 2 + N (m + 2) for one channel: I_phi, I_gu, phi_prev, g_prev, then N ring rows
+        [I_phi, I_gu, x_n]; with channels one :attr:`block` per channel."""
+        return self.channels * self.block
 
     def initial(self, phi0: np.ndarray, g0: float, xn0: float) -> np.ndarray:
         """State at k = 0: zero integrals, the first sample as phi_prev/g_prev, ring filled with it.
@@ -86,13 +94,13 @@ def integral_cl_step(state: ca.SX, phi: ca.SX, g: ca.SX, u_prev: ca.SX, xn: ca.S
     phi : casadi.SX
         phi(x_k) (m).
     g : casadi.SX
-        g(x_k).
+        g(x_k) (with channels: this channel's row of G(x_k)).
     u_prev : casadi.SX
-        u_(k-1).
+        u_(k-1) (one per channel).
     xn : casadi.SX
-        x_n at sample k.
+        x_n at sample k (the channel's last state).
     layout : IntegralCLState
-        m and the window length N in samples.
+        m and the window length N in samples (with channels: the layout of one block).
     dt : float
         Sample time in s.
 
@@ -105,12 +113,15 @@ def integral_cl_step(state: ca.SX, phi: ca.SX, g: ca.SX, u_prev: ca.SX, xn: ca.S
     y : casadi.SX
         Window average of x_n' - g u.
     """
-    m, N = layout.m, layout.N
+    m, N, c = layout.m, layout.N, layout.channels
     I_phi, I_gu = state[:m], state[m]
-    phi_prev, g_prev = state[m + 1: 2 * m + 1], state[2 * m + 1]
-    ring = state[2 * m + 2:]
+    phi_prev, g_prev = state[m + 1: 2 * m + 1], state[2 * m + 1: 2 * m + 1 + c]
+    ring = state[2 * m + 1 + c:]
     I_phi_k = I_phi + dt / 2 * (phi_prev + phi)
-    I_gu_k = I_gu + dt / 2 * u_prev * (g_prev + g)
+    if c == 1:
+        I_gu_k = I_gu + dt / 2 * u_prev * (g_prev + g)
+    else:  # one channel's block: g is its row of G, u_prev every channel's input
+        I_gu_k = I_gu + dt / 2 * ca.dot(g_prev + g, u_prev)
     oldest = ring[: m + 2]
     window = N * dt
     Z = (I_phi_k - oldest[:m]) / window

@@ -153,8 +153,7 @@ class SimulationSettings:
     def check_channels(self, channels: int) -> None:
         """Raise a :class:`ClgpError` for a setting a multi-input run does not offer yet.
 
-        With channels > 1 the accelerations must be measured and the actuator ideal: the
-        acceleration observer with integral CL and actuator limits are single-input
+        With channels > 1 the actuator must be ideal: actuator limits are single-input
         (docs/theory.md section 9).
 
         Parameters
@@ -165,13 +164,10 @@ class SimulationSettings:
         Raises
         ------
         ClgpError
-            ``accel`` or ``u_max`` (naming the setting) for channels > 1.
+            ``u_max`` (naming the setting) for channels > 1.
         """
         if channels == 1:
             return
-        if self.sensors.accel != "measured":
-            raise ClgpError("accel", f"'{self.sensors.accel}' is single-input for now: a multi-input plant "
-                            "needs the measured accelerations (accel='measured')")
         if not self.actuator.ideal:
             raise ClgpError("u_max", "actuator limits (u_max, rate_max, delay) are single-input for now: a "
                             "multi-input run uses an ideal actuator")

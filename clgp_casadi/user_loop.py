@@ -240,11 +240,14 @@ class Controller:
 
     def _step_channels(self, t: float, accel: Any) -> np.ndarray:
         """:meth:`step` of a multi-input plant: a_k = accel - G(x_k) u_(k-1), u_k one per channel."""
-        if not _fill(self._accel, accel):
+        if not self._measured:
+            self._av[:] = 0.0  # the runtime's observers estimate a
+        elif not _fill(self._accel, accel):
             raise ClgpError("accel", f"must be {self._nu} numbers (y_i^(n_i) of each channel), got {accel!r}")
-        u_prev = np.array(self._c.u_prev[:])
-        G = np.eye(self._nu) if self._gain is None else np.asarray(self._gain(self._xv), dtype=float)
-        self._av[:] = self._accel - G @ u_prev
+        else:
+            u_prev = np.array(self._c.u_prev[:])
+            G = np.eye(self._nu) if self._gain is None else np.asarray(self._gain(self._xv), dtype=float)
+            self._av[:] = self._accel - G @ u_prev
         lib = self._rt.lib
         self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, self._abyref,
                                      self._ubyref)
@@ -289,27 +292,30 @@ class Controller:
 
     @property
     def stack(self) -> dict[str, Any]:
-        """The history stack: size, capacity, recorded, replaced, lambda_min/max of Z^T Z, Z, y."""
+        """The history stack: size, capacity, recorded, replaced, lambda_min/max of Z^T Z, Z, y
+        (with channels ``size`` counts samples and Z, y hold their rows, channels per sample)."""
         s = self._c.stack
         size, m = int(s.size), self.plant.m
+        rows = size * self._nu
         lam = (self._rt.lib.clgp_stack_lambda_min(ctypes.addressof(s)),
                self._rt.lib.clgp_stack_lambda_max(ctypes.addressof(s))) if size else (0.0, 0.0)
         return {"size": size, "capacity": self.settings.stack.capacity, "recorded": int(s.recorded),
                 "replaced": int(s.replaced), "lambda_min": float(lam[0]), "lambda_max": float(lam[1]),
-                "Z": np.array(s.Z[:size * m]).reshape(size, m), "y": np.array(s.y[:size])}
+                "Z": np.array(s.Z[:rows * m]).reshape(rows, m), "y": np.array(s.y[:rows])}
 
     @property
     def gp(self) -> dict[str, Any]:
-        """The GP window: size, capacity N, hyperparameters (ell, sf2, sn2), fits, published size."""
+        """The GP window: size, capacity N, hyperparameters (ell, sf2, sn2), fits, published size (with
+        channels, channel 1's hyperparameters and ``channels``: each window's)."""
         n = self.plant.n
-        out = (ctypes.c_double * (11 + n))()
+        out = (ctypes.c_double * (11 + n + (self._nu - 1) * (n + 2)))()  # CLGP_NSUMMARY
         self._rt.lib.clgp_summary(self._cp, out)
-        s = summary_of(list(out), n)
+        s = summary_of(list(out), n, self._nu)
         par = self._c.par[int(self._c.active)]
         return {"size": s["window_size"], "capacity": self.settings.gp.window, "ell": s["ell"], "sf2": s["sf2"],
                 "sn2": s["sn2"], "fits": s["fits"], "window_updates": s["window_updates"],
                 "published": int(par.n_gp), "dropped": s["dropped"], "faults": s["faults"],
-                "error": self._learn_error}
+                "error": self._learn_error, **({"channels": s["channels"]} if self._nu > 1 else {})}
 
     # ---------------------------------------------------------------- keeping it
     def _header(self) -> dict[str, Any]:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from clgp_casadi import ClgpError, Controller, SimulationSettings, simulate
+from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.loading import load_plant
@@ -115,9 +116,45 @@ def test_measurement_noise_per_state_and_channel() -> None:
 
 
 @pytest.mark.parametrize(("settings", "field"), [
-    (SimulationSettings(T=1.0, sensors=SensorSettings(accel="estimated")), "accel"),
+    (SimulationSettings(T=1.0, actuator=ActuatorSettings(u_max=5.0)), "u_max"),
 ])
 def test_single_input_options_are_refused_for_two_channels(settings, field) -> None:
     with pytest.raises(ClgpError) as err:
         simulate(load_plant("two_link_arm"), "e", settings=settings)
     assert err.value.field == field
+
+
+def test_without_acceleration_sensors_integral_cl_learns_per_channel() -> None:
+    """accel='estimated': one observer and one integral-CL block per channel (docs/theory.md 8, 9)."""
+    plant = load_plant("two_link_arm")
+    s = replace(SHORT, T=3.0, sensors=SensorSettings(accel="estimated"))
+    res = simulate(plant, "b", settings=s)
+    ctrl = Controller(plant, "b", settings=s)
+    X, W = _drive_estimated(ctrl, plant, s)
+    # the observer runs in C on the same x: nothing is formed in Python, so the runs agree to round-off
+    assert np.abs(X - res.x[1:]).max() <= 1e-12 and np.abs(W - res.w[1:]).max() <= 1e-12 * 15
+    st = ctrl.stack
+    assert st["size"] > 0 and st["Z"].shape == (2 * st["size"], plant.m)
+    # an integral-CL pair is the window average of y^(n) - G u against that of Phi: y = Z w* up to
+    # the trapezoid's O(dt^2) error (no disturbance in case b)
+    resid = np.abs(st["Z"] @ plant.w_star - st["y"]).max() / np.abs(st["y"]).max()
+    assert resid < 1e-4
+    m = simulate(plant, "b", settings=replace(s, T=30.0)).metrics
+    assert m["param_error_pct_end_of_learning"] < 1.0
+    gp = ctrl.gp
+    assert "channels" not in gp or len(gp["channels"]) == 2
+
+
+def _drive_estimated(ctrl: Controller, plant, settings: SimulationSettings) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_drive` without acceleration measurements (the runtime's observers estimate them)."""
+    cl = ControlLaw(plant, ctrl.design, ctrl.reference, ctrl.law_settings)
+    step = plant_functions(cl, settings.dt, settings.substeps)["plant_step"]
+    x = np.zeros(plant.n)
+    X, W = [], []
+    for k in range(settings.steps()):
+        t = k * settings.dt
+        u = ctrl.step(t, x)
+        x = np.asarray(step(x, u, t, 0.0)).ravel()
+        X.append(x)
+        W.append(ctrl.w)
+    return np.array(X), np.array(W)

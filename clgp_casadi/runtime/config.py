@@ -17,7 +17,6 @@ import numpy as np
 
 from clgp_casadi.cases import Case
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.integral_cl import IntegralCLState
 from clgp_casadi.sampling import samples
 
 #: Samples the step can queue for the learner before it drops one.
@@ -212,6 +211,23 @@ def channels_of(functions: Mapping[str, ca.Function], order: int | Sequence[int]
     return nu, orders if len(orders) == nu else ()
 
 
+def sense_size(st: Structure) -> int:
+    """Length of the observer and integral-CL state (0 with an x_n' sensor): the generated
+    ``sense_init``'s output, so the header and the binding's layout cannot disagree with it.
+
+    Parameters
+    ----------
+    st : Structure
+        The runtime's structure.
+
+    Returns
+    -------
+    int
+        ``CLGP_NSENSE`` before its floor of 1.
+    """
+    return int(st.functions["sense_init"].numel_out(0)) if st.accel_estimated else 0
+
+
 def _work_sizes(fns: Sequence[ca.Function]) -> dict[str, int]:
     return {k: max([getattr(f, f"sz_{k.lower()}")() for f in fns] + [1]) for k in ("ARG", "RES", "IW", "W")}
 
@@ -270,7 +286,7 @@ def config_header(st: Structure, default: Mapping[str, float | int | list], head
         The header text.
     """
     p = st.prefix
-    n_sense = 2 + IntegralCLState(st.m, st.icl_samples).size if st.accel_estimated else 0
+    n_sense = sense_size(st)
     fns = st.functions
     lines = [
         f"/* clgp_learner_config.h: the {p} learner's sizes, structure and compiled-in settings.",

@@ -123,6 +123,8 @@ def sense_functions(cl: ControlLaw, sensors: SensorSettings, dt: float) -> dict[
     dict of str to casadi.Function
         Keys ``sense`` and ``sense_init``.
     """
+    if cl.channels > 1:
+        return _sense_functions_channels(cl, sensors, dt)
     p, n, m = cl.plant.name, cl.n, cl.m
     icl = IntegralCLState(m, samples(sensors.icl_window, dt))
     sense, u_prev, x0 = ca.SX.sym("sense", 2 + icl.size), ca.SX.sym("u_prev"), ca.SX.sym("x0", n)
@@ -139,6 +141,47 @@ def sense_functions(cl: ControlLaw, sensors: SensorSettings, dt: float) -> dict[
                              [ca.vertcat(z_next, icl_next), w_phi + z_next[1], Z, y],
                              ["sense", "x", "w", "u_prev"], ["sense_next", "a", "stack_phi", "stack_y"]),
         "sense_init": ca.Function(f"{p}_sense_init", [x0], [init], ["x0"], ["sense0"]),
+    }
+
+
+def _sense_functions_channels(cl: ControlLaw, sensors: SensorSettings, dt: float) -> dict[str, ca.Function]:
+    """:func:`sense_functions` of a multi-input law: one observer and one integral-CL block per channel.
+
+    ``sense = [z_1, .., z_m, icl_1, .., icl_m]``: channel i's ESO on its last state y_i^(n_i-1)
+    with the modelled part ``phi_i^T w + [G(x) u_(k-1)]_i``, ``a_i = phi_i^T w + r_hat_i``, and
+    its integral-CL block on phi_i, the row i of G and y_i^(n_i-1); the stack pair is the
+    channels x m matrix of the window averages of phi_i^T and their targets.
+    """
+    p, n, m, nu = cl.plant.name, cl.n, cl.m, cl.channels
+    icl = IntegralCLState(m, samples(sensors.icl_window, dt), nu)
+    sense, u_prev, x0 = ca.SX.sym("sense", 2 * nu + icl.size), ca.SX.sym("u_prev", nu), ca.SX.sym("x0", n)
+    x, w, phi = cl.x, cl.w, cl.phi
+    G = cl.plant.gain(x)
+    w_phi = ca.mtimes(phi.T, w)
+    Gu = ca.mtimes(G, u_prev)
+    lasts = cl.plant.last_states
+    z_next, icl_next, Zs, ys, a = [], [], [], [], []
+    for i, L in enumerate(lasts):
+        z_i = observer_step(sense[2 * i:2 * i + 2], x[L], w_phi[i] + Gu[i], sensors.observer_bandwidth, dt)
+        block = sense[2 * nu + i * icl.block:2 * nu + (i + 1) * icl.block]
+        nxt, Z, y = integral_cl_step(block, phi[:, i], G[i, :].T, u_prev, x[L], icl, dt)
+        z_next.append(z_i)
+        icl_next.append(nxt)
+        Zs.append(Z)
+        ys.append(y)
+        a.append(w_phi[i] + z_i[1])
+    phi0 = ca.substitute(phi, x, x0)
+    G0 = ca.substitute(ca.SX(G), x, x0)
+    init = [ca.vertcat(x0[L], 0.0) for L in lasts]
+    for i, L in enumerate(lasts):
+        row = ca.vertcat(ca.SX.zeros(m + 1), x0[L])
+        init.append(ca.vertcat(ca.SX.zeros(m + 1), phi0[:, i], G0[i, :].T, *([row] * icl.N)))
+    return {
+        "sense": ca.Function(f"{p}_sense", [sense, x, w, u_prev],
+                             [ca.vertcat(*z_next, *icl_next), ca.vertcat(*a), ca.densify(ca.horzcat(*Zs).T),
+                              ca.vertcat(*ys)],
+                             ["sense", "x", "w", "u_prev"], ["sense_next", "a", "stack_phi", "stack_y"]),
+        "sense_init": ca.Function(f"{p}_sense_init", [x0], [ca.vertcat(*init)], ["x0"], ["sense0"]),
     }
 
 

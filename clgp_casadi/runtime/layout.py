@@ -12,9 +12,8 @@ from __future__ import annotations
 import ctypes
 
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.integral_cl import IntegralCLState
 from clgp_casadi.result import LOG_FIELDS
-from clgp_casadi.runtime.config import CONFIG_FIELDS, QUEUE, Structure
+from clgp_casadi.runtime.config import CONFIG_FIELDS, QUEUE, Structure, sense_size
 
 _D, _L, _I, _VP = ctypes.c_double, ctypes.c_long, ctypes.c_int, ctypes.c_void_p
 _CTYPES = {"long": _L, "int": _I, "double": _D}
@@ -129,7 +128,7 @@ def controller_type(st: Structure) -> type[ctypes.Structure]:
         A ``ctypes.Structure`` subclass.
     """
     n, m, N, p, nu = st.n, st.m, st.gp_points, st.stack_capacity, st.nu
-    n_sense = 2 + IntegralCLState(m, st.icl_samples).size if st.accel_estimated else 0
+    n_sense = sense_size(st)
     ch = _per_channel
     sample = _struct("clgp_sample", [("k", _L), ("flags", _I), ("x", _D * n), ("phi", _D * (nu * m)),
                                      ("a", ch(nu)), ("target", ch(nu))])
