@@ -146,7 +146,8 @@ def gated_update(w: ca.SX, w_next: ca.SX, saturated: ca.SX) -> ca.SX:
     return w + (1 - saturated) * (w_next - w)
 
 
-def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: str) -> dict[str, ca.Function]:
+def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: str,
+                       channels: int = 1) -> dict[str, ca.Function]:
     """The actuator of a generated controller that sends its command to a device with ``settings``.
 
     ``{prefix}_actuator(command, u_prev) -> (u, saturated)`` is :func:`actuator_step`
@@ -167,6 +168,9 @@ def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: st
         Number of weights of the gate function.
     prefix : str
         Prefix of the CasADi function names.
+    channels : int, optional
+        Inputs of the plant (default 1): the same limits act on each; the actuator's inputs and
+        outputs are then one per channel, and the gate pauses CL when any channel is limited.
 
     Returns
     -------
@@ -174,12 +178,20 @@ def actuator_functions(settings: ActuatorSettings, dt: float, m: int, prefix: st
         ``{"actuator": {prefix}_actuator, "gate": {prefix}_gate}``.
     """
     limits = ActuatorSettings(settings.u_max, settings.rate_max, 0)
-    command, u_prev = ca.SX.sym("command"), ca.SX.sym("u_prev")
-    u, _, saturated = actuator_step(command, u_prev, limits, dt)
-    w, w_next, sat = ca.SX.sym("w", m), ca.SX.sym("w_next", m), ca.SX.sym("saturated")
+    if channels > 1:  # the same limits on every channel's input; CL pauses when any of them is limited
+        command, u_prev = ca.SX.sym("command", channels), ca.SX.sym("u_prev", channels)
+        parts = [actuator_step(command[i], ca.vertcat(u_prev[i]), limits, dt) for i in range(channels)]
+        u, saturated = ca.vertcat(*[p[0] for p in parts]), ca.vertcat(*[p[2] for p in parts])
+        sat = ca.SX.sym("saturated", channels)
+        any_sat = ca.if_else(ca.mmax(sat) != 0, 1, 0)
+    else:
+        command, u_prev = ca.SX.sym("command"), ca.SX.sym("u_prev")
+        u, _, saturated = actuator_step(command, u_prev, limits, dt)
+        sat = any_sat = ca.SX.sym("saturated")
+    w, w_next = ca.SX.sym("w", m), ca.SX.sym("w_next", m)
     return {
         "actuator": ca.Function(f"{prefix}_actuator", [command, u_prev], [u, saturated],
                                 ["command", "u_prev"], ["u", "saturated"]),
-        "gate": ca.Function(f"{prefix}_gate", [w, w_next, sat], [gated_update(w, w_next, sat)],
+        "gate": ca.Function(f"{prefix}_gate", [w, w_next, sat], [gated_update(w, w_next, any_sat)],
                             ["w", "w_next", "saturated"], ["w_gated"]),
     }

@@ -298,7 +298,9 @@ class SimulationResult:
                          "law": plain_json(law), "simulation": plain_json(settings)},
             "gp": gp,
             # fraction of samples where the actuator applied something else than the (delayed) command
-            "saturated_fraction": float(np.mean(terms["saturated"])) if K else 0.0,
+            # (with channels: samples where any channel's input was limited)
+            "saturated_fraction": float(np.mean(terms["saturated"] if nu == 1 else terms["saturated"].max(axis=1)))
+            if K else 0.0,
         }
         if nu > 1:
             metrics["avg_tracking_error_pct_by_channel"] = avg_by_channel

@@ -150,28 +150,6 @@ class SimulationSettings:
                             f"time series (limit {MAX_STEPS:.0e} samples and {MEMORY_FRACTION:.0%} of "
                             f"{format_bytes(have)}); use a shorter T or a larger dt")
 
-    def check_channels(self, channels: int) -> None:
-        """Raise a :class:`ClgpError` for a setting a multi-input run does not offer yet.
-
-        With channels > 1 the actuator must be ideal: actuator limits are single-input
-        (docs/theory.md section 9).
-
-        Parameters
-        ----------
-        channels : int
-            The plant's channels.
-
-        Raises
-        ------
-        ClgpError
-            ``u_max`` (naming the setting) for channels > 1.
-        """
-        if channels == 1:
-            return
-        if not self.actuator.ideal:
-            raise ClgpError("u_max", "actuator limits (u_max, rate_max, delay) are single-input for now: a "
-                            "multi-input run uses an ideal actuator")
-
     def phases(self) -> tuple[tuple[float, float], ...]:
         """The three phases of the tracking metrics, ``(t0, t1)``: bounded by 0,
         ``disturbance_start``, ``gp.compensate_start`` and ``max(T, compensate_start, 30)`` (so

@@ -113,7 +113,6 @@ def simulate(
     if ablation not in ("none", "gp-only", "robust-only"):
         raise ClgpError("ablation", f"must be none, gp-only or robust-only, got {ablation!r}")
     settings.check_size(plant.n, plant.m)
-    settings.check_channels(plant.channels)
     if backend not in get_args(Backend):
         raise ClgpError("backend", f"must be 'compiled' (the loop runs the compiled runtime), got {backend!r}")
     if isinstance(case, Case):

@@ -11,6 +11,7 @@ import pytest
 from clgp_casadi import ClgpError, Controller, SimulationSettings, simulate
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import ControlLaw
+from clgp_casadi.diagnostics import SaturationWarning
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.loading import load_plant
 from clgp_casadi.runtime.functions import plant_functions
@@ -115,13 +116,29 @@ def test_measurement_noise_per_state_and_channel() -> None:
     assert err.value.field == "meas-noise"
 
 
-@pytest.mark.parametrize(("settings", "field"), [
-    (SimulationSettings(T=1.0, actuator=ActuatorSettings(u_max=5.0)), "u_max"),
-])
-def test_single_input_options_are_refused_for_two_channels(settings, field) -> None:
+def test_actuator_limits_per_channel_pause_learning() -> None:
+    plant = load_plant("two_link_arm")
+    s = SimulationSettings(T=12.0, actuator=ActuatorSettings(u_max=25.0))  # case b peaks at 37.5 N m
+    with pytest.warns(SaturationWarning, match="actuator limited u"):
+        res = simulate(plant, "b", settings=s)
+    applied, sat = res.terms["u_applied"], res.terms["saturated"]
+    assert applied.shape == (res.t.size - 1, 2) and np.abs(applied).max() <= 25.0
+    limited = sat.max(axis=1) > 0
+    assert limited.any() and res.metrics["saturated_fraction"] == pytest.approx(limited.mean())
+    # the shoulder saturates during the first transient; on those samples the CL step is paused
+    k = np.flatnonzero(limited)
+    np.testing.assert_array_equal(res.w[k + 1], res.w[k])
+    assert res.metrics["param_error_pct_end_of_learning"] < 1.0
+
+
+def test_a_compensator_is_refused_for_two_channels() -> None:
+    import casadi as ca
+
+    x = ca.SX.sym("x", 4)
     with pytest.raises(ClgpError) as err:
-        simulate(load_plant("two_link_arm"), "e", settings=settings)
-    assert err.value.field == field
+        simulate(load_plant("two_link_arm"), "e", settings=SimulationSettings(T=1.0),
+                 compensator=ca.Function("c", [x], [ca.vertcat(x[0], x[2])]))
+    assert err.value.field == "compensator"
 
 
 def test_without_acceleration_sensors_integral_cl_learns_per_channel() -> None:

@@ -220,7 +220,7 @@ def runtime_functions(cl: ControlLaw, dt: float, sensors: SensorSettings, actuat
     if sensors.accel == "estimated":
         out.update(sense_functions(cl, sensors, dt))
     if not actuator.ideal:
-        out.update(actuator_functions(actuator, dt, cl.m, p))
+        out.update(actuator_functions(actuator, dt, cl.m, p, cl.channels))
     return out
 
 
