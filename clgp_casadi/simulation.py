@@ -11,7 +11,7 @@ content) and runs the whole loop in one call: per sample the generated ``clgp_st
 from __future__ import annotations
 
 import time
-from typing import get_args
+from typing import Any, get_args
 
 import casadi as ca
 import numpy as np
@@ -127,9 +127,7 @@ def simulate(
         if not case_obj.gp:
             raise ClgpError("compensator", f"case {case_obj.name} has no u_GP slot (gp=False); "
                             "use a case with GP compensation (d, e) or ablation='gp-only'")
-        if plant.channels > 1:
-            raise ClgpError("compensator", "is single-input for now: a multi-input plant uses the online GP")
-        comp = compensator_function(compensator, plant.n)
+        comp = compensator_function(compensator, plant.n, plant.channels)
     with single_threaded_blas():
         return _simulate(plant, case_obj, design=design, reference=reference, law=law, settings=settings,
                          w0=w0, compensator=comp)
@@ -155,8 +153,9 @@ def _simulate(plant: Plant, case: Case, *, design: Design | None, reference: Ref
     if compensator is not None:
         config["gp_on"] = 0  # the slot is the caller's: no online window
 
-        def callback(x: np.ndarray) -> float:
-            return float(compensator(x))
+        def callback(x: np.ndarray) -> Any:  # u_GP: one number, or one per channel
+            v = compensator(x)
+            return float(v) if plant.channels == 1 else np.asarray(v, dtype=float).ravel()
     lib = law_library(cl, settings)
     run = lib.run(config, K=sched.K, x0=x0, w0=w_init, d_scale=float(settings.disturbance_scale),
                   k_dist=sched.k_dist, bound=float(settings.divergence_bound), noise=noise, compensator=callback)

@@ -131,13 +131,21 @@ def test_actuator_limits_per_channel_pause_learning() -> None:
     assert res.metrics["param_error_pct_end_of_learning"] < 1.0
 
 
-def test_a_compensator_is_refused_for_two_channels() -> None:
+def test_a_compensator_per_channel_in_the_u_gp_slot() -> None:
+    """The true disturbance as a Function x -> (d_1, d_2) in the slot (u = .. - u_GP cancels -d's
+    effect with the corrected sign): the last phase falls to the no-disturbance level of case b."""
     import casadi as ca
 
+    plant = load_plant("two_link_arm")
+    d = plant.disturbance_function()
     x = ca.SX.sym("x", 4)
-    with pytest.raises(ClgpError) as err:
-        simulate(load_plant("two_link_arm"), "e", settings=SimulationSettings(T=1.0),
-                 compensator=ca.Function("c", [x], [ca.vertcat(x[0], x[2])]))
+    oracle = ca.Function("oracle", [x], [d(x, 0.0)])
+    s = SimulationSettings(T=24.0)
+    with_oracle = simulate(plant, "e", settings=s, compensator=oracle).metrics
+    c = simulate(plant, "c", settings=s).metrics
+    assert with_oracle["phase_tracking_error_pct"]["20-30"] * 100 < c["phase_tracking_error_pct"]["20-30"]
+    with pytest.raises(ClgpError, match="one u_GP per channel") as err:
+        simulate(plant, "e", settings=SimulationSettings(T=1.0), compensator=ca.Function("c", [x], [x[0]]))
     assert err.value.field == "compensator"
 
 

@@ -223,8 +223,8 @@ class ExternalCompensator(_Bound):
         self._function = _bind(load_external(fname, self.library), self.params, name)
 
 
-def compensator_function(compensator: Compensator | ca.Function, n: int) -> ca.Function:
-    """The ``x[n] -> u_gp`` Function of a compensator for the u_GP slot.
+def compensator_function(compensator: Compensator | ca.Function, n: int, channels: int = 1) -> ca.Function:
+    """The ``x[n] -> u_gp`` Function of a compensator for the u_GP slot (one u_GP per channel).
 
     Parameters
     ----------
@@ -233,6 +233,8 @@ def compensator_function(compensator: Compensator | ca.Function, n: int) -> ca.F
         input of n entries (the state) and one scalar output (u_GP).
     n : int
         The plant order.
+    channels : int, optional
+        The plant's channels (default 1): the output's length.
 
     Returns
     -------
@@ -255,6 +257,7 @@ def compensator_function(compensator: Compensator | ca.Function, n: int) -> ca.F
         raise ClgpError("compensator", "must be a Function with one input (x) and one output (u_gp)")
     if f.numel_in(0) != n or not f.sparsity_in(0).is_vector() or not f.sparsity_in(0).is_dense():
         raise ClgpError("compensator", f"input must be the dense state of {n} entries, got shape {f.size_in(0)}")
-    if f.numel_out(0) != 1:
-        raise ClgpError("compensator", f"output must be scalar, got shape {f.size_out(0)}")
+    if f.numel_out(0) != channels:
+        what = "scalar" if channels == 1 else f"{channels} values (one u_GP per channel)"
+        raise ClgpError("compensator", f"output must be {what}, got shape {f.size_out(0)}")
     return f
