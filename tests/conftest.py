@@ -46,6 +46,10 @@ NOT_THE_SUBJECT: dict[str, tuple[str, ...]] = {
     # |F| <= 3 N is what lets the pole fall past horizontal; saturation reports are
     # test_real_interface's subject
     "tests/test_input_gain.py::test_a_run_that_leaves_the_gain_region_says_so": (SATURATION,),
+    # the vessel's disturbance depends on the heading only: ARD sends the length scales of the other
+    # inputs to their upper bound (irrelevant inputs), which is what the bound warning reports
+    **{f"tests/test_gp_windows.py::test_default_fit_reaches_sklearn_default_with_restarts[surface_vessel-e-{ch}]":
+       ("ignore::clgp_casadi.diagnostics.GPBoundWarning",) for ch in (0, 1)},
     # scikit-learn is the oracle whose LML the runtime's refit must reach; how its own L-BFGS
     # restarts stop, and that its noise level sits at the lower bound, is not under test
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts": (SKLEARN_LBFGS, SKLEARN_BOUND),

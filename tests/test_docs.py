@@ -158,22 +158,26 @@ def test_clgp_commands_run(page: str, cmd: str, shown: str | None, tmp_path: Pat
 
 
 def _compare_output(shown: str, printed: str) -> None:
-    """Each shown line against the printed line with the same text before its first number;
+    """Each shown line against the printed line with the same text before its first number (the
+    i-th shown line of a text against the i-th printed one: "channel 1: ..", "channel 2: ..");
     a line the page cuts with "..." is compared up to the cut."""
     lines = printed.splitlines()
+    seen: dict[str, int] = {}
     for line in shown.splitlines():
         if not line.strip():
             continue
         cut = line.rstrip().endswith("...")
         head = re.split(r"[0-9]", line.rstrip(". ") if cut else line, maxsplit=1)[0]
         match = [p for p in lines if p.startswith(head)]
-        assert match, f"no printed line starts with {head!r}:\n{printed}"
+        i = seen.get(head, 0)
+        seen[head] = i + 1
+        assert len(match) > i, f"no printed line starts with {head!r} (the {i + 1}th):\n{printed}"
         doc = _numbers(line.rstrip(". ") if cut else line)
-        now = _numbers(match[0])
+        now = _numbers(match[i])
         now = now[: len(doc)] if cut else now
-        assert len(doc) == len(now), f"shown {line!r}\nprinted {match[0]!r}"
+        assert len(doc) == len(now), f"shown {line!r}\nprinted {match[i]!r}"
         bad = [(a, b) for a, b in zip(doc, now) if abs(a - b) > OUTPUT_RTOL * abs(b) + 0.5e-3]
-        assert not bad, f"documented vs printed numbers differ: {bad}\nshown {line!r}\nprinted {match[0]!r}"
+        assert not bad, f"documented vs printed numbers differ: {bad}\nshown {line!r}\nprinted {match[i]!r}"
 
 
 def test_newcomer_lists_the_bundled_plants() -> None:

@@ -16,17 +16,24 @@ from clgp_casadi.simulation import SimulationSettings
 sk_gp = pytest.importorskip("sklearn.gaussian_process")
 
 
-def first_fit_window(name: str, case: str) -> tuple[np.ndarray, np.ndarray]:
-    """(X, y) of the first in-loop fit: samples k = 10000, 10100, ..., 19900 (dt = 1 ms)."""
+def first_fit_window(name: str, case: str, channel: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(X, y) of the first in-loop fit: samples k = 10000, 10100, ..., 19900 (dt = 1 ms); a
+    multi-input plant's window of ``channel`` (one GP per channel, on the same inputs)."""
     res = simulate(load_plant(name), case, settings=SimulationSettings(T=20.0))
     ks = np.arange(10_000, 20_000, 100)
-    return res.x[ks], res.terms["gp_target"][ks]
+    y = res.terms["gp_target"]
+    return res.x[ks], (y[ks] if y.ndim == 1 else y[ks, channel])
 
 
-@pytest.mark.parametrize("case", ["d", "e"])
-@pytest.mark.parametrize("name", bundled_models())
-def test_default_fit_reaches_sklearn_default_with_restarts(name: str, case: str) -> None:
-    X, y = first_fit_window(name, case)
+#: Every single-input model in cases d and e; each channel of the multi-input ones in case e.
+WINDOWS = [(name, case, 0) for name in bundled_models() if load_plant(name).channels == 1 for case in "de"] + [
+    (name, "e", ch) for name in bundled_models() for ch in range(load_plant(name).channels)
+    if load_plant(name).channels > 1]
+
+
+@pytest.mark.parametrize(("name", "case", "channel"), WINDOWS)
+def test_default_fit_reaches_sklearn_default_with_restarts(name: str, case: str, channel: int) -> None:
+    X, y = first_fit_window(name, case, channel)
     ours = GaussianProcess().fit(X, y)
     # scikit-learn's default model: ConstantKernel * RBF, noise fixed at alpha = 1e-10, 5 restarts
     sk = sk_gp.GaussianProcessRegressor(n_restarts_optimizer=5, random_state=0).fit(X, y)
