@@ -204,7 +204,8 @@ class Design:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         R = self.R
-        object.__setattr__(self, "R", float(R) if np.ndim(R) == 0 else tuple(float(v) for v in R))  # type: ignore[arg-type]
+        object.__setattr__(self, "R", float(R) if isinstance(R, (int, float, np.number)) else
+                           tuple(float(v) for v in R))
 
     @classmethod
     def block(cls, channels: Sequence[Design]) -> Design:
@@ -389,7 +390,7 @@ def design(
         raise ClgpError("plant", f"must be a Plant (load_plant({plant_or_order!r})) or an order, "
                         f"got {plant_or_order!r}")
     elif isinstance(getattr(plant_or_order, "order", None), (int, np.integer)):  # a Plant-like object
-        n = int(plant_or_order.order)  # type: ignore[attr-defined]
+        n = int(getattr(plant_or_order, "order"))  # noqa: B009 (a Plant-like object, not a Plant)
     else:
         raise ClgpError("order", f"must be a Plant or an integer order >= 1, got {plant_or_order!r}")
     if n < 1:

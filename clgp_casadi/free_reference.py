@@ -25,7 +25,7 @@ class FreeReference:
     label = "free"
 
     def __init__(self, order: int | Sequence[int]) -> None:
-        self.orders = tuple(int(v) for v in order) if isinstance(order, (tuple, list)) else (int(order),)
+        self.orders = tuple(int(v) for v in order) if isinstance(order, (tuple, list)) else (int(order),)  # type: ignore[arg-type]
         self.order = sum(self.orders)
         self.t = ca.SX.sym("t")
         self.xi = ca.SX.sym("xi", self.order + len(self.orders))
@@ -133,7 +133,7 @@ class FreeReference:
         """
         if self.channels == 1:
             return ca.vertcat(x_ref, u_ref)
-        out = [None] * (self.order + self.channels)
+        out: list[ca.SX] = [ca.SX(0)] * (self.order + self.channels)
         for j, i in enumerate(self._lower):
             out[i] = x_ref[j]
         for c, i in enumerate(self._top):

@@ -367,7 +367,7 @@ class Plant:
         """
         if self.channels == 1:
             last = a + self.gain(x) * u
-            return ca.vertcat(x[1:], last) if self.order > 1 else last
+            return ca.vertcat(x[1:], last) if self.n > 1 else last
         drive = a + ca.mtimes(self.gain(x), u) if self._gain is not None else a + u
         parts, i = [], 0
         for c, ni in enumerate(self.orders):

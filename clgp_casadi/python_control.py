@@ -59,8 +59,12 @@ class PlantLike(Protocol):
         """The plant's name."""
 
     @property
-    def order(self) -> int:
-        """The order n."""
+    def n(self) -> int:
+        """The state dimension n."""
+
+    @property
+    def channels(self) -> int:
+        """The number of inputs."""
 
     def rhs(self, t: Any, x: Any, u: Any, d_scale: Any) -> Any:
         """x' of the true plant (:meth:`clgp_casadi.plant.Plant.rhs`).

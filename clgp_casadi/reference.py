@@ -188,7 +188,7 @@ class Reference:
         return Reference(self.expr[i], self.t, labels[i] if len(labels) == self.channels else self.label)
 
     def _orders(self, order: int | Sequence[int]) -> tuple[int, ...]:
-        orders = tuple(int(v) for v in order) if isinstance(order, (tuple, list)) else (int(order),)
+        orders = tuple(int(v) for v in order) if isinstance(order, (tuple, list)) else (int(order),)  # type: ignore[arg-type]
         if len(orders) != self.channels:
             raise ClgpError("reference", f"needs one formula per channel ({len(orders)}, separated by ';'), got "
                             f"{self.channels}: {self.label!r}")

@@ -267,7 +267,7 @@ class SimulationResult:
         nrm = float(np.linalg.norm(w_star)) or 1.0
         gains = design.k.tolist() if nu == 1 else [c.k.tolist() for c in design.channel_designs]
         metrics: Metrics = {
-            "plant": plant.name, "case": case.name, "order": plant.order,
+            "plant": plant.name, "case": case.name, "order": plant.orders[0] if nu == 1 else plant.orders,
             "avg_tracking_error_pct": float(np.mean(avg_by_channel)) if nu > 1 else avg_by_channel[0],
             "phase_tracking_error_pct": phase_err,
             "w_final": W[-1].tolist(), "w_true": w_star.tolist(),

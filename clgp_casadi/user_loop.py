@@ -142,7 +142,8 @@ class Controller:
         if nu == 1:  # clgp_step's a and u: one channel, plain doubles (the 1 kHz loop's fast path)
             self._u = ctypes.c_double(0.0)
             self._a = ctypes.c_double(0.0)
-            self._ubyref, self._abyref = ctypes.byref(self._u), ctypes.byref(self._a)
+            self._ubyref: Any = ctypes.byref(self._u)
+            self._abyref: Any = ctypes.byref(self._a)
         else:  # one per channel
             self._ua, self._aa = (ctypes.c_double * nu)(), (ctypes.c_double * nu)()
             self._ubyref, self._abyref = self._ua, self._aa
@@ -229,7 +230,7 @@ class Controller:
             return self._step_channels(t, accel)
         if self._measured:
             g = 1.0 if self._gain is None else float(self._gain(self._xv))
-            self._a.value = float(accel) - g * c.u_prev  # type: ignore[arg-type]
+            self._a.value = float(accel) - g * c.u_prev
         else:
             self._a.value = 0.0
         self._status = lib.clgp_step(self._cp, self._r if self.runtime_reference else t, self._x, self._abyref,

@@ -236,6 +236,7 @@ def verify(
             "sampled_tolerance": sampled_tolerance, "gains": des.k.tolist(),
             "reference": as_reference(reference, plant.channels).label if trajectories else None,
             "law": plain_json(law), "box": box.to_json(), "simulation": plain_json(settings)}
-    return VerificationReport(plant=plant.name, order=plant.order, gains=tuple(float(v) for v in des.k),
+    order = plant.orders[0] if plant.channels == 1 else plant.orders
+    return VerificationReport(plant=plant.name, order=order, gains=tuple(float(v) for v in des.k),
                               law=law, box=box, static=static, pointwise=point, trajectories=trajs,
                               wall_s=time.perf_counter() - t0, sampled_loop=sampled, settings=used, warnings=shown)
