@@ -21,7 +21,7 @@ from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.fit_settings import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.jit import find_compiler
-from clgp_casadi.result import LOG_FIELDS
+from clgp_casadi.result import LOG_FIELDS, log_terms
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 
@@ -89,8 +89,9 @@ def test_c_simulation_is_simulate(sims, name: str) -> None:
     np.testing.assert_array_equal(c["W"], py.w)
     np.testing.assert_array_equal(c["PHI"], py.phi)
     np.testing.assert_array_equal(c["XREF"], py.x_ref)
-    for i, key in enumerate(LOG_FIELDS):
-        np.testing.assert_array_equal(c["LOG"][:, i], py.terms[key], err_msg=key)
+    terms = log_terms(c["LOG"], c["LOG"].shape[1] // len(LOG_FIELDS))  # a multi-input run: per channel
+    for key in LOG_FIELDS:
+        np.testing.assert_array_equal(terms[key], py.terms[key], err_msg=key)
     js, m = c["json"], py.metrics
     tol = _metric_tolerance(len(py.t))
     assert js["avg_tracking_error_pct"] == pytest.approx(m["avg_tracking_error_pct"], rel=tol)
