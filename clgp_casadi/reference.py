@@ -194,8 +194,16 @@ class Reference:
                             f"{self.channels}: {self.label!r}")
         return orders
 
+    def _by_channel(self, orders: Sequence[int]) -> list[list[ca.SX]]:
+        """Channel i's [r_i, .., r_i^(n_i)] for each channel (:meth:`derivatives` of its formula)."""
+        orders = self._orders(tuple(orders))
+        if len(orders) == 1:
+            return [self.derivatives(orders[0])]
+        return [self.channel(i).derivatives(ni) for i, ni in enumerate(orders)]
+
     def targets(self, orders: Sequence[int]) -> tuple[ca.SX, ca.SX]:
-        """``(x_ref, u_ref)``: per channel [r_i .. r_i^(n_i - 1)] stacked, and the r_i^(n_i).
+        """``(x_ref, u_ref)``: per channel [r_i .. r_i^(n_i - 1)] stacked, and the r_i^(n_i) (for one
+        channel ``[r .. r^(n-1)]`` and ``r^(n)``); ``stacked`` is the same numbers channel after channel.
 
         Parameters
         ----------
@@ -205,26 +213,21 @@ class Reference:
         Returns
         -------
         x_ref, u_ref : SX
-            n and channels entries; for one channel ``[r .. r^(n-1)]`` and ``r^(n)``.
+            n and channels entries.
 
         Raises
         ------
         ClgpError
             ``reference``: not one formula per channel, or as :meth:`derivatives`.
         """
-        orders = self._orders(tuple(orders))
-        if len(orders) == 1:
-            ders = self.derivatives(orders[0])
-            return ca.vertcat(*ders[:orders[0]]), ders[orders[0]]
-        xs, us = [], []
-        for i, ni in enumerate(orders):
-            ders = self.channel(i).derivatives(ni)
-            xs += ders[:ni]
-            us.append(ders[ni])
-        return ca.vertcat(*xs), ca.vertcat(*us)
+        ders = self._by_channel(orders)
+        if len(ders) == 1:
+            return ca.vertcat(*ders[0][:-1]), ders[0][-1]
+        return ca.vertcat(*[d for ch in ders for d in ch[:-1]]), ca.vertcat(*[ch[-1] for ch in ders])
 
     def stacked(self, orders: Sequence[int]) -> ca.SX:
-        """``r_ref``: per channel [r_i, r_i', .., r_i^(n_i)], channel after channel (n + channels).
+        """``r_ref`` = per channel [r_i, r_i', .., r_i^(n_i)], channel after channel (n + channels
+        entries; the runtime reference's layout), as :meth:`targets` raises.
 
         Parameters
         ----------
@@ -236,9 +239,7 @@ class Reference:
         SX
             For one channel ``[r, r', .., r^(n)]``.
         """
-        orders = self._orders(tuple(orders))
-        return ca.vertcat(*[d for i, ni in enumerate(orders)
-                            for d in (self.channel(i) if len(orders) > 1 else self).derivatives(ni)])
+        return ca.vertcat(*[d for ch in self._by_channel(orders) for d in ch])
 
     def check_over(self, T: float, dt: float, order: int | Sequence[int]) -> None:
         """Raise unless r, r', ..., r^(order) are finite at every sample t_k = k dt of [0, T].
