@@ -1,4 +1,4 @@
-"""Gains and the Lyapunov matrix P of the error dynamics.
+"""The design: gains and the Lyapunov matrix P of the error dynamics (the gains themselves: :mod:`clgp_casadi.gains`).
 
 The error e = x_ref - x obeys ``e' = (A - b k) e + b (w~^T phi - d + u_GP + u_rob)``.
 Gains k = [k_1..k_n] make ``s^n + k_n s^(n-1) + ... + k_1`` Hurwitz, and P is the
@@ -16,164 +16,27 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from clgp_casadi.errors import ClgpError, finite_vector
+from clgp_casadi.errors import ClgpError
+from clgp_casadi.gains import (
+    DEFAULT_POLE,
+    PAPER_GAINS,
+    default_gains,
+    gain_row,
+    gains_from_lqr,
+    gains_from_poles,
+    integrator_chain,
+    positive_definite,
+)
 from clgp_casadi.plant import Plant, channel_orders
 
 if TYPE_CHECKING:
     import control as ct
 
-#: Default closed-loop pole for orders other than 2 (all n poles there), in rad/s.
-DEFAULT_POLE = -3.0
-#: The paper's gains for order 2.
-PAPER_GAINS = (20.0, 20.0)
+__all__ = ["DEFAULT_POLE", "MAX_P_CONDITION", "PAPER_GAINS", "Design", "default_gains", "design",
+           "gains_from_lqr", "gains_from_poles", "integrator_chain", "lyapunov_function_of_gains"]
 #: ``design`` refuses a P whose condition number exceeds this: forming s = b^T P e and
 #: V = e^T P e would lose more than 10 of the 16 significant digits of a double.
 MAX_P_CONDITION = 1e10
-
-
-def integrator_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """A (shift matrix, n x n) and b = e_n (n x 1) of the n-th order integrator chain.
-
-    Parameters
-    ----------
-    n : int
-        The order.
-
-    Returns
-    -------
-    A, b : ndarray
-        ``x' = A x + b v``: A_ij = 1 for j = i + 1, b = e_n.
-    """
-    A = np.eye(n, k=1)
-    b = np.zeros((n, 1))
-    b[-1, 0] = 1.0
-    return A, b
-
-
-def default_gains(n: int) -> np.ndarray:
-    """The paper's k = [20, 20] for n = 2; otherwise all n poles at ``DEFAULT_POLE``.
-
-    Parameters
-    ----------
-    n : int
-        The order.
-
-    Returns
-    -------
-    ndarray
-        k with ``s^n + k_n s^(n-1) + ... + k_1 = (s + 3)^n`` for n != 2.
-    """
-    if n == 2:
-        return np.array(PAPER_GAINS)
-    return gains_from_poles(n, [DEFAULT_POLE] * n)
-
-
-def gains_from_poles(n: int, poles: Sequence[complex]) -> np.ndarray:
-    """k such that eig(A - b k) = poles.
-
-    For the integrator chain (companion form, b = e_n) the last row of A - b k is
-    ``-[k_1 .. k_n]``, so ``det(sI - A + b k) = s^n + k_n s^(n-1) + ... + k_1``: k is the
-    reversed tail of the coefficients of ``prod_i (s - p_i)`` (Ackermann's formula for
-    this pair; tests compare with python-control's ``acker``).  k is real, so complex
-    poles must come in conjugate pairs (``-1+2j, -1-2j``); an unpaired complex pole is an
-    error, never silently dropped to its real part.
-
-    Parameters
-    ----------
-    n : int
-        The order.
-    poles : sequence of complex
-        The n closed-loop poles p_1 .. p_n (real part < 0).
-
-    Returns
-    -------
-    ndarray
-        k = [k_1 .. k_n] (real, length n).
-
-    Raises
-    ------
-    ClgpError
-        Not a list of numbers, wrong count, non-finite poles, a pole with real part >= 0,
-        or an unpaired complex pole.
-    """
-    if isinstance(poles, (str, bytes)):
-        raise ClgpError("poles", f"must be a list of numbers, got {poles!r}")
-    try:
-        p = np.asarray(poles, dtype=complex).ravel()
-    except (TypeError, ValueError):
-        raise ClgpError("poles", f"must be a list of numbers, got {poles!r}") from None
-    if p.size != n:
-        raise ClgpError("poles", f"need {n} poles for order {n}, got {p.size}")
-    if not np.all(np.isfinite(p)):
-        raise ClgpError("poles", f"must be finite, got {p.tolist()}")
-    if np.any(p.real >= 0):
-        raise ClgpError("poles", f"must all have negative real part, got {p.tolist()}")
-    # Conjugate pairing: the multiset of poles equals that of their conjugates.  Sorting both
-    # by (real, imag) and comparing entrywise is exact for poles typed as a +- bj.
-    key = np.lexsort((p.imag, p.real))
-    keyc = np.lexsort((-p.imag, p.real))
-    if not np.allclose(p[key], np.conj(p[keyc]), rtol=1e-12, atol=0.0):
-        unpaired = [complex(v) for v in p if v.imag != 0 and not np.any(np.isclose(p, np.conj(v), rtol=1e-12, atol=0))]
-        raise ClgpError("poles", f"complex poles must come in conjugate pairs (a+bj with a-bj), "
-                        f"unpaired: {unpaired or p.tolist()}")
-    return np.ascontiguousarray(np.poly(p).real[1:][::-1], dtype=float)
-
-
-def gains_from_lqr(n: int, Q_lqr: np.ndarray | None = None, R_lqr: float = 1.0) -> np.ndarray:
-    """k = R^-1 b^T X from the continuous LQR of the chain (python-control ``lqr``).
-
-    Parameters
-    ----------
-    n : int
-        The order.
-    Q_lqr, R_lqr : array, float
-        Weights of ``int x^T Q_lqr x + R_lqr v^2 dt`` (default I, 1).
-
-    Returns
-    -------
-    ndarray
-        k = R^-1 b^T X, X the stabilizing solution of the Riccati equation.
-
-    Raises
-    ------
-    ClgpError
-        Q_lqr or R_lqr not symmetric positive definite.
-    """
-    A, b = integrator_chain(n)
-    Qm = _positive_definite("Q_lqr", np.eye(n) if Q_lqr is None else Q_lqr, n)
-    Rm = _positive_definite("R_lqr", R_lqr, 1)
-    import control as ct  # python-control loads scipy.signal and matplotlib: only when asked
-
-    K, _, _ = ct.lqr(A, b, Qm, Rm)
-    return np.asarray(K, dtype=float).ravel()
-
-
-def _gain_row(gains: object, n: int) -> np.ndarray:
-    """k from a length-n sequence or a (1, n) array (what ``ct.place`` and ``ct.lqr`` return)."""
-    try:
-        arr = np.asarray(gains, dtype=float)
-    except (TypeError, ValueError):
-        raise ClgpError("gains", f"must be a list of numbers, got {gains!r}") from None
-    if arr.ndim == 2 and arr.shape[0] == 1:
-        arr = arr[0]
-    elif arr.ndim > 1:
-        raise ClgpError("gains", f"must be k = [k_1..k_n] of shape ({n},) or (1, {n}) (as ct.place and "
-                        f"ct.lqr return it), got shape {arr.shape}")
-    return finite_vector("gains", arr, length=n)
-
-
-def _positive_definite(name: str, M: object, n: int) -> np.ndarray:
-    arr = np.atleast_2d(np.asarray(M, dtype=float))
-    if arr.shape != (n, n):
-        raise ClgpError(name, f"must be {n} x {n}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ClgpError(name, "must be finite")
-    if not np.allclose(arr, arr.T, rtol=1e-12, atol=1e-12):
-        raise ClgpError(name, "must be symmetric")
-    lam = np.linalg.eigvalsh(arr)
-    if lam.min() <= 0:
-        raise ClgpError(name, f"must be positive definite, smallest eigenvalue {lam.min():.3g}")
-    return arr
 
 
 @dataclass(frozen=True)
@@ -399,7 +262,7 @@ def design(
     if len(chosen) > 1:
         raise ClgpError("gains", f"give only one of gains, poles, lqr (got {', '.join(chosen)})")
     if gains is not None:
-        k = _gain_row(gains, n)
+        k = gain_row(gains, n)
     elif poles is not None:
         k = gains_from_poles(n, poles)
     elif lqr is not None:
@@ -413,8 +276,8 @@ def design(
         raise ClgpError(
             "gains", f"k = {k.tolist()} is not Hurwitz: closed-loop eigenvalues {np.round(eig, 4).tolist()}"
         )
-    Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
-    Rv = float(_positive_definite("R", 1.0 if R is None else R, 1)[0, 0])
+    Qm = positive_definite("Q", np.eye(n) if Q is None else Q, n)
+    Rv = float(positive_definite("R", 1.0 if R is None else R, 1)[0, 0])
     P = _lyapunov(A_cl, Qm + Rv * np.outer(k, k))
     if Q is None and R is None and n != 2:  # normalize: ||P||_2 = 1 (see the docstring)
         c = float(np.linalg.eigvalsh(P)[-1])
@@ -504,8 +367,8 @@ def lyapunov_function_of_gains(n: int, Q: np.ndarray | None = None, R: float = 1
     casadi.Function
         ``lyapunov_P(k) -> P``, P solving ``A_cl^T P + P A_cl + S = 0`` for A_cl = A - b k.
     """
-    Qm = _positive_definite("Q", np.eye(n) if Q is None else Q, n)
-    Rv = float(_positive_definite("R", R, 1)[0, 0])
+    Qm = positive_definite("Q", np.eye(n) if Q is None else Q, n)
+    Rv = float(positive_definite("R", R, 1)[0, 0])
     k = ca.MX.sym("k", n)
     A, b = integrator_chain(n)
     A_cl = ca.DM(A) - ca.DM(b) @ k.T
