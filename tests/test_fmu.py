@@ -17,6 +17,7 @@ from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.cli import main
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
+from clgp_casadi.codegen.fmu import controller_variables, plant_variables
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.schedule import GPSchedule
 from clgp_casadi.jit import find_compiler
@@ -69,22 +70,26 @@ class Slave:
         self.fmu.setReal([self.vr[n] for n in names], values)
 
 
+def channel(md: object, name: str) -> list[str]:
+    """The variables of one per-channel quantity in value-reference order: ``a``, or ``a[1]``, ``a[2]``, .."""
+    return [v.name for v in md.modelVariables if v.name == name or v.name.startswith(f"{name}[")]  # type: ignore[attr-defined]
+
+
 def co_simulate(project: Path, tmp: Path, K: int, suffix: str = ".fmu", name: str = PLANT) -> dict[str, np.ndarray]:
     """The master: Gauss-Seidel, plant outputs -> controller inputs -> u -> plant, then both step."""
     ctrl, plant = (Slave(project / f"{name}_{m}{suffix}", tmp) for m in ("controller", "plant"))
     dt = float(ctrl.md.defaultExperiment.stepSize)
-    n = sum(v.causality == "output" and v.name.startswith("x[") for v in plant.md.modelVariables)
-    xs = [f"x[{i + 1}]" for i in range(n)]
-    m = sum(v.name.startswith("w[") for v in ctrl.md.modelVariables)
-    ws = [f"w[{j + 1}]" for j in range(m)]
+    xs, ws = channel(plant.md, "x"), channel(ctrl.md, "w")
+    sensors, us = [*xs, *channel(plant.md, "a")], channel(ctrl.md, "u")
+    assert sensors == [*xs, *channel(ctrl.md, "a")] and us == channel(plant.md, "u")  # the two FMUs' channels agree
     plant.fmu.exitInitializationMode()
-    ctrl.set([*xs, "a"], plant.get(*xs, "a"))  # the first measured state initializes the learner
+    ctrl.set(sensors, plant.get(*sensors))  # the first measured state initializes the learner
     ctrl.fmu.exitInitializationMode()
     X, W, U = [plant.get(*xs)], [ctrl.get(*ws)], []
     for k in range(K):
-        ctrl.set([*xs, "a"], plant.get(*xs, "a"))
-        U.append(ctrl.get("u"))
-        plant.set(["u"], U[-1])
+        ctrl.set(sensors, plant.get(*sensors))
+        U.append(ctrl.get(*us))
+        plant.set(us, U[-1])
         ctrl.fmu.doStep(k * dt, dt)
         plant.fmu.doStep(k * dt, dt)
         X.append(plant.get(*xs))
@@ -92,7 +97,7 @@ def co_simulate(project: Path, tmp: Path, K: int, suffix: str = ".fmu", name: st
     for s in (ctrl, plant):
         s.fmu.terminate()
         s.fmu.freeInstance()
-    return {"X": np.array(X), "W": np.array(W), "U": np.array(U)[:, 0]}
+    return {"X": np.array(X), "W": np.array(W), "U": np.array(U)[:, 0] if len(us) == 1 else np.array(U)}
 
 
 @pytest.mark.parametrize("model", ["controller", "plant"])
@@ -157,6 +162,40 @@ def test_runtime_reference(tmp_path: Path) -> None:
     np.testing.assert_allclose(got["X"], py.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(got["W"], py.w, rtol=1e-9, atol=1e-12)
 
+
+
+def test_one_channel_keeps_its_variables() -> None:
+    """A single-input plant's FMUs keep the names and value references of the C files' tables."""
+    ctrl = [(v.name, v.vr, v.causality) for v in controller_variables(2, (0.0, 0.0))]
+    assert ctrl == [("x[1]", 0, "input"), ("x[2]", 1, "input"), ("a", 2, "input"), ("u", 3, "output"),
+                    ("w[1]", 4, "output"), ("w[2]", 5, "output"), ("w0[1]", 6, "parameter"),
+                    ("w0[2]", 7, "parameter"), ("status", 0, "output"), ("faults", 1, "output")]
+    plant = [(v.name, v.vr, v.causality) for v in plant_variables(2, (0.0, 0.0), 1.0, -1)]
+    assert plant == [("u", 0, "input"), ("x[1]", 1, "output"), ("x[2]", 2, "output"), ("a", 3, "output"),
+                     ("x0[1]", 4, "parameter"), ("x0[2]", 5, "parameter"), ("d_scale", 6, "parameter"),
+                     ("k_dist", 0, "parameter")]
+
+
+@pytest.mark.parametrize("name", ["two_link_arm", "surface_vessel"])
+def test_multi_input_co_simulation_reproduces_simulate(tmp_path: Path, name: str) -> None:
+    """p channels (docs/theory.md section 9): a[1..p] and u[1..p] between the two FMUs."""
+    plant = load_plant(name)
+    generate_controller(plant, tmp_path / "c", settings=SHORT, deployment=Deployment(fmu=True))
+    nu, n = len(plant.orders), plant.n
+    for model in ("controller", "plant"):
+        assert validate_fmu(str(tmp_path / "c" / f"{name}_{model}.fmu")) == []
+    md = fmpy.read_model_description(str(tmp_path / "c" / f"{name}_controller.fmu"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    # the layout of clgp_fmu_controller.c: x, then a[c] at n + c - 1, u[c] at n + p + c - 1, w at n + 2p
+    assert [vr[f"a[{c + 1}]"] for c in range(nu)] == list(range(n, n + nu)) and "a" not in vr
+    assert [vr[f"u[{c + 1}]"] for c in range(nu)] == list(range(n + nu, n + 2 * nu)) and vr["w[1]"] == n + 2 * nu
+    py = simulate(plant, "e", settings=SHORT)
+    got = co_simulate(tmp_path / "c", tmp_path, len(py.t) - 1, name=name)
+    assert py.metrics["gp"]["fits"] > 0 and got["U"].shape == (len(py.t) - 1, nu)
+    # the same C in the order of clgp_sim_run, as for one channel: bit-identical
+    np.testing.assert_array_equal(got["X"], py.x)
+    np.testing.assert_array_equal(got["W"], py.w)
+    np.testing.assert_array_equal(got["U"], py.terms["u_applied"])
 
 def test_sources_rebuild_the_binary(project: Path, tmp_path: Path) -> None:
     """sources/ is complete: FMPy's CMake build compiles it into a binary that co-simulates the same."""

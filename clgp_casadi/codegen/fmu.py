@@ -12,6 +12,10 @@ them):
 - ``<plant>_plant``: the true plant (``clgp_fmu_plant.c``): input ``u``, outputs
   ``x[1]``..``x[n]`` and ``a``, one step = the RK4 substeps of ``clgp_sim.c``.
 
+A multi-input plant (p channels, docs/theory.md section 9) has ``a[1]``..``a[p]`` and
+``u[1]``..``u[p]`` instead of ``a`` and ``u``: a_i = y_i^(n_i) - [G(x) u]_i, as ``clgp_step``
+takes them.
+
 The fmi2 functions themselves are written once, in ``fmi/clgp_fmi.c``.
 """
 from __future__ import annotations
@@ -20,6 +24,7 @@ import hashlib
 import importlib.util
 import io
 import platform
+import re
 import sys
 import zipfile
 from collections.abc import Mapping
@@ -70,11 +75,40 @@ def _number(v: float | int) -> str:
     return str(v) if isinstance(v, int) else repr(float(v))
 
 
-def controller_variables(n: int, w0: tuple[float, ...]) -> list[Variable]:
+def channel_names(name: str, nu: int) -> list[str]:
+    """The FMU variables of a per-channel quantity: ``name`` for one channel, else ``name[1]``..``name[nu]``.
+
+    Parameters
+    ----------
+    name : str
+        ``"a"`` or ``"u"``.
+    nu : int
+        Channels p of the plant.
+
+    Returns
+    -------
+    list of str
+    """
+    return [name] if nu == 1 else [f"{name}[{c + 1}]" for c in range(nu)]
+
+
+def _a_text(c: int, nu: int) -> str:
+    """The description of a: as for one channel, or channel c's y_c^(n_c) - [G(x) u_(k-1)]_c."""
+    if nu == 1:
+        return "measured free acceleration a = x_n' - g(x) u_(k-1)"
+    return f"measured free acceleration of channel {c + 1}: a_{c + 1} = y_{c + 1}^(n_{c + 1}) - [G(x) u_(k-1)]_{c + 1}"
+
+
+def _of(c: int, nu: int) -> str:
+    return "" if nu == 1 else f" of channel {c + 1}"
+
+
+def controller_variables(n: int, w0: tuple[float, ...], nu: int = 1) -> list[Variable]:
     """The controller FMU's variables, in the value references of ``clgp_fmu_controller.c``.
 
-    Inputs x[i] (vr i-1) and a (vr n), output u (vr n+1) depending on them, outputs w[j]
-    (the weights w_k the step at t_k uses), parameters w0[j], Integer outputs status and faults.
+    Inputs x[i] (vr i-1) and a[c] (vr n+c-1, a_c = y_c^(n_c) - [G(x) u_(k-1)]_c), outputs u[c]
+    (vr n+p+c-1) depending on them, outputs w[j] (the weights w_k the step at t_k uses),
+    parameters w0[j], Integer outputs status and faults. One channel (p = 1): a and u.
 
     Parameters
     ----------
@@ -82,21 +116,24 @@ def controller_variables(n: int, w0: tuple[float, ...]) -> list[Variable]:
         Plant order (state dimension).
     w0 : tuple of float
         The initial weights w(0) of the case (the parameters' start values).
+    nu : int, optional
+        Channels p (inputs) of the plant.
 
     Returns
     -------
     list of Variable
     """
-    m, ins = len(w0), tuple(f"x[{i + 1}]" for i in range(n)) + ("a",)
+    m, a, u = len(w0), channel_names("a", nu), channel_names("u", nu)
+    ins = tuple(f"x[{i + 1}]" for i in range(n)) + tuple(a)
     out = [Variable(f"x[{i + 1}]", i, "input", "continuous", f"measured state x_{i + 1}", start=0.0)
            for i in range(n)]
-    out.append(Variable("a", n, "input", "continuous", "measured free acceleration a = x_n' - g(x) u_(k-1)",
-                        start=0.0))
-    out.append(Variable("u", n + 1, "output", "discrete", "the command u_k = clgp_step(t_k, x, a) for [t_k, t_k+1)",
-                        initial="calculated", depends=ins))
-    out += [Variable(f"w[{j + 1}]", n + 2 + j, "output", "discrete", f"weight w_{j + 1} the step at t_k uses",
+    out += [Variable(name, n + c, "input", "continuous", _a_text(c, nu), start=0.0) for c, name in enumerate(a)]
+    out += [Variable(name, n + nu + c, "output", "discrete", f"the command{_of(c, nu)} "
+                     "u_k = clgp_step(t_k, x, a) for [t_k, t_k+1)", initial="calculated", depends=ins)
+            for c, name in enumerate(u)]
+    out += [Variable(f"w[{j + 1}]", n + 2 * nu + j, "output", "discrete", f"weight w_{j + 1} the step at t_k uses",
                      initial="calculated", depends=()) for j in range(m)]
-    out += [Variable(f"w0[{j + 1}]", n + 2 + m + j, "parameter", "fixed", f"initial weight w_{j + 1}(0)",
+    out += [Variable(f"w0[{j + 1}]", n + 2 * nu + m + j, "parameter", "fixed", f"initial weight w_{j + 1}(0)",
                      start=float(v), initial="exact") for j, v in enumerate(w0)]
     out.append(Variable("status", 0, "output", "discrete", "the last clgp_step status (0 ok, 1 input fault, "
                         "2 output fault, 4 dropped)", type="Integer", initial="calculated", depends=ins))
@@ -105,11 +142,12 @@ def controller_variables(n: int, w0: tuple[float, ...]) -> list[Variable]:
     return out
 
 
-def plant_variables(n: int, x0: tuple[float, ...], d_scale: float, k_dist: int) -> list[Variable]:
+def plant_variables(n: int, x0: tuple[float, ...], d_scale: float, k_dist: int, nu: int = 1) -> list[Variable]:
     """The plant FMU's variables, in the value references of ``clgp_fmu_plant.c``.
 
-    Input u (vr 0), outputs x[i] (vr i) and a (vr n+1) without direct feedthrough,
-    parameters x0[i], d_scale and the Integer k_dist.
+    Inputs u[c] (vr c-1), outputs x[i] (vr p+i-1) and a[c] (vr p+n+c-1, a_c = y_c^(n_c) -
+    [G(x) u_(k-1)]_c) without direct feedthrough, parameters x0[i], d_scale and the Integer
+    k_dist. One channel (p = 1): u and a.
 
     Parameters
     ----------
@@ -121,19 +159,22 @@ def plant_variables(n: int, x0: tuple[float, ...], d_scale: float, k_dist: int) 
         The disturbance's scale (acting from sample ``k_dist``).
     k_dist : int
         First disturbed sample (-1: never).
+    nu : int, optional
+        Channels p (inputs) of the plant.
 
     Returns
     -------
     list of Variable
     """
-    out = [Variable("u", 0, "input", "continuous", "the command, held over the step", start=0.0)]
-    out += [Variable(f"x[{i + 1}]", 1 + i, "output", "continuous", f"state x_{i + 1}", initial="calculated",
+    out = [Variable(name, c, "input", "continuous", f"the command{_of(c, nu)}, held over the step", start=0.0)
+           for c, name in enumerate(channel_names("u", nu))]
+    out += [Variable(f"x[{i + 1}]", nu + i, "output", "continuous", f"state x_{i + 1}", initial="calculated",
                      depends=()) for i in range(n)]
-    out.append(Variable("a", n + 1, "output", "continuous", "measured free acceleration a = x_n' - g(x) u_(k-1) "
-                        "(the controller's a input)", initial="calculated", depends=()))
-    out += [Variable(f"x0[{i + 1}]", n + 2 + i, "parameter", "fixed", f"initial state x_{i + 1}(0)",
+    out += [Variable(name, nu + n + c, "output", "continuous", _a_text(c, nu) + " (the controller's a input)",
+                     initial="calculated", depends=()) for c, name in enumerate(channel_names("a", nu))]
+    out += [Variable(f"x0[{i + 1}]", 2 * nu + n + i, "parameter", "fixed", f"initial state x_{i + 1}(0)",
                      start=float(v), initial="exact") for i, v in enumerate(x0)]
-    out.append(Variable("d_scale", 2 + 2 * n, "parameter", "fixed", "scale of the disturbance d(x, t)",
+    out.append(Variable("d_scale", 2 * nu + 2 * n, "parameter", "fixed", "scale of the disturbance d(x, t)",
                         start=float(d_scale), initial="exact"))
     out.append(Variable("k_dist", 0, "parameter", "fixed", "first disturbed sample (-1: never)", type="Integer",
                         start=int(k_dist), initial="exact"))
@@ -224,6 +265,29 @@ def _build(model: str, sources: dict[str, bytes], c_files: list[str], compiler: 
     return lib.read_bytes()
 
 
+def channels(config_h: bytes) -> int:
+    """The channels p the binaries are compiled for: ``CLGP_NU`` of ``clgp_learner_config.h``.
+
+    Parameters
+    ----------
+    config_h : bytes
+        The generated header.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ClgpError
+        If the header defines no ``CLGP_NU``.
+    """
+    m = re.search(rb"^#define CLGP_NU (\d+)", config_h, re.M)
+    if m is None:
+        raise ClgpError("fmu", "clgp_learner_config.h defines no CLGP_NU (the channels)")
+    return int(m.group(1))
+
+
 def fmu_files(files: Mapping[str, bytes], deployment: Deployment, sim: SimValues | None, dt: float,
               runtime_reference: bool) -> dict[str, bytes]:
     """``<plant>_controller.fmu`` and ``<plant>_plant.fmu`` from a generated project's files.
@@ -265,6 +329,7 @@ def fmu_files(files: Mapping[str, bytes], deployment: Deployment, sim: SimValues
         raise ClgpError("fmu", "FMI 2.0 Real variables are double: generate the FMUs with --real double")
     folder, suffix = _platform()
     plant, n, stop_time = sim.plant, len(sim.x0), sim.K * dt
+    nu = channels(files["clgp_learner_config.h"])
     fmi = resources.files("clgp_casadi.codegen").joinpath("fmi")
     wrapper = {name: fmi.joinpath(name).read_bytes() for name in FMI_FILES}
     headers = {k: v for k, v in files.items() if k.endswith(".h")} | {"clgp_fmi.h": wrapper["clgp_fmi.h"]}
@@ -273,9 +338,9 @@ def fmu_files(files: Mapping[str, bytes], deployment: Deployment, sim: SimValues
         f"{plant}_controller": (
             ["clgp_fmi.c", "clgp_fmu_controller.c", f"{plant}_controller.c", *LEARNER_C]
             + ([plant_c] if runtime_reference else []),
-            controller_variables(n, sim.w0), f"the clgp_casadi controller of {plant} with its online learner"),
+            controller_variables(n, sim.w0, nu), f"the clgp_casadi controller of {plant} with its online learner"),
         f"{plant}_plant": (["clgp_fmi.c", "clgp_fmu_plant.c", plant_c],
-                           plant_variables(n, sim.x0, sim.d_scale, sim.k_dist),
+                           plant_variables(n, sim.x0, sim.d_scale, sim.k_dist, nu),
                            f"the true plant {plant} (RK4 substeps)"),
     }
     out = {}

@@ -1,17 +1,18 @@
 /* clgp_fmu_plant.c: the generated true plant as an FMI 2.0 co-simulation model (see clgp_fmi.h).
  *
  * One communication step from t_k is the step of clgp_sim.c: x_k+1 = RK4 substeps of the true
- * plant ({plant}_plant_step) over [t_k, t_k + dt] with the input u held, and the disturbance
+ * plant ({plant}_plant_step) over [t_k, t_k + dt] with the inputs u held, and the disturbance
  * d_scale d(x, t) acting from sample k_dist. The outputs at t_k are x_k and the measured free
- * acceleration a_k = x_n'(t_k^-) - g(x_k) u_(k-1) ({plant}_measure, exact sensors), which
- * depend on the state only (no direct feedthrough). Value references:
+ * accelerations a_i = y_i^(n_i)(t_k^-) - [G(x_k) u_(k-1)]_i ({plant}_measure, exact sensors),
+ * which depend on the state only (no direct feedthrough). Value references, with p = CLGP_NU
+ * channels (one channel: the variables u and a, a multi-input plant u[1..p] and a[1..p]):
  *
- *   Real    0            u         input      the command held over the step
- *   Real    1 + i        x[i+1]    output     the state
- *   Real    1 + n        a         output     the measured free acceleration (clgp_step's a)
- *   Real    2 + n + i    x0[i+1]   parameter  the initial state (default: the run's x0)
- *   Real    2 + 2n       d_scale   parameter  the disturbance's scale (default: the case's)
- *   Integer 0            k_dist    parameter  the first disturbed sample (-1: never)
+ *   Real    c              u[c+1]    input      the command of channel c, held over the step
+ *   Real    p + i          x[i+1]    output     the state
+ *   Real    p + n + c      a[c+1]    output     the measured free acceleration (clgp_step's a)
+ *   Real    2p + n + i     x0[i+1]   parameter  the initial state (default: the run's x0)
+ *   Real    2p + 2n        d_scale   parameter  the disturbance's scale (default: the case's)
+ *   Integer 0              k_dist    parameter  the first disturbed sample (-1: never)
  */
 #include <math.h>
 #include <string.h>
@@ -19,15 +20,16 @@
 #include "clgp_fmi.h"
 #include "clgp_learner_config.h"
 
-#define VR_A (1 + CLGP_NX)
-#define VR_X0 (2 + CLGP_NX)
-#define VR_D_SCALE (2 + 2 * CLGP_NX)
+#define VR_X CLGP_NU
+#define VR_A (CLGP_NU + CLGP_NX)
+#define VR_X0 (2 * CLGP_NU + CLGP_NX)
+#define VR_D_SCALE (2 * CLGP_NU + 2 * CLGP_NX)
 
 typedef struct {
-  double x[CLGP_NX], x0[CLGP_NX], u, u_prev, d_scale;
+  double x[CLGP_NX], x0[CLGP_NX], u[CLGP_NU], u_prev[CLGP_NU], d_scale;
   int k_dist;
 #if CLGP_SIM_DELAY > 0
-  double u_line[CLGP_SIM_DELAY]; /* the device's transport delay: u sent, not yet acting */
+  double u_line[CLGP_SIM_DELAY * CLGP_NU]; /* the device's transport delay: u sent, not yet acting */
 #endif
 } model;
 
@@ -59,7 +61,7 @@ void clgp_fmi_model_defaults(void *p) {
 int clgp_fmi_model_start(void *p, double t, const char **message) {
   model *m = (model *)p;
   memcpy(m->x, m->x0, sizeof(m->x));
-  m->u_prev = 0.0;
+  memset(m->u_prev, 0, sizeof(m->u_prev));
 #if CLGP_SIM_DELAY > 0
   memset(m->u_line, 0, sizeof(m->u_line)); /* 0 acts before t = 0 */
 #endif
@@ -70,19 +72,19 @@ static double d_scale_at(const model *m, long k) { return (m->k_dist >= 0 && k >
 
 int clgp_fmi_get_real(void *p, long k, double t, unsigned vr, double *value) {
   model *m = (model *)p;
-  if (vr == 0) {
-    *value = m->u;
+  if (vr < VR_X) {
+    *value = m->u[vr];
   } else if (vr < VR_A) {
-    *value = m->x[vr - 1];
-  } else if (vr == VR_A) {
-    double ds = d_scale_at(m, k);
+    *value = m->x[vr - VR_X];
+  } else if (vr < VR_X0) {
+    double ds = d_scale_at(m, k), a[CLGP_NU];
     const double *in[5];
     in[0] = m->x; /* the true state, and the measured one (exact sensors) */
     in[1] = m->x;
-    in[2] = &m->u_prev;
+    in[2] = m->u_prev;
     in[3] = &t;
     in[4] = &ds;
-    if (call(CLGP_MEASURE, in, 5, value)) *value = NAN;
+    *value = call(CLGP_MEASURE, in, 5, a) ? NAN : a[vr - VR_A];
   } else if (vr < VR_D_SCALE) {
     *value = m->x0[vr - VR_X0];
   } else if (vr == VR_D_SCALE) {
@@ -95,8 +97,8 @@ int clgp_fmi_get_real(void *p, long k, double t, unsigned vr, double *value) {
 
 int clgp_fmi_set_real(void *p, int mode, unsigned vr, double value) {
   model *m = (model *)p;
-  if (vr == 0) {
-    m->u = value;
+  if (vr < VR_X) {
+    m->u[vr] = value;
     return CLGP_FMI_OK;
   }
   if (vr < VR_X0 || vr > VR_D_SCALE) return CLGP_FMI_UNKNOWN;
@@ -123,18 +125,22 @@ int clgp_fmi_set_integer(void *p, int mode, unsigned vr, int value) {
 
 int clgp_fmi_model_step(void *p, long k, double t, const char **message) {
   model *m = (model *)p;
-  double xn[CLGP_NX], u = m->u, ds = d_scale_at(m, k);
+  double xn[CLGP_NX], u[CLGP_NU], ds = d_scale_at(m, k);
   const double *in[4];
   int i;
+  memcpy(u, m->u, sizeof(u));
 #if CLGP_SIM_DELAY > 0
-  {
-    double u_now = m->u_line[k % CLGP_SIM_DELAY];
-    m->u_line[k % CLGP_SIM_DELAY] = u;
-    u = u_now;
+  { /* as clgp_sim.c: the u sent at sample k acts from k + CLGP_SIM_DELAY */
+    double *slot = m->u_line + (k % CLGP_SIM_DELAY) * CLGP_NU;
+    for (i = 0; i < CLGP_NU; ++i) {
+      double u_now = slot[i];
+      slot[i] = u[i];
+      u[i] = u_now;
+    }
   }
 #endif
   in[0] = m->x;
-  in[1] = &u;
+  in[1] = u;
   in[2] = &t;
   in[3] = &ds;
   if (call(CLGP_PLANT_STEP, in, 4, xn)) {
@@ -147,6 +153,6 @@ int clgp_fmi_model_step(void *p, long k, double t, const char **message) {
       return CLGP_FMI_ERROR;
     }
   memcpy(m->x, xn, sizeof(xn));
-  m->u_prev = u;
+  memcpy(m->u_prev, u, sizeof(u));
   return CLGP_FMI_OK;
 }
