@@ -33,7 +33,7 @@ static void known_loop(void) {
 int main(void) {
   static const clgp_config cfg = CLGP_DEFAULT_CONFIG;
   static const clgp_real x0[CLGP_NX] = CLGP_SIM_X0, w0[CLGP_NW] = CLGP_SIM_W0;
-  clgp_real x[CLGP_NX], a = 0.0, u, t;
+  clgp_real x[CLGP_NX], a[CLGP_NU] = {0}, u[CLGP_NU], t;
   clgp_run run;
   unsigned long t0, t1, empty, loop_ticks, step_ticks = 0, update_ticks = 0, refit_ticks;
   long ev = 0, it = 0, i;
@@ -68,11 +68,11 @@ int main(void) {
     t0 = now();
 #if CLGP_RUNTIME_REFERENCE
     {
-      clgp_real r[CLGP_NX + 1] = {0};
-      clgp_step(&copy, r, x, &a, &u);
+      clgp_real r[CLGP_NX + CLGP_NU] = {0};
+      clgp_step(&copy, r, x, a, u);
     }
 #else
-    clgp_step(&copy, t, x, &a, &u);
+    clgp_step(&copy, t, x, a, u);
 #endif
     t1 = now();
     step_ticks += t0 - t1 - empty;

@@ -38,10 +38,11 @@ def short(window: int = 25) -> SimulationSettings:
                                             refit_period=1.0, window=window))
 
 
-def project(tmp: Path, target: str, real: str, window: int = 25, fixed: bool = False) -> Path:
-    out = tmp / f"{target}-{real}-{window}-{int(fixed)}"
-    generate_controller("chowdhary2010", out, settings=short(window), deployment=Deployment(target=target, real=real),
-                        fixed_hyperparameters=((1.0, 1.0), 1.0, 1e-2) if fixed else None)
+def project(tmp: Path, target: str, real: str, window: int = 25, fixed: bool = False,
+            plant: str = "chowdhary2010", n: int = 2) -> Path:
+    out = tmp / f"{plant}-{target}-{real}-{window}-{int(fixed)}"
+    generate_controller(plant, out, settings=short(window), deployment=Deployment(target=target, real=real),
+                        fixed_hyperparameters=((1.0,) * n, 1.0, 1e-2) if fixed else None)
     return out
 
 
@@ -124,6 +125,14 @@ def test_firmware_ram_grows_with_the_window(tmp_path: Path) -> None:
 
 
 # -- the emulated board prints what the host prints ------------------------------------------------
+def host_and_board(out: Path, plant: str = "chowdhary2010") -> tuple[dict[str, object], dict[str, object]]:
+    """``make sim``'s and ``make qemu``'s JSON of one project, flattened by :func:`_numbers`."""
+    make(out, "sim", "mcu")
+    host = json.loads(subprocess.run([str(out / f"{plant}_sim")], capture_output=True, text=True,
+                                     check=True).stdout)
+    return _numbers(host), _numbers(json.loads(make(out, "qemu")))
+
+
 def _numbers(obj: object, path: str = "") -> dict[str, object]:
     if isinstance(obj, dict):
         return {k: v for key, val in obj.items() for k, v in _numbers(val, f"{path}.{key}").items()}
@@ -175,3 +184,31 @@ def test_qemu_with_the_refit_optimizer(tmp_path: Path) -> None:
     assert board["stack"] == {**host["stack"], "lambda_min": pytest.approx(host["stack"]["lambda_min"], rel=1e-6)}
     assert board["gp"]["fits"] == host["gp"]["fits"]
     assert abs(board["gp"]["likelihood_evaluations"] - host["gp"]["likelihood_evaluations"]) <= 10
+
+
+@needs_qemu
+@pytest.mark.parametrize(("target", "real"), [("cortex-m4f", "float"), ("cortex-m7", "double")])
+def test_qemu_prints_the_host_sim_with_two_channels(tmp_path: Path, target: str, real: str) -> None:
+    """two_link_arm (docs/theory.md section 9): the firmware and the sim with CLGP_NU = 2 channels."""
+    out = project(tmp_path, target, real, fixed=True, plant="two_link_arm", n=4)
+    h, b = host_and_board(out, "two_link_arm")
+    assert h.keys() == b.keys() and b.pop(".controller_bytes") < h.pop(".controller_bytes")  # type: ignore[operator]
+    # in float a last-ulp libm difference can flip a near-tie of the stack's lambda_min rule:
+    # measured 418 vs 417 recorded of 600 candidates (bounded by 1 % of them), and the other
+    # stack then has a lambda_min 1.7e-3 relative away (bounded by 1e-2)
+    if real == "float":
+        for key in (".stack.recorded", ".stack.replaced"):
+            assert abs(b.pop(key) - h.pop(key)) <= 6, key  # type: ignore[operator]
+        assert b.pop(".stack.lambda_min") == pytest.approx(h.pop(".stack.lambda_min"), rel=1e-2)
+    for key, v in h.items():
+        if isinstance(v, float):
+            # as for one channel, libm's last ulp: in double on the M7 the arm's sin/cos (newlib's
+            # vs glibc's) carried over 6000 samples of the coupled loop give at most 5.3e-12
+            # relative (measured, w_final[3]), bounded by 1e-10; in float the flipped stack
+            # choice moves the weights by 1.5e-4 and the tracking error by 2.4e-4 relative
+            # (measured): 1e-3 bounds both
+            assert b[key] == pytest.approx(v, rel=1e-3 if real == "float" else 1e-10, abs=1e-15), key
+        else:
+            assert b[key] == v, key
+    sizes = make(out, "mcu-size")  # the firmware with two channels builds with -Werror
+    assert parse_size(sizes).flash > 0

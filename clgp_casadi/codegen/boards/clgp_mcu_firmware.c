@@ -2,13 +2,10 @@
  *
  * What a deployment links (no plant, no simulation): clgp_step runs in the SysTick interrupt
  * every CLGP_DT seconds on the measurements the drivers left in clgp_x_meas / clgp_a_meas and
- * leaves u in clgp_u_cmd; clgp_learn runs in the main loop. Its flash and RAM are what
- * arm-none-eabi-size reports for this image. CLGP_CPU_HZ is the core clock (-DCLGP_CPU_HZ=). */
+ * leaves u in clgp_u_cmd; clgp_learn runs in the main loop. clgp_a_meas and clgp_u_cmd have
+ * one entry per channel (CLGP_NU; a_i = y_i^(n_i) - [G(x) u_(k-1)]_i). Its flash and RAM are
+ * what arm-none-eabi-size reports for this image. CLGP_CPU_HZ is the core clock (-DCLGP_CPU_HZ=). */
 #include "clgp_learner.h"
-
-#if CLGP_NU != 1
-#error "the firmware reads one channel (clgp_a_meas, clgp_u_cmd); clgp codegen refuses --target for a multi-input plant"
-#endif
 
 #ifndef CLGP_CPU_HZ
 #define CLGP_CPU_HZ 25000000UL /* the MPS2 boards' clock */
@@ -19,26 +16,30 @@ static const clgp_real w0[CLGP_NW] = CLGP_SIM_W0;
 static const clgp_real x0[CLGP_NX] = CLGP_SIM_X0;
 
 /* the drivers' side: filled by the sensor interrupts, read by the actuator's */
-volatile clgp_real clgp_x_meas[CLGP_NX], clgp_a_meas, clgp_u_cmd;
+volatile clgp_real clgp_x_meas[CLGP_NX], clgp_a_meas[CLGP_NU], clgp_u_cmd[CLGP_NU];
 volatile int clgp_status;
 #if CLGP_RUNTIME_REFERENCE
-volatile clgp_real clgp_r_ref[CLGP_NX + 1];
+volatile clgp_real clgp_r_ref[CLGP_NX + CLGP_NU]; /* [r_i, .., r_i^(n_i)] channel after channel */
 #endif
 
 void SysTick_Handler(void);
 
 void SysTick_Handler(void) {
-  clgp_real x[CLGP_NX], a = clgp_a_meas, u = 0.0;
+  clgp_real x[CLGP_NX], a[CLGP_NU], u[CLGP_NU];
   int i;
 #if CLGP_RUNTIME_REFERENCE
-  clgp_real r[CLGP_NX + 1];
-  for (i = 0; i <= CLGP_NX; ++i) r[i] = clgp_r_ref[i];
+  clgp_real r[CLGP_NX + CLGP_NU];
+  for (i = 0; i < CLGP_NX + CLGP_NU; ++i) r[i] = clgp_r_ref[i];
 #else
   clgp_real r = (clgp_real)ctl.k * CLGP_DT;
 #endif
   for (i = 0; i < CLGP_NX; ++i) x[i] = clgp_x_meas[i];
-  clgp_status = clgp_step(&ctl, r, x, &a, &u);
-  clgp_u_cmd = u;
+  for (i = 0; i < CLGP_NU; ++i) {
+    a[i] = clgp_a_meas[i];
+    u[i] = 0.0;
+  }
+  clgp_status = clgp_step(&ctl, r, x, a, u);
+  for (i = 0; i < CLGP_NU; ++i) clgp_u_cmd[i] = u[i];
 }
 
 int main(int argc, char **argv) {
