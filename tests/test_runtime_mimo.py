@@ -402,14 +402,3 @@ def test_compensator_writes_every_channel(lib: RuntimeLibrary) -> None:
     np.testing.assert_array_equal(u_gp[k0:, 1], -0.02 * run.X[k0:300, 2])
     assert len(seen) == 300 - k0 and run.summary["fits"] == 0  # the windows are replaced
 
-
-def test_codegen_refuses_fmu_and_target_for_several_channels() -> None:
-    from clgp_casadi.codegen.controller import _refuse_multi_input
-    from clgp_casadi.codegen.deployment import Deployment
-    from clgp_casadi.errors import ClgpError
-
-    for dep, field in ((Deployment(fmu=True), "fmu"), (Deployment(target="cortex-m4f"), "target")):
-        with pytest.raises(ClgpError, match=f"^{field}: .*this plant has 2"):
-            _refuse_multi_input(2, dep)
-        _refuse_multi_input(1, dep)  # one channel: generated as before
-    _refuse_multi_input(2, Deployment())  # the host project (make sim) takes several channels

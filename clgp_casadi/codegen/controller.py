@@ -152,14 +152,6 @@ def example_inputs(step: ca.Function) -> list[np.ndarray]:
     return out
 
 
-def _refuse_multi_input(nu: int, deployment: Deployment) -> None:
-    """The FMUs and the boards' firmware have one channel (a, u): refused for nu > 1 channels."""
-    if nu > 1 and deployment.fmu:
-        raise ClgpError("fmu", f"the FMUs have one input channel (variables a, u); this plant has {nu}")
-    if nu > 1 and deployment.target != "host":
-        raise ClgpError("target", f"the firmware reads one channel (clgp_a_meas, clgp_u_cmd); this plant has {nu}")
-
-
 def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Design | None = None,
                         reference: ReferenceSpec = None, law: LawSettings = LawSettings(),
                         dt: float | None = None, gp_points: int | None = None, compile: bool = False,
@@ -268,7 +260,6 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     emitted = _emitted(functions)
     name = f"{plant.name}_controller"
     step = functions["step"]
-    _refuse_multi_input(int(step.numel_out(0)), deployment)
     inputs = example_inputs(step)
     info = tpl.ControllerInfo(plant=plant.name, n=plant.n, m=plant.m, gp_points=int(gp_points),
                               dt=dt, gains=tuple(float(v) for v in des.k), reference=ref.label,
