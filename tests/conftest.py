@@ -143,6 +143,7 @@ SLOW_TESTS = (
     "tests/test_simulation.py::test_user_third_order_plant_converges",
     "tests/test_noise_prediction.py::test_prediction_within_a_factor_3_of_the_actual_error_over_seeds",
     "tests/test_plotting.py",  # its module fixture runs cases b, d, e (3 s each)
+    "tests/test_targets.py::test_qemu_prints_the_host_sim_with_two_channels",  # two arm builds, 6 s under qemu each
     "tests/test_runtime.py::test_refit_reaches_sklearn_likelihood_with_restarts",
     "tests/test_runtime.py::test_stack_matches_the_numpy_oracle_decision_by_decision",
     *(f"tests/test_runtime.py::test_the_stack_rule_is_deterministic_under_round_off[{name}]"
