@@ -100,7 +100,8 @@ class ExcitationDesign:
     """The chosen reference and what the search measured.
 
     ``expression``: r(t) as a formula in t (what the simulate JSON reports); ``amplitudes``,
-    ``omegas``: its sines; ``proxy``: lambda_min, int lambda_min dt and the predicted error
+    ``omegas``: its sines (one tuple per channel for a multi-input plant); ``proxy``: lambda_min,
+    int lambda_min dt and the predicted error
     of the proxy stack for the chosen and for the default reference; ``chosen``:
     ``"designed"`` (the search won) or ``"default"`` (the default reference within the limits
     scored at least as well and is kept); ``confirmed``: the per-weight errors of the
@@ -109,8 +110,8 @@ class ExcitationDesign:
 
     reference: Reference
     expression: str
-    amplitudes: tuple[float, ...]
-    omegas: tuple[float, ...]
+    amplitudes: tuple[float, ...] | tuple[tuple[float, ...], ...]  # per channel with channels
+    omegas: tuple[float, ...] | tuple[tuple[float, ...], ...]
     proxy: dict[str, float]
     confirmed: dict[str, Any] | None = field(default=None)
     chosen: str = "designed"
@@ -243,9 +244,23 @@ def design_reference(plant: Plant, *, design: Design | None = None, law: LawSett
                                  confirm=confirm)
 
 
+def _confirmed(plant: Plant, design: Design | None, reference: Reference, law: LawSettings,
+               sim: Any) -> dict[str, Any]:
+    """Case b over the learning window with ``reference``: its per-weight errors and stack."""
+    from dataclasses import replace
+
+    from clgp_casadi.simulation import simulate
+
+    m = simulate(plant, "b", design=design, reference=reference, law=law,
+                 settings=replace(sim, T=sim.learning_end)).metrics
+    return {"param_error_per_weight_pct": m["param_error_per_weight_pct"],
+            "param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
+            "stack": m["stack"], "wall_s": m["wall_s"]}
+
+
 def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, settings: Any,
                       excitation: ExcitationSettings, confirm: bool) -> ExcitationDesign:
-    from clgp_casadi.simulation import SimulationSettings, simulate
+    from clgp_casadi.simulation import SimulationSettings
 
     wall0 = time.perf_counter()
     sim = settings if settings is not None else SimulationSettings()
@@ -254,6 +269,8 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
         raise ClgpError("learning_end", "must be > 0 to design an exciting reference")
     ex = excitation
     q, n = ex.sines, plant.n
+    if plant.channels > 1:
+        return _design_channels(plant, design=design, law=law, sim=sim, ex=ex, confirm=confirm, wall0=wall0)
     if len(ex.state_limit) > n:
         raise ClgpError("state_limit", f"has {len(ex.state_limit)} values but plant {plant.name} has order {n}: "
                         f"at most {n} (bounds on |r|{', ' if n > 1 else ''}"
@@ -289,15 +306,113 @@ def _design_reference(plant: Plant, *, design: Design | None, law: LawSettings, 
             "default_lambda_min": default["lambda_min"], "default_predicted_param_error_pct": default["predicted_pct"],
             "default_lambda_min_integral": default["integral"],
             "default_amplitude": float(a_default[0]), "wall_s": time.perf_counter() - wall0}
-    confirmed = None
-    if confirm:
-        from dataclasses import replace
-
-        run = simulate(plant, "b", design=design, reference=reference, law=law, settings=replace(sim, T=t_end))
-        m = run.metrics
-        confirmed = {"param_error_per_weight_pct": m["param_error_per_weight_pct"],
-                     "param_error_pct_end_of_learning": m["param_error_pct_end_of_learning"],
-                     "stack": m["stack"], "wall_s": m["wall_s"]}
+    confirmed = _confirmed(plant, design, reference, law, sim) if confirm else None
     keep = a != 0
     return ExcitationDesign(reference=reference, expression=expression, amplitudes=tuple(a[keep].tolist()),
                             omegas=tuple(om[keep].tolist()), proxy=info, confirmed=confirmed, chosen=chosen)
+
+
+class _ChannelProxy(_Proxy):
+    """:class:`_Proxy` of a multi-input plant: q sines per channel, Phi (channels x m) per sample."""
+
+    def __init__(self, plant: Plant, q: int, t_end: float, dt: float, gamma: float, stack_settings: Any) -> None:
+        nu = plant.channels
+        t, a, om = ca.SX.sym("t"), ca.SX.sym("a", q, nu), ca.SX.sym("om", q, nu)
+        xs: list[ca.SX] = []
+        for i, ni in enumerate(plant.orders):
+            ders = [ca.dot(a[:, i], ca.sin(om[:, i] * t))]
+            for _ in range(ni - 1):
+                ders.append(ca.jacobian(ders[-1], t))
+            xs += ders
+        Phi = plant.regressor_function()(ca.vertcat(*xs))  # channels x m
+        self.grid = np.arange(0.0, t_end, dt)
+        self.f = ca.Function("phi_ref", [t, a, om], [ca.vec(Phi.T)]).map(self.grid.size, "serial")
+        self.dt, self.t_end, self.gamma, self.m, self.nu = dt, t_end, gamma, plant.m, nu
+        self.stack_settings = stack_settings
+
+    def regressors(self, a: np.ndarray, om: np.ndarray) -> np.ndarray:
+        """Phi(x_ref(t_k)) on the grid, K x channels x m."""
+        out = np.asarray(self.f(self.grid.reshape(1, -1), a, om), dtype=float)
+        return out.T.reshape(self.grid.size, self.nu, self.m)
+
+    def gram(self, a: np.ndarray, om: np.ndarray) -> float:
+        """lambda_min(sum_k Phi_k^T Phi_k) dt (-inf if not finite)."""
+        rows = self.regressors(a, om).reshape(-1, self.m)
+        if not np.all(np.isfinite(rows)):
+            return -math.inf
+        return float(np.linalg.eigvalsh(rows.T @ rows)[0]) * self.dt
+
+    def score(self, a: np.ndarray, om: np.ndarray) -> dict[str, float]:
+        """int lambda_min dt, the final lambda_min and the predicted error, by the runtime's stack."""
+        PHI = self.regressors(a, om)
+        if not np.all(np.isfinite(PHI)):
+            return {"integral": -math.inf, "lambda_min": 0.0, "predicted_pct": 100.0}
+        from clgp_casadi.runtime.routines import CStack
+
+        stack = CStack(self.m, self.stack_settings.capacity, nu=self.nu)
+        eps, zero = float(self.stack_settings.eps_rec), np.zeros(self.nu)
+        integral, lam, t_last = 0.0, 0.0, 0.0
+        for k, Phi in enumerate(PHI):
+            if stack.consider(Phi, zero, eps):
+                tk = k * self.dt
+                integral += lam * (tk - t_last)
+                t_last, lam = tk, stack.lambda_min()
+        integral += lam * (self.t_end - t_last)
+        return {"integral": integral, "lambda_min": lam, "predicted_pct": predicted_error_pct(self.gamma, integral)}
+
+
+def _design_channels(plant: Plant, *, design: Design | None, law: LawSettings, sim: Any, ex: ExcitationSettings,
+                     confirm: bool, wall0: float) -> ExcitationDesign:
+    """:func:`design_reference` of a multi-input plant: the channels' sums of sines designed jointly.
+
+    A candidate gives every channel ``q`` sines; the ``channels * q`` frequencies are distinct
+    (a factor ``min_ratio`` apart) and dealt to the channels at random, each channel's
+    amplitudes held to the state limits of its own chain. The default it must beat is
+    :func:`~clgp_casadi.reference.default_reference`, 0.5 sin(omega_i t), within the same limits.
+    """
+    from clgp_casadi.reference import CHANNEL_OMEGAS
+
+    q, nu, orders = ex.sines, plant.channels, plant.orders
+    if len(ex.state_limit) > min(orders):
+        raise ClgpError("state_limit", f"has {len(ex.state_limit)} values but the lowest channel order of "
+                        f"{plant.name} is {min(orders)}: the limits apply to each channel's r_i, r_i', ..")
+    proxy = _ChannelProxy(plant, q, sim.learning_end, max(ex.proxy_dt, sim.dt), law.gamma, sim.stack)
+    rng = np.random.default_rng(ex.seed)
+    lo, hi = math.log(ex.omega_min), math.log(ex.omega_max)
+
+    def candidate() -> tuple[np.ndarray, np.ndarray]:
+        while True:
+            w = np.sort(np.exp(rng.uniform(lo, hi, q * nu)))
+            if np.min(w[1:] / w[:-1]) >= ex.min_ratio:
+                break
+        om = np.clip([_round(v) for v in rng.permutation(w)], ex.omega_min, ex.omega_max).reshape(q, nu)
+        a = np.zeros((q, nu))
+        for i, ni in enumerate(orders):
+            a[:, i] = [_round_down(v) for v in _amplitudes(rng.dirichlet(np.ones(q)), om[:, i], ex.state_limit, ni)]
+            a[:, i] = np.where(a[:, i] >= ex.min_amplitude * a[:, i].max(), a[:, i], 0.0)
+        return a, om
+
+    pool = [candidate() for _ in range(ex.candidates)]
+    ranked = sorted(pool, key=lambda c: proxy.gram(*c), reverse=True)[: ex.finalists]
+    score, a, om = max(((proxy.score(a, om), a, om) for a, om in ranked), key=lambda c: c[0]["integral"])
+    a_def, om_def = np.zeros((q, nu)), np.ones((q, nu))
+    for i, ni in enumerate(orders):  # 0.5 sin(omega_i t), scaled down to the limits of its chain
+        om_def[0, i] = CHANNEL_OMEGAS[i]
+        a_def[0, i] = min(0.5, *(L / CHANNEL_OMEGAS[i] ** j for j, L in enumerate(ex.state_limit[:ni])))
+    default = proxy.score(a_def, om_def)
+    chosen = "designed"
+    if default["integral"] >= score["integral"]:
+        score, a, om, chosen = default, a_def, om_def, "default"
+    expression = "; ".join(sine_sum_expression(a[:, i], om[:, i]) for i in range(nu))
+    reference = Reference.parse(expression)
+    info = {"lambda_min": score["lambda_min"], "lambda_min_integral": score["integral"],
+            "predicted_param_error_pct": score["predicted_pct"],
+            "default_lambda_min": default["lambda_min"], "default_predicted_param_error_pct": default["predicted_pct"],
+            "default_lambda_min_integral": default["integral"],
+            "default_amplitude": float(a_def[0, 0]), "wall_s": time.perf_counter() - wall0}
+    confirmed = _confirmed(plant, design, reference, law, sim) if confirm else None
+    keep = [a[:, i] != 0 for i in range(nu)]
+    return ExcitationDesign(reference=reference, expression=expression,
+                            amplitudes=tuple(tuple(a[k, i].tolist()) for i, k in enumerate(keep)),
+                            omegas=tuple(tuple(om[k, i].tolist()) for i, k in enumerate(keep)),
+                            proxy=info, confirmed=confirmed, chosen=chosen)

@@ -183,3 +183,22 @@ def _drive_estimated(ctrl: Controller, plant, settings: SimulationSettings) -> t
         X.append(x)
         W.append(ctrl.w)
     return np.array(X), np.array(W)
+
+
+def test_designed_reference_for_two_channels_beats_the_default_within_the_limits() -> None:
+    from clgp_casadi.excitation import ExcitationSettings, design_reference
+
+    plant = load_plant("two_link_arm")
+    ex = ExcitationSettings(state_limit=(0.8,), candidates=24, finalists=2)
+    d = design_reference(plant, excitation=ex, confirm=False)
+    assert d.reference.channels == 2 and len(d.amplitudes) == 2
+    # each channel's sum of sines keeps |r_i| <= sum_k a_ik <= 0.8 (rounded down, so exactly)
+    assert all(sum(a) <= 0.8 for a in d.amplitudes)
+    freqs = sorted(w for ch in d.omegas for w in ch)
+    assert len(set(freqs)) == len(freqs)  # no frequency shared between the channels
+    assert d.chosen == "designed" and d.proxy["lambda_min_integral"] > d.proxy["default_lambda_min_integral"]
+    # the stack of the run agrees: case b with the designed reference learns at least as well
+    s = SimulationSettings(T=6.0, learning_end=6.0)
+    designed = simulate(plant, "b", reference=d.reference, settings=s).metrics
+    default = simulate(plant, "b", settings=s).metrics
+    assert designed["stack"]["lambda_min"] > default["stack"]["lambda_min"]

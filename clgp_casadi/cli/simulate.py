@@ -162,11 +162,6 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
 
             return checked(default_reference(plant.channels, args.amplitude, args.omega), plant, settings)
         return checked(Reference.sinusoid(args.amplitude, args.omega), plant, settings)
-    if args.reference.strip() == "auto" and plant.channels > 1:
-        from clgp_casadi.errors import ClgpError
-
-        raise ClgpError("reference", "auto (the designed reference) is single-input for now; give one formula per "
-                        "channel (--reference 'r_1; r_2')")
     if args.reference.strip() != "auto":
         if args.state_limit is not None:
             from clgp_casadi.errors import ClgpError
@@ -179,7 +174,9 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
     ex = ExcitationSettings() if args.state_limit is None else ExcitationSettings(state_limit=tuple(args.state_limit))
     chosen = design_reference(plant, design=des, law=law, settings=settings, excitation=ex, confirm=False)
     pr = chosen.proxy
-    default = f"{pr['default_amplitude']:g}*sin(t)"
+    from clgp_casadi.reference import default_reference
+
+    default = default_reference(plant.channels, pr["default_amplitude"]).label
     if chosen.chosen == "default":
         print(f"reference r(t) = {chosen.expression}: the default within the limits excites the stack at least as "
               f"well as the best designed sum (proxy stack lambda_min {pr['default_lambda_min']:.3g}); kept it "
