@@ -202,3 +202,19 @@ def test_designed_reference_for_two_channels_beats_the_default_within_the_limits
     designed = simulate(plant, "b", reference=d.reference, settings=s).metrics
     default = simulate(plant, "b", settings=s).metrics
     assert designed["stack"]["lambda_min"] > default["stack"]["lambda_min"]
+
+
+def test_a_campaign_mixes_single_and_multi_input_plants(tmp_path) -> None:
+    from clgp_casadi.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[campaign]\nname = "mixed"\nplants = ["two_link_arm", "chowdhary2010"]\ncases = ["b"]\n'
+                   'seeds = [0]\nverify_samples = 1000\nverify_trajectories = false\n')
+    assert main(["campaign", str(cfg), "--out", str(tmp_path / "out")]) == 0
+    rows = [json.loads(line) for line in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
+    arm = next(r for r in rows if r["plant"] == "two_link_arm")
+    assert arm["status"] == "ok" and arm["violations"] == 0, arm.get("message")
+    assert arm["settings"]["reference"] == "0.5*sin(t); 0.5*sin(1.3*t)"
+    # the campaign's run is simulate's with the same design and reference
+    m = simulate(load_plant("two_link_arm"), "b").metrics
+    assert arm["avg_tracking_error_pct"] == pytest.approx(m["avg_tracking_error_pct"], rel=1e-12)

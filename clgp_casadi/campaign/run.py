@@ -70,7 +70,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
 def _execute_run(spec: RunSpec) -> dict[str, Any]:
     from clgp_casadi.design import design
     from clgp_casadi.loading import load_plant
-    from clgp_casadi.reference import Reference
+    from clgp_casadi.reference import default_reference
     from clgp_casadi.simulation import RankConditionWarning, simulate
     from clgp_casadi.verification.checks import verify
     from clgp_casadi.verification.sampled_loop import sampled_loop_check
@@ -82,18 +82,22 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
         "robust_mode": spec.law.robust.mode, "disturbance_scale": spec.settings.disturbance_scale,
         "amplitude": spec.amplitude, "omega": spec.omega, "seed": spec.seed, "status": "ok", "message": "",
     }
-    x0 = None
+    x0, channels = None, 1
     try:
         plant = load_plant(spec.plant)
-        row["plant"] = plant.name  # by name; a plant file's path is plant_source
-        des = design(plant, gains=list(spec.gains))
+        row["plant"], channels = plant.name, plant.channels  # by name; a plant file's path is plant_source
+        gains: list = list(spec.gains)
+        if plant.channels > 1:  # the flat k of every channel, one after the other: one group per channel
+            cuts = np.cumsum((0,) + plant.orders)
+            gains = [gains[a:b] for a, b in zip(cuts[:-1], cuts[1:])] if len(gains) == plant.n else gains
+        des = design(plant, gains=gains)
         rng = np.random.default_rng(spec.seed)
         x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.n)) if spec.x0_spread > 0 else None
         settings = replace(spec.settings, x0=x0)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            res = simulate(plant, spec.case, design=des, reference=Reference.sinusoid(spec.amplitude, spec.omega),
-                           law=spec.law, settings=settings)
+            res = simulate(plant, spec.case, design=des, law=spec.law, settings=settings,
+                           reference=default_reference(plant.channels, spec.amplitude, spec.omega))
         row["rank_warning"] = any(issubclass(w.category, RankConditionWarning) for w in caught)
         row.update(_metric_columns(res.metrics))
         rep = verify(plant, des, samples=spec.verify_samples, box=spec.box, law=spec.law, seed=spec.seed,
@@ -115,7 +119,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crashed campaign
         raise_if_interrupted()  # a Ctrl-C that CasADi turned into another error is still a Ctrl-C
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", passed=False)
-    row.update(settings=run_settings(spec, x0), versions=versions())
+    row.update(settings=run_settings(spec, x0, channels), versions=versions())
     raise_if_interrupted()  # one that CasADi dropped: the run's result may be incomplete
     return row
 

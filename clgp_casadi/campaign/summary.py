@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from clgp_casadi.campaign.result import CampaignResult
 
 
-def run_settings(spec: RunSpec, x0: Sequence[float] | None) -> dict[str, Any]:
+def run_settings(spec: RunSpec, x0: Sequence[float] | None, channels: int = 1) -> dict[str, Any]:
     """Every setting of one run as JSON: ``T``, ``dt``, ``seed`` first, then the rest.
 
     Parameters
@@ -28,6 +28,8 @@ def run_settings(spec: RunSpec, x0: Sequence[float] | None) -> dict[str, Any]:
         The run.
     x0 : sequence of float or None
         The initial state drawn for it (``x0_spread`` and ``seed``), None for x(0) = 0.
+    channels : int, optional
+        The plant's channels (the reference is one sinusoid per channel).
 
     Returns
     -------
@@ -36,12 +38,12 @@ def run_settings(spec: RunSpec, x0: Sequence[float] | None) -> dict[str, Any]:
         ``x0``, ``x0_spread``, ``verify_samples``, ``verify_trajectories``, ``floor_factor``,
         and the whole ``law``, ``box`` and ``simulation`` settings.
     """
-    from clgp_casadi.reference import Reference
+    from clgp_casadi.reference import default_reference
 
     s = spec.settings
     return {"T": s.T, "dt": s.dt, "seed": spec.seed, "case": spec.case, "gains": list(spec.gains),
             "amplitude": spec.amplitude, "omega": spec.omega,
-            "reference": Reference.sinusoid(spec.amplitude, spec.omega).label,
+            "reference": default_reference(channels, spec.amplitude, spec.omega).label,
             "x0": None if x0 is None else [float(v) for v in x0], "x0_spread": spec.x0_spread,
             "verify_samples": spec.verify_samples, "verify_trajectories": spec.verify_trajectories,
             "floor_factor": spec.floor_factor, "law": plain_json(spec.law), "box": spec.box.to_json(),
