@@ -187,7 +187,8 @@ def _plot_simulation(res: SimulationResult, out: Path) -> Path:
 def simulation_figure(res: SimulationResult) -> Figure:
     """The figure of :func:`plot_simulation`, not saved (create it inside :func:`styled`).
 
-    Panels: x_1 and r; |e_1| / max|r| in % on a log axis; w against w*; u and its terms.
+    Panels: x_1 and r; |e_1| / max|r| in % on a log axis; w against w*; u and its terms (with
+    channels every channel's y_i, r_i, error and input terms).
     Dashed lines mark the phases, labelled by :func:`phase_labels` above the first panel;
     the legends sit right of the panels, outside the data.
 
@@ -204,25 +205,33 @@ def simulation_figure(res: SimulationResult) -> Figure:
     fig = new_figure(layout="constrained", figsize=(8, 9.5))
     axs = fig.subplots(4, 1, sharex=True)
     t, tu = res.t, res.t[:-1]
-    amp = max(float(np.max(np.abs(res.x_ref[:, 0]))), np.finfo(float).tiny)
-    axs[0].plot(t, res.x_ref[:, 0], "k--", lw=1, label="reference $r$")
-    axs[0].plot(t, res.x[:, 0], lw=1.2, label="output $x_1$")
-    axs[0].set_ylabel("$x_1$")
-    err = 100 * np.abs(res.e[:, 0]) / amp
-    floor = max(float(np.min(err[err > 0])) if np.any(err > 0) else 1e-6, 1e-8)
-    axs[1].semilogy(*envelope(t, np.maximum(err, floor)), "C3-", lw=0.7)
-    axs[1].set_ylabel(r"$|e_1|$ / max$|r|$ (%)")
+    nu = res.plant.channels
+    outputs = np.cumsum((0,) + res.plant.orders[:-1])  # y_i: the first state of each chain
+    for c, j in enumerate(outputs):  # one channel: x_1 and r; with channels y_i and r_i in one colour each
+        sub = "" if nu == 1 else f"_{c + 1}"
+        amp = max(float(np.max(np.abs(res.x_ref[:, j]))), np.finfo(float).tiny)
+        axs[0].plot(t, res.x_ref[:, j], "--", color="k" if nu == 1 else f"C{c}", lw=1, label=f"reference $r{sub}$")
+        axs[0].plot(t, res.x[:, j], lw=1.2, color=f"C{c}" if nu > 1 else None,
+                    label="output $x_1$" if nu == 1 else f"output $y{sub}$")
+        err = 100 * np.abs(res.e[:, j]) / amp
+        floor = max(float(np.min(err[err > 0])) if np.any(err > 0) else 1e-6, 1e-8)
+        axs[1].semilogy(*envelope(t, np.maximum(err, floor)), "C3-" if nu == 1 else f"C{c}-", lw=0.7,
+                        label=f"channel {c + 1}")
+    axs[0].set_ylabel("$x_1$" if nu == 1 else "$y_i$")
+    axs[1].set_ylabel(r"$|e_1|$ / max$|r|$ (%)" if nu == 1 else r"$|e_{y_i}|$ / max$|r_i|$ (%)")
     for i in range(res.w.shape[1]):
         line, = axs[2].plot(t, res.w[:, i], lw=1.2, label=f"$w_{i + 1}$")
         axs[2].axhline(res.plant.w_star[i], color=line.get_color(), ls=":", lw=1)
     axs[2].set_ylabel("weights (dotted: $w^*$)")
-    for name, label in (("u", "$u$"), ("u_gp", "$u_{GP}$"), ("u_rob", "$u_{rob}$")):
-        axs[3].plot(tu, res.terms[name], lw=0.8, label=label)
+    for name, label in (("u", "u"), ("u_gp", "u_{GP}"), ("u_rob", "u_{rob}")):
+        v = res.terms[name].reshape(len(tu), -1)
+        for c in range(v.shape[1]):
+            axs[3].plot(tu, v[:, c], lw=0.8, label=f"${label}$" if nu == 1 else f"${label},{c + 1}$")
     axs[3].set_ylabel("input")
     axs[3].set_xlabel("time $t$ (s)")
     for i, ax in enumerate(axs):
         mark_phases(ax, res, labels=i == 0)
-    for ax in (axs[0], axs[2], axs[3]):  # outside the data, right of the panel
+    for ax in (axs[0], axs[2], axs[3], *((axs[1],) if nu > 1 else ())):  # outside the data, right of the panel
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.suptitle(f"{res.plant.name}, case {res.case.name}: average tracking error "
                  f"{res.metrics['avg_tracking_error_pct']:.3f} %")
