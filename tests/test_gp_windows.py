@@ -1,6 +1,7 @@
 """The default GP fit on the real in-loop data: the 100-point window of the first fit (data every
 0.1 s from 10 s to 20 s) of cases d and e of every bundled model reaches a log marginal
-likelihood at least scikit-learn's default with restarts."""
+likelihood at least scikit-learn's default with restarts (a multi-input model: each channel's
+window, its own GP as the runtime fits it)."""
 from __future__ import annotations
 
 import math
@@ -26,12 +27,13 @@ def first_fit_window(name: str, case: str) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("case", ["d", "e"])
 @pytest.mark.parametrize("name", bundled_models())
 def test_default_fit_reaches_sklearn_default_with_restarts(name: str, case: str) -> None:
-    X, y = first_fit_window(name, case)
-    ours = GaussianProcess().fit(X, y)
-    # scikit-learn's default model: ConstantKernel * RBF, noise fixed at alpha = 1e-10, 5 restarts
-    sk = sk_gp.GaussianProcessRegressor(n_restarts_optimizer=5, random_state=0).fit(X, y)
-    # Tolerance: our noise is sn2 + jitter >= 1e-14 + 1e-10, sklearn's exactly 1e-10, which can cost
-    # at most N/2 log(1 + 1e-4) = 0.005 in LML; plus the optimizers' relative stopping tolerance ~1e-6.
-    N = y.size
-    tol = 0.5 * N * math.log1p(GPSettings().sn2_bounds[0] / 1e-10) + 1e-6 * abs(sk.log_marginal_likelihood_value_)
-    assert ours.log_marginal_likelihood_value_ >= sk.log_marginal_likelihood_value_ - tol
+    X, Y = first_fit_window(name, case)
+    for y in Y.reshape(len(X), -1).T:  # one window per channel
+        ours = GaussianProcess().fit(X, y)
+        # scikit-learn's default model: ConstantKernel * RBF, noise fixed at alpha = 1e-10, 5 restarts
+        sk = sk_gp.GaussianProcessRegressor(n_restarts_optimizer=5, random_state=0).fit(X, y)
+        # Tolerance: our noise is sn2 + jitter >= 1e-14 + 1e-10, sklearn's exactly 1e-10, which can cost
+        # at most N/2 log(1 + 1e-4) = 0.005 in LML; plus the optimizers' relative stopping tolerance ~1e-6.
+        N = y.size
+        tol = 0.5 * N * math.log1p(GPSettings().sn2_bounds[0] / 1e-10) + 1e-6 * abs(sk.log_marginal_likelihood_value_)
+        assert ours.log_marginal_likelihood_value_ >= sk.log_marginal_likelihood_value_ - tol
