@@ -10,10 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from oracles.stack import HistoryStack  # the numpy oracle of the runtime stack (tests/oracles)
 
 from clgp_casadi import Plant, load_plant
-from clgp_casadi.blas_threads import single_threaded_blas
 from clgp_casadi.diagnostics import (
     PREDICTED_ERROR_LIMIT_PCT,
     convergence_remedy,
@@ -22,6 +20,7 @@ from clgp_casadi.diagnostics import (
 )
 from clgp_casadi.metrics import noise_error_of_run
 from clgp_casadi.result import SimulationResult
+from clgp_casadi.runtime.routines import CStack
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings, simulate
 
@@ -105,15 +104,19 @@ def test_the_remedy_names_the_noise_when_it_dominates() -> None:
 
 def _stack_ZtZ(result: SimulationResult, settings: SimulationSettings) -> np.ndarray:
     """Z^T Z at the end of learning of a measured-x_n' run, rebuilt by the stack rule from the
-    logged regressors (at x_meas), targets and novelty (the pairs the run offered its stack)."""
-    stack = HistoryStack(result.plant.m, settings.stack)
+    logged regressors (at x_meas), targets and novelty (the pairs the run offered its stack).
+
+    The rule is the runtime's C stack (``CStack``; tests/test_runtime.py checks it against the
+    numpy oracle decision by decision): the oracle in Python took 85 s for the 10 000 candidates
+    of the six noisy 1e-2 runs, the C stack a fraction of a second."""
+    stack = CStack(result.plant.m, settings.stack.capacity)
     k_end = int(round(settings.learning_end / settings.dt))
     nov, ys = result.terms["novelty"], result.terms["stack_y"]
-    with single_threaded_blas():  # m x m factorizations: threads only cost here
-        for k in range(k_end):
-            if nov[k] >= settings.stack.eps_rec:
-                stack.consider(result.phi[k], ys[k])
-    return stack.ZtZ
+    for k in range(k_end):
+        if nov[k] >= settings.stack.eps_rec:
+            stack.consider(result.phi[k], ys[k], settings.stack.eps_rec)
+    Z = stack.Z
+    return Z.T @ Z
 
 
 SEEDS = range(6)
