@@ -22,6 +22,11 @@ pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("ma
                                 reason="gcc and make needed")
 
 
+#: Every single-input model and the two-link arm (of the multi-input ones: the vessel's float build
+#: is tests/test_runtime_mimo.py's; each model here is two 30 s builds and runs of its project)
+FLOAT_MODELS = [p for p in bundled_models() if p != "surface_vessel"]
+
+
 def build_and_run(out: Path, plant: str) -> subprocess.CompletedProcess[str]:
     subprocess.run(["make", "-s", "-C", str(out), "sim"], check=True, capture_output=True, timeout=900)
     return subprocess.run([str(out / f"{plant}_sim")], capture_output=True, text=True, timeout=900, check=False)
@@ -31,7 +36,7 @@ def build_and_run(out: Path, plant: str) -> subprocess.CompletedProcess[str]:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], dict]:
     """Case e with the default settings (T = 30 s, N = 100), every bundled model, double and float."""
     root = tmp_path_factory.mktemp("float")
-    jobs = [(p, r) for p in bundled_models() for r in ("double", "float")]
+    jobs = [(p, r) for p in FLOAT_MODELS for r in ("double", "float")]
     for p, r in jobs:
         generate_controller(p, root / f"{p}-{r}", deployment=Deployment(real=r))
     with ThreadPoolExecutor(2) as pool:  # the machine's two cores
@@ -43,7 +48,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], dict
     return out
 
 
-@pytest.mark.parametrize("plant", bundled_models())
+@pytest.mark.parametrize("plant", FLOAT_MODELS)
 def test_float_tracks_within_5_percent_of_double(runs: dict[tuple[str, str], dict], plant: str) -> None:
     d, f = runs[(plant, "double")], runs[(plant, "float")]
     # float tracks at most 5 % worse than double over the run ...
