@@ -152,3 +152,17 @@ def test_campaign_rows_and_summary(tmp_path: Path, capsys: pytest.CaptureFixture
     by_id = {r["run_id"]: r for r in rows}
     for line in table:  # the nested objects round-trip through their CSV cell
         assert json.loads(line["settings"]) == by_id[int(line["run_id"])]["settings"]
+
+
+def test_multi_input_simulate_and_verify_json_match_their_schemas(tmp_path: Path) -> None:
+    sim, ver = tmp_path / "s.json", tmp_path / "v.json"
+    assert main(["simulate", "surface_vessel", "--case", "e", "--T", "21", "--json", str(sim)]) == 0
+    doc = json.loads(sim.read_text())
+    validate("simulate", doc)
+    assert doc["order"] == [1, 2] and len(doc["avg_tracking_error_pct_by_channel"]) == 2
+    assert len(doc["phase_tracking_error_pct_by_channel"]) == 2
+    bad = {**doc, "phase_tracking_error_pct_by_channel": [1.0, 2.0]}  # not [channel]{phase: value}
+    with pytest.raises(jsonschema.ValidationError):
+        validate("simulate", bad)
+    assert main(["verify", "surface_vessel", "--no-trajectories", "--samples", "500", "--json", str(ver)]) == 0
+    validate("verify", json.loads(ver.read_text()))
