@@ -50,6 +50,10 @@ class DesignLike(Protocol):
     def k(self) -> np.ndarray:
         """The gains."""
 
+    @property
+    def K(self) -> np.ndarray:
+        """The channels x n gain matrix (one row, k, for one channel)."""
+
 
 class PlantLike(Protocol):
     """What :func:`plant_nlsys` reads of a :class:`~clgp_casadi.plant.Plant`."""
@@ -130,11 +134,13 @@ def loop_statespace(design: DesignLike) -> ct.StateSpace:
     Returns
     -------
     control.StateSpace
-        Input ``v``, output ``u_sfb``, states ``e[0]..e[n-1]``.
+        Input ``v``, output ``u_sfb``, states ``e[0]..e[n-1]`` (with channels ``v[i]``,
+        ``u_sfb[i]``: the loop broken at every input at once).
     """
-    n = design.n
-    return ct.ss(design.A, design.b, design.k.reshape(1, n), np.zeros((1, 1)), inputs=["v"],
-                 outputs=["u_sfb"], states=_names("e", n), name="loop_transfer")
+    n, nu = design.n, design.b.shape[1]
+    one = nu == 1  # channels: v[i] in, u_sfb[i] = k_i^T e_i out (the loop broken at every input)
+    return ct.ss(design.A, design.b, design.K, np.zeros((nu, nu)), inputs=["v"] if one else _names("v", nu),
+                 outputs=["u_sfb"] if one else _names("u_sfb", nu), states=_names("e", n), name="loop_transfer")
 
 
 def plant_nlsys(plant: PlantLike, dt: float | None = None) -> ct.NonlinearIOSystem:

@@ -298,3 +298,15 @@ def test_python_control_closes_the_arm_loop_like_the_law():
     # exact cancellation: e obeys e'' + 20 e' + 20 e = 0 from e(0) = (0, -r'(0)); after 6 s (slowest
     # mode exp(-1.06 t)) the error is below 0.5 * 0.002 of the amplitude
     assert abs(q1[-1] - 0.5 * np.sin(T[-1])) < 2e-3 and abs(q2[-1] - 0.5 * np.sin(1.3 * T[-1])) < 2e-3
+
+
+def test_loop_transfer_of_a_block_design_closes_into_the_error_dynamics():
+    ct = pytest.importorskip("control")
+    des = design((2, 1), gains=[[12.0, 7.0], [3.0]])
+    L = des.loop_transfer()
+    assert L.input_labels == ["v[0]", "v[1]"] and L.output_labels == ["u_sfb[0]", "u_sfb[1]"]
+    closed = ct.feedback(ct.ss(des.A, des.b, np.eye(3), 0), ct.ss([], [], [], des.K))
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(closed.A)), np.sort_complex(des.poles), atol=1e-12)
+    # the loop gain of channel 2 alone is k (s I - A)^-1 b of its chain: 3 / s
+    np.testing.assert_allclose(ct.evalfr(L[1, 1], 2j), 3.0 / 2j, rtol=1e-12)
+    np.testing.assert_allclose(ct.evalfr(L[0, 1], 2j), 0.0, atol=1e-15)  # no cross-channel path
