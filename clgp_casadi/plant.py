@@ -57,11 +57,13 @@ class Plant:
         Identifier, also the prefix of generated C symbols (``{name}_control_law``): a
         letter, then letters and digits with single underscores between them, at most
         40 characters (``chowdhary2010``, ``wing_rock``; not ``_p``, ``p_``, ``my__p``).
-    order : int
-        n >= 1, the length of the integrator chain.
+    order : int or tuple of int
+        n >= 1, the length of the integrator chain; or one order per channel of a square
+        multi-input plant, ``(n_1, .., n_m)`` (docs/theory.md section 9), n = their sum.
     regressor : callable or SX
         ``phi``: a function of the state symbol (SX, length n) returning m scalar
-        expressions, or a ready SX expression of ``x`` (then pass ``x``).
+        expressions, or a ready SX expression of ``x`` (then pass ``x``); with channels, one
+        row of p entries per channel (a list of lists, or a channels x p SX).
     w_true : sequence of float or None
         The true weights w* (length m), known to the simulator only.  None makes a
         control-only plant (a real or foreign plant, driven by
@@ -70,7 +72,7 @@ class Plant:
         (``w_true``, naming the control-only plant).
     disturbance : callable, SX, float or None
         ``d(x, t)``, the unknown environment, active from the disturbance phase on
-        (a number is a constant disturbance).
+        (a number is a constant disturbance); one value per channel with channels.
     x, t : SX, optional
         The state and time symbols used by expression-valued ``regressor``/``disturbance``.
     description : str
@@ -78,7 +80,8 @@ class Plant:
     input_gain : callable, SX, float or None
         The known input gain ``g(x)`` (default 1): a function of the state symbol or an
         expression of ``x``.  The law divides by it, so it must not vanish where the loop
-        runs; :meth:`check_input_gain` tests a set of states (``verify`` its box).
+        runs; :meth:`check_input_gain` tests a set of states (``verify`` its box).  With
+        channels the m x m matrix G(x) (default I), invertible where the loop runs.
 
     Notes
     -----
