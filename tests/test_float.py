@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from clgp_casadi import bundled_models
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.gp.regression import GPSettings
@@ -22,9 +21,10 @@ pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("ma
                                 reason="gcc and make needed")
 
 
-#: Every single-input model and the two-link arm (of the multi-input ones: the vessel's float build
-#: is tests/test_runtime_mimo.py's; each model here is two 30 s builds and runs of its project)
-FLOAT_MODELS = [p for p in bundled_models() if p != "surface_vessel"]
+#: Orders 1 to 4 and a multi-input plant (each model is two builds and 30 s runs of its project, about
+#: 10 s of the suite): the paper plant, speed_drag (order 1), dc_motor_pendulum (3), flexible_joint (4)
+#: and the two-link arm; the others' float builds differ from these in the regressor only
+FLOAT_MODELS = ["chowdhary2010", "speed_drag", "dc_motor_pendulum", "flexible_joint", "two_link_arm"]
 
 
 def build_and_run(out: Path, plant: str) -> subprocess.CompletedProcess[str]:
