@@ -130,32 +130,32 @@ class _Proxy:
         phi = plant.regressor_function()(ca.vertcat(*ders))
         self.grid = np.arange(0.0, t_end, dt)
         self.f = ca.Function("phi_ref", [t, a, om], [phi]).map(self.grid.size, "serial")
-        self.dt, self.t_end, self.gamma, self.m = dt, t_end, gamma, plant.m
+        self.dt, self.t_end, self.gamma, self.m, self.nu = dt, t_end, gamma, plant.m, 1
         self.stack_settings = stack_settings
 
     def regressors(self, a: np.ndarray, om: np.ndarray) -> np.ndarray:
-        """phi(x_ref(t_k)) on the grid, K x m."""
-        return np.asarray(self.f(self.grid.reshape(1, -1), a, om), dtype=float).T
+        """Phi(x_ref(t_k)) on the grid, K x channels x m (one channel: the rows phi_k^T)."""
+        return np.asarray(self.f(self.grid.reshape(1, -1), a, om), dtype=float).T[:, None, :]
 
     def gram(self, a: np.ndarray, om: np.ndarray) -> float:
-        """lambda_min(sum_k phi_k phi_k^T) dt: the ranking proxy (-inf if not finite)."""
-        PHI = self.regressors(a, om)
-        if not np.all(np.isfinite(PHI)):
+        """lambda_min(sum_k Phi_k^T Phi_k) dt: the ranking proxy (-inf if not finite)."""
+        rows = self.regressors(a, om).reshape(-1, self.m)
+        if not np.all(np.isfinite(rows)):
             return -math.inf
-        return float(np.linalg.eigvalsh(PHI.T @ PHI)[0]) * self.dt
+        return float(np.linalg.eigvalsh(rows.T @ rows)[0]) * self.dt
 
     def score(self, a: np.ndarray, om: np.ndarray) -> dict[str, float]:
         """int lambda_min dt, the final lambda_min and the predicted error of one candidate."""
         PHI = self.regressors(a, om)
         if not np.all(np.isfinite(PHI)):
             return {"integral": -math.inf, "lambda_min": 0.0, "predicted_pct": 100.0}
-        from clgp_casadi.runtime.routines import CStack  # the runtime's stack (compiled once per m, p)
+        from clgp_casadi.runtime.routines import CStack  # the runtime's stack (compiled once per m, p, channels)
 
-        stack = CStack(self.m, self.stack_settings.capacity)
-        eps = float(self.stack_settings.eps_rec)
+        stack = CStack(self.m, self.stack_settings.capacity, nu=self.nu)
+        eps, zero = float(self.stack_settings.eps_rec), np.zeros(self.nu)
         integral, lam, t_last = 0.0, 0.0, 0.0
         for k, phi in enumerate(PHI):
-            if stack.consider(phi, 0.0, eps):
+            if stack.consider(phi, zero, eps):
                 tk = k * self.dt
                 integral += lam * (tk - t_last)
                 t_last, lam = tk, stack.lambda_min()
@@ -334,31 +334,6 @@ class _ChannelProxy(_Proxy):
         """Phi(x_ref(t_k)) on the grid, K x channels x m."""
         out = np.asarray(self.f(self.grid.reshape(1, -1), a, om), dtype=float)
         return out.T.reshape(self.grid.size, self.nu, self.m)
-
-    def gram(self, a: np.ndarray, om: np.ndarray) -> float:
-        """lambda_min(sum_k Phi_k^T Phi_k) dt (-inf if not finite)."""
-        rows = self.regressors(a, om).reshape(-1, self.m)
-        if not np.all(np.isfinite(rows)):
-            return -math.inf
-        return float(np.linalg.eigvalsh(rows.T @ rows)[0]) * self.dt
-
-    def score(self, a: np.ndarray, om: np.ndarray) -> dict[str, float]:
-        """int lambda_min dt, the final lambda_min and the predicted error, by the runtime's stack."""
-        PHI = self.regressors(a, om)
-        if not np.all(np.isfinite(PHI)):
-            return {"integral": -math.inf, "lambda_min": 0.0, "predicted_pct": 100.0}
-        from clgp_casadi.runtime.routines import CStack
-
-        stack = CStack(self.m, self.stack_settings.capacity, nu=self.nu)
-        eps, zero = float(self.stack_settings.eps_rec), np.zeros(self.nu)
-        integral, lam, t_last = 0.0, 0.0, 0.0
-        for k, Phi in enumerate(PHI):
-            if stack.consider(Phi, zero, eps):
-                tk = k * self.dt
-                integral += lam * (tk - t_last)
-                t_last, lam = tk, stack.lambda_min()
-        integral += lam * (self.t_end - t_last)
-        return {"integral": integral, "lambda_min": lam, "predicted_pct": predicted_error_pct(self.gamma, integral)}
 
 
 def _design_channels(plant: Plant, *, design: Design | None, law: LawSettings, sim: Any, ex: ExcitationSettings,
