@@ -99,6 +99,13 @@ def test_input_gain_singular_in_the_box_is_refused():
     with pytest.raises(ClgpError, match="input_gain") as err:
         plant.check_input_gain(wide, "in the verification box")
     assert "verification box" in err.value.problem
+    # verify refuses the default box (|x_i| <= 2, which holds |x_1| = 1) and passes a box inside
+    from clgp_casadi import verify
+
+    with pytest.raises(ClgpError) as err:
+        verify(plant, samples=500, trajectories=False)
+    assert err.value.field == "input_gain"
+    assert verify(plant, samples=500, trajectories=False, box=VerificationBox(x=0.5)).pointwise.violations == 0
 
 
 def test_block_design_solves_each_channel_and_matches_python_control():
