@@ -208,15 +208,12 @@ def simulation_figure(res: SimulationResult) -> Figure:
     nu = res.plant.channels
     outputs = np.cumsum((0,) + res.plant.orders[:-1])  # y_i: the first state of each chain
     for c, j in enumerate(outputs):  # one channel: x_1 and r; with channels y_i and r_i in one colour each
-        sub = "" if nu == 1 else f"_{c + 1}"
-        amp = max(float(np.max(np.abs(res.x_ref[:, j]))), np.finfo(float).tiny)
-        axs[0].plot(t, res.x_ref[:, j], "--", color="k" if nu == 1 else f"C{c}", lw=1, label=f"reference $r{sub}$")
-        axs[0].plot(t, res.x[:, j], lw=1.2, color=f"C{c}" if nu > 1 else None,
-                    label="output $x_1$" if nu == 1 else f"output $y{sub}$")
-        err = 100 * np.abs(res.e[:, j]) / amp
+        sub, color = ("", None) if nu == 1 else (f"_{c + 1}", f"C{c}")
+        axs[0].plot(t, res.x_ref[:, j], "--", color=color or "k", lw=1, label=f"reference $r{sub}$")
+        axs[0].plot(t, res.x[:, j], lw=1.2, color=color, label=f"output $y{sub}$" if nu > 1 else "output $x_1$")
+        err = 100 * np.abs(res.e[:, j]) / max(float(np.max(np.abs(res.x_ref[:, j]))), np.finfo(float).tiny)
         floor = max(float(np.min(err[err > 0])) if np.any(err > 0) else 1e-6, 1e-8)
-        axs[1].semilogy(*envelope(t, np.maximum(err, floor)), "C3-" if nu == 1 else f"C{c}-", lw=0.7,
-                        label=f"channel {c + 1}")
+        axs[1].semilogy(*envelope(t, np.maximum(err, floor)), color=color or "C3", lw=0.7, label=f"channel {c + 1}")
     axs[0].set_ylabel("$x_1$" if nu == 1 else "$y_i$")
     axs[1].set_ylabel(r"$|e_1|$ / max$|r|$ (%)" if nu == 1 else r"$|e_{y_i}|$ / max$|r_i|$ (%)")
     for i in range(res.w.shape[1]):
