@@ -62,8 +62,7 @@ class ClosedLoop:
         self.law = law
         plant, des = law.plant, law.design
         nu = law.channels
-        self.a = ca.SX.sym("a", nu) if nu > 1 else ca.SX.sym("a")
-        self.d = ca.SX.sym("d", nu) if nu > 1 else ca.SX.sym("d")
+        self.a, self.d = ca.SX.sym("a", nu), ca.SX.sym("d", nu)
         self.x_dot = plant.chain_rhs(law.x, law.u, self.a)
         self.e_dot = self.time_derivative(law.e)
         defect = self.e_dot - ca.DM(des.A_cl) @ law.e
@@ -71,14 +70,12 @@ class ClosedLoop:
         if nu == 1:
             self.residual = ca.dot(b, defect)
             self.chain_defect = defect - b * self.residual
-            w_phi = ca.dot(law.w, law.phi)
         else:  # one residual per channel: r_i = b_i^T (e' - A_cl e)
             self.residual = ca.mtimes(b.T, defect)
             self.chain_defect = defect - ca.mtimes(b, self.residual)
-            w_phi = ca.mtimes(law.phi.T, law.w)
         self.V = law.V
         self.V_dot = self.time_derivative(law.V)
-        self.m_measured = robust_gain(self.a, w_phi, law.u_gp, law.settings.robust.rho)
+        self.m_measured = robust_gain(self.a, law.w_phi, law.u_gp, law.settings.robust.rho)
 
     def time_derivative(self, expr: ca.SX) -> ca.SX:
         """``d expr/dt = d expr/dt|_ref + (d expr/dx) x'`` with w, u_GP, m_rob held.

@@ -59,8 +59,9 @@ class ControlLaw:
 
     Symbols: ``t``, ``x`` (n), ``w`` (m), ``u_gp``, ``m_rob`` (robust gain m),
     ``ZtZ`` (m x m), ``Zty`` (m).  Expressions: ``phi``, ``x_ref``, ``u_ref``, ``e``,
-    ``s = b^T P e``, the terms of u, ``v`` (their sum, the demanded g u), ``u = v / g(x)``,
-    ``w_dot`` and ``V = e^T P e``.
+    ``s = b^T P e``, ``w_phi = w^T phi`` (one per channel; the observer, the robust gain and
+    the GP target use it too), the terms of u (``u_fbl = -w_phi``), ``v`` (their sum, the
+    demanded g u), ``u = v / g(x)``, ``w_dot`` and ``V = e^T P e``.
     """
 
     def __init__(self, plant: Plant, design: Design, reference: Reference | FreeReference,
@@ -76,8 +77,7 @@ class ControlLaw:
         self.x = plant.x
         self.t = reference.t
         self.w = ca.SX.sym("w", m)
-        self.u_gp = ca.SX.sym("u_gp", nu) if nu > 1 else ca.SX.sym("u_gp")
-        self.m_rob = ca.SX.sym("m_rob", nu) if nu > 1 else ca.SX.sym("m_rob")
+        self.u_gp, self.m_rob = ca.SX.sym("u_gp", nu), ca.SX.sym("m_rob", nu)
         self.ZtZ = ca.SX.sym("ZtZ", m, m)
         self.Zty = ca.SX.sym("Zty", m)
         self.x_ref, self.u_ref = reference.targets(plant.orders)
@@ -86,12 +86,13 @@ class ControlLaw:
         P = ca.DM(design.P)
         if nu == 1:
             self.s = ca.dot(ca.DM(design.Pb), self.e)
-            self.u_fbl = -ca.dot(self.w, self.phi)
+            self.w_phi = ca.dot(self.w, self.phi)
             self.u_sfb = ca.dot(ca.DM(design.k), self.e)
-        else:  # per channel: s_i = b_i^T P e, u_FBL = -phi^T w, u_SFB,i = k_i^T e_i
+        else:  # per channel: s_i = b_i^T P e, w^T phi_i, u_SFB,i = k_i^T e_i
             self.s = ca.mtimes(ca.DM(design.Pb).T, self.e)
-            self.u_fbl = -ca.mtimes(self.phi.T, self.w)
+            self.w_phi = ca.mtimes(self.phi.T, self.w)
             self.u_sfb = ca.mtimes(ca.DM(design.K), self.e)
+        self.u_fbl = -self.w_phi
         self.u_rob = robust_term(self.s, self.m_rob, settings.robust)
         # v: the acceleration the law asks for; the known input gain turns it into u (g u = v)
         self.v = self.u_fbl + self.u_sfb + self.u_ref - self.u_gp - self.u_rob

@@ -42,7 +42,7 @@ class ControllerSymbols:
         n, nu = law.n, law.channels
         self.law, self.dt, self.N = law, dt, N
         self.learn = ca.SX.sym("learn")
-        self.a_meas = ca.SX.sym("a_meas", nu) if nu > 1 else ca.SX.sym("a_meas")
+        self.a_meas = ca.SX.sym("a_meas", nu)
         if window and nu > 1:  # one window per channel on the same inputs X: alpha, ell and sf2 per channel
             self.X_gp = ca.SX.sym("X_gp", N, n)
             self.alpha_gp = ca.SX.sym("alpha_gp", N, nu)
@@ -70,7 +70,7 @@ class ControllerSymbols:
         self.cl_M_expr = cl_step_matrix(law.w_dot, law.w, dt, method)
         self.cl_M = ca.SX.sym("cl_M", law.m, law.m)
         self.w_next = law.w + self.learn * (cl_step(law.w_dot, law.w, self.cl_M, dt, method) - law.w)
-        self.w_phi = ca.dot(law.w, law.phi) if nu == 1 else ca.mtimes(law.phi.T, law.w)
+        self.w_phi = law.w_phi
         self.m_next = robust_gain(self.a_meas, self.w_phi, mu, law.settings.robust.rho)
         self.inputs = [law.t, law.x, law.w, self.cl_M, law.Zty, self.learn, law.m_rob, *self.slot_inputs]
         self.input_names = ["t", "x", "w", "cl_M", "Zty", "learn", "m_rob", *self.slot_names]

@@ -214,7 +214,8 @@ def design(
     A multi-input plant (or a tuple of orders) gets one design per channel, each as above
     for the channel's order, assembled block-diagonally (:meth:`Design.block`): ``gains``,
     ``poles``, ``lqr``, ``Q`` and ``R`` are then one entry per channel (``gains=[[20, 20],
-    [12, 7]]``); None designs every channel by default.
+    [12, 7]]``, or the n gains one channel after the other, as ``Design.k`` holds them); None
+    designs every channel by default.
 
     Parameters
     ----------
@@ -306,12 +307,25 @@ def _per_channel(name: str, value: object, nu: int) -> list:
     return list(value)
 
 
+def _split_flat(gains: object, orders: tuple[int, ...]) -> object:
+    """A flat k of every channel (the layout of ``Design.k``, n numbers) as one group per channel;
+    anything else as given."""
+    try:
+        flat = np.asarray(gains, dtype=float)
+    except (TypeError, ValueError):
+        return gains
+    if flat.ndim != 1 or flat.size != sum(orders):
+        return gains
+    cuts = np.cumsum((0,) + orders)
+    return [flat[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
+
+
 def _channel_design(orders: tuple[int, ...], gains: object, poles: object, lqr: object, Q: object,
                     R: object) -> Design:
     """design() of each channel (its order, its entry of every option), assembled by Design.block."""
     nu = len(orders)
-    opts = [_per_channel(nm, v, nu) for nm, v in (("gains", gains), ("poles", poles), ("lqr", lqr), ("Q", Q),
-                                                   ("R", R))]
+    opts = [_per_channel(nm, v, nu) for nm, v in (("gains", _split_flat(gains, orders)), ("poles", poles),
+                                                   ("lqr", lqr), ("Q", Q), ("R", R))]
     out = []
     for i, ni in enumerate(orders):
         g, p, lq, q, r = (o[i] for o in opts)

@@ -268,11 +268,12 @@ class Reference:
             non-positive or non-finite value.
         """
         T, dt = positive_scalar("T", T), positive_scalar("dt", dt)
-        if self.channels > 1 or not isinstance(order, int):
-            orders = self._orders(order)
+        orders = self._orders(order)
+        if len(orders) > 1:  # each channel's r_i up to its own order
             for i, ni in enumerate(orders):
                 self.channel(i).check_over(T, dt, ni)
             return
+        order = orders[0]
         ders = self.derivatives(order)
         K = int(round(T / dt))
         chunk = min(K + 1, CHECK_CHUNK)

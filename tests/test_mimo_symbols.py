@@ -121,6 +121,8 @@ def test_block_design_solves_each_channel_and_matches_python_control():
         np.testing.assert_allclose(des.P[lo:hi, lo:hi], P, rtol=1e-9, atol=1e-12)
         assert np.allclose(des.P[lo:hi, :lo], 0) and np.allclose(des.P[lo:hi, hi:], 0)
     np.testing.assert_allclose(des.channel_designs[0].k, [12.0, 7.0])
+    # the flat k (Design.k's layout, what campaigns and JSON record) designs the same block again
+    np.testing.assert_array_equal(design((2, 3), gains=des.k).P, des.P)
     # u_SFB = K e gives each channel k_i^T e_i
     e = RNG.normal(size=5)
     np.testing.assert_allclose(des.K @ e, [12 * e[0] + 7 * e[1], des.channel_designs[1].k @ e[2:]])

@@ -86,11 +86,7 @@ def _execute_run(spec: RunSpec) -> dict[str, Any]:
     try:
         plant = load_plant(spec.plant)
         row["plant"], channels = plant.name, plant.channels  # by name; a plant file's path is plant_source
-        gains: list = list(spec.gains)
-        if plant.channels > 1:  # the flat k of every channel, one after the other: one group per channel
-            cuts = np.cumsum((0,) + plant.orders)
-            gains = [gains[a:b] for a, b in zip(cuts[:-1], cuts[1:])] if len(gains) == plant.n else gains
-        des = design(plant, gains=gains)
+        des = design(plant, gains=list(spec.gains))  # Design.k's layout, one channel after the other
         rng = np.random.default_rng(spec.seed)
         x0 = tuple(rng.uniform(-spec.x0_spread, spec.x0_spread, plant.n)) if spec.x0_spread > 0 else None
         settings = replace(spec.settings, x0=x0)

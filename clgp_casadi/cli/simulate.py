@@ -150,18 +150,15 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
         If ``--state-limit`` is given without ``--reference auto``, the formula is invalid, or
         the reference is not finite somewhere on the run's grid (:func:`checked`).
     """
-    from clgp_casadi.reference import Reference
+    from clgp_casadi.reference import Reference, default_reference
 
     if args.reference is None:
         if args.state_limit is not None:
             from clgp_casadi.errors import ClgpError
 
             raise ClgpError("state-limit", "applies only with --reference auto")
-        if plant.channels > 1:  # one sinusoid per channel, scaled by --amplitude/--omega
-            from clgp_casadi.reference import default_reference
-
-            return checked(default_reference(plant.channels, args.amplitude, args.omega), plant, settings)
-        return checked(Reference.sinusoid(args.amplitude, args.omega), plant, settings)
+        # A sin(omega t); with channels one sinusoid per channel, scaled by --amplitude/--omega
+        return checked(default_reference(plant.channels, args.amplitude, args.omega), plant, settings)
     if args.reference.strip() != "auto":
         if args.state_limit is not None:
             from clgp_casadi.errors import ClgpError
@@ -174,8 +171,6 @@ def chosen_reference(args: argparse.Namespace, plant: Any, des: Any, law: Any, s
     ex = ExcitationSettings() if args.state_limit is None else ExcitationSettings(state_limit=tuple(args.state_limit))
     chosen = design_reference(plant, design=des, law=law, settings=settings, excitation=ex, confirm=False)
     pr = chosen.proxy
-    from clgp_casadi.reference import default_reference
-
     default = default_reference(plant.channels, pr["default_amplitude"]).label
     if chosen.chosen == "default":
         print(f"reference r(t) = {chosen.expression}: the default within the limits excites the stack at least as "

@@ -130,7 +130,7 @@ def sense_functions(cl: ControlLaw, sensors: SensorSettings, dt: float) -> dict[
     sense, u_prev, x0 = ca.SX.sym("sense", 2 + icl.size), ca.SX.sym("u_prev"), ca.SX.sym("x0", n)
     x, w, phi = cl.x, cl.w, cl.phi
     g = cl.plant.gain(x)
-    w_phi = ca.dot(w, phi)
+    w_phi = cl.w_phi
     z_next = observer_step(sense[:2], x[n - 1], w_phi + g * u_prev, sensors.observer_bandwidth, dt)
     icl_next, Z, y = integral_cl_step(sense[2:], phi, g, u_prev, x[n - 1], icl, dt)
     phi0 = ca.substitute(phi, x, x0)
@@ -157,7 +157,7 @@ def _sense_functions_channels(cl: ControlLaw, sensors: SensorSettings, dt: float
     sense, u_prev, x0 = ca.SX.sym("sense", 2 * nu + icl.size), ca.SX.sym("u_prev", nu), ca.SX.sym("x0", n)
     x, w, phi = cl.x, cl.w, cl.phi
     G = cl.plant.gain(x)
-    w_phi = ca.mtimes(phi.T, w)
+    w_phi = cl.w_phi
     Gu = ca.mtimes(G, u_prev)
     lasts = cl.plant.last_states
     z_next, icl_next, Zs, ys, a = [], [], [], [], []
@@ -254,7 +254,7 @@ def plant_functions(cl: ControlLaw, dt: float, substeps: int = 1) -> dict[str, c
     """
     p, plant, nu = cl.plant.name, cl.plant, cl.channels
     x, xm, t, ds = ca.SX.sym("x", cl.n), ca.SX.sym("x_meas", cl.n), ca.SX.sym("t"), ca.SX.sym("d_scale")
-    u, u_prev = (ca.SX.sym("u"), ca.SX.sym("u_prev")) if nu == 1 else (ca.SX.sym("u", nu), ca.SX.sym("u_prev", nu))
+    u, u_prev = ca.SX.sym("u", nu), ca.SX.sym("u_prev", nu)
     f = ca.Function("plant", [t, x, u, ds], [plant.rhs(t, x, u, ds)])
     if not isinstance(cl.reference, Reference):
         raise ClgpError("reference", "the closed loop needs a reference r(t) (a Reference), not a free one")
