@@ -255,11 +255,11 @@ class SimulationResult:
                 sel = (t >= a - 1e-12) & ((t < b - 1e-12) if b < last_end else (t <= b + 1e-12))
                 phase_j[_phase_label(a, b)] = float(np.mean(track[sel])) if sel.any() and a < t_end else None
             by_channel.append(phase_j)
-        # the mean over channels (one channel: its own numbers)
+        # the mean over channels (one channel: its own numbers, exactly: the mean of one value is it)
         phase_err: dict[str, float | None] = {
             label: (None if any(c[label] is None for c in by_channel)
                     else float(np.mean([cast(float, c[label]) for c in by_channel])))
-            for label in by_channel[0]} if nu > 1 else by_channel[0]
+            for label in by_channel[0]}
         last = (t[:-1] >= settings.gp.compensate_start - 1e-12)
         k_learn = min(int(round(settings.learning_end / dt)), K) if case.learning else 0
         w_end = W[k_learn]
@@ -268,7 +268,7 @@ class SimulationResult:
         gains = design.k.tolist() if nu == 1 else [c.k.tolist() for c in design.channel_designs]
         metrics: Metrics = {
             "plant": plant.name, "case": case.name, "order": plant.orders[0] if nu == 1 else plant.orders,
-            "avg_tracking_error_pct": float(np.mean(avg_by_channel)) if nu > 1 else avg_by_channel[0],
+            "avg_tracking_error_pct": float(np.mean(avg_by_channel)),
             "phase_tracking_error_pct": phase_err,
             "w_final": W[-1].tolist(), "w_true": w_star.tolist(),
             "param_error_pct_end_of_learning": 100.0 * float(np.linalg.norm(w_end - w_star)) / nrm,

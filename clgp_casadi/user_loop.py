@@ -36,7 +36,7 @@ from clgp_casadi.design import Design
 from clgp_casadi.errors import ClgpError, check_types, finite_vector
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import ReferenceSpec, as_reference
-from clgp_casadi.runtime.binding import project_files, summary_of
+from clgp_casadi.runtime.binding import project_files, summary_of, summary_size
 from clgp_casadi.runtime.config import config_values
 from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.runtime.stepper import StepperLibrary, restore_state, state_bytes, stepper_library
@@ -309,7 +309,7 @@ class Controller:
         """The GP window: size, capacity N, hyperparameters (ell, sf2, sn2), fits, published size (with
         channels, channel 1's hyperparameters and ``channels``: each window's)."""
         n = self.plant.n
-        out = (ctypes.c_double * (11 + n + (self._nu - 1) * (n + 2)))()  # CLGP_NSUMMARY
+        out = (ctypes.c_double * summary_size(n, self._nu))()
         self._rt.lib.clgp_summary(self._cp, out)
         s = summary_of(list(out), n, self._nu)
         par = self._c.par[int(self._c.active)]
