@@ -214,6 +214,7 @@ def test_cli_gains_per_channel(tmp_path):
 @pytest.mark.parametrize("args, field", [
     (["--gains", "20,20"], "gains"), (["--gains", "20,20;12,7;1,1"], "gains"),
     (["--poles", "-1,-2;-3"], "poles"), (["--reference", "sin(t)"], "reference"),
+    (["--lqr", "1,1,1;1,1"], "lqr: channel 2"),
 ])
 def test_cli_per_channel_errors_are_one_line(args, field, capsys):
     from clgp_casadi.cli import main

@@ -278,13 +278,14 @@ def design_from_args(plant: Any, args: argparse.Namespace) -> Any:
         if grouped and len(value) != len(orders):
             raise ClgpError(name, f"needs one group per channel ({len(orders)}), got {len(value)}")
 
-    def weights(lqr: list[float], n: int) -> tuple[np.ndarray, float]:
+    def weights(lqr: list[float], n: int, where: str = "") -> tuple[np.ndarray, float]:
         if len(lqr) != n + 1:
-            raise ClgpError("lqr", f"needs n + 1 = {n + 1} numbers Q1,..,Q{n},R for order {n}, got {len(lqr)}")
+            raise ClgpError("lqr", f"{where}needs n + 1 = {n + 1} numbers Q1,..,Q{n},R for order {n}, got {len(lqr)}")
         if not all(0 < v < np.inf for v in lqr):
-            raise ClgpError("lqr", f"Q1..Qn and R must be positive and finite, got {lqr}")
+            raise ClgpError("lqr", f"{where}Q1..Qn and R must be positive and finite, got {lqr}")
         return np.diag(lqr[:n]), lqr[n]
     lqr = options["lqr"]
     if lqr is not None:
-        lqr = [weights(q, ni) for q, ni in zip(lqr, orders)] if len(orders) > 1 else weights(lqr, orders[0])
+        lqr = ([weights(q, ni, f"channel {i + 1}: ") for i, (q, ni) in enumerate(zip(lqr, orders))]
+               if len(orders) > 1 else weights(lqr, orders[0]))
     return design(plant, gains=args.gains, poles=args.poles, lqr=lqr)
