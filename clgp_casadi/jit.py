@@ -21,6 +21,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -432,12 +433,50 @@ def compile_sources(files: Mapping[str, bytes], c_files: Sequence[str], name: st
                 (src / fname).write_bytes(data)
             tmp = src / "out.so"
             includes = [f"-I{d}" for d in (src, *include_dirs)]
-            cmd = [cc, *flags, *includes, *[str(src / c) for c in c_files], "-o", str(tmp), "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if proc.returncode != 0:
-                raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
+            objects = _compile_objects(cc, [*flags, *includes], [src / c for c in c_files], name)
+            _run_compiler([cc, *flags, *[str(o) for o in objects], "-o", str(tmp), "-lm"], name)
             os.replace(tmp, lib)  # atomic: a concurrent reader sees no half-written library
     except OSError as exc:  # disk full, a file-size limit, an unwritable cache: one line, no traceback
         raise CompileError(f"cannot build {name} in the library cache {directory} ({exc.strerror or exc}); "
                            "free space or set CLGP_CACHE_DIR to a writable directory") from None
     return lib
+
+
+def _run_compiler(cmd: list[str], name: str) -> None:
+    """Run one compiler command; a failure is a CompileError with its stderr."""
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise CompileError(f"compiling {name} failed ({' '.join(cmd)})", proc.stderr)
+
+
+def _compile_objects(cc: str, flags: Sequence[str], sources: Sequence[Path], name: str) -> list[Path]:
+    """Compile each source to an object file next to it, up to one compiler per core at once.
+
+    The largest source starts first (the generated Functions dominate), so on two cores the
+    runtime's own files compile beside it. The objects are what one ``cc a.c b.c`` would
+    produce (gcc compiles each file on its own either way); only the wall time changes. A
+    failure, or an interrupt, kills the compilers still running.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    pending = sorted(sources, key=lambda c: c.stat().st_size, reverse=True)
+    running: list[tuple[subprocess.Popen[bytes], list[str], Path]] = []
+    try:
+        while pending or running:
+            while pending and len(running) < max(1, cores):
+                c = pending.pop(0)
+                cmd = [cc, *flags, "-c", str(c), "-o", str(c.with_suffix(".o"))]
+                with c.with_suffix(".err").open("wb") as err:  # a file: a long error log cannot block the compiler
+                    running.append((subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err), cmd, c))
+            done = [r for r in running if r[0].poll() is not None]
+            if not done:
+                time.sleep(0.005)
+            for r in done:
+                running.remove(r)
+                if r[0].returncode != 0:
+                    raise CompileError(f"compiling {name} failed ({' '.join(r[1])})",
+                                       r[2].with_suffix(".err").read_text(errors="replace"))
+    finally:
+        for proc, _, _ in running:
+            proc.kill()
+            proc.wait()
+    return [c.with_suffix(".o") for c in sources]

@@ -277,6 +277,28 @@ def test_compile_errors_name_the_compiler(tmp_path) -> None:
 
 
 @needs_gcc
+def test_a_project_of_several_files_compiles_in_parallel_and_links(tmp_path) -> None:
+    # each file is compiled on its own (several compilers at once), then linked: the library
+    # calls across the files; an error in any one file is its compiler's message, and no
+    # library is left behind
+    import ctypes
+
+    from clgp_casadi.jit import compile_sources
+    files = {"a.h": b"double twice(double x);\ndouble plus_one(double x);\n",
+             "a.c": b"#include \"a.h\"\ndouble twice(double x) { return 2.0 * plus_one(x) - 2.0; }\n",
+             "b.c": b"#include \"a.h\"\ndouble plus_one(double x) { return x + 1.0; }\n"}
+    lib = compile_sources(files, ["a.c", "b.c"], "two_files", tmp_path)
+    f = ctypes.CDLL(str(lib)).twice
+    f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double]
+    assert f(3.5) == 7.0
+    bad = dict(files, **{"b.c": b"double plus_one(double x) { return x + undeclared_xyz; }\n"})
+    with pytest.raises(CompileError, match="compiling two_files failed") as err:
+        compile_sources(bad, ["a.c", "b.c"], "two_files", tmp_path)
+    assert "undeclared_xyz" in err.value.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [lib.name]
+
+
+@needs_gcc
 @pytest.mark.parametrize("name,case", [("chowdhary2010", "e"), ("speed_drag", "d")])
 def test_simulate_compiles_its_runtime_once_per_law(tmp_path, monkeypatch, name: str, case: str) -> None:
     # the library is keyed by content: the second run of the same law (and a run of another
