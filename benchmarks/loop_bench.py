@@ -6,8 +6,9 @@ The baseline is the project at git ref ``REF`` (default ``22a63bb``, the last co
 ``simulate`` ran the per-sample Python loop around the CasADi VM step and the Python
 learner), checked out into a temporary worktree and imported from there; the candidate is
 this checkout. Each measurement is one fresh process that runs ``simulate(plant, case)`` once
-to warm up (imports, the library cache) and then times one more call: the time per sample is
-that call's wall time over T / dt. Baseline and candidate processes alternate (interleaved),
+to warm up (imports, the library cache) and then times three more calls of T = 30 s and three of
+T = 15 s, interleaved, keeping the fastest of each: the time per sample is the 30 s call's wall
+time over T / dt. Baseline and candidate processes alternate (interleaved),
 and the figures are the ratios baseline / candidate of the min and of the median.
 
 The first-run compile overhead is the candidate's first ``simulate`` of a plant with an
@@ -35,8 +36,11 @@ warnings.simplefilter("ignore")
 from clgp_casadi import SimulationSettings, load_plant, simulate
 plant = load_plant(sys.argv[1]); case = sys.argv[2]
 t0 = time.perf_counter(); simulate(plant, case); first = time.perf_counter() - t0
-t0 = time.perf_counter(); res = simulate(plant, case); warm = time.perf_counter() - t0
-t0 = time.perf_counter(); simulate(plant, case, settings=SimulationSettings(T=15.0)); half = time.perf_counter() - t0
+warm = half = float("inf")
+for _ in range(3):  # the fastest of three calls of each length: one preemption cannot decide the difference
+    t0 = time.perf_counter(); res = simulate(plant, case); warm = min(warm, time.perf_counter() - t0)
+    t0 = time.perf_counter(); simulate(plant, case, settings=SimulationSettings(T=15.0))
+    half = min(half, time.perf_counter() - t0)
 K = len(res.t) - 1
 print(json.dumps({"first_s": first, "warm_s": warm, "samples": K, "half_s": half,
                   "avg": res.metrics["avg_tracking_error_pct"]}))

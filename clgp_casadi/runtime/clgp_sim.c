@@ -119,7 +119,8 @@ int clgp_sim_run(clgp_controller *c, const clgp_config *cfg, clgp_run *run) {
 #endif
     call4(CLGP_PLANT_STEP, x, u, &t, &ds, 0, xn);
     memcpy(x, xn, sizeof(x));
-    if (c->tail != c->head) { /* something queued: time the learner (clock() only then) */
+    if (c->tail != c->head && (c->q[c->tail].flags & (CLGP_SAMPLE_GP_DATA | CLGP_SAMPLE_REFIT))) {
+      /* GP work queued: time the learner (clock() only then) */
       c0 = clock();
       status = clgp_learn(c);
       if (c->fits != fits)

@@ -63,7 +63,8 @@ typedef struct {
   clgp_real *y_end;        /* NSTACK NU */
   long stack_end[3];    /* size, recorded, replaced at that time */
   clgp_real refit_seconds; /* clock() time spent in clgp_learn on samples with a refit */
-  clgp_real update_seconds;/* ... and on the other samples */
+  clgp_real update_seconds;/* ... and on the other samples with a GP point (a stack candidate
+                              alone is not timed: clock() costs about as much as its test) */
   long k_stop;          /* the sample the run stopped at (K when it completed) */
   int status;           /* CLGP_RUN_* */
   int fault_what;       /* CLGP_WHAT_* on CLGP_RUN_FAULT */
