@@ -8,7 +8,8 @@ CasADi VM, numpy; achieved GFLOP/s), ``scaling`` (wall time vs T, n, m, N), ``me
 ``clgp reproduce`` vs the baseline as whole processes),
 ``interface`` (cost of noise, ``--accel estimated`` and the actuator options),
 ``loop`` (``simulate`` per sample, compiled runtime vs the Python loop of git ref 22a63bb, and
-the first-run compile overhead), ``user_loop`` (``Controller.step`` in a 1 kHz Python loop: median,
+the first-run compile overhead), ``gp_mean`` (the runtime step's GP mean: generated blocks vs a
+kernel call per point, -O2 and -O3), ``user_loop`` (``Controller.step`` in a 1 kHz Python loop: median,
 p99, max),
 ``mcu`` (flash, RAM and instructions per clgp_step / refit on an emulated Cortex-M4F and M7).
 Every figure is a ratio against a baseline measured in the same run; nothing
@@ -32,7 +33,8 @@ SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step"
             "scaling": "benchmarks.scaling", "memory": "benchmarks.memory", "learning": "benchmarks.learning_bench",
             "process": "benchmarks.process_bench",
             "codegen": "benchmarks.codegen_bench", "interface": "benchmarks.interface_bench",
-            "loop": "benchmarks.loop_bench", "user_loop": "benchmarks.user_loop_bench", "mcu": "benchmarks.mcu_bench"}
+            "loop": "benchmarks.loop_bench", "gp_mean": "benchmarks.gp_mean_bench",
+            "user_loop": "benchmarks.user_loop_bench", "mcu": "benchmarks.mcu_bench"}
 RESULTS = Path(__file__).with_name("results.json")
 
 

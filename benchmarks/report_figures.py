@@ -2,7 +2,7 @@
 
 Each reads one section of results.json (the keys the benchmark modules write: ``whole_job``,
 ``gp_bench``, ``step_bench``, ``scaling``, ``memory``, ``codegen_bench``, ``mcu_bench``,
-``loop_bench``, ``user_loop_bench``, ``process_bench``, ``interface_bench``,
+``loop_bench``, ``gp_mean_bench``, ``user_loop_bench``, ``process_bench``, ``interface_bench``,
 ``learning_bench``) and nothing else: no figure of the page is typed.  Ratios are
 baseline / candidate of the same run; where a benchmark keeps every repeat, the table shows
 the ratio of the minima and of the medians.
@@ -169,6 +169,19 @@ def loop_table(s: Node) -> str:
     rows.append(["first `simulate` with an empty cache minus a warm one (min; median)", "", cold, "", ""])
     return table(["", f"Python loop ({s['baseline']})", "compiled runtime", "ratio of minima", "ratio of medians"],
                  rows)
+
+
+# --- gp mean ---------------------------------------------------------------------------------------
+
+
+@figure("gp_mean_table", "gp_mean")
+def gp_mean_table(s: Node) -> str:
+    rows = [[str(r["n"]), str(r["opt"]), str(r["N"]), f"{r.number('per_point_ns_min'):.0f}; "
+             f"{r.number('per_point_ns_median'):.0f}", f"{r.number('blocked_ns_min'):.0f}; "
+             f"{r.number('blocked_ns_median'):.0f}", times(r.number("ratio_min"), ".2f"),
+             times(r.number("ratio_median"), ".2f"), f"{r.number('max_rel_diff'):.1e}"] for r in s["rows"]]
+    return table(["n", "level", "N", "a kernel call per point, ns (min; median)", f"blocks of {s['block']}, ns (min; "
+                  "median)", "ratio of minima", "ratio of medians", "largest relative difference"], rows)
 
 
 # --- codegen ---------------------------------------------------------------------------------------

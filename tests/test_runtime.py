@@ -123,6 +123,28 @@ def test_window_append_and_downdate_match_numpy_cholesky(paper_runtime) -> None:
     assert worst < 1e-9
 
 
+def test_the_blocked_gp_mean_is_the_posterior_mean_at_every_window_size(paper_runtime) -> None:  # type: ignore[no-untyped-def]
+    # clgp_window_mean sums blocks of 8 points (the last one padded with alpha = 0): every size
+    # from 2 (a refit needs two) to 20 (no full block, one, one and a part, ...) against numpy's
+    # k(x, X) alpha
+    _, lib = paper_runtime
+    w = CWindow(lib)
+    rng = np.random.default_rng(8)
+    cfg = config_values(get_case("e"), SimulationSettings(), 2)
+    cfg.update(fixed_hyper=1, fixed_ell=[0.7, 1.1], fixed_sf2=1.4, fixed_sn2=1e-2)
+    w.add(rng.uniform(-1, 1, 2), 0.3)
+    for size in range(2, 21):
+        x = rng.uniform(-1, 1, 2)
+        w.add(x, float(np.sin(2 * x[0]) + x[1] ** 2 + 0.5))
+        w.refit(cfg)
+        assert w.size == size
+        ell, sf2, _, _ = w.hyperparameters
+        for xq in rng.uniform(-1.5, 1.5, (5, 2)):
+            k = se_kernel_matrix(xq[None, :], w.X, ell, sf2)[0]
+            ref = float(k @ w.alpha)
+            assert abs(w.mean(xq) - ref) <= 1e-13 * float(np.abs(k) @ np.abs(w.alpha))
+
+
 def test_lml_and_gradient_match_sklearn_and_finite_differences(paper_runtime) -> None:  # type: ignore[no-untyped-def]
     sk_k = pytest.importorskip("sklearn.gaussian_process.kernels")
     sk_gp = pytest.importorskip("sklearn.gaussian_process")

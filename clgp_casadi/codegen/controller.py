@@ -286,7 +286,7 @@ def generate_controller(plant: Plant | str | Path, out_dir: Path, *, design: Des
     }
     extra: tuple[str, ...] = ()
     if with_learner:
-        called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad", "cl_matrix",
+        called = {k: functions[k] for k in ("step_record", "gp_kernel", "gp_mean_block", "gp_kernel_grad", "cl_matrix",
                                             *SENSE_COMPONENTS, *ACTUATOR_COMPONENTS) if k in functions}
         w0 = case_obj.initial_weights(plant.w_star)
         texts.update(learner_texts(cl, learner, int(gp_points), called, w0, plant_fns, real=deployment.real))

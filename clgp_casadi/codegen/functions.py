@@ -17,7 +17,7 @@ from clgp_casadi.sensing import SensorSettings
 #: Exported components, in the order they are emitted: ``{plant}_{component}``.
 COMPONENTS: tuple[str, ...] = ("regressor", "control_law", "cl_update", "cl_matrix", "gp_mean",
                                "lyapunov_dot", "robust_gain", "step", "step_record", "gp_kernel",
-                               "gp_kernel_grad")
+                               "gp_mean_block", "gp_kernel_grad")
 #: Emitted after them without an x_n' sensor (``accel="estimated"``): observer + integral CL.
 SENSE_COMPONENTS: tuple[str, ...] = ("sense", "sense_init")
 #: Emitted after them with actuator limits (``--u-max``, ``--rate-max``, ``--delay``).
@@ -103,7 +103,7 @@ def controller_functions(law: ControlLaw, dt: float, gp_points: int,
         ctrl = ControllerSymbols(law, dt, gp_points)
         out["gp_mean"] = gp_mean_function(law.n, gp_points, f"{p}_gp_mean")
         rt = runtime_functions(law, dt, SensorSettings(), ActuatorSettings(), runtime_reference)
-        out.update({k: rt[k] for k in ("step_record", "gp_kernel", "gp_kernel_grad")})
+        out.update({k: rt[k] for k in ("step_record", "gp_kernel", "gp_mean_block", "gp_kernel_grad")})
         step, gain = _cse(ctrl.step_function(f"{p}_step")), ctrl.robust_gain_function(f"{p}_robust_gain")
     else:
         ctrl = ControllerSymbols(law, dt, 1, window=False)

@@ -37,13 +37,37 @@ static clgp_real kernel(const clgp_real *x, const clgp_real *x2, const clgp_real
   return kernel_in(x, x2, ell, sf2, iw_learn, w_learn);
 }
 
-/* The posterior mean mu(x) = sum_j alpha_j k(x, X_j) over the n rows of X (row-major, NX
- * columns), with the step's work arrays (called from clgp_step). */
+/* The posterior mean mu(x) = sf2 sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2) over the n rows
+ * of X (row-major, NX columns), with the step's work arrays (called from clgp_step): the
+ * generated block of CLGP_GP_BLOCK points per call, so a call costs a fraction of its exps
+ * and the block is straight-line code. A last partial block is padded with alpha = 0 (and
+ * x's own inputs, whose exp is 1): its padding adds exactly 0. */
 clgp_real clgp_window_mean(const clgp_real *X, const clgp_real *alpha, int n, const clgp_real *ell, clgp_real sf2,
                         const clgp_real *x) {
-  clgp_real mu = 0.0;
-  int j;
-  for (j = 0; j < n; ++j) mu += alpha[j] * kernel_in(x, X + j * NX, ell, sf2, iw_step, w_step);
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
+  clgp_real mu = 0.0, part, Xt[CLGP_GP_BLOCK * NX], at[CLGP_GP_BLOCK];
+  int j, i, full = n - n % CLGP_GP_BLOCK;
+  arg[0] = x;
+  arg[3] = ell;
+  arg[4] = &sf2;
+  res[0] = &part;
+  for (j = 0; j < full; j += CLGP_GP_BLOCK) {
+    arg[1] = X + j * NX;
+    arg[2] = alpha + j;
+    CLGP_GP_MEAN_BLOCK(arg, res, iw_step, w_step, 0);
+    mu += part;
+  }
+  if (full < n) {
+    for (j = 0; j < CLGP_GP_BLOCK; ++j) {
+      for (i = 0; i < NX; ++i) Xt[j * NX + i] = full + j < n ? X[(full + j) * NX + i] : x[i];
+      at[j] = full + j < n ? alpha[full + j] : 0.0;
+    }
+    arg[1] = Xt;
+    arg[2] = at;
+    CLGP_GP_MEAN_BLOCK(arg, res, iw_step, w_step, 0);
+    mu += part;
+  }
   return mu;
 }
 

@@ -314,6 +314,8 @@ def config_header(st: Structure, default: Mapping[str, float | int | list], head
         f"#define CLGP_STEP_RECORD {p}_step_record",
         f"#define CLGP_CL_MATRIX {p}_cl_matrix",
         f"#define CLGP_KERNEL {p}_gp_kernel",
+        f"#define CLGP_GP_MEAN_BLOCK {p}_gp_mean_block",
+        f"#define CLGP_GP_BLOCK {fns['gp_mean_block'].size1_in(2)}  /* window points per CLGP_GP_MEAN_BLOCK call */",
         f"#define CLGP_KERNEL_GRAD {p}_gp_kernel_grad",
     ]
     optional = {"sense": "CLGP_SENSE", "sense_init": "CLGP_SENSE_INIT", "actuator": "CLGP_ACTUATOR",

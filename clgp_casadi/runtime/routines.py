@@ -194,6 +194,26 @@ class CWindow:
                                  ctypes.byref(self.wk), _D(jitter))
         return float(v), grad
 
+    def mean(self, x: np.ndarray) -> float:
+        """``clgp_window_mean``: mu(x) = sf2 sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2) over the window.
+
+        What ``clgp_step`` evaluates for u_GP (by blocks of the generated ``gp_mean_block``).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            The input (n).
+
+        Returns
+        -------
+        float
+            mu(x) with the window's last fit and alpha.
+        """
+        f = self.lib.clgp_window_mean
+        f.restype = _D
+        v = np.ascontiguousarray(x, dtype=float)
+        return float(f(self.g.X, self.g.alpha, _I(self.size), self.g.ell, _D(self.g.sf2), v.ctypes.data_as(_P(_D))))
+
     @property
     def size(self) -> int:
         """Points in the window."""

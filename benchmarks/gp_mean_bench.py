@@ -1,0 +1,94 @@
+"""The GP mean in the runtime's step: blocks of the generated ``gp_mean_block`` vs a call per point.
+
+``python -m benchmarks --only gp_mean``. ``clgp_step`` evaluates u_GP = sf2 sum_j alpha_j
+exp(sum_i c_i (x_i - X_ji)^2) over the published window. The runtime calls the generated
+``{plant}_gp_mean_block`` (the kernel's mean expression over 8 points, c_i and sf2 formed
+once per block); the form it replaced called the generated kernel once per point. Both are
+generated from the one kernel expression (:mod:`clgp_casadi.gp.kernel`) and timed in one C
+program (:file:`benchmarks/gp_mean_timing.c`, rounds interleaved), compiled with the runtime's
+flags at ``-O2`` and at ``-O3`` (the runtime's own level), for the paper plant's n = 2 and the
+chain's n = 8, at N = 25, 50, 100, 200. The figures are ns per mean (min and median over the
+rounds) and their ratio; the program also reports the largest relative difference of the two
+forms over 64 test points of a well-conditioned window (weights of one sign).
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+from benchmarks.common import format_table, header, target
+from clgp_casadi.gp.kernel import se_kernel_function
+from clgp_casadi.jit import BASE_FLAGS, generate_source, require_compiler
+from clgp_casadi.runtime.functions import GP_MEAN_BLOCK, gp_mean_block_function
+
+HERE = Path(__file__).resolve().parent
+SIZES = (25, 50, 100, 200)
+
+
+def _build(tmp: Path, n: int, level: str) -> Path:
+    kern = se_kernel_function(n)
+    fns = [ca.Function("bench_gp_kernel", kern.sx_in(), kern.call(kern.sx_in()), kern.name_in(), kern.name_out()),
+           gp_mean_block_function(n, "bench_gp_mean_block")]
+    src = tmp / f"n{n}"
+    c_file = generate_source(fns, "gpm", src)
+    exe = src / f"timing{level}"
+    flags = [f for f in BASE_FLAGS if f not in ("-O3", "-shared", "-fPIC")] + [level]
+    subprocess.run([require_compiler(), *flags, f"-DNX={n}", f"-DBENCH_BLOCK={GP_MEAN_BLOCK}", f"-I{src}",
+                    str(HERE / "gp_mean_timing.c"), str(c_file), "-o", str(exe), "-lm"], check=True)
+    return exe
+
+
+def _measure(quick: bool) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="clgp-gp-mean-") as tmp:
+        for n in (2, 8):
+            for level in ("-O2", "-O3"):
+                exe = _build(Path(tmp), n, level)
+                for N in ((50, 100) if quick else SIZES):
+                    calls = max(2000, 2_000_000 // (N * n)) // (4 if quick else 1)
+                    out = json.loads(subprocess.run([str(exe), str(N), str(calls)], check=True, capture_output=True,
+                                                    text=True).stdout)
+                    pp, bl = out["per_point_ns"], out["blocked_ns"]
+                    rows.append({"n": n, "opt": level, "N": N, "per_point_ns_min": pp[0], "per_point_ns_median": pp[1],
+                                 "blocked_ns_min": bl[0], "blocked_ns_median": bl[1], "ratio_min": pp[0] / bl[0],
+                                 "ratio_median": pp[1] / bl[1], "max_rel_diff": out["max_rel_diff"]})
+    return rows
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """ns per GP mean of both forms per n, N and -O level; print the table; the targets at N = 100.
+
+    Parameters
+    ----------
+    quick : bool
+        N = 50 and 100 only, a quarter of the calls.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per n, level and N), ``block`` and ``targets``.
+    """
+    print(header("GP mean in the runtime step: generated blocks vs a kernel call per point"))
+    rows = _measure(quick)
+    print(format_table(rows, [("n", "n", "d"), ("opt", "opt", ""), ("N", "N", "d"),
+                              ("per_point_ns_median", "per point ns (median)", ".0f"),
+                              ("blocked_ns_median", "blocks ns (median)", ".0f"),
+                              ("ratio_min", "ratio (min)", ".2f"), ("ratio_median", "ratio (median)", ".2f"),
+                              ("max_rel_diff", "max rel. diff", ".1e")]))
+    at = {(r["n"], r["opt"]): r for r in rows if r["N"] == 100}
+    return {"rows": rows, "block": GP_MEAN_BLOCK, "targets": [
+        target("GP mean N=100, paper plant (n=2), -O2: blocks vs a kernel call per point (median)",
+               at[(2, "-O2")]["ratio_median"], 1.6),
+        target("GP mean N=100, chain (n=8), -O2: blocks vs a kernel call per point (median)",
+               at[(8, "-O2")]["ratio_median"], 1.6),
+        target("GP mean: largest relative difference of the two forms (well-conditioned windows)",
+               max(r["max_rel_diff"] for r in rows), 1e-12, higher_is_better=False, unit="")]}
+
+
+if __name__ == "__main__":
+    run()
