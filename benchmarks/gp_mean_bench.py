@@ -9,7 +9,8 @@ program (:file:`benchmarks/gp_mean_timing.c`, rounds interleaved), compiled with
 flags at ``-O2`` and at ``-O3`` (the runtime's own level), for the paper plant's n = 2 and the
 chain's n = 8, at N = 25, 50, 100, 200. The figures are ns per mean (min and median over the
 rounds) and their ratio; the program also reports the largest relative difference of the two
-forms over 64 test points of a well-conditioned window (weights of one sign).
+forms over 64 test points of a well-conditioned window (weights of one sign), and the cost of
+libm's ``exp`` alone in the same rounds: the floor of any scalar form, one exp per point.
 """
 from __future__ import annotations
 
@@ -53,10 +54,11 @@ def _measure(quick: bool) -> list[dict[str, Any]]:
                     calls = max(2000, 2_000_000 // (N * n)) // (4 if quick else 1)
                     out = json.loads(subprocess.run([str(exe), str(N), str(calls)], check=True, capture_output=True,
                                                     text=True).stdout)
-                    pp, bl = out["per_point_ns"], out["blocked_ns"]
+                    pp, bl, ex = out["per_point_ns"], out["blocked_ns"], out["exp_ns"]
                     rows.append({"n": n, "opt": level, "N": N, "per_point_ns_min": pp[0], "per_point_ns_median": pp[1],
                                  "blocked_ns_min": bl[0], "blocked_ns_median": bl[1], "ratio_min": pp[0] / bl[0],
-                                 "ratio_median": pp[1] / bl[1], "max_rel_diff": out["max_rel_diff"]})
+                                 "ratio_median": pp[1] / bl[1], "max_rel_diff": out["max_rel_diff"],
+                                 "exp_ns_median": ex[1], "blocked_ns_per_point_median": bl[1] / N})
     return rows
 
 
@@ -79,7 +81,9 @@ def run(quick: bool = False) -> dict[str, Any]:
                               ("per_point_ns_median", "per point ns (median)", ".0f"),
                               ("blocked_ns_median", "blocks ns (median)", ".0f"),
                               ("ratio_min", "ratio (min)", ".2f"), ("ratio_median", "ratio (median)", ".2f"),
-                              ("max_rel_diff", "max rel. diff", ".1e")]))
+                              ("max_rel_diff", "max rel. diff", ".1e"),
+                              ("blocked_ns_per_point_median", "blocks ns/point", ".1f"),
+                              ("exp_ns_median", "libm exp ns", ".1f")]))
     at = {(r["n"], r["opt"]): r for r in rows if r["N"] == 100}
     return {"rows": rows, "block": GP_MEAN_BLOCK, "targets": [
         target("GP mean N=100, paper plant (n=2), -O2: blocks vs a kernel call per point (median)",

@@ -82,7 +82,7 @@ static int cmp(const void *a, const void *b) {
 int main(int argc, char **argv) {
   int n = argc > 1 ? atoi(argv[1]) : 100, r, i, j, form;
   long calls = argc > 2 ? atol(argv[2]) : 20000, c;
-  double t[2][ROUNDS], sink = 0.0, rel = 0.0;
+  double t[3][ROUNDS], sink = 0.0, rel = 0.0;
   unsigned s = 12345u;
   if (n < 1 || n > NMAX) return 2;
   for (i = 0; i < n * NX; ++i) { /* a well-conditioned window: points spread over a unit box */
@@ -102,15 +102,21 @@ int main(int argc, char **argv) {
     double a = per_point(xs + i * NX, n), b = blocked(xs + i * NX, n), d = fabs(a - b) / fabs(a);
     if (d > rel) rel = d;
   }
-  for (r = 0; r < ROUNDS; ++r)
+  for (r = 0; r < ROUNDS; ++r) {
+    double t0;
     for (form = 0; form < 2; ++form) { /* interleaved: per-point, blocked, per-point, ... */
-      double t0 = now();
+      t0 = now();
       for (c = 0; c < calls; ++c) sink += form ? blocked(xs + (c & 63) * NX, n) : per_point(xs + (c & 63) * NX, n);
       t[form][r] = 1e9 * (now() - t0) / (double)calls;
     }
-  qsort(t[0], ROUNDS, sizeof(double), cmp);
-  qsort(t[1], ROUNDS, sizeof(double), cmp);
-  printf("{\"n\": %d, \"per_point_ns\": [%.3f, %.3f], \"blocked_ns\": [%.3f, %.3f], \"max_rel_diff\": %.3e, "
-         "\"sink\": %.6e}\n", n, t[0][0], t[0][ROUNDS / 2], t[1][0], t[1][ROUNDS / 2], rel, sink);
+    t0 = now(); /* libm's exp alone, over the exponents of a window's range, as many calls as the means */
+    for (c = 0; c < calls; ++c)
+      for (j = 0; j < n; ++j) sink += exp(-3.0 * alpha[j] - 1e-9 * (double)(c & 63));
+    t[2][r] = 1e9 * (now() - t0) / ((double)calls * n);
+  }
+  for (form = 0; form < 3; ++form) qsort(t[form], ROUNDS, sizeof(double), cmp);
+  printf("{\"n\": %d, \"per_point_ns\": [%.3f, %.3f], \"blocked_ns\": [%.3f, %.3f], \"exp_ns\": [%.3f, %.3f], "
+         "\"max_rel_diff\": %.3e, \"sink\": %.6e}\n", n, t[0][0], t[0][ROUNDS / 2], t[1][0], t[1][ROUNDS / 2], t[2][0],
+         t[2][ROUNDS / 2], rel, sink);
   return 0;
 }

@@ -120,11 +120,18 @@ def run(quick: bool = False, repeats: int | None = None, baseline: str = "22a63b
                 warm.append(r["warm_s"])
             results["compile"] = {"cold_minus_warm_s_min": min(cold), "cold_minus_warm_s_median":
                                   statistics.median(cold), "warm_s_median": statistics.median(warm)}
+            cb, ce = results["cases"]["b"], results["cases"]["e"]
             results["targets"] = [
+                target("simulate case b per sample vs the Python loop (whole call, ratio of minima)", cb["ratio_min"],
+                       20.0),
+                target("simulate case b per sample vs the Python loop (whole call, ratio of medians)",
+                       cb["ratio_median"], 20.0),
                 target("simulate case b per sample vs the Python loop (median, the loop alone)",
-                       results["cases"]["b"]["marginal_ratio_median"], 20.0),
+                       cb["marginal_ratio_median"], 20.0),
+                target("simulate case e per sample vs the Python loop (whole call, ratio of medians)",
+                       ce["ratio_median"], 5.0),
                 target("simulate case e per sample vs the Python loop (median, the loop alone)",
-                       results["cases"]["e"]["marginal_ratio_median"], 5.0),
+                       ce["marginal_ratio_median"], 5.0),
                 target("first-run compile overhead (cold - warm cache, median)", results["compile"][
                     "cold_minus_warm_s_median"], 3.0, higher_is_better=False, unit="s")]
         finally:

@@ -179,9 +179,11 @@ def gp_mean_table(s: Node) -> str:
     rows = [[str(r["n"]), str(r["opt"]), str(r["N"]), f"{r.number('per_point_ns_min'):.0f}; "
              f"{r.number('per_point_ns_median'):.0f}", f"{r.number('blocked_ns_min'):.0f}; "
              f"{r.number('blocked_ns_median'):.0f}", times(r.number("ratio_min"), ".2f"),
-             times(r.number("ratio_median"), ".2f"), f"{r.number('max_rel_diff'):.1e}"] for r in s["rows"]]
+             times(r.number("ratio_median"), ".2f"), f"{r.number('max_rel_diff'):.1e}",
+             f"{r.number('blocked_ns_per_point_median'):.3g}", f"{r.number('exp_ns_median'):.3g}"] for r in s["rows"]]
     return table(["n", "level", "N", "a kernel call per point, ns (min; median)", f"blocks of {s['block']}, ns (min; "
-                  "median)", "ratio of minima", "ratio of medians", "largest relative difference"], rows)
+                  "median)", "ratio of minima", "ratio of medians", "largest relative difference",
+                  "blocks, ns per point", "libm `exp`, ns per call"], rows)
 
 
 # --- codegen ---------------------------------------------------------------------------------------
