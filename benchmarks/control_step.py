@@ -31,10 +31,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.c_compiler import BASE_FLAGS, find_compiler
 from clgp_casadi.codegen.controller import CodegenResult, generate_controller
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.design import design
-from clgp_casadi.jit import BASE_FLAGS, find_compiler
 from clgp_casadi.loading import load_plant
 
 #: The bundled plant used for each order.

@@ -23,8 +23,9 @@ from typing import Any
 import casadi as ca
 
 from benchmarks.common import format_table, header, target
+from clgp_casadi.c_compiler import BASE_FLAGS, require_compiler
 from clgp_casadi.gp.kernel import se_kernel_function
-from clgp_casadi.jit import BASE_FLAGS, generate_source, require_compiler
+from clgp_casadi.jit import generate_source
 from clgp_casadi.runtime.functions import GP_MEAN_BLOCK, gp_mean_block_function
 
 HERE = Path(__file__).resolve().parent

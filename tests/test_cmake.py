@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.simulation import SimulationSettings
 
 pytestmark = [

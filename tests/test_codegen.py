@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 from clgp_casadi import ClgpError, SimulationSettings, bundled_models, design, load_plant, simulate
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.cli.codegen import add_codegen_parser
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.functions import COMPONENTS, JACOBIAN_COMPONENTS
-from clgp_casadi.jit import CompileError, build_library, compile_library, find_compiler, load_external
+from clgp_casadi.jit import CompileError, build_library, compile_library, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 #: A small window keeps each model's compile short; the N = 100 build is in the standalone tests.
@@ -246,7 +247,7 @@ def test_cli_compile_end_to_end(tmp_path, capsys, monkeypatch) -> None:
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gp-points", "3", "--gains", "5"]) == 0
     assert len(sorted(out.glob("speed_drag_controller_*.so"))) == 2
     # compiler failures are surfaced as one message and exit status 1
-    monkeypatch.setattr("clgp_casadi.jit.find_compiler", lambda compiler="gcc": None)
+    monkeypatch.setattr("clgp_casadi.c_compiler.find_compiler", lambda compiler="gcc": None)
     assert _cli(["codegen", "speed_drag", "--out", str(out), "--compile", "--gains", "6"]) == 1
     assert "not found" in capsys.readouterr().err
     # ... named before anything is generated: a new directory is not even created
@@ -283,7 +284,7 @@ def test_a_project_of_several_files_compiles_in_parallel_and_links(tmp_path) -> 
     # library is left behind
     import ctypes
 
-    from clgp_casadi.jit import compile_sources
+    from clgp_casadi.c_compiler import compile_sources
     files = {"a.h": b"double twice(double x);\ndouble plus_one(double x);\n",
              "a.c": b"#include \"a.h\"\ndouble twice(double x) { return 2.0 * plus_one(x) - 2.0; }\n",
              "b.c": b"#include \"a.h\"\ndouble plus_one(double x) { return x + 1.0; }\n"}

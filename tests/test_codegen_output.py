@@ -11,9 +11,10 @@ import casadi as ca
 import pytest
 
 from clgp_casadi import ClgpError
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.output import read_manifest
-from clgp_casadi.jit import compile_function, find_compiler
+from clgp_casadi.jit import compile_function
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 

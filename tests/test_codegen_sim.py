@@ -16,11 +16,11 @@ import pytest
 
 from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.actuator import ActuatorSettings
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.fit_settings import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.result import LOG_FIELDS, log_terms
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings

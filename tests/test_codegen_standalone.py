@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.codegen.controller import CodegenResult, generate_controller
-from clgp_casadi.jit import find_compiler
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,
                                 reason="gcc or make not available")

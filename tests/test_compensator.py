@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from oracles.window import GPWindow
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.compensator import (
     CallbackCompensator,
@@ -17,7 +18,7 @@ from clgp_casadi.gp.compensator import (
     PredictorCallback,
 )
 from clgp_casadi.gp.regression import GaussianProcess
-from clgp_casadi.jit import CompileError, build_library, find_compiler, generate_source, load_external
+from clgp_casadi.jit import CompileError, build_library, generate_source, load_external
 
 needs_gcc = pytest.mark.skipif(find_compiler("gcc") is None, reason="gcc not available")
 

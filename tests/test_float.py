@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.gp.regression import GPSettings
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.simulation import SimulationSettings
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None or shutil.which("make") is None,

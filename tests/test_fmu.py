@@ -14,13 +14,13 @@ import pytest
 
 from clgp_casadi import load_plant, simulate
 from clgp_casadi.actuator import ActuatorSettings
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.cli import main
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.fmu import controller_variables, plant_variables
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.sensing import SensorSettings
 from clgp_casadi.simulation import SimulationSettings
 

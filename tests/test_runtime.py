@@ -15,12 +15,12 @@ import pytest
 from oracles.stack import HistoryStack
 
 from clgp_casadi import ClgpError, StackSettings, load_plant, simulate
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.cases import get_case
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.errors import SimulationDiverged
 from clgp_casadi.gp.kernel_matrix import se_kernel_matrix
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.reference import as_reference
 from clgp_casadi.runtime.binding import runtime_library
 from clgp_casadi.runtime.config import Schedule, config_values

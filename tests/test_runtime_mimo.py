@@ -25,9 +25,10 @@ import numpy as np
 import pytest
 from oracles.stack import HistoryStack
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.concurrent_learning import StackSettings
 from clgp_casadi.gp.kernel import se_kernel_function
-from clgp_casadi.jit import find_compiler, generate_source
+from clgp_casadi.jit import generate_source
 from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.binding import RuntimeLibrary, runtime_library, summary_of, summary_size

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.cli import main
 from clgp_casadi.codegen.controller import generate_controller
 from clgp_casadi.codegen.deployment import Deployment
@@ -17,7 +18,6 @@ from clgp_casadi.codegen.targets import BOARDS, firmware_size, parse_size
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.gp.compensator import compensator_function
 from clgp_casadi.gp.schedule import GPSchedule
-from clgp_casadi.jit import find_compiler
 from clgp_casadi.simulation import SimulationSettings
 
 HAVE_ARM = shutil.which("arm-none-eabi-gcc") is not None and shutil.which("arm-none-eabi-size") is not None

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from clgp_casadi.actuator import actuator_functions
+from clgp_casadi.c_compiler import require_compiler
 from clgp_casadi.cases import Case
 from clgp_casadi.codegen import templates as tpl
 from clgp_casadi.codegen.deployment import Deployment
@@ -36,13 +37,7 @@ from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import Design
 from clgp_casadi.errors import ClgpError, positive_scalar
 from clgp_casadi.gp.compensator import compensator_function
-from clgp_casadi.jit import (
-    CompileError,
-    compile_library,
-    generate_source,
-    load_external,
-    require_compiler,
-)
+from clgp_casadi.jit import CompileError, compile_library, generate_source, load_external
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.reference import Reference, ReferenceSpec, as_reference

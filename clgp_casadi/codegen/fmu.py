@@ -33,10 +33,10 @@ from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from clgp_casadi.c_compiler import compile_sources, default_cache_dir
 from clgp_casadi.codegen.deployment import Deployment
 from clgp_casadi.codegen.templates import render
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.jit import compile_sources, default_cache_dir
 from clgp_casadi.runtime.config import SimValues
 from clgp_casadi.versions import __version__
 

@@ -2,7 +2,7 @@
 
 :func:`runtime_library` generates the law's Functions (:mod:`~clgp_casadi.runtime.functions`)
 into C, adds the config header (:mod:`~clgp_casadi.runtime.config`) and the runtime files
-verbatim, and compiles them with :func:`clgp_casadi.jit.compile_sources` (cached by content:
+verbatim, and compiles them with :func:`clgp_casadi.c_compiler.compile_sources` (cached by content:
 the same law and structure reuse the library, in this process and across processes).
 :meth:`RuntimeLibrary.run` runs one closed loop (``clgp_sim_run``) in one call and returns
 the recorded arrays. A compensator given as a Python object is called back from C once per
@@ -22,8 +22,9 @@ from typing import NotRequired, TypedDict
 import casadi as ca
 import numpy as np
 
+from clgp_casadi.c_compiler import compile_sources, default_cache_dir
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.jit import compile_sources, default_cache_dir, generate_source
+from clgp_casadi.jit import generate_source
 from clgp_casadi.result import LOG_FIELDS  # the columns of CLGP_LOG_* in clgp_learner.h
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.config import CONFIG_FIELDS, Structure, config_header
@@ -353,7 +354,7 @@ def runtime_library(st: Structure, directory: Path | None = None) -> RuntimeLibr
     st : Structure
         Sizes, structure and Functions (``sim_functions`` must be set).
     directory : Path, optional
-        Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+        Cache directory (default :func:`clgp_casadi.c_compiler.default_cache_dir`).
 
     Returns
     -------

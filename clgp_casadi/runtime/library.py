@@ -17,8 +17,8 @@ import threading
 
 import casadi as ca
 
+from clgp_casadi.c_compiler import default_cache_dir
 from clgp_casadi.control_law import ControlLaw
-from clgp_casadi.jit import default_cache_dir
 from clgp_casadi.runtime.binding import RuntimeLibrary, runtime_library
 from clgp_casadi.runtime.config import Structure, channels_of
 from clgp_casadi.runtime.functions import plant_functions, runtime_functions
@@ -110,7 +110,7 @@ def law_library(cl: ControlLaw, settings: SimulationSettings) -> RuntimeLibrary:
     -------
     RuntimeLibrary
         The same object for every law and settings of equal content in this process (and
-        the same cache directory, :func:`~clgp_casadi.jit.default_cache_dir`).
+        the same cache directory, :func:`~clgp_casadi.c_compiler.default_cache_dir`).
 
     Raises
     ------

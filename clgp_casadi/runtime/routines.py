@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from clgp_casadi.c_compiler import compile_sources, default_cache_dir
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.jit import compile_sources, default_cache_dir
 from clgp_casadi.runtime import runtime_source
 from clgp_casadi.runtime.binding import RuntimeLibrary
 from clgp_casadi.runtime.layout import check_size, stack_type, window_type, work_type
@@ -43,7 +43,7 @@ def stack_library(m: int, p: int, directory: Path | None = None, nu: int = 1) ->
     p : int
         Stack capacity (samples).
     directory : Path, optional
-        Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+        Cache directory (default :func:`clgp_casadi.c_compiler.default_cache_dir`).
     nu : int, optional
         Rows per sample (channels; default 1).
 

@@ -18,8 +18,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from clgp_casadi.c_compiler import compile_sources, default_cache_dir
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.jit import compile_sources, default_cache_dir
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.binding import project_files, runtime_library
 from clgp_casadi.runtime.config import Structure
@@ -74,7 +74,7 @@ def stepper_library(st: Structure, directory: Path | None = None) -> StepperLibr
         Sizes, structure and Functions; with ``sim_functions`` it is exactly the library
         ``simulate`` runs, without them (a control-only plant) the runtime less ``clgp_sim.c``.
     directory : Path, optional
-        Cache directory (default :func:`clgp_casadi.jit.default_cache_dir`).
+        Cache directory (default :func:`clgp_casadi.c_compiler.default_cache_dir`).
 
     Returns
     -------
