@@ -68,6 +68,31 @@ def new_figure(**kwargs: Any) -> Figure:
     return Figure(**kwargs)
 
 
+def fixed_layout(fig: Figure, *, top: float, bottom: float, left: float = 0.7, right: float = 0.15,
+                 gap: float = 0.0) -> None:
+    """Place the axes of ``fig`` by fixed margins in inches (no layout engine, no re-solve per draw).
+
+    Figure 3's panels have known contents (one or two stacked axes, a title, labels and at most
+    a legend row or two below), so margins sized once for them replace constrained layout, whose
+    solve (the tight boxes of every tick label, twice per save) was most of a panel's drawing.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, its axes created.
+    top, bottom, left, right : float
+        Margins [in]: above the top axes (title), below the bottom axes (x label, legend), left
+        (y tick labels and label) and right.
+    gap : float, optional
+        Space between stacked axes [in] (default 0).
+    """
+    w, h = fig.get_size_inches()
+    rows = len(fig.axes)
+    height = (h - top - bottom - gap * (rows - 1)) / rows  # the mean axes height
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        hspace=gap / height if rows > 1 else 0.0)
+
+
 #: Buckets per time series: two per pixel column of the widest panel (5.2 in at 200 dpi).
 _COLUMNS = 2 * int(5.2 * STYLE["savefig.dpi"])
 
@@ -266,8 +291,9 @@ def _save(fig: Figure, path: Path) -> Path:
 
 def _panel_a(results: dict[str, SimulationResult], out: Path) -> Path:
     """(a) average tracking error per case (log bars)."""
-    fig = new_figure(layout="constrained", figsize=_SIZE)
+    fig = new_figure(figsize=_SIZE)
     ax = fig.subplots()
+    fixed_layout(fig, top=0.3, bottom=0.3, left=0.62)
     names = [c for c in "abcde" if c in results]
     vals = [results[c].metrics["avg_tracking_error_pct"] for c in names]
     colors = ["#999999", "#4c72b0", "#c44e52", "#dd8452", "#55a868"][: len(names)]
@@ -287,8 +313,9 @@ def _panel_tracking(case: str, tag: str) -> Callable[[dict[str, SimulationResult
     def panel(results: dict[str, SimulationResult], out: Path) -> Path | None:
         if case not in results:
             return None
-        fig = new_figure(layout="constrained", figsize=(5.2, 4.4))
+        fig = new_figure(figsize=(5.2, 4.4))
         axs2 = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+        fixed_layout(fig, top=0.3, bottom=0.45, gap=0.42)  # the gap holds the legend
         _tracking_panel(tuple(axs2), results[case], f"({tag}) Reference tracking, case {case}")
         return _save(fig, out / f"fig3{tag}_tracking_case_{case}.png")
     return panel
@@ -296,8 +323,9 @@ def _panel_tracking(case: str, tag: str) -> Callable[[dict[str, SimulationResult
 
 def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
     """(d) weight estimates of cases b and e against w*."""
-    fig = new_figure(layout="constrained", figsize=_SIZE)
+    fig = new_figure(figsize=_SIZE)
     ax = fig.subplots()
+    fixed_layout(fig, top=0.3, bottom=0.88)  # x label and two legend rows
     for case, ls in (("b", "-"), ("e", "--")):
         if case in results:
             r = results[case]
@@ -312,14 +340,15 @@ def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
     ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel("weight estimate (dotted: $w^*$)")
     ax.set_title("(d) Parameter estimation")
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3)  # outside the data
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3)
     return _save(fig, out / "fig3d_weights.png")
 
 
 def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
     """(e) the GP estimate u_GP against the true residual d - w~^T phi, cases d and e."""
-    fig = new_figure(layout="constrained", figsize=(5.2, 4.6))
+    fig = new_figure(figsize=(5.2, 4.6))
     axs = fig.subplots(2, 1, sharex=True)
+    fixed_layout(fig, top=0.32, bottom=0.72, gap=0.1)  # suptitle; x label and one legend row
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -330,15 +359,16 @@ def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
     fig.suptitle("(e) GP estimate of the disturbance and model error", fontsize=10)
-    fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=2)
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=2)
     axs[1].set_xlabel("time $t$ (s)")
     return _save(fig, out / "fig3e_gp_estimate.png")
 
 
 def _panel_f(results: dict[str, SimulationResult], out: Path) -> Path:
     """(f) the robust term (raw and 50 ms mean) for cases d and e."""
-    fig = new_figure(layout="constrained", figsize=(5.2, 4.6))
+    fig = new_figure(figsize=(5.2, 4.6))
     axs = fig.subplots(2, 1, sharex=True)
+    fixed_layout(fig, top=0.32, bottom=0.72, gap=0.1)  # suptitle; x label and one legend row
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
             r = results[case]
@@ -352,7 +382,8 @@ def _panel_f(results: dict[str, SimulationResult], out: Path) -> Path:
             mark_phases(ax, r)
             ax.set_ylabel(f"case {case}")
     fig.suptitle("(f) Output of the robustness term", fontsize=10)
-    fig.legend(*axs[0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=7)
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3,
+               fontsize=7)
     axs[1].set_xlabel("time $t$ (s)")
     return _save(fig, out / "fig3f_robust_term.png")
 
