@@ -14,13 +14,14 @@ In one run, all on the paper's plant (chowdhary2010, default design, N = 100 unl
 3. one hyperparameter refit on the window of case e at 20 s: the C learner's projected BFGS
    against Python's L-BFGS-B (``GaussianProcess.fit``), and the cost per call of
    ``clgp_step``, a window update (``clgp_window_add`` + alpha) and a refit at
-   N = 25, 50, 100, 200.
+   N = 25, 50, 100, 200, 400.
 
 Ratios are within one run; nothing asserts a time. ``python -m benchmarks --only codegen``.
 """
 from __future__ import annotations
 
 import json
+import shutil
 import statistics
 import subprocess
 import tempfile
@@ -98,53 +99,6 @@ int main(int argc, char **argv) {{
 }}
 """
 
-LEARNER_MAIN = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "clgp_learner.h"
-static clgp_controller c;
-static clgp_window g;
-static double X[CLGP_NGP * CLGP_NX + CLGP_NX], y[CLGP_NGP + 1];
-static double now(void) {{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}}
-int main(int argc, char **argv) {{
-  /* stdin: N + 1 points (x_1..x_n, y), the window and one more; argv[1]: refits to time */
-  int reps = argc > 1 ? atoi(argv[1]) : 3, i, j, r;
-  long ev = 0, it = 0, k;
-  double t0, t_refit, t_add, t_step, x[CLGP_NX], u, a = 0.1, w0[CLGP_NW] = {{0}};
-  for (i = 0; i <= CLGP_NGP; ++i) {{
-    for (j = 0; j < CLGP_NX; ++j) if (scanf("%lf", &X[i * CLGP_NX + j]) != 1) return 1;
-    if (scanf("%lf", &y[i]) != 1) return 1;
-  }}
-  clgp_window_init(&g);
-  for (i = 0; i < CLGP_NGP; ++i) clgp_window_add(&g, &c.work, X + i * CLGP_NX, y[i]);
-  t0 = now();
-  for (r = 0; r < reps; ++r) clgp_window_refit(&g, &c.work, &ev, &it);
-  t_refit = (now() - t0) / reps;
-  clgp_window_alpha(&g);
-  c.work.K[0] = 0.0;
-  t0 = now();
-  for (r = 0; r < 200; ++r) {{
-    clgp_window_add(&g, &c.work, X + (r % CLGP_NGP) * CLGP_NX, y[r % CLGP_NGP]);
-    clgp_window_alpha(&g);
-  }}
-  t_add = (now() - t0) / 200;
-  clgp_init(&c, w0, x);
-  for (j = 0; j < CLGP_NX; ++j) x[j] = 0.1;
-  t0 = now();
-  for (k = 0; k < 200000; ++k) {{ c.k = 20000; clgp_step(&c, 1e-3 * k, x, &a, &u); c.tail = c.head; }}
-  t_step = (now() - t0) / 200000;
-  printf("{{\"refit_ms\": %.6g, \"evaluations\": %g, \"iterations\": %g, \"add_us\": %.6g, \"step_ns\": %.6g, "
-         "\"controller_bytes\": %lu, \"sn2\": %.17g, \"sf2\": %.17g}}\n", 1e3 * t_refit, (double)ev / reps,
-         (double)it / reps, 1e6 * t_add, 1e9 * t_step, (unsigned long)sizeof(c), g.sn2, g.sf2);
-  return 0;
-}}
-"""
 
 
 def _run(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess:
@@ -264,11 +218,12 @@ def learner_costs(work: Path, sizes: tuple[int, ...], refit_reps: int) -> list[d
     for N in sizes:
         res = generate_controller(PLANT, work / f"learn{N}", gp_points=N)
         d = res.directory
-        (d / "learner_main.c").write_text(LEARNER_MAIN.format())
+        shutil.copy(HERE / "learner_timing.c", d / "learner_main.c")
         exe = d / "learner_bench"
-        _run(["make", "-s", "-C", str(d), "clgp_learner.o", f"{PLANT}_controller.o"])
+        objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{PLANT}_controller.o"]
+        _run(["make", "-s", "-C", str(d), *objects])
         _run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}", str(d / "learner_main.c"),
-              str(d / "clgp_learner.o"), str(d / f"{PLANT}_controller.o"), "-o", str(exe), "-lm"])
+              *[str(d / o) for o in objects], "-o", str(exe), "-lm"])
         X, y = _window_data(N)
         stdin = "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(N + 1))
         c = json.loads(_run([str(exe), str(refit_reps)], input=stdin).stdout)
@@ -300,7 +255,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         print(f"30 s case e: C {whole['c_wall_s']:.2f} s, Python simulate {whole['python_wall_s']:.2f} s "
               f"(ratio {whole['python_ratio']:.1f}x); avg tracking error C {whole['c_avg_tracking_error_pct']:.5f} "
               f"vs {whole['python_avg_tracking_error_pct']:.5f} %, |w_final diff| {whole['w_final_max_diff']:.1e}")
-        costs = learner_costs(work, (25, 100) if quick else (25, 50, 100, 200), 2 if quick else 5)
+        costs = learner_costs(work, (25, 100) if quick else (25, 50, 100, 200, 400), 2 if quick else 5)
         print(format_table(costs, [("N", "N", "d"), ("step_ns", "clgp_step ns", ".0f"),
                                    ("add_us", "window add+alpha us", ".1f"), ("refit_ms_c", "refit C ms", ".2f"),
                                    ("refit_evals", "evals", ".0f"), ("refit_ms_python", "refit Python ms", ".2f"),
@@ -309,7 +264,9 @@ def run(quick: bool = False) -> dict[str, Any]:
                 "whole_case_e": whole, "learner": costs})
     out["targets"] = [
         target("generated step / hand-written C step (-O2)", ratio, 1.05, higher_is_better=False),
-        target("30 s case e: Python simulate / C sim", whole["python_ratio"], 1.0),
+        # simulate runs the same runtime as make sim (one ctypes call): equal up to process and Python set-up
+        target("30 s case e: make sim / simulate wall (the same C runtime)", 1.0 / whole["python_ratio"], 1.25,
+               higher_is_better=False),
     ]
     return out
 
