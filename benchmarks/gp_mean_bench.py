@@ -5,9 +5,10 @@ exp(sum_i c_i (x_i - X_ji)^2) over the published window. The runtime calls the g
 ``{plant}_gp_mean_block`` (the kernel's mean expression over 8 points, c_i and sf2 formed
 once per block); the form it replaced called the generated kernel once per point. Both are
 generated from the one kernel expression (:mod:`clgp_casadi.gp.kernel`) and timed in one C
-program (:file:`benchmarks/gp_mean_timing.c`, rounds interleaved), compiled with the runtime's
-flags at ``-O2`` and at ``-O3`` (the runtime's own level), for the paper plant's n = 2 and the
-chain's n = 8, at N = 25, 50, 100, 200. The figures are ns per mean (min and median over the
+program (:file:`benchmarks/gp_mean_timing.c`, rounds interleaved) linked with a generated
+project's runtime (``clgp_window_mean`` itself), all built at ``-O2`` and at ``-O3`` (the
+runtime's own level), for the paper plant's n = 2 and the chain's n = 8, at N = 25, 50, 100,
+200. The figures are ns per mean (min and median over the
 rounds) and their ratio; the program also reports the largest relative difference of the two
 forms over 64 test points of a well-conditioned window (weights of one sign), and the cost of
 libm's ``exp`` alone in the same rounds: the floor of any scalar form, one exp per point.
@@ -20,37 +21,37 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
-
 from benchmarks.common import format_table, header, target
-from clgp_casadi.c_compiler import BASE_FLAGS, require_compiler
-from clgp_casadi.gp.kernel import se_kernel_function
-from clgp_casadi.jit import generate_source
-from clgp_casadi.runtime.functions import GP_MEAN_BLOCK, gp_mean_block_function
+from benchmarks.plants import chain_plant
+from clgp_casadi import load_plant
+from clgp_casadi.c_compiler import require_compiler
+from clgp_casadi.codegen.controller import generate_controller
+from clgp_casadi.runtime.functions import GP_MEAN_BLOCK
 
 HERE = Path(__file__).resolve().parent
 SIZES = (25, 50, 100, 200)
 
 
-def _build(tmp: Path, n: int, level: str) -> Path:
-    kern = se_kernel_function(n)
-    fns = [ca.Function("bench_gp_kernel", kern.sx_in(), kern.call(kern.sx_in()), kern.name_in(), kern.name_out()),
-           gp_mean_block_function(n, "bench_gp_mean_block")]
-    src = tmp / f"n{n}"
-    c_file = generate_source(fns, "gpm", src)
-    exe = src / f"timing{level}"
-    flags = [f for f in BASE_FLAGS if f not in ("-O3", "-shared", "-fPIC")] + [level]
-    subprocess.run([require_compiler(), *flags, f"-DNX={n}", f"-DBENCH_BLOCK={GP_MEAN_BLOCK}", f"-I{src}",
-                    str(HERE / "gp_mean_timing.c"), str(c_file), "-o", str(exe), "-lm"], check=True)
+def _build(tmp: Path, plant: Any, level: str) -> Path:
+    """The timing program linked with a generated project's runtime objects, built at ``level``."""
+    res = generate_controller(plant, tmp / f"{plant.name}{level}", gp_points=max(SIZES))
+    d = res.directory
+    objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{plant.name}_controller.o"]
+    subprocess.run(["make", "-s", "-C", str(d), f"CFLAGS={level}", *objects], check=True, capture_output=True)
+    exe = d / "gp_mean_timing"
+    subprocess.run([require_compiler(), level, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                    "-Wno-unused-parameter", f"-I{d}", str(HERE / "gp_mean_timing.c"), *[str(d / o) for o in objects],
+                    "-o", str(exe), "-lm"], check=True)
     return exe
 
 
 def _measure(quick: bool) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="clgp-gp-mean-") as tmp:
-        for n in (2, 8):
+        for plant in (load_plant("chowdhary2010"), chain_plant(8)):
+            n = plant.n
             for level in ("-O2", "-O3"):
-                exe = _build(Path(tmp), n, level)
+                exe = _build(Path(tmp), plant, level)
                 for N in ((50, 100) if quick else SIZES):
                     calls = max(2000, 2_000_000 // (N * n)) // (4 if quick else 1)
                     out = json.loads(subprocess.run([str(exe), str(N), str(calls)], check=True, capture_output=True,

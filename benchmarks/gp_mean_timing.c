@@ -1,7 +1,8 @@
-/* gp_mean_timing.c: the runtime's GP mean, by blocks of the generated gp_mean_block, against
- * the per-point loop over the generated kernel it replaced (benchmarks/gp_mean_bench.py).
- * Both read the same window (row-major N x NX) and call functions generated from the one SE
- * kernel expression; only the loop differs. Prints one JSON line: the ns per mean of each
+/* gp_mean_timing.c: the runtime's GP mean (clgp_window_mean, by blocks of the generated
+ * gp_mean_block), linked from a generated project, against the per-point loop over the
+ * generated kernel it replaced (benchmarks/gp_mean_bench.py). Both read the same window
+ * (row-major N x NX) and call functions generated from the one SE kernel expression; only the
+ * loop differs. Prints one JSON line: the ns per mean of each
  * form (the minimum and median over interleaved rounds) and their largest relative
  * difference over the test points. */
 #define _POSIX_C_SOURCE 199309L
@@ -10,22 +11,19 @@
 #include <stdlib.h>
 #include <time.h>
 
-#include "gpm.h"
+#include "clgp_learner.h"
 
-#ifndef NX
-#error "compile with -DNX=<state dimension>"
-#endif
-#define BLOCK BENCH_BLOCK
-#define NMAX 1024
+#define NX CLGP_NX
+#define NMAX CLGP_NGP
 #define ROUNDS 15
 
-static casadi_int iw[64];
-static casadi_real w[4096];
+static casadi_int iw[CLGP_SZ_IW + 1];
+static casadi_real w[CLGP_SZ_W + 1];
 static double X[NMAX * NX], alpha[NMAX], ell[NX], sf2 = 1.3, xs[64 * NX];
 
-static double per_point(const double *x, int n) { /* the previous form: one kernel call per point */
-  const casadi_real *arg[8];
-  casadi_real *res[4];
+static double per_point(const double *x, int n) { /* the form it replaced: one generated kernel call per point */
+  const casadi_real *arg[CLGP_SZ_ARG];
+  casadi_real *res[CLGP_SZ_RES];
   double mu = 0.0, k;
   int j;
   arg[0] = x;
@@ -34,39 +32,14 @@ static double per_point(const double *x, int n) { /* the previous form: one kern
   res[0] = &k;
   for (j = 0; j < n; ++j) {
     arg[1] = X + j * NX;
-    bench_gp_kernel(arg, res, iw, w, 0);
+    CLGP_KERNEL(arg, res, iw, w, 0);
     mu += alpha[j] * k;
   }
   return mu;
 }
 
-static double blocked(const double *x, int n) { /* the runtime's form (clgp_window_mean) */
-  const casadi_real *arg[8];
-  casadi_real *res[4];
-  double mu = 0.0, part, Xt[BLOCK * NX], at[BLOCK];
-  int j, i, full = n - n % BLOCK;
-  arg[0] = x;
-  arg[3] = ell;
-  arg[4] = &sf2;
-  res[0] = &part;
-  for (j = 0; j < full; j += BLOCK) {
-    arg[1] = X + j * NX;
-    arg[2] = alpha + j;
-    bench_gp_mean_block(arg, res, iw, w, 0);
-    mu += part;
-  }
-  if (full < n) {
-    for (j = 0; j < BLOCK; ++j) {
-      for (i = 0; i < NX; ++i) Xt[j * NX + i] = full + j < n ? X[(full + j) * NX + i] : x[i];
-      at[j] = full + j < n ? alpha[full + j] : 0.0;
-    }
-    arg[1] = Xt;
-    arg[2] = at;
-    bench_gp_mean_block(arg, res, iw, w, 0);
-    mu += part;
-  }
-  return mu;
-}
+/* the runtime's own (clgp_learner.c): blocks of the generated gp_mean_block */
+static double blocked(const double *x, int n) { return clgp_window_mean(X, alpha, n, ell, sf2, x); }
 
 static double now(void) {
   struct timespec ts;
