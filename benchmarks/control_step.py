@@ -47,55 +47,10 @@ NUMPY_REGRESSORS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "flexible_joint": lambda x: np.array([x[1] ** 2 * np.sin(x[0]), np.cos(x[0]) * x[2], x[2], np.sin(x[0])]),
 }
 TARGETS = {"c_loop": 100.0, "compiled_buffer": 20.0}
+HERE = Path(__file__).resolve().parent
 DT = 1e-3
 AMPLITUDE, OMEGA = 0.5, 1.0  # the default reference r(t) = 0.5 sin(t)
 
-TIMING_MAIN = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "{p}_controller.h"
-#include "{p}_controller_sizes.h"
-#define AT_LEAST_1(n) ((n) > 0 ? (n) : 1)
-static const long nnz_in[{F}_N_IN] = {F}_NNZ_IN;
-static const long nnz_out[{F}_N_OUT] = {F}_NNZ_OUT;
-static casadi_real in_data[{F}_NNZ_IN_TOTAL];
-static casadi_real out_data[{F}_NNZ_OUT_TOTAL];
-static const casadi_real *arg[{F}_SZ_ARG];
-static casadi_real *res[{F}_SZ_RES];
-static casadi_int iw[AT_LEAST_1({F}_SZ_IW)];
-static casadi_real w[AT_LEAST_1({F}_SZ_W)];
-int main(int argc, char **argv) {{
-  long iters = argc > 1 ? atol(argv[1]) : 100000, i, j, k, r;
-  int repeats = argc > 2 ? atoi(argv[2]) : 5, mem;
-  casadi_real *t = in_data, *wk = in_data + nnz_in[0] + nnz_in[1], *w_next = out_data + nnz_out[0];
-  double v, sink = 0.0;
-  struct timespec t0, t1;
-  for (i = 0, k = 0; i < {F}_N_IN; ++i) {{
-    arg[i] = in_data + k;
-    for (j = 0; j < nnz_in[i]; ++j, ++k) {{ if (scanf("%lf", &v) != 1) return 1; in_data[k] = v; }}
-  }}
-  for (i = 0, k = 0; i < {F}_N_OUT; ++i) {{ res[i] = out_data + k; k += nnz_out[i]; }}
-  {p}_step_incref();
-  mem = {p}_step_checkout();
-  for (r = 0; r < repeats; ++r) {{
-    clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (i = 0; i < iters; ++i) {{
-      *t += {dt};
-      {p}_step(arg, res, iw, w, mem);
-      for (j = 0; j < nnz_out[1]; ++j) wk[j] = w_next[j];
-      sink += out_data[0];
-    }}
-    clock_gettime(CLOCK_MONOTONIC, &t1);
-    printf("%.6f\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double)iters);
-  }}
-  {p}_step_release(mem);
-  {p}_step_decref();
-  fprintf(stderr, "%g\n", sink);
-  return 0;
-}}
-"""
 
 
 def make_numpy_step(plant: str, k: np.ndarray, P: np.ndarray, gamma: float, rho: float) -> Callable[..., tuple]:
@@ -189,12 +144,19 @@ def _numpy_loop(step: Callable[..., tuple], inputs: list[np.ndarray], iters: int
 
 def _c_loop(res: CodegenResult, inputs: list[np.ndarray], iters: int, repeats: int, work: Path) -> list[float]:
     p = res.plant
-    src = work / f"{p}_timing_main.c"
-    src.write_text(TIMING_MAIN.format(p=p, F=f"{p}_step".upper(), dt=repr(DT)))
+    F = f"{p}_step".upper()
+    names = {"STEP": f"{p}_step", **{f"STEP_{k}": f"{p}_step_{k.lower()}" for k in ("INCREF", "CHECKOUT", "RELEASE",
+                                                                                      "DECREF")},
+             **{f"STEP_{k}": f"{F}_{k}" for k in ("N_IN", "N_OUT", "NNZ_IN", "NNZ_OUT", "NNZ_IN_TOTAL",
+                                                  "NNZ_OUT_TOTAL", "SZ_ARG", "SZ_RES", "SZ_IW", "SZ_W")},
+             "STEP_DT": repr(DT)}
+    (work / "step_timing_config.h").write_text(  # the one per-plant text: includes and names
+        f'#include "{p}_controller.h"\n#include "{p}_controller_sizes.h"\n'
+        + "".join(f"#define {k} {v}\n" for k, v in names.items()))
     exe = work / f"{p}_timing"
     flags = [f for f in BASE_FLAGS if f not in ("-fPIC", "-shared")]
-    cmd = [find_compiler("gcc") or "gcc", *flags, f"-I{res.directory}", str(src), str(res.c_file), "-o", str(exe),
-           "-lm"]
+    cmd = [find_compiler("gcc") or "gcc", *flags, f"-I{work}", f"-I{res.directory}", str(HERE / "step_timing.c"),
+           str(res.c_file), "-o", str(exe), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     stdin = " ".join(f"{v:.17g}" for a in inputs for v in np.asarray(a).ravel(order="F"))
     out = subprocess.run([str(exe), str(iters), str(repeats)], input=stdin, capture_output=True, text=True,
