@@ -99,12 +99,18 @@ def test_stack_replacement_is_the_brute_force_best() -> None:
             np.testing.assert_array_equal(c.Z, Z)
 
 
+def _fixed_hyperparameters(ell: list[float], sf2: float, sn2: float) -> dict:
+    """The case-e learner settings with the hyperparameters fixed: a refit is one factorization."""
+    cfg = config_values(get_case("e"), SimulationSettings(), 2)
+    cfg.update(fixed_hyper=1, fixed_ell=ell, fixed_sf2=sf2, fixed_sn2=sn2)
+    return cfg
+
+
 def test_window_append_and_downdate_match_numpy_cholesky(paper_runtime) -> None:  # type: ignore[no-untyped-def]
     _, lib = paper_runtime
     w = CWindow(lib)
     rng = np.random.default_rng(5)
-    cfg = config_values(get_case("e"), SimulationSettings(), 2)
-    cfg.update(fixed_hyper=1, fixed_ell=[0.9, 1.3], fixed_sf2=1.5, fixed_sn2=1e-3)
+    cfg = _fixed_hyperparameters([0.9, 1.3], 1.5, 1e-3)
     for _ in range(10):
         x = rng.uniform(-1, 1, 2)
         w.add(x, float(np.sin(x[0]) + x[1]))
@@ -130,8 +136,7 @@ def test_the_blocked_gp_mean_is_the_posterior_mean_at_every_window_size(paper_ru
     _, lib = paper_runtime
     w = CWindow(lib)
     rng = np.random.default_rng(8)
-    cfg = config_values(get_case("e"), SimulationSettings(), 2)
-    cfg.update(fixed_hyper=1, fixed_ell=[0.7, 1.1], fixed_sf2=1.4, fixed_sn2=1e-2)
+    cfg = _fixed_hyperparameters([0.7, 1.1], 1.4, 1e-2)
     w.add(rng.uniform(-1, 1, 2), 0.3)
     for size in range(2, 21):
         x = rng.uniform(-1, 1, 2)
