@@ -23,6 +23,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from clgp_casadi.cpus import usable_cpus
 from clgp_casadi.errors import ClgpError, CompileError
 
 __all__ = ["BASE_FLAGS", "C_IDENTIFIER", "compile_sources", "compiler_identity", "default_cache_dir", "find_compiler",
@@ -219,12 +220,12 @@ def _compile_objects(cc: str, flags: Sequence[str], sources: Sequence[Path], nam
     produce (gcc compiles each file on its own either way); only the wall time changes. A
     failure, or an interrupt, kills the compilers still running.
     """
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    cores = usable_cpus()
     pending = sorted(sources, key=lambda c: c.stat().st_size, reverse=True)
     running: list[tuple[subprocess.Popen[bytes], list[str], Path]] = []
     try:
         while pending or running:
-            while pending and len(running) < max(1, cores):
+            while pending and len(running) < cores:
                 c = pending.pop(0)
                 cmd = [cc, *flags, "-c", str(c), "-o", str(c.with_suffix(".o"))]
                 with c.with_suffix(".err").open("wb") as err:  # a file: a long error log cannot block the compiler

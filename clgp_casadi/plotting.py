@@ -4,7 +4,6 @@ from __future__ import annotations
 import contextlib
 import gc
 import multiprocessing
-import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import AbstractContextManager
@@ -13,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from clgp_casadi.cpus import usable_cpus
 from clgp_casadi.safe_output import atomic_write
 from clgp_casadi.signals import ignore_sigint
 
@@ -409,11 +409,7 @@ def preload() -> None:
 
 
 def _default_workers() -> int:
-    try:
-        cores = len(os.sched_getaffinity(0))  # the CPUs this process may run on
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return min(2, cores)
+    return min(2, usable_cpus())
 
 
 def _draw_forked(n: int, paths: list[Path | None]) -> list[int]:

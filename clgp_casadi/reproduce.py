@@ -5,7 +5,6 @@ import contextlib
 import dataclasses
 import gc
 import multiprocessing
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -14,6 +13,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from clgp_casadi.control_law import LawSettings
+from clgp_casadi.cpus import usable_cpus
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
 from clgp_casadi.result import SimulationResult
@@ -70,7 +70,7 @@ def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], 
     """
     plant = load_plant(plant_name)
     if parallel is None:
-        parallel = _usable_cpus() >= 2
+        parallel = usable_cpus() >= 2
     offload = cases[-1] if parallel and len(cases) > 2 and "fork" in multiprocessing.get_all_start_methods() \
         else None
     out: dict[str, SimulationResult] = {}
@@ -82,13 +82,6 @@ def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], 
             if progress is not None:
                 progress(c, out[c])
     return out
-
-
-def _usable_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 #: The plant a forked case worker simulates (set before the fork: nothing is pickled in).
