@@ -27,13 +27,13 @@ from oracles.stack import HistoryStack
 
 from clgp_casadi.c_compiler import find_compiler
 from clgp_casadi.concurrent_learning import StackSettings
-from clgp_casadi.gp.kernel import se_kernel_function
+from clgp_casadi.gp.kernel import gp_mean_function, se_kernel_function
 from clgp_casadi.jit import generate_source
 from clgp_casadi.result import LOG_FIELDS
 from clgp_casadi.runtime import LIBRARY_SOURCES, RUNTIME_FILES, runtime_source
 from clgp_casadi.runtime.binding import RuntimeLibrary, runtime_library, summary_of, summary_size
 from clgp_casadi.runtime.config import CONFIG_FIELDS, SimValues, Structure, config_header
-from clgp_casadi.runtime.functions import gp_mean_block_function, kernel_gradient_function
+from clgp_casadi.runtime.functions import GP_MEAN_BLOCK, kernel_gradient_function
 from clgp_casadi.runtime.routines import CStack
 from clgp_casadi.runtime.stepper import stepper_library
 
@@ -121,7 +121,7 @@ def law_functions(prefix: str) -> tuple[dict[str, ca.Function], dict[str, ca.Fun
                                     ca.densify(Phi), w_phi, u_fbl, u_sfb_v, u_ref, x_ref]),
         "cl_matrix": ca.Function(f"{prefix}_cl_matrix", [ZtZ], [ca.inv(ca.DM.eye(NW) + DT * GAMMA * ZtZ)]),
         "gp_kernel": ca.Function(f"{prefix}_gp_kernel", kern.sx_in(), kern.call(kern.sx_in())),
-        "gp_mean_block": gp_mean_block_function(NX, f"{prefix}_gp_mean_block"),
+        "gp_mean_block": gp_mean_function(NX, GP_MEAN_BLOCK, f"{prefix}_gp_mean_block", transposed=True),
         "gp_kernel_grad": kernel_gradient_function(NX, f"{prefix}_gp_kernel_grad"),
     }
     xm, up, ds = S("x_meas", NX), S("u_prev", NU), S("d_scale")

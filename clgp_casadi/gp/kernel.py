@@ -112,11 +112,13 @@ def gp_mean_expression(x: ca.SX, X: ca.SX, alpha: ca.SX, ell: ca.SX, sf2: ca.SX)
     return sf2 * ca.sum1(ca.vertcat(*terms))
 
 
-def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:
+def gp_mean_function(n: int, N: int, name: str = "gp_mean", *, transposed: bool = False) -> ca.Function:
     """``gp_mean(x[n], X[N x n], alpha[N], ell[n], sf2) -> mu`` with a fixed window size N.
 
     Window inputs and weights are Function inputs (not constants), so one generated
-    function serves every refit and window update.
+    function serves every refit and window update. With ``transposed`` the window input is
+    ``Xt`` (n x N): its column-major storage is X row by row, the layout of the C runtime's
+    window, so the runtime passes a block of its rows without a copy.
 
     Parameters
     ----------
@@ -124,6 +126,8 @@ def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:
         State dimension and window size.
     name : str
         Function name.
+    transposed : bool, optional
+        Take the window as ``Xt`` (n x N) instead of ``X`` (N x n) (default False).
 
     Returns
     -------
@@ -132,8 +136,9 @@ def gp_mean_function(n: int, N: int, name: str = "gp_mean") -> ca.Function:
     if N < 1:
         raise ValueError("N must be >= 1")
     x, ell = ca.SX.sym("x", n), ca.SX.sym("ell", n)
-    X, alpha, sf2 = ca.SX.sym("X", N, n), ca.SX.sym("alpha", N), ca.SX.sym("sf2")
+    alpha, sf2 = ca.SX.sym("alpha", N), ca.SX.sym("sf2")
+    Xin = ca.SX.sym("Xt", n, N) if transposed else ca.SX.sym("X", N, n)
     return ca.Function(
-        name, [x, X, alpha, ell, sf2], [gp_mean_expression(x, X, alpha, ell, sf2)],
-        ["x", "X", "alpha", "ell", "sf2"], ["mu"],
+        name, [x, Xin, alpha, ell, sf2], [gp_mean_expression(x, Xin.T if transposed else Xin, alpha, ell, sf2)],
+        ["x", "Xt" if transposed else "X", "alpha", "ell", "sf2"], ["mu"],
     )

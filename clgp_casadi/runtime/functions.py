@@ -5,8 +5,8 @@
 - ``{p}_step_record``: the fused controller step with the u_GP slot as an input, returning
   also phi(x_k), w_k^T phi(x_k) and the law's terms u_FBL, u_SFB, u_ref (the log);
 - ``{p}_gp_mean_block``: the GP mean mu(x) = sf2 sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2)
-  over a block of :data:`GP_MEAN_BLOCK` window points (``gp_mean_expression``, the form with
-  c and sf2 formed once); the runtime loops over the published window's blocks, so the code
+  over a block of :data:`GP_MEAN_BLOCK` window points (``gp_mean_function(..., transposed=True)``,
+  the form with c and sf2 formed once); the runtime loops over the published window's blocks, so the code
   stays one block long for any N, and each block is straight-line code with no call per point;
 - ``{p}_cl_matrix``: ZtZ -> cl_M of the CL step;
 - ``{p}_gp_kernel`` and ``{p}_gp_kernel_grad``: the SE kernel and its gradient in the
@@ -25,15 +25,16 @@ from clgp_casadi.actuator import ActuatorSettings, actuator_functions
 from clgp_casadi.control_law import ControlLaw
 from clgp_casadi.controller import STEP_OUTPUTS, ControllerSymbols
 from clgp_casadi.errors import ClgpError
-from clgp_casadi.gp.kernel import gp_mean_expression, se_kernel, se_kernel_function
+from clgp_casadi.gp.kernel import gp_mean_function, se_kernel, se_kernel_function
 from clgp_casadi.integral_cl import IntegralCLState, integral_cl_step
 from clgp_casadi.integration import rk4
 from clgp_casadi.reference import FreeReference, Reference
 from clgp_casadi.sampling import samples
 from clgp_casadi.sensing import SensorSettings, observer_step
 
-#: Window points per call of ``{p}_gp_mean_block`` (``CLGP_GP_BLOCK``): 8 puts the call's own
-#: cost below a tenth of the block's 8 exps, and keeps the block small for any n.
+#: Window points per call of ``{p}_gp_mean_block`` (``CLGP_GP_BLOCK``). Of 4, 8, 16 and 32, tried on
+#: the paper plant (n = 2) and the 8-state chain at N = 100, 8 was the fastest or within the noise of
+#: it, and it keeps the generated block small for any n.
 GP_MEAN_BLOCK = 8
 
 #: Outputs of ``{p}_step_record``, in order.
@@ -78,34 +79,6 @@ def step_record_function(cl: ControlLaw, dt: float, name: str, runtime_reference
     first = free.xi if runtime_reference else ctrl.inputs[0]
     return ca.Function(name, [first, *ctrl.inputs[1:], ctrl.a_meas], [ca.densify(o) for o in outs],
                        [first_name, *ctrl.input_names[1:], "a_meas"], list(RECORD_OUTPUTS))
-
-
-def gp_mean_block_function(n: int, name: str, block: int = GP_MEAN_BLOCK) -> ca.Function:
-    """``gp_mean_block(x[n], Xt[n x B], alpha[B], ell[n], sf2) -> mu`` over B window points.
-
-    mu = sf2 sum_j alpha_j exp(sum_i c_i (x_i - X_ji)^2), c_i = -1/(2 ell_i^2), from
-    :func:`~clgp_casadi.gp.kernel.gp_mean_expression`. ``Xt`` is the block transposed: its
-    column-major storage is B rows of n numbers, the row-major layout of the runtime's window,
-    so the C passes ``X_gp + b B n`` without a copy.
-
-    Parameters
-    ----------
-    n : int
-        State dimension.
-    name : str
-        Function name.
-    block : int, optional
-        Points per block B (default :data:`GP_MEAN_BLOCK`).
-
-    Returns
-    -------
-    casadi.Function
-        SX Function with inputs ``x, Xt, alpha, ell, sf2`` and output ``mu``.
-    """
-    x, Xt, alpha = ca.SX.sym("x", n), ca.SX.sym("Xt", n, block), ca.SX.sym("alpha", block)
-    ell, sf2 = ca.SX.sym("ell", n), ca.SX.sym("sf2")
-    return ca.Function(name, [x, Xt, alpha, ell, sf2], [gp_mean_expression(x, Xt.T, alpha, ell, sf2)],
-                       ["x", "Xt", "alpha", "ell", "sf2"], ["mu"])
 
 
 def kernel_gradient_function(n: int, name: str) -> ca.Function:
@@ -249,7 +222,7 @@ def runtime_functions(cl: ControlLaw, dt: float, sensors: SensorSettings, actuat
         "cl_matrix": ControllerSymbols(cl, dt, 1, window=False).cl_matrix_function(f"{p}_cl_matrix"),
         "gp_kernel": ca.Function(f"{p}_gp_kernel", kern.sx_in(), kern.call(kern.sx_in()),
                                  kern.name_in(), kern.name_out()),
-        "gp_mean_block": gp_mean_block_function(n, f"{p}_gp_mean_block"),
+        "gp_mean_block": gp_mean_function(n, GP_MEAN_BLOCK, f"{p}_gp_mean_block", transposed=True),
         "gp_kernel_grad": kernel_gradient_function(n, f"{p}_gp_kernel_grad"),
     }
     if sensors.accel == "estimated":
