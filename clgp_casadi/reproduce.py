@@ -12,10 +12,12 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, TextIO
 
+from clgp_casadi.cases import CASES
 from clgp_casadi.control_law import LawSettings
 from clgp_casadi.cpus import usable_cpus
 from clgp_casadi.loading import load_plant
 from clgp_casadi.plant import Plant
+from clgp_casadi.reference import Reference, as_reference
 from clgp_casadi.result import SimulationResult
 from clgp_casadi.signals import ignore_sigint
 from clgp_casadi.simulation import SimulationSettings, simulate
@@ -45,7 +47,8 @@ def preset_settings() -> dict[str, Any]:
 
 
 def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], None] | None = None,
-              plant_name: str = PAPER_PLANT, parallel: bool | None = None) -> dict[str, SimulationResult]:
+              plant_name: str = PAPER_PLANT, parallel: bool | None = None,
+              while_waiting: Callable[[], None] | None = None) -> dict[str, SimulationResult]:
     """Simulate the given cases on the paper preset (defaults of every setting, the paper's
     explicit CL step :data:`PAPER_LAW`).
 
@@ -58,76 +61,100 @@ def run_cases(cases: str = "abcde", progress: Callable[[str, SimulationResult], 
     plant_name : str
         The bundled model (default the paper's).
     parallel : bool, optional
-        Simulate the last case in a process forked after the first case (its compiled
-        functions warm) while this one runs the others (default: if this process may use
-        two CPUs and can fork).  The runs are independent and deterministic, so the
-        results are the same; if the worker fails or cannot be forked, the case is
-        simulated here.
+        Simulate the cases with a GP (their refits make them the longest: d and e) in a
+        process forked after the first case (its compiled functions warm) while this one
+        runs the others (default: if this process may use two CPUs and can fork).  The runs
+        are independent and deterministic, so the results are the same; if the worker
+        fails or cannot be forked, its cases are simulated here.
+    while_waiting : callable, optional
+        Called once, when this process has run its own cases and waits for the worker's
+        (``clgp reproduce`` imports matplotlib there); right after the last case without a
+        worker.
 
     Returns
     -------
     dict of str to SimulationResult
     """
     plant = load_plant(plant_name)
+    reference = as_reference(None, plant.channels)  # one object: the worker's results get this one
     if parallel is None:
         parallel = usable_cpus() >= 2
-    offload = cases[-1] if parallel and len(cases) > 2 and "fork" in multiprocessing.get_all_start_methods() \
-        else None
+    offload = _offloaded_cases(cases) if parallel and "fork" in multiprocessing.get_all_start_methods() else ""
     out: dict[str, SimulationResult] = {}
-    with _Offloaded(plant, offload) as worker:
+    with _Offloaded(plant, reference, offload) as worker:
         for i, c in enumerate(cases):
-            out[c] = worker.result() if c == offload else simulate(plant, c, law=PAPER_LAW)
+            if c in offload and while_waiting is not None:
+                while_waiting()
+                while_waiting = None
+            out[c] = worker.result(c) if c in offload else simulate(plant, c, law=PAPER_LAW, reference=reference)
             if i == 0:
                 worker.start()
             if progress is not None:
                 progress(c, out[c])
+    if while_waiting is not None:
+        while_waiting()
     return out
 
 
-#: The plant a forked case worker simulates (set before the fork: nothing is pickled in).
-_FORKED: dict[str, Plant] = {}
+def _offloaded_cases(cases: str) -> str:
+    """The cases a forked worker simulates: those with a GP after the first case, or the
+    last one if none has a GP (none with fewer than three cases: the fork would cost more)."""
+    if len(cases) < 3:
+        return ""
+    gp = "".join(c for c in cases[1:] if c in CASES and CASES[c].gp)
+    return gp if 0 < len(gp) < len(cases) - 1 else cases[-1]
+
+
+#: What a forked case worker simulates with (set before the fork: nothing is pickled in).
+_FORKED: dict[str, Any] = {}
 
 
 def _simulate_fields(case: str) -> dict[str, Any]:
-    """In the worker: the result's fields but the plant (a Plant holds closures; the
-    parent attaches its own, the one the worker was forked with)."""
-    res = simulate(_FORKED["plant"], case, law=PAPER_LAW)
-    return {f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.name != "plant"}
+    """In the worker: the result's fields but the plant and the reference (they hold
+    closures and CasADi expressions; the parent attaches its own, the ones the worker was
+    forked with)."""
+    res = simulate(_FORKED["plant"], case, law=PAPER_LAW, reference=_FORKED["reference"])
+    return {f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.name not in _ATTACHED}
+
+
+#: The fields of a SimulationResult the parent attaches instead of receiving them.
+_ATTACHED = ("plant", "reference")
 
 
 class _Offloaded:
-    """One case simulated in a forked process (``case`` None: nothing offloaded)."""
+    """Cases simulated one after the other in a forked process (``cases`` empty: none)."""
 
-    def __init__(self, plant: Plant, case: str | None) -> None:
-        self.plant, self.case = plant, case
+    def __init__(self, plant: Plant, reference: Reference, cases: str) -> None:
+        self.plant, self.reference, self.cases = plant, reference, cases
         self.pool: ProcessPoolExecutor | None = None
-        self.future: Future[dict[str, Any]] | None = None
+        self.futures: dict[str, Future[dict[str, Any]]] = {}
 
     def __enter__(self) -> _Offloaded:
         return self
 
     def start(self) -> None:
-        """Fork the worker and hand it the case."""
-        if self.case is not None and self.pool is None:
-            _FORKED["plant"] = self.plant
+        """Fork the worker and hand it the cases."""
+        if self.cases and self.pool is None:
+            _FORKED.update(plant=self.plant, reference=self.reference)
             gc.freeze()  # the child's collections leave the inherited objects (and their pages) alone
             try:
                 self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
                                                 initializer=ignore_sigint)
-                self.future = self.pool.submit(_simulate_fields, self.case)
+                self.futures = {c: self.pool.submit(_simulate_fields, c) for c in self.cases}
             except OSError:  # fork failed: simulated in this process by result()
-                self.future = None
+                self.futures = {}
             finally:
                 gc.unfreeze()
                 _FORKED.clear()  # the child has its copy
 
-    def result(self) -> SimulationResult:
-        assert self.case is not None
-        if self.future is not None:
+    def result(self, case: str) -> SimulationResult:
+        """The worker's result for ``case`` (simulated here if the worker failed)."""
+        future = self.futures.get(case)
+        if future is not None:
             # a worker that raised or died: run again here, where a real error is raised properly
             with contextlib.suppress(Exception):
-                return SimulationResult(plant=self.plant, **self.future.result())
-        return simulate(self.plant, self.case, law=PAPER_LAW)
+                return SimulationResult(plant=self.plant, reference=self.reference, **future.result())
+        return simulate(self.plant, case, law=PAPER_LAW, reference=self.reference)
 
     def __exit__(self, *exc: object) -> None:
         if self.pool is not None:
@@ -188,12 +215,11 @@ def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = No
     def progress(c: str, r: SimulationResult) -> None:
         print(f"[{'abcde'.index(c) + 1}/5] case {c}: {r.metrics['avg_tracking_error_pct']:.3f} % "
               f"({r.metrics['wall_s']:.2f} s)", file=stream, flush=True)
-        if out_dir is not None and c == "d":
-            from clgp_casadi.plotting import preload
 
-            preload()  # while case e finishes in its worker (run_cases), not after it
+    from clgp_casadi.plotting import preload
 
-    results = run_cases(progress=progress)
+    # matplotlib is imported while the GP cases finish in their worker, not after them
+    results = run_cases(progress=progress, while_waiting=preload if out_dir is not None else None)
     if on_results is not None:
         on_results(results)
     if out_dir is not None:

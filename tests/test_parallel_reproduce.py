@@ -39,6 +39,31 @@ def test_offloaded_case_equals_this_process(abc) -> None:  # type: ignore[no-unt
     assert abc["c"].plant is abc["a"].plant  # the parent's plant is attached
 
 
+def test_the_worker_delivers_its_cases(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The GP cases come from the worker, not from a silent second run here (a result that
+    cannot be pickled back made every run fall back once)."""
+    real = reproduce.simulate
+    here: list[str] = []
+
+    def counted(plant, case, **kwargs):  # type: ignore[no-untyped-def]
+        here.append(case)  # the forked worker appends to its own copy
+        return real(plant, case, **kwargs)
+    monkeypatch.setattr(reproduce, "simulate", counted)
+    waited: list[list[str]] = []
+    out = run_cases("abde", parallel=True, while_waiting=lambda: waited.append(list(here)))
+    assert here == ["a", "b"] and list(out) == ["a", "b", "d", "e"]
+    assert waited == [["a", "b"]]  # once, after this process's own cases
+    assert out["e"].reference is out["a"].reference and out["e"].plant is out["a"].plant
+
+
+@pytest.mark.parametrize(("cases", "offloaded"), [("abcde", "de"), ("abc", "c"), ("ab", ""), ("de", ""),
+                                                  ("ade", "e"), ("eab", "b")])
+def test_the_worker_takes_the_gp_cases(cases: str, offloaded: str) -> None:
+    """The refits make the GP cases the longest: they go to the worker, the first case and
+    at least one more stay here; without a GP case the last one goes."""
+    assert reproduce._offloaded_cases(cases) == offloaded
+
+
 def test_offload_falls_back_when_fork_fails(abc, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     def no_fork(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise OSError("fork: resource temporarily unavailable")
