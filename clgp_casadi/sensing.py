@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from clgp_casadi.choices import AccelMode, check_choice
 from clgp_casadi.errors import ClgpError, positive_scalar, real_number
@@ -159,7 +158,9 @@ def observer_matrices(omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     B = np.array([[2 * omega, 1.0], [omega**2, 0.0]])
     M = np.zeros((4, 4))
     M[:2, :2], M[:2, 2:] = A, B
-    E = sla.expm(M * dt)
+    import scipy.linalg  # here, not at import: only the observer needs it (scipy costs 0.2 s to import)
+
+    E = scipy.linalg.expm(M * dt)
     return E[:2, :2], E[:2, 2:]
 
 
