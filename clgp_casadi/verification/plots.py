@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from clgp_casadi.plotting import new_figure, styled
-from clgp_casadi.safe_output import atomic_write
+from clgp_casadi.plotting import new_figure, save_figure, styled
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -131,4 +130,4 @@ def _plot_verification(report: VerificationReport, out: Path) -> Path:
     fig.suptitle(f"Lyapunov verification: {report.plant} (k = [{gains}], "
                  f"$\\rho$ = {report.law.robust.rho:g}) - {status}", fontsize=10)
     fig.tight_layout()
-    return atomic_write(out, fig.savefig, "--plot")  # a failed write keeps the old figure
+    return save_figure(fig, out, "--plot")
