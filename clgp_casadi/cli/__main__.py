@@ -1,6 +1,4 @@
 """``python -m clgp_casadi.cli``: the same as the ``clgp`` command."""
-import sys
+from clgp_casadi.cli import run
 
-from clgp_casadi.cli import main
-
-sys.exit(main())
+run()
