@@ -431,10 +431,26 @@ def _draw_panel(i: int) -> Path | None:
 
 
 def preload() -> None:
-    """Import what drawing needs (matplotlib's Figure and Agg canvas), e.g. while waiting
-    for something else; :func:`plot_figure3` does it before forking its workers."""
+    """Import what drawing needs (matplotlib's Figure and Agg canvas) and build what the first
+    text of every figure needs (the default font and the mathtext parser), e.g. while waiting
+    for something else.  :func:`plot_figure3` calls it before forking its workers, which then
+    share all of it instead of each building it (measured: 0.05 s here, 0.15-0.25 s less CPU
+    in the two panel workers).  Later calls return at once."""
+    if _PRELOADED:
+        return
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
+    from matplotlib import font_manager
+    from matplotlib.mathtext import MathTextParser
+
+    with styled():
+        font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
+        MathTextParser("agg").parse(r"$x_1$ (s)", dpi=STYLE["savefig.dpi"])
+    _PRELOADED.append(True)
+
+
+#: Non-empty once :func:`preload` has run in this process (or the one it was forked from).
+_PRELOADED: list[bool] = []
 
 
 def _default_workers() -> int:
