@@ -400,3 +400,48 @@ def learning_table(s: Node) -> str:
              num(r.get("reference_cost_x_simulation"), ".1f")] for r in s["rows"]]
     return table(["plant", "m", "explicit ns/step", "implicit ns/step", "ratio", "SX operations ratio",
                   "case-b run ratio", "auto reference search / one case-b run"], rows)
+
+
+# --- campaign --------------------------------------------------------------------------------------
+
+
+@figure("campaign_table", "campaign")
+def campaign_table(s: Node) -> str:
+    times, ratio = s["times"], s["ratio"]
+    rows = []
+    for k in ("serial", "process", "dask, persistent cluster", "dask, LocalCluster"):
+        t = times[k]
+        r = ratio[k] if k != "serial" else None
+        med, low = (f"{r.number('wall'):.2f}x", f"{r.number('wall_min'):.2f}x") if r is not None else ("1", "1")
+        rows.append([k, f"{t.number('wall_s'):.2f} s", f"{t.number('wall_s_min'):.2f} s", med, low,
+                     "yes" if s["identical"][k] else "NO"])
+    return table(["executor", "wall, median", "wall, min", "serial / this (medians)", "serial / this (minima)",
+                  "table = serial's"], rows)
+
+
+@figure("reproduce_profile", "process")
+def reproduce_profile_table(s: Node) -> str:
+    prof = s["profile"]
+    med, plain, labels = prof["median"], prof["plain_exit_median"], prof["labels"]
+    rows = [[labels[k], f"{med.number(f'{k}_wall_s'):.3f} s", f"{med.number(f'{k}_cpu_s'):.3f} s"]
+            for k in ("imported", "cases_start", "preload_start", "preload_end", "cases_end", "panels_start",
+                      "panels_end")]
+    rows.append(["exit (`gc.freeze()` first)", f"{med.number('exit_wall_s'):.3f} s", ""])
+    rows.append(["*exit with a plain `sys.exit(main())`*", f"*{plain.number('exit_wall_s'):.3f} s*", ""])
+    rows.append(["**the whole process**", f"**{med.number('total_wall_s'):.2f} s**", ""])
+    return (f"Medians of {prof['repeats']} fresh processes; CPU includes the forked workers'.\n\n"
+            + table(["stage", "wall", "CPU"], rows))
+
+
+@figure("panel_costs", "process")
+def panel_costs(s: Node) -> str:
+    p = s["panels"]
+    names = ["(a) errors", "(b) tracking e", "(c) tracking d", "(d) weights", "(e) GP", "(f) robust term"]
+    rows = [[n, f"{c:.3f} s"] for n, c in zip(names, p["panel_cpu_s"])]
+    rows.append(["**all six**", f"**{p.number('panels_cpu_s'):.2f} s**"])
+    png = p["png"]
+    lvl = str(p["png_level"])
+    return (table(["panel (warm process)", "CPU"], rows) + "\n\n"
+            + table(["PNG, six panels", "zlib level " + lvl, "zlib level 6 (PIL's default)"],
+                    [["encode CPU", f"{png[lvl].number('cpu_s'):.3f} s", f"{png['6'].number('cpu_s'):.3f} s"],
+                     ["bytes", f"{png[lvl]['bytes']}", f"{png['6']['bytes']}"]]))
