@@ -12,7 +12,8 @@ the first-run compile overhead), ``gp_mean`` (the runtime step's GP mean: genera
 kernel call per point, -O2 and -O3), ``user_loop`` (``Controller.step`` in a 1 kHz Python loop: median,
 p99, max),
 ``mcu`` (flash, RAM and instructions per clgp_step / refit on an emulated Cortex-M4F and M7),
-``campaign`` (a 16-run sweep: serial vs the process executor and Dask, as whole processes).
+``campaign`` (a 16-run sweep: serial vs the process executor and Dask, as whole processes),
+``refit`` (the C learner's cold and warm refits against scikit-learn's fit, N = 25..500).
 Every figure is a ratio against a baseline measured in the same run; nothing
 asserts a wall time. With ``--only``, the other sections of an existing results.json are
 kept, so a section can be rerun when the machine is quieter.
@@ -36,7 +37,7 @@ SECTIONS = {"whole": "benchmarks.whole_job", "gp": "benchmarks.gp_bench", "step"
             "codegen": "benchmarks.codegen_bench", "interface": "benchmarks.interface_bench",
             "loop": "benchmarks.loop_bench", "gp_mean": "benchmarks.gp_mean_bench",
             "user_loop": "benchmarks.user_loop_bench", "mcu": "benchmarks.mcu_bench",
-            "campaign": "benchmarks.campaign_bench"}
+            "campaign": "benchmarks.campaign_bench", "refit": "benchmarks.refit_bench"}
 RESULTS = Path(__file__).with_name("results.json")
 
 

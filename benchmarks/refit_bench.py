@@ -1,0 +1,135 @@
+"""Section ``refit``: the C learner's GP refit against scikit-learn's fit, N = 25 .. 500.
+
+The window is case e's GP data of the paper plant from 10 s on (a point every 0.1 s, as the
+schedule takes them). ``benchmarks/refit_lml.c``, linked with a generated project, refits it
+three ways (each timed from the same state): **cold** (no previous fit: the two data-derived
+starts), **warm** (the window moved by 10 points, one start from the cold fit: what the
+schedule does once a second) and **moved** (the moved window, cold).
+
+scikit-learn's ``GaussianProcessRegressor`` fits the same window from its default start (every
+hyperparameter 1, one start, ``n_restarts_optimizer=0``) with the same kernel family
+(``C * RBF(ARD) + White``), the learner's bounds and its jitter as ``alpha``.  Every LML is
+evaluated here, by one numpy function, at each fit's hyperparameters.  Targets, with 0.01 as
+"the same LML" (the optimizers' tolerances differ; the data are nearly noise-free, so the LML
+is large and flat near its maximum): the cold refit's LML at least scikit-learn's at every N,
+the warm refit's the moved window's cold one, and at most about 30 LML evaluations per warm
+refit.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import format_table, format_target, header, target
+
+HERE = Path(__file__).resolve().parent
+PLANT = "chowdhary2010"
+#: New window points between two refits (1 s of the schedule's 0.1 s data period).
+SHIFT = 10
+SIZES = (25, 50, 100, 200, 400, 500)
+
+
+def lml(X: np.ndarray, y: np.ndarray, ell: np.ndarray, sf2: float, sn2: float, jitter: float) -> float:
+    """``log p(y | X) = -y^T K^-1 y / 2 - log|K| / 2 - N log(2 pi) / 2`` with
+    ``K = sf2 exp(-|(x - x') / ell|^2 / 2) + (sn2 + jitter) I``."""
+    Z = X / ell
+    sq = np.sum(Z ** 2, axis=1)
+    K = sf2 * np.exp(-0.5 * np.maximum(sq[:, None] + sq[None, :] - 2.0 * Z @ Z.T, 0.0))
+    K[np.diag_indices_from(K)] += sn2 + jitter
+    L = np.linalg.cholesky(K)
+    a = np.linalg.solve(L, y)
+    return float(-0.5 * a @ a - np.sum(np.log(np.diag(L))) - 0.5 * len(y) * np.log(2 * np.pi))
+
+
+def _window_data(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` samples (x, y) of case e's GP data from 10 s on, every 0.1 s."""
+    from clgp_casadi import load_plant, simulate
+    from clgp_casadi.simulation import SimulationSettings
+
+    r = simulate(load_plant(PLANT), "e", settings=SimulationSettings(T=10.0 + 0.1 * (points + 2)))
+    ks = 10_000 + 100 * np.arange(points)
+    return r.x[ks], r.terms["gp_target"][ks]
+
+
+def _sklearn_fit(X: np.ndarray, y: np.ndarray, bounds: dict[str, list[float]], jitter: float) -> tuple[Any, float]:
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    e = {k: tuple(float(np.exp(v)) for v in b) for k, b in bounds.items()}
+    kernel = (ConstantKernel(1.0, e["log_sf2"]) * RBF(np.ones(X.shape[1]), e["log_ell"])
+              + WhiteKernel(1.0, e["log_sn2"]))
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # ConvergenceWarning at a bound
+        gpr = GaussianProcessRegressor(kernel, alpha=jitter, n_restarts_optimizer=0).fit(X, y)
+    return gpr, time.perf_counter() - t0
+
+
+def _hyper(gpr: Any) -> tuple[np.ndarray, float, float]:
+    k = gpr.kernel_
+    return np.atleast_1d(k.k1.k2.length_scale).astype(float), float(k.k1.k1.constant_value), float(k.k2.noise_level)
+
+
+def _row(work: Path, N: int, reps: int) -> dict[str, Any]:
+    from clgp_casadi.codegen.controller import generate_controller
+
+    d = generate_controller(PLANT, work / f"refit{N}", gp_points=N).directory
+    shutil.copy(HERE / "refit_lml.c", d / "refit_main.c")
+    objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{PLANT}_controller.o"]
+    subprocess.run(["make", "-s", "-C", str(d), *objects], check=True, capture_output=True)
+    exe = d / "refit_bench"
+    subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}",
+                    str(d / "refit_main.c"), *[str(d / o) for o in objects], "-o", str(exe), "-lm"],
+                   check=True, capture_output=True, text=True)
+    X, y = _window_data(N + SHIFT)
+    stdin = "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(N + SHIFT))
+    c = json.loads(subprocess.run([str(exe), str(reps), str(SHIFT)], input=stdin, capture_output=True, text=True,
+                                  check=True).stdout)
+    jitter = c["cold"]["jitter"]
+    windows = {"cold": (X[:N], y[:N]), "warm": (X[SHIFT:], y[SHIFT:]), "moved": (X[SHIFT:], y[SHIFT:])}
+    at = {k: lml(*windows[k], np.array(c[k]["ell"]), c[k]["sf2"], c[k]["sn2"], jitter) for k in windows}
+    gpr, sk_s = _sklearn_fit(X[:N], y[:N], c["bounds"], jitter)
+    sk = lml(X[:N], y[:N], *_hyper(gpr), jitter)
+    return {"N": N, "cold_ms": c["cold"]["ms"], "cold_evals": c["cold"]["evaluations"],
+            "warm_ms": c["warm"]["ms"], "warm_evals": c["warm"]["evaluations"],
+            "moved_evals": c["moved"]["evaluations"],
+            "sklearn_ms": 1e3 * sk_s, "lml_cold": at["cold"], "lml_sklearn": sk,
+            "lml_sklearn_own": float(gpr.log_marginal_likelihood_value_), "cold_minus_sklearn": at["cold"] - sk,
+            "warm_minus_moved": at["warm"] - at["moved"], "sn2_cold": c["cold"]["sn2"], "sn2_sklearn": _hyper(gpr)[2]}
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    print(header(f"refit: the C learner's refit (cold, warm after {SHIFT} new points) vs scikit-learn, "
+                 f"N = {SIZES[0]}..{SIZES[-1]}"))
+    sizes = (25, 100) if quick else SIZES
+    with tempfile.TemporaryDirectory(prefix="clgp_refit_bench_") as tmp:
+        rows = [_row(Path(tmp), N, 1 if N >= 200 or quick else 3) for N in sizes]
+    print(format_table(rows, [("N", "N", "d"), ("cold_ms", "cold ms", ".2f"), ("cold_evals", "evals", ".0f"),
+                              ("warm_ms", "warm ms", ".2f"), ("warm_evals", "evals", ".0f"),
+                              ("sklearn_ms", "sklearn ms", ".1f"), ("lml_cold", "LML C", ".3f"),
+                              ("lml_sklearn", "LML sklearn", ".3f"), ("cold_minus_sklearn", "C - sklearn", ".2e"),
+                              ("warm_minus_moved", "warm - cold", ".2e")]))
+    targets = [target("refit: min over N of LML C cold - LML sklearn (default start)",
+                      min(r["cold_minus_sklearn"] for r in rows), -0.01, unit=""),
+               target("refit: min over N of LML warm - LML cold on the moved window",
+                      min(r["warm_minus_moved"] for r in rows), -0.01, unit=""),
+               target("refit: max over N of LML evaluations per warm refit", max(r["warm_evals"] for r in rows), 30,
+                      higher_is_better=False, unit="")]
+    for t in targets:
+        print(format_target(t))
+    return {"rows": rows, "shift": SHIFT, "targets": targets}
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(prog="python -m benchmarks.refit_bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true")
+    run(quick=p.parse_args().quick)
