@@ -427,8 +427,10 @@ def reproduce_profile_table(s: Node) -> str:
             for k in ("imported", "cases_start", "preload_start", "preload_end", "cases_end", "panels_start",
                       "panels_end")]
     rows.append(["exit (`gc.freeze()` first)", f"{med.number('exit_wall_s'):.3f} s", ""])
-    rows.append(["*exit with a plain `sys.exit(main())`*", f"*{plain.number('exit_wall_s'):.3f} s*", ""])
     rows.append(["**the whole process**", f"**{med.number('total_wall_s'):.2f} s**", ""])
+    rows.append(["*the same as a plain `sys.exit(main())` (BLAS threads as numpy starts them, no freeze): "
+                 "exit*", f"*{plain.number('exit_wall_s'):.3f} s*", ""])
+    rows.append(["*... the whole process*", f"*{plain.number('total_wall_s'):.2f} s*", ""])
     return (f"Medians of {prof['repeats']} fresh processes; CPU includes the forked workers'.\n\n"
             + table(["stage", "wall", "CPU"], rows))
 

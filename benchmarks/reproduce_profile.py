@@ -5,8 +5,9 @@ in this process with marks around its stages (``run_cases``, the matplotlib prel
 for the forked case worker, the panels) and writes them to OUT.json: the wall time of each mark
 since the process started, and this process's and its reaped children's CPU time.
 :func:`stages` runs that in fresh processes and adds the exit (from the last mark to the process
-reaped), with the ``clgp`` entry point (``gc.freeze()`` before the shutdown) and with a plain
-``sys.exit(main())`` (``--plain-exit``), interleaved.
+reaped), with the ``clgp`` program (:mod:`clgp_casadi.program`: one BLAS thread, ``gc.freeze()``
+before the shutdown) and with a plain ``sys.exit(main())`` (``--plain-exit``: BLAS threads as
+numpy starts them, no freeze), interleaved.
 
 :func:`panels` draws each Figure 3 panel in a warm process (fastest of three, CPU) and encodes
 the six panels' images at zlib levels 3 and 6.
@@ -46,12 +47,16 @@ def _instrumented(out: Path, plain_exit: bool) -> None:
     """In the profiled process: ``clgp reproduce`` with marks; the marks go to ``out``."""
     started = float(os.environ["CLGP_PROFILE_T0"])  # time.time() of the parent just before the spawn
     marks: dict[str, dict[str, float]] = {}
+    from clgp_casadi import program
+
+    if not plain_exit:
+        program.one_blas_thread()  # as the program does, before numpy is imported
 
     def mark(name: str) -> None:
         own, children = _cpu()
         marks[name] = {"wall_s": time.time() - started, "cpu_s": own, "children_cpu_s": children}
 
-    from clgp_casadi import cli, plotting, reproduce
+    from clgp_casadi import cli, plotting, reproduce  # after the BLAS setting: they import numpy
 
     mark("imported")
     preload, plot, cases = plotting.preload, plotting.plot_figure3, reproduce.run_cases
@@ -88,13 +93,15 @@ def _instrumented(out: Path, plain_exit: bool) -> None:
     import atexit
 
     atexit.register(write_marks)  # run() exits; its gc.freeze() comes before the atexit handlers
-    cli.run()
+    program.run()
 
 
 def _one(tmp: Path, plain_exit: bool) -> dict[str, float]:
     marks_file = tmp / "marks.json"
     marks_file.unlink(missing_ok=True)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "CLGP_PROFILE_T0": repr(time.time())}
+    if plain_exit:
+        env.pop("OPENBLAS_NUM_THREADS", None)  # numpy's default thread pool
     cmd = [sys.executable, "-m", "benchmarks.reproduce_profile", "--stages", str(marks_file)]
     proc = subprocess.run([*cmd, *(["--plain-exit"] if plain_exit else [])], env=env, cwd=ROOT,
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -178,7 +185,7 @@ def panels(repeats: int = 3) -> dict[str, Any]:
 if __name__ == "__main__":
     p = argparse.ArgumentParser(prog="python -m benchmarks.reproduce_profile", description=__doc__.split("\n\n")[0])
     p.add_argument("--stages", type=Path, help="(in the profiled process) write the marks here")
-    p.add_argument("--plain-exit", action="store_true", help="sys.exit(main()) instead of the clgp entry point")
+    p.add_argument("--plain-exit", action="store_true", help="sys.exit(main()) instead of the clgp program")
     a = p.parse_args()
     if a.stages is not None:
         _instrumented(a.stages, a.plain_exit)

@@ -9,10 +9,9 @@ usage on stderr); 3 a simulation that diverged (time and state on stderr); 130 i
 from __future__ import annotations
 
 import argparse
-import gc
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any
 
 from clgp_casadi.cli.campaign import add_campaign_parser
 from clgp_casadi.cli.codegen import add_codegen_parser
@@ -81,26 +80,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return EXIT_CLOSED_PIPE if guard.closed_pipe else status
 
 
-def run() -> NoReturn:
-    """The ``clgp`` program (and ``python -m clgp_casadi.cli``): :func:`main` on ``sys.argv``,
-    then ``sys.exit`` with its status.
-
-    Before the interpreter shuts down, every object is moved to the collector's permanent
-    generation (``gc.freeze``), so the shutdown's collections skip the objects of CasADi and
-    matplotlib instead of traversing them to free memory the operating system takes back
-    anyway: 0.13 s of ``clgp reproduce``'s exit, 0.02 s with the freeze.  atexit handlers,
-    finalizers and the flushing of the streams run as before.
-
-    Raises
-    ------
-    SystemExit
-        Always, with the status of :func:`main`.
-    """
-    status = main()
-    gc.freeze()
-    sys.exit(status)
-
-
 def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:  # bare `clgp`: the usage and the subcommands, as for a usage error
@@ -144,4 +123,6 @@ class _VersionAction(argparse.Action):
 
 
 if __name__ == "__main__":
+    from clgp_casadi.program import run
+
     run()

@@ -1,4 +1,4 @@
-"""``python -m clgp_casadi.cli``: the same as the ``clgp`` command."""
-from clgp_casadi.cli import run
+"""``python -m clgp_casadi.cli``: the ``clgp`` program (:mod:`clgp_casadi.program`)."""
+from clgp_casadi.program import run
 
 run()
