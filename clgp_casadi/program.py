@@ -2,10 +2,12 @@
 
 What a program, unlike a library import, may set for its whole process:
 
-* **BLAS on one thread.**  ``OPENBLAS_NUM_THREADS`` defaults to 1 before numpy is imported (a
-  value the caller set is kept), and the command runs inside
-  :func:`~clgp_casadi.blas_threads.single_threaded_blas`, which also covers
-  ``python -m clgp_casadi.cli`` (its package imports numpy before this module runs).  clgp's
+* **BLAS on one thread.**  The command runs inside
+  :func:`~clgp_casadi.blas_threads.single_threaded_blas`, and ``OPENBLAS_NUM_THREADS`` defaults
+  to 1 before numpy is imported, so numpy does not start a thread pool at all (for
+  ``python -m clgp_casadi.cli`` numpy is imported before this module runs, and only the limit
+  applies; a value the caller set stays in the environment, for the children, but the command
+  runs on one thread either way).  clgp's
   dense algebra is small (the learner's numerics are in C), and an OpenBLAS thread pool costs
   CPU when numpy starts it and spins after each call, on the core that ``clgp reproduce``'s
   forked workers need; and the last digits of a BLAS result depend on the thread count, so with
