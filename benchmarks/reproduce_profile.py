@@ -5,7 +5,7 @@ in this process with marks around its stages (``run_cases``, the matplotlib prel
 for the forked case worker, the panels) and writes them to OUT.json: the wall time of each mark
 since the process started, and this process's and its reaped children's CPU time.
 :func:`stages` runs that in fresh processes and adds the exit (from the last mark to the process
-reaped), with the ``clgp`` program (:mod:`clgp_casadi.program`: one BLAS thread, ``gc.freeze()``
+reaped), with the ``clgp`` program (:mod:`clgp_casadi.cli.program`: one BLAS thread, ``gc.freeze()``
 before the shutdown) and with a plain ``sys.exit(main())`` (``--plain-exit``: BLAS threads as
 numpy starts them, no freeze), interleaved.
 
@@ -47,7 +47,7 @@ def _instrumented(out: Path, plain_exit: bool) -> None:
     """In the profiled process: ``clgp reproduce`` with marks; the marks go to ``out``."""
     started = float(os.environ["CLGP_PROFILE_T0"])  # time.time() of the parent just before the spawn
     marks: dict[str, dict[str, float]] = {}
-    from clgp_casadi import program
+    from clgp_casadi.cli import program
 
     if not plain_exit:
         program.one_blas_thread()  # as the program does, before numpy is imported
@@ -56,10 +56,10 @@ def _instrumented(out: Path, plain_exit: bool) -> None:
         own, children = _cpu()
         marks[name] = {"wall_s": time.time() - started, "cpu_s": own, "children_cpu_s": children}
 
-    from clgp_casadi import cli, plotting, reproduce  # after the BLAS setting: they import numpy
+    from clgp_casadi import cli, figure3, plotting, reproduce  # after the BLAS setting: they import numpy
 
     mark("imported")
-    preload, plot, cases = plotting.preload, plotting.plot_figure3, reproduce.run_cases
+    preload, plot, cases = plotting.preload, figure3.plot_figure3, reproduce.run_cases
 
     def timed_preload() -> None:
         if "preload_start" not in marks:
@@ -79,7 +79,7 @@ def _instrumented(out: Path, plain_exit: bool) -> None:
         mark("cases_end")
         return results
 
-    plotting.preload, plotting.plot_figure3, reproduce.run_cases = timed_preload, timed_plot, timed_cases
+    plotting.preload, figure3.plot_figure3, reproduce.run_cases = timed_preload, timed_plot, timed_cases
     sys.argv = ["clgp", "reproduce", "--out", str(out.parent / "figures"), "--json", str(out.parent / "run.json")]
 
     def write_marks() -> None:
@@ -138,7 +138,7 @@ def panels(repeats: int = 3) -> dict[str, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
-    from clgp_casadi import plotting
+    from clgp_casadi import figure3, plotting
     from clgp_casadi.reproduce import run_cases
 
     results = run_cases()
@@ -146,7 +146,7 @@ def panels(repeats: int = 3) -> dict[str, Any]:
     images: list[Any] = []
     cpu: list[float] = []
     with tempfile.TemporaryDirectory() as tmp, plotting.styled():
-        for draw in plotting._PANELS:
+        for draw in figure3._PANELS:
             draw(results, Path(tmp))  # warm: the first one builds the caches the process keeps
             times = []
             for _ in range(repeats):
@@ -154,7 +154,7 @@ def panels(repeats: int = 3) -> dict[str, Any]:
                 draw(results, Path(tmp))
                 times.append(time.process_time() - t0)
             cpu.append(min(times))
-        save = plotting._save
+        save = figure3._save
 
         def keep_image(fig: Any, path: Path) -> Path:
             canvas = FigureCanvasAgg(fig)
@@ -162,12 +162,12 @@ def panels(repeats: int = 3) -> dict[str, Any]:
             canvas.draw()
             images.append(np.asarray(canvas.buffer_rgba()).copy())
             return path
-        plotting._save = keep_image
+        figure3._save = keep_image
         try:
-            for draw in plotting._PANELS:
+            for draw in figure3._PANELS:
                 draw(results, Path(tmp))
         finally:
-            plotting._save = save
+            figure3._save = save
     png: dict[str, dict[str, float]] = {}
     for level in (plotting.PNG_COMPRESS_LEVEL, 6):
         best, size = float("inf"), 0

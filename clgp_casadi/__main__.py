@@ -1,4 +1,4 @@
 """``python -m clgp_casadi``: the ``clgp`` program."""
-from clgp_casadi.program import run
+from clgp_casadi.cli.program import run
 
 run()

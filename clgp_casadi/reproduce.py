@@ -223,7 +223,7 @@ def reproduce(out_dir: str | Path | None = "figures", stream: TextIO | None = No
     if on_results is not None:
         on_results(results)
     if out_dir is not None:
-        from clgp_casadi.plotting import plot_figure3
+        from clgp_casadi.figure3 import plot_figure3
 
         paths = plot_figure3(results, out_dir)
         print(f"wrote {len(paths)} figures to {out_dir} ({time.perf_counter() - t0:.1f} s total)",

@@ -103,7 +103,7 @@ def test_cli_defaults_are_the_settings_defaults() -> None:
 
 def test_reproduce_interrupted_while_drawing_keeps_table_and_json(tmp_path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """The table and the JSON are written before the figures: Ctrl-C while drawing loses no result."""
-    from clgp_casadi import SimulationSettings, load_plant, plotting, simulate
+    from clgp_casadi import SimulationSettings, figure3, load_plant, simulate
     from clgp_casadi import reproduce as reproduce_module
 
     plant = load_plant("chowdhary2010")
@@ -113,7 +113,7 @@ def test_reproduce_interrupted_while_drawing_keeps_table_and_json(tmp_path, caps
         raise KeyboardInterrupt
 
     monkeypatch.setattr(reproduce_module, "run_cases", lambda progress=None, **_: short)
-    monkeypatch.setattr(plotting, "plot_figure3", draw)
+    monkeypatch.setattr(figure3, "plot_figure3", draw)
     out = tmp_path / "r.json"
     assert main(["reproduce", "--out", str(tmp_path / "figs"), "--json", str(out)]) == 130
     captured = capsys.readouterr()

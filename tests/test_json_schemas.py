@@ -96,13 +96,13 @@ def test_verify_json_carries_settings_and_the_printed_warnings(tmp_path: Path,
 
 @pytest.mark.filterwarnings("ignore::clgp_casadi.diagnostics.ConvergenceWarning")  # 0.2 s stand-ins cannot learn
 def test_reproduce_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from clgp_casadi import SimulationSettings, load_plant, plotting, simulate
+    from clgp_casadi import SimulationSettings, figure3, load_plant, simulate
     from clgp_casadi import reproduce as reproduce_module
 
     plant = load_plant("chowdhary2010")
     short = {c: simulate(plant, c, settings=SimulationSettings(T=0.2)) for c in "abcde"}  # cheap stand-ins
     monkeypatch.setattr(reproduce_module, "run_cases", lambda progress=None, **_: short)
-    monkeypatch.setattr(plotting, "plot_figure3", lambda results, out_dir: [])
+    monkeypatch.setattr(figure3, "plot_figure3", lambda results, out_dir: [])
     out = tmp_path / "r.json"
     assert main(["reproduce", "--out", str(tmp_path / "figs"), "--json", str(out)]) == 0
     j = json.loads(out.read_text())

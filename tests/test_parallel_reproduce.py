@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from clgp_casadi import plotting, reproduce, simulate
+from clgp_casadi import figure3, plotting, reproduce, simulate
 from clgp_casadi.errors import ClgpError
 from clgp_casadi.reproduce import PAPER_LAW, run_cases
 
@@ -78,12 +78,12 @@ def test_offload_falls_back_when_fork_fails(abc, monkeypatch) -> None:  # type: 
 def test_panels_fall_back_when_fork_fails(abc, monkeypatch, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """No process can be forked: every panel is drawn here, byte-identical to workers=1."""
     one = {"a": abc["a"], "b": abc["b"]}
-    serial = plotting.plot_figure3(one, tmp_path / "serial", workers=1)
+    serial = figure3.plot_figure3(one, tmp_path / "serial", workers=1)
 
     def no_fork(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise OSError("fork: resource temporarily unavailable")
-    monkeypatch.setattr(plotting, "ProcessPoolExecutor", no_fork)
-    fallback = plotting.plot_figure3(one, tmp_path / "fallback", workers=2)
+    monkeypatch.setattr(figure3, "ProcessPoolExecutor", no_fork)
+    fallback = figure3.plot_figure3(one, tmp_path / "fallback", workers=2)
     assert [p.name for p in fallback] == [p.name for p in serial] and len(serial) == 4  # (b), (c): no e, d
     for a, b in zip(serial, fallback):
         assert a.read_bytes() == b.read_bytes(), a.name

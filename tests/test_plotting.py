@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from clgp_casadi import SimulationSettings, load_plant, plotting, simulate
+from clgp_casadi import SimulationSettings, figure3, load_plant, plotting, simulate
 from clgp_casadi.gp.schedule import GPSchedule
 
 #: The paper's phases compressed to 0-1 / 1-2 / 2-3 s (GP data every 0.1 s in 1-2 s).
@@ -64,10 +64,10 @@ def test_fig3_panels_label_case_d_and_keep_legends_off_the_data(runs: dict[str, 
         figs[path.name] = (fig, _renderer(fig))
         return path
 
-    monkeypatch.setattr(plotting, "_save", keep)
+    monkeypatch.setattr(figure3, "_save", keep)
     with plotting.styled():
-        plotting._panel_tracking("d", "c")(runs, tmp_path)
-        plotting._panel_d({"b": runs["b"], "e": runs["e"]}, tmp_path)
+        figure3._panel_tracking("d", "c")(runs, tmp_path)
+        figure3._panel_d({"b": runs["b"], "e": runs["e"]}, tmp_path)
     c, c_renderer = figs["fig3c_tracking_case_d.png"]
     assert "CL learns" not in " ".join(t.get_text() for t in c.axes[0].texts)
     d, renderer = figs["fig3d_weights.png"]

@@ -79,7 +79,7 @@ def test_figure3_panels_serial_equals_parallel(cases, tmp_path) -> None:  # type
     the caller's rcParams are left alone."""
     import matplotlib
 
-    from clgp_casadi.plotting import plot_figure3
+    from clgp_casadi.figure3 import plot_figure3
 
     before = dict(matplotlib.rcParams)
     serial = plot_figure3(cases, tmp_path / "serial", workers=1)

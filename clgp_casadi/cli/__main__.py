@@ -1,4 +1,4 @@
-"""``python -m clgp_casadi.cli``: the ``clgp`` program (:mod:`clgp_casadi.program`)."""
-from clgp_casadi.program import run
+"""``python -m clgp_casadi.cli``: the ``clgp`` program (:mod:`clgp_casadi.cli.program`)."""
+from clgp_casadi.cli.program import run
 
 run()

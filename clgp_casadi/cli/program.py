@@ -1,12 +1,12 @@
-"""The ``clgp`` program: :func:`clgp_casadi.cli.main` as an operating-system process.
+"""The ``clgp`` program: :func:`clgp_casadi.cli.main` as an operating-system process (the
+console script, ``python -m clgp_casadi`` and ``python -m clgp_casadi.cli``).
 
 What a program, unlike a library import, may set for its whole process:
 
-* **BLAS on one thread.**  The command runs inside
-  :func:`~clgp_casadi.blas_threads.single_threaded_blas`, and ``OPENBLAS_NUM_THREADS`` defaults
-  to 1 before numpy is imported, so numpy does not start a thread pool at all (for
-  ``python -m clgp_casadi.cli`` numpy is imported before this module runs, and only the limit
-  applies; a value the caller set stays in the environment, for the children, but the command
+* **BLAS on one thread.**  ``OPENBLAS_NUM_THREADS`` defaults to 1 before numpy is imported,
+  so numpy starts no thread pool, and the command runs inside
+  :func:`~clgp_casadi.blas_threads.single_threaded_blas` (for a caller that imported numpy
+  first; a value the caller set stays in the environment, for the children, but the command
   runs on one thread either way).  clgp's
   dense algebra is small (the learner's numerics are in C), and an OpenBLAS thread pool costs
   CPU when numpy starts it and spins after each call, on the core that ``clgp reproduce``'s
