@@ -20,7 +20,7 @@ from clgp_casadi import SimulationSettings, load_plant, simulate
 from clgp_casadi.actuator import ActuatorSettings
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
-from clgp_casadi.reference import Reference
+from clgp_casadi.reference import default_reference
 from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.sensing import SensorSettings
 
@@ -40,7 +40,7 @@ OPTIONS: dict[str, SimulationSettings] = {
 
 def _step_ns(plant_name: str, settings: SimulationSettings) -> tuple[float, int]:
     plant = load_plant(plant_name)
-    law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings())
+    law = ControlLaw(plant, design(plant), default_reference(plant.channels), LawSettings())
     st = structure_of(law, settings)
     fns = [*st.functions.values(), st.sim_functions["plant_step"]]
     skip = ("cl_matrix", "gp_kernel", "gp_kernel_grad", "sense_init")  # called on events, not per sample

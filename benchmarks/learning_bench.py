@@ -24,7 +24,7 @@ from benchmarks.control_step import operations
 from clgp_casadi import bundled_models, load_plant, simulate
 from clgp_casadi.control_law import ControlLaw, LawSettings
 from clgp_casadi.design import design
-from clgp_casadi.reference import Reference
+from clgp_casadi.reference import default_reference
 from clgp_casadi.runtime.library import structure_of
 from clgp_casadi.simulation import SimulationSettings
 
@@ -33,7 +33,7 @@ STEP_TARGET = 1.3
 
 def _step_function(plant_name: str, method: str) -> Any:
     plant = load_plant(plant_name)
-    law = ControlLaw(plant, design(plant), Reference.sinusoid(), LawSettings(cl_step=method))  # type: ignore[arg-type]
+    law = ControlLaw(plant, design(plant), default_reference(plant.channels), LawSettings(cl_step=method))  # type: ignore[arg-type]
     return structure_of(law, SimulationSettings(), with_plant=False).functions["step_record"]
 
 
@@ -60,6 +60,18 @@ def _reference_cost(plant_name: str, repeats: int) -> dict[str, Any]:
             "reference_cost_x_simulation": med["design_reference"] / med["simulate_b"]}
 
 
+def _explicit_is_stable(plant: Any) -> bool:
+    """Case b with the explicit CL step stays inside its stability bound (``dt gamma
+    lambda_max < 2``); outside it the run diverges and there is no run to time."""
+    from clgp_casadi.errors import SimulationDiverged
+
+    try:
+        simulate(plant, "b", law=LawSettings(cl_step="explicit"))
+    except SimulationDiverged:
+        return False
+    return True
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     print(header("learning: implicit vs explicit CL step; --reference auto vs one simulation"))
     repeats = 3 if quick else 5
@@ -68,12 +80,15 @@ def run(quick: bool = False) -> dict[str, Any]:
         ns = _step_ns(name, 3 if quick else 5)
         ops = {m: operations(_step_function(name, m)) for m in ("explicit", "implicit")}
         plant = load_plant(name)
+        methods = ("explicit", "implicit") if _explicit_is_stable(plant) else ("implicit",)
         med, _, _ = median_times({m: (lambda m=m, p=plant: simulate(p, "b", law=LawSettings(cl_step=m)))
-                                  for m in ("explicit", "implicit")}, repeats, warmup=1)
+                                  for m in methods}, repeats, warmup=1)
+        explicit_s = med.get("explicit")
         row = {"plant": name, "m": plant.m, "explicit_ns": ns["explicit"], "implicit_ns": ns["implicit"],
                "step_ratio": ns["implicit"] / ns["explicit"], "ops_ratio": ops["implicit"] / ops["explicit"],
-               "run_explicit_s": med["explicit"],
-               "run_implicit_s": med["implicit"], "run_ratio": med["implicit"] / med["explicit"]}
+               "run_explicit_s": explicit_s, "run_implicit_s": med["implicit"],
+               "run_ratio": med["implicit"] / explicit_s if explicit_s else None,  # None: explicit diverges
+               "explicit_diverges": explicit_s is None}
         row.update(_reference_cost(name, 1 if quick else 3))
         rows.append(row)
     cols = [("plant", "plant", ""), ("m", "m", "d"), ("explicit_ns", "explicit ns/step", ".0f"),

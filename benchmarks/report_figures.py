@@ -396,10 +396,11 @@ def interface_table(s: Node) -> str:
 @figure("learning_table", "learning")
 def learning_table(s: Node) -> str:
     rows = [[r["plant"], str(r["m"]), f"{r.number('explicit_ns'):.0f}", f"{r.number('implicit_ns'):.0f}",
-             f"{r.number('step_ratio'):.2f}", f"{r.number('ops_ratio'):.3f}", f"{r.number('run_ratio'):.2f}",
+             f"{r.number('step_ratio'):.2f}", f"{r.number('ops_ratio'):.3f}",
+             "explicit diverges" if r.get("explicit_diverges") else num(r.get("run_ratio"), ".2f"),
              num(r.get("reference_cost_x_simulation"), ".1f")] for r in s["rows"]]
     return table(["plant", "m", "explicit ns/step", "implicit ns/step", "ratio", "SX operations ratio",
-                  "case-b run ratio", "auto reference search / one case-b run"], rows)
+                  "case-b run ratio (implicit / explicit)", "auto reference search / one case-b run"], rows)
 
 
 # --- campaign --------------------------------------------------------------------------------------
