@@ -17,9 +17,10 @@
 * **In-loop windows**: the first fit's window of cases d and e of every bundled model, the
   package's default fit against scikit-learn's default model with 5 restarts (and with an
   ARD RBF): LML and fit time.
-* **Window update**: ``GPWindow.add`` on a full window (drop the oldest, append one, fixed
-  hyperparameters, O(N^2)) against a fixed-hyperparameter fit of the same window (a fresh
-  O(N^3) factorization) and against a full hyperparameter refit.
+* **Window update**: the runtime's C window (``clgp_window_add`` through
+  :class:`clgp_casadi.runtime.routines.CWindow`) on a full window (drop the oldest, append one,
+  fixed hyperparameters, O(N^2)) against a fixed-hyperparameter refit of the same window (a
+  fresh O(N^3) factorization) and against a cold hyperparameter refit, all in C.
 """
 from __future__ import annotations
 
@@ -211,34 +212,56 @@ def predict_section() -> dict[str, Any]:
     return {"rows": rows, "abs_diff_vs_sklearn": agree, "targets": [t]}
 
 
+def _c_window(N: int) -> Any:
+    """The runtime's GP window (``clgp_window`` of a paper-plant library with an N-point window)."""
+    from dataclasses import replace
+
+    from clgp_casadi import load_plant
+    from clgp_casadi.control_law import ControlLaw, LawSettings
+    from clgp_casadi.design import Design
+    from clgp_casadi.reference import as_reference
+    from clgp_casadi.runtime.library import runtime_library, structure_of
+    from clgp_casadi.runtime.routines import CWindow
+    from clgp_casadi.simulation import SimulationSettings
+
+    plant = load_plant("chowdhary2010")
+    settings = SimulationSettings()
+    settings = replace(settings, gp=replace(settings.gp, window=N))
+    law = ControlLaw(plant, Design.for_plant(plant), as_reference(None), LawSettings())
+    return CWindow(runtime_library(structure_of(law, settings)))
+
+
 def _window_row(N: int, quick: bool) -> dict[str, Any]:
-    """Interleaved: one add, one fixed-hyperparameter fit of the window, and every 10th time a
-    full refit, so that a slow phase of the machine hits all three alike."""
-    from clgp_casadi import GaussianProcess
-    from clgp_casadi.gp.window import GPWindow
+    """The runtime's C window, interleaved: one add (drop the oldest, append: O(N^2)), one
+    refactorization with the hyperparameters fixed, and every 10th time a cold refit (the
+    two data-derived starts), so that a slow phase of the machine hits all three alike."""
+    from clgp_casadi.cases import get_case
+    from clgp_casadi.runtime.config import config_values
+    from clgp_casadi.simulation import SimulationSettings
 
     rounds = 30 if quick else 100
     X, y = make_data(N + rounds, seed=1)
     adds, fixed, full = [], [], []
-    with single_threaded_blas():
-        win = GPWindow(N)
-        for i in range(N):
-            win.add(X[i], y[i])
-        win.refit()
-        ell, sf2, sn2 = win.hyperparameters
-        gp_fixed = GaussianProcess(optimize=False, ell=tuple(ell), sf2=sf2, sn2=sn2)
-        for r, i in enumerate(range(N, N + rounds)):
+    win = _c_window(N)
+    optimize = config_values(get_case("e"), SimulationSettings(), 2)
+    for i in range(N):
+        win.add(X[i], y[i])
+    win.refit(optimize)
+    ell, sf2, sn2, _ = win.hyperparameters
+    frozen = {**optimize, "fixed_hyper": 1, "fixed_ell": list(ell), "fixed_sf2": sf2, "fixed_sn2": sn2}
+    cold = {**optimize, "warm_start": 0}
+    for r, i in enumerate(range(N, N + rounds)):
+        t0 = time.perf_counter()
+        win.add(X[i], y[i])
+        adds.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        win.refit(frozen)
+        fixed.append(time.perf_counter() - t0)
+        if r % 10 == 0 and (N <= 200 or r == 0):
             t0 = time.perf_counter()
-            win.add(X[i], y[i])
-            adds.append(time.perf_counter() - t0)
-            Xw, yw = win.X, win.y
-            t0 = time.perf_counter()
-            gp_fixed.fit(Xw, yw)
-            fixed.append(time.perf_counter() - t0)
-            if r % 10 == 0 and (N <= 200 or r == 0):
-                t0 = time.perf_counter()
-                GaussianProcess().fit(Xw, yw)
-                full.append(time.perf_counter() - t0)
+            win.refit(cold)
+            full.append(time.perf_counter() - t0)
+            win.refit(frozen)  # back to the hyperparameters the adds are timed with
     add_s, fixed_s, full_s = (float(np.median(v)) for v in (adds, fixed, full))
     return {"N": N, "add_us": 1e6 * add_s, "fixed_refit_us": 1e6 * fixed_s, "full_refit_us": 1e6 * full_s,
             "vs_fixed": fixed_s / add_s, "vs_full": full_s / add_s, "full_refits_timed": len(full)}
@@ -246,7 +269,7 @@ def _window_row(N: int, quick: bool) -> dict[str, Any]:
 
 def window_section(quick: bool) -> dict[str, Any]:
     rows = [_window_row(N, quick) for N in ((100,) if quick else (100, 200, 400))]
-    print("GP window update (full window: drop oldest + append, fixed hyperparameters) vs refits:")
+    print("GP window update in C (full window: drop oldest + append, fixed hyperparameters) vs refits:")
     print(format_table(rows, [("N", "N", "d"), ("add_us", "add us", ".0f"),
                               ("fixed_refit_us", "fixed-hyp fit us", ".0f"), ("full_refit_us", "full refit us", ".0f"),
                               ("vs_fixed", "fixed/add", ".2f"), ("vs_full", "full/add", ".1f")]))
@@ -277,9 +300,12 @@ def in_loop_windows_section(quick: bool) -> dict[str, Any]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 res = simulate(load_plant(name), case, settings=SimulationSettings(T=20.0))
-                X, y = res.x[ks], res.terms["gp_target"][ks]
-                n = X.shape[1]
-                with single_threaded_blas():
+            X, targets = res.x[ks], res.terms["gp_target"][ks].reshape(len(ks), -1)  # one GP per channel
+            n = X.shape[1]
+            for j in range(targets.shape[1]):
+                y = targets[:, j]
+                with warnings.catch_warnings(), single_threaded_blas():
+                    warnings.simplefilter("ignore")
                     med, _, vals = median_times({
                         "clgp": lambda X=X, y=y: GaussianProcess().fit(X, y),
                         "sk_default": lambda X=X, y=y: GaussianProcessRegressor(
@@ -287,11 +313,14 @@ def in_loop_windows_section(quick: bool) -> dict[str, Any]:
                         "sk_ard": lambda X=X, y=y, n=n: GaussianProcessRegressor(
                             ConstantKernel() * RBF(np.ones(n)), n_restarts_optimizer=5, random_state=0).fit(X, y),
                     }, 1 if quick else 3)
-            rows.append({"window": f"{name} {case}", "lml_clgp": vals["clgp"].log_marginal_likelihood_value_,
-                         "lml_sk_default": vals["sk_default"].log_marginal_likelihood_value_,
-                         "lml_sk_ard": vals["sk_ard"].log_marginal_likelihood_value_,
-                         "clgp_ms": 1e3 * med["clgp"], "sk_default_ms": 1e3 * med["sk_default"],
-                         "sk_ard_ms": 1e3 * med["sk_ard"], "speedup_vs_sk_default": med["sk_default"] / med["clgp"]})
+                channel = f" channel {j + 1}" if targets.shape[1] > 1 else ""
+                rows.append({"window": f"{name} {case}{channel}",
+                             "lml_clgp": vals["clgp"].log_marginal_likelihood_value_,
+                             "lml_sk_default": vals["sk_default"].log_marginal_likelihood_value_,
+                             "lml_sk_ard": vals["sk_ard"].log_marginal_likelihood_value_,
+                             "clgp_ms": 1e3 * med["clgp"], "sk_default_ms": 1e3 * med["sk_default"],
+                             "sk_ard_ms": 1e3 * med["sk_ard"],
+                             "speedup_vs_sk_default": med["sk_default"] / med["clgp"]})
     print(format_table(rows, [("window", "window", ""), ("lml_clgp", "LML clgp", ".1f"),
                               ("lml_sk_default", "LML sklearn default r5", ".1f"),
                               ("lml_sk_ard", "LML sklearn ARD r5", ".1f"), ("clgp_ms", "clgp ms", ".0f"),

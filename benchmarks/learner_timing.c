@@ -1,5 +1,6 @@
 /* learner_timing.c: the C learner's per-call costs in a generated project (benchmarks/codegen_bench.py):
- * one refit of a full window, a window update (add + alpha) and clgp_step. stdin: N + 1 points
+ * one cold refit of a full window (no previous fit; benchmarks/refit_bench.py times the warm
+ * ones), a window update (add + alpha) and clgp_step. stdin: N + 1 points
  * (x_1..x_n, y); argv[1]: the refits to time. Prints one JSON line. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -28,7 +29,10 @@ int main(int argc, char **argv) {
   clgp_window_init(&g);
   for (i = 0; i < CLGP_NGP; ++i) clgp_window_add(&g, &c.work, X + i * CLGP_NX, y[i]);
   t0 = now();
-  for (r = 0; r < reps; ++r) clgp_window_refit(&g, &c.work, &c.cfg, &ev, &it);
+  for (r = 0; r < reps; ++r) { /* each a cold refit: without has_theta = 0 the later ones would warm-start */
+    g.has_theta = 0;
+    clgp_window_refit(&g, &c.work, &c.cfg, &ev, &it);
+  }
   t_refit = (now() - t0) / reps;
   clgp_window_alpha(&g);
   c.work.K[0] = 0.0;

@@ -216,7 +216,7 @@ def codegen_learner(s: Node) -> str:
     rows = [[str(r["N"]), f"{r.number('step_ns'):.0f}", f"{r.number('add_us'):.3g}", f"{r.number('refit_ms_c'):.3g}",
              str(r["refit_evals"]), f"{r.number('refit_ms_python'):.3g}", times(r.number("python_ratio")),
              f"{r.number('controller_kB'):.0f}"] for r in s["learner"]]
-    return table(["N", "`clgp_step` ns", "window add us", "refit ms (C)", "LML evaluations", "refit ms (Python)",
+    return table(["N", "`clgp_step` ns", "window add us", "cold refit ms (C)", "LML evaluations", "refit ms (Python)",
                   "Python / C", "controller kB"], rows)
 
 
