@@ -115,47 +115,51 @@ def _panel_d(results: dict[str, SimulationResult], out: Path) -> Path:
     return _save(fig, out / "fig3d_weights.png")
 
 
-def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
-    """(e) the GP estimate u_GP against the true residual d - w~^T phi, cases d and e."""
+def _cases_d_and_e(results: dict[str, SimulationResult], title: str,
+                   draw: Callable[[Axes, SimulationResult], None], *, ncol: int, fontsize: float | None = None
+                   ) -> Figure:
+    """Cases d (top) and e (bottom) on two stacked axes, each drawn by ``draw(ax, run)`` with
+    its phases; the suptitle, and the legend of the top axes below both."""
     fig = new_figure(figsize=(5.2, 4.6))
     axs = fig.subplots(2, 1, sharex=True)
     fixed_layout(fig, top=0.32, bottom=0.72, gap=0.1)  # suptitle; x label and one legend row
     for ax, case in zip(axs, ("d", "e")):
         if case in results:
-            r = results[case]
-            tu = r.t[:-1]
-            sel = tu >= r.phases[1][0]
-            ax.plot(*envelope(tu[sel], r.terms["gp_target"][sel]), "k-", lw=1.6, label=r"true $d - \tilde w^T\phi$")
-            ax.plot(*envelope(tu[sel], r.terms["u_gp"][sel]), "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
-            mark_phases(ax, r)
+            draw(ax, results[case])
+            mark_phases(ax, results[case])
             ax.set_ylabel(f"case {case}")
-    fig.suptitle("(e) GP estimate of the disturbance and model error", fontsize=10)
-    fig.legend(*axs[0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=2)
+    fig.suptitle(title, fontsize=10)
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=ncol,
+               fontsize=fontsize)
     axs[1].set_xlabel("time $t$ (s)")
+    return fig
+
+
+def _gp_estimate(ax: Axes, r: SimulationResult) -> None:
+    tu = r.t[:-1]
+    sel = tu >= r.phases[1][0]
+    ax.plot(*envelope(tu[sel], r.terms["gp_target"][sel]), "k-", lw=1.6, label=r"true $d - \tilde w^T\phi$")
+    ax.plot(*envelope(tu[sel], r.terms["u_gp"][sel]), "C1--", lw=1.2, label=r"GP estimate $u_{GP}$")
+
+
+def _panel_e(results: dict[str, SimulationResult], out: Path) -> Path:
+    """(e) the GP estimate u_GP against the true residual d - w~^T phi, cases d and e."""
+    fig = _cases_d_and_e(results, "(e) GP estimate of the disturbance and model error", _gp_estimate, ncol=2)
     return _save(fig, out / "fig3e_gp_estimate.png")
+
+
+def _robust_term(ax: Axes, r: SimulationResult) -> None:
+    dt = float(r.t[1] - r.t[0])
+    tu = r.t[:-1]
+    ax.plot(*envelope(tu, r.terms["u_rob"]), "-", color="#f4a6a6", lw=0.4, label=r"$u_{rob}$ (switching each sample)")
+    ax.plot(*envelope(tu, _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1))), "C3-", lw=1.0,
+            label=r"$u_{rob}$, 50 ms mean")
+    ax.plot(*envelope(tu, r.terms["u_gp"]), "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
 
 
 def _panel_f(results: dict[str, SimulationResult], out: Path) -> Path:
     """(f) the robust term (raw and 50 ms mean) for cases d and e."""
-    fig = new_figure(figsize=(5.2, 4.6))
-    axs = fig.subplots(2, 1, sharex=True)
-    fixed_layout(fig, top=0.32, bottom=0.72, gap=0.1)  # suptitle; x label and one legend row
-    for ax, case in zip(axs, ("d", "e")):
-        if case in results:
-            r = results[case]
-            dt = float(r.t[1] - r.t[0])
-            tu = r.t[:-1]
-            ax.plot(*envelope(tu, r.terms["u_rob"]), "-", color="#f4a6a6", lw=0.4,
-                    label=r"$u_{rob}$ (switching each sample)")
-            ax.plot(*envelope(tu, _moving_mean(r.terms["u_rob"], max(int(0.05 / dt), 1))), "C3-", lw=1.0,
-                    label=r"$u_{rob}$, 50 ms mean")
-            ax.plot(*envelope(tu, r.terms["u_gp"]), "C1-", lw=1.0, alpha=0.8, label=r"$u_{GP}$ (for scale)")
-            mark_phases(ax, r)
-            ax.set_ylabel(f"case {case}")
-    fig.suptitle("(f) Output of the robustness term", fontsize=10)
-    fig.legend(*axs[0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3,
-               fontsize=7)
-    axs[1].set_xlabel("time $t$ (s)")
+    fig = _cases_d_and_e(results, "(f) Output of the robustness term", _robust_term, ncol=3, fontsize=7)
     return _save(fig, out / "fig3f_robust_term.png")
 
 

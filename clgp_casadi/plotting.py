@@ -3,6 +3,7 @@ phases, and one run's figure (``clgp simulate --plot``); the paper's Figure 3 is
 :mod:`clgp_casadi.figure3`."""
 from __future__ import annotations
 
+import functools
 from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -284,14 +285,14 @@ def simulation_figure(res: SimulationResult) -> Figure:
     return fig
 
 
+@functools.cache
 def preload() -> None:
     """Import what drawing needs (matplotlib's Figure and Agg canvas) and build what the first
     text of every figure needs (the default font and the mathtext parser), e.g. while waiting
     for something else.  :func:`clgp_casadi.figure3.plot_figure3` calls it before forking its
     workers, which then share all of it instead of each building it (measured: 0.05 s here,
-    0.15-0.25 s less CPU in the two panel workers).  Later calls return at once."""
-    if _PRELOADED:
-        return
+    0.15-0.25 s less CPU in the two panel workers).  Later calls return at once (also in
+    a process forked after the first)."""
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
     from matplotlib import font_manager
@@ -300,8 +301,3 @@ def preload() -> None:
     with styled():
         font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
         MathTextParser("agg").parse(r"$x_1$ (s)", dpi=STYLE["savefig.dpi"])
-    _PRELOADED.append(True)
-
-
-#: Non-empty once :func:`preload` has run in this process (or the one it was forked from).
-_PRELOADED: list[bool] = []
