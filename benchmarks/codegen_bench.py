@@ -140,35 +140,45 @@ def whole_case(work: Path) -> dict[str, Any]:
             "c_refits": c["gp"]["fits"], "c_likelihood_evaluations": c["gp"]["likelihood_evaluations"]}
 
 
-def _window_data(N: int) -> tuple[np.ndarray, np.ndarray]:
-    """N + 1 points (x, y) of case e's GP data from 10 s on (sampled every 0.1 s, as the schedule)."""
+def window_data(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` samples (x, y) of case e's GP data from 10 s on, every 0.1 s (the schedule's)."""
     from clgp_casadi import load_plant, simulate
     from clgp_casadi.simulation import SimulationSettings
 
-    T = 10.0 + 0.1 * (N + 2)
-    r = simulate(load_plant(PLANT), "e", settings=SimulationSettings(T=T))
-    ks = 10_000 + 100 * np.arange(N + 1)
+    r = simulate(load_plant(PLANT), "e", settings=SimulationSettings(T=10.0 + 0.1 * (points + 1)))
+    ks = 10_000 + 100 * np.arange(points)
     return r.x[ks], r.terms["gp_target"][ks]
+
+
+def window_stdin(X: np.ndarray, y: np.ndarray) -> str:
+    """The points as a harness reads them: one ``x_1 .. x_n y`` line each."""
+    return "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(len(y)))
+
+
+def learner_harness(work: Path, N: int, source: str) -> Path:
+    """The executable of ``benchmarks/<source>`` linked with the learner's objects of a generated
+    paper-plant project with an N-point window."""
+    from clgp_casadi.codegen.controller import generate_controller
+
+    d = generate_controller(PLANT, work / f"{Path(source).stem}{N}", gp_points=N).directory
+    shutil.copy(HERE / source, d / "harness_main.c")
+    objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{PLANT}_controller.o"]
+    _run(["make", "-s", "-C", str(d), *objects])
+    exe = d / "harness"
+    _run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}", str(d / "harness_main.c"),
+          *[str(d / o) for o in objects], "-o", str(exe), "-lm"])
+    return exe
 
 
 def learner_costs(work: Path, sizes: tuple[int, ...], refit_reps: int) -> list[dict[str, Any]]:
     """Per-call cost of clgp_step, a window update and a refit in C, and Python's refit, per N."""
-    from clgp_casadi.codegen.controller import generate_controller
     from clgp_casadi.gp.regression import GaussianProcess
 
     rows = []
     for N in sizes:
-        res = generate_controller(PLANT, work / f"learn{N}", gp_points=N)
-        d = res.directory
-        shutil.copy(HERE / "learner_timing.c", d / "learner_main.c")
-        exe = d / "learner_bench"
-        objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{PLANT}_controller.o"]
-        _run(["make", "-s", "-C", str(d), *objects])
-        _run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}", str(d / "learner_main.c"),
-              *[str(d / o) for o in objects], "-o", str(exe), "-lm"])
-        X, y = _window_data(N)
-        stdin = "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(N + 1))
-        c = json.loads(_run([str(exe), str(refit_reps)], input=stdin).stdout)
+        exe = learner_harness(work, N, "learner_timing.c")
+        X, y = window_data(N + 1)
+        c = json.loads(_run([str(exe), str(refit_reps)], input=window_stdin(X, y)).stdout)
         t0 = time.perf_counter()
         for _ in range(refit_reps):
             gp = GaussianProcess().fit(X[:N], y[:N])

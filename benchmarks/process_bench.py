@@ -43,8 +43,8 @@ def run(quick: bool = False, tree: Path | None = None) -> dict[str, Any]:
     base_env, clgp_env = _envs(tree)
     clgp = [py, "-m", "clgp_casadi.cli"]
     startup = interleaved({"import casadi": ([py, "-c", "import casadi"], clgp_env),
-                        "clgp --help": ([*clgp, "--help"], clgp_env),
-                        "clgp models": ([*clgp, "models"], clgp_env)}, repeats=3 if quick else 7)
+                           "clgp --help": ([*clgp, "--help"], clgp_env),
+                           "clgp models": ([*clgp, "models"], clgp_env)}, repeats=3 if quick else 7)
     floor = startup["import casadi"]
     out: dict[str, Any] = {"tree": str(tree) if tree else None, "startup": startup, "targets": []}
     for name in ("clgp --help", "clgp models"):
@@ -58,8 +58,8 @@ def run(quick: bool = False, tree: Path | None = None) -> dict[str, Any]:
                                      higher_is_better=False))
     with tempfile.TemporaryDirectory() as tmp:
         whole = interleaved({"baseline": ([py, "-m", "benchmarks.baseline"], base_env),
-                          "clgp reproduce": ([*clgp, "reproduce", "--out", tmp], clgp_env)},
-                         repeats=1 if quick else 5)
+                             "clgp reproduce": ([*clgp, "reproduce", "--out", tmp], clgp_env)},
+                            repeats=1 if quick else 5)
     whole_ratio = ratios(whole["baseline"], whole["clgp reproduce"])
     r_wall, r_cpu = whole_ratio["wall"], whole_ratio["cpu"]
     pkg = whole["clgp reproduce"]

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import tempfile
 import time
@@ -29,10 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.codegen_bench import learner_harness, window_data, window_stdin
 from benchmarks.common import format_table, format_target, header, target
 
-HERE = Path(__file__).resolve().parent
-PLANT = "chowdhary2010"
 #: New window points between two refits (1 s of the schedule's 0.1 s data period).
 SHIFT = 10
 SIZES = (25, 50, 100, 200, 400, 500)
@@ -48,16 +46,6 @@ def lml(X: np.ndarray, y: np.ndarray, ell: np.ndarray, sf2: float, sn2: float, j
     L = np.linalg.cholesky(K)
     a = np.linalg.solve(L, y)
     return float(-0.5 * a @ a - np.sum(np.log(np.diag(L))) - 0.5 * len(y) * np.log(2 * np.pi))
-
-
-def _window_data(points: int) -> tuple[np.ndarray, np.ndarray]:
-    """``points`` samples (x, y) of case e's GP data from 10 s on, every 0.1 s."""
-    from clgp_casadi import load_plant, simulate
-    from clgp_casadi.simulation import SimulationSettings
-
-    r = simulate(load_plant(PLANT), "e", settings=SimulationSettings(T=10.0 + 0.1 * (points + 2)))
-    ks = 10_000 + 100 * np.arange(points)
-    return r.x[ks], r.terms["gp_target"][ks]
 
 
 def _sklearn_fit(X: np.ndarray, y: np.ndarray, bounds: dict[str, list[float]], jitter: float) -> tuple[Any, float]:
@@ -80,20 +68,10 @@ def _hyper(gpr: Any) -> tuple[np.ndarray, float, float]:
 
 
 def _row(work: Path, N: int, reps: int) -> dict[str, Any]:
-    from clgp_casadi.codegen.controller import generate_controller
-
-    d = generate_controller(PLANT, work / f"refit{N}", gp_points=N).directory
-    shutil.copy(HERE / "refit_lml.c", d / "refit_main.c")
-    objects = ["clgp_linalg.o", "clgp_stack.o", "clgp_learner.o", f"{PLANT}_controller.o"]
-    subprocess.run(["make", "-s", "-C", str(d), *objects], check=True, capture_output=True)
-    exe = d / "refit_bench"
-    subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{d}",
-                    str(d / "refit_main.c"), *[str(d / o) for o in objects], "-o", str(exe), "-lm"],
-                   check=True, capture_output=True, text=True)
-    X, y = _window_data(N + SHIFT)
-    stdin = "\n".join(" ".join(f"{v:.17g}" for v in [*X[i], y[i]]) for i in range(N + SHIFT))
-    c = json.loads(subprocess.run([str(exe), str(reps), str(SHIFT)], input=stdin, capture_output=True, text=True,
-                                  check=True).stdout)
+    exe = learner_harness(work, N, "refit_lml.c")
+    X, y = window_data(N + SHIFT)
+    c = json.loads(subprocess.run([str(exe), str(reps), str(SHIFT)], input=window_stdin(X, y), capture_output=True,
+                                  text=True, check=True).stdout)
     jitter = c["cold"]["jitter"]
     windows = {"cold": (X[:N], y[:N]), "warm": (X[SHIFT:], y[SHIFT:]), "moved": (X[SHIFT:], y[SHIFT:])}
     at = {k: lml(*windows[k], np.array(c[k]["ell"]), c[k]["sf2"], c[k]["sn2"], jitter) for k in windows}
