@@ -20,9 +20,11 @@ if TYPE_CHECKING:
 
 
 #: The style of every figure of the package, applied with ``matplotlib.rc_context`` (the
-#: caller's global rcParams and backend are never touched).
+#: caller's global rcParams and backend are never touched).  ``axes.titley = 1``: a title sits
+#: on its axes (nothing of the package's figures is above an axes with a title), which spares
+#: matplotlib's search for the title's position at every draw.
 STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200, "legend.fontsize": 8,
-         "axes.titlesize": 10}
+         "axes.titlesize": 10, "axes.titley": 1.0}
 
 
 def styled(legend_fontsize: float = 8) -> AbstractContextManager[Any]:
@@ -43,14 +45,16 @@ def styled(legend_fontsize: float = 8) -> AbstractContextManager[Any]:
     return matplotlib.rc_context({**STYLE, "legend.fontsize": legend_fontsize})  # type: ignore[dict-item]
 
 
-#: zlib level of the package's PNG files (PIL's default is 6): a fraction of level 6's encoding
-#: time for slightly larger files (docs/performance.md, section 6, measures both on Figure 3).
+#: zlib level of the package's PNG files (docs/performance.md, section 6, measures levels 3 and 6
+#: on Figure 3).
 PNG_COMPRESS_LEVEL = 3
 
 
 def save_figure(fig: Figure, path: str | Path, field: str) -> Path:
     """``fig.savefig(path)`` through :func:`~clgp_casadi.safe_output.atomic_write` (a failed
-    write keeps the old file); a ``.png`` at :data:`PNG_COMPRESS_LEVEL`.
+    write keeps the old file); a ``.png`` is encoded by :func:`clgp_casadi.png.encode_png` at
+    :data:`PNG_COMPRESS_LEVEL` from the raster ``savefig`` renders (same pixels as matplotlib's
+    own PNG; with ``savefig.bbox = "tight"`` in the rcParams, matplotlib's PNG).
 
     Parameters
     ----------
@@ -67,10 +71,41 @@ def save_figure(fig: Figure, path: str | Path, field: str) -> Path:
         ``path``.
     """
     def write(tmp: Path) -> None:
-        options: dict[str, Any] = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} \
-            if tmp.suffix.lower() == ".png" else {}
-        fig.savefig(tmp, **options)
+        png = _png(fig) if tmp.suffix.lower() == ".png" else None
+        if png is None:
+            fig.savefig(tmp)
+        else:
+            tmp.write_bytes(png)
     return atomic_write(path, write, field)
+
+
+def _png(fig: Figure) -> bytes | None:
+    """The PNG of ``fig`` at ``savefig.dpi``: ``savefig``'s RGBA raster, encoded here (None if
+    the raster's size is not the figure's, e.g. a tight bounding box)."""
+    import io
+
+    import matplotlib
+
+    from clgp_casadi.png import encode_png
+    from clgp_casadi.versions import __version__
+
+    rc = matplotlib.rcParams
+    if rc["savefig.bbox"] is not None:
+        return None
+    dpi = float(fig.dpi if rc["savefig.dpi"] == "figure" else rc["savefig.dpi"])
+    buf = io.BytesIO()
+    fig.savefig(buf, format="rgba", dpi=dpi)
+    shown = fig.dpi
+    try:
+        fig.dpi = dpi
+        w, h = fig.canvas.get_width_height(physical=True)  # the raster's size, rounded as savefig's
+    finally:
+        fig.dpi = shown
+    raster = np.frombuffer(buf.getbuffer(), np.uint8)
+    if raster.size != w * h * 4:
+        return None
+    software = f"Matplotlib {matplotlib.__version__} (Agg), clgp_casadi {__version__}"
+    return encode_png(raster.reshape(h, w, 4), level=PNG_COMPRESS_LEVEL, dpi=dpi, text={"Software": software})
 
 
 def new_figure(**kwargs: Any) -> Figure:
