@@ -5,7 +5,7 @@ The sweep is ``examples/campaign.toml`` (two plants x two gammas x two rhos x tw
 case e, each run simulated and verified).  Per interleaved round:
 
 * ``serial``: ``--executor serial`` (the baseline);
-* ``process``: ``--executor process --workers W``, spawned workers for this campaign;
+* ``process``: ``--executor process --workers W``, workers forked for this campaign;
 * ``dask, persistent cluster``: ``--scheduler ADDRESS`` of a ``dask scheduler`` and W
   single-threaded ``dask worker --preload clgp_casadi.campaign.worker`` processes
   (:mod:`benchmarks.dask_cluster`), started once before the rounds and warmed by one campaign,

@@ -443,11 +443,13 @@ def panel_costs(s: Node) -> str:
     rows = [[n, f"{c:.3f} s"] for n, c in zip(names, p["panel_cpu_s"])]
     rows.append(["**all six**", f"**{p.number('panels_cpu_s'):.2f} s**"])
     png = p["png"]
-    lvl = str(p["png_level"])
+    lvl = p["png_level"]
+    cols = [("package", f"`clgp_casadi.png`, level {lvl}"), (f"pillow_{lvl}", f"Pillow, level {lvl}"),
+            ("pillow_6", "Pillow, level 6 (its default)")]
     return (table(["panel (warm process)", "CPU"], rows) + "\n\n"
-            + table(["PNG, six panels", "zlib level " + lvl, "zlib level 6 (PIL's default)"],
-                    [["encode CPU", f"{png[lvl].number('cpu_s'):.3f} s", f"{png['6'].number('cpu_s'):.3f} s"],
-                     ["bytes", f"{png[lvl]['bytes']}", f"{png['6']['bytes']}"]]))
+            + table(["PNG of the six panels", *(c for _, c in cols)],
+                    [["encode CPU", *(f"{png[k].number('cpu_s'):.3f} s" for k, _ in cols)],
+                     ["bytes", *(f"{png[k]['bytes']}" for k, _ in cols)]]))
 
 
 # --- refit -----------------------------------------------------------------------------------------

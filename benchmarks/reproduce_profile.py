@@ -10,11 +10,12 @@ before the shutdown) and with a plain ``sys.exit(main())`` (``--plain-exit``: BL
 numpy starts them, no freeze), interleaved.
 
 :func:`panels` draws each Figure 3 panel in a warm process (fastest of three, CPU) and encodes
-the six panels' images at zlib levels 3 and 6.
+the six panels' images with the package's encoder and with Pillow's (as matplotlib's PNG).
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import io
 import json
 import os
@@ -136,9 +137,9 @@ def panels(repeats: int = 3) -> dict[str, Any]:
     levels 3 and 6 on the six panels' images (CPU, bytes)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from PIL import Image
 
     from clgp_casadi import figure3, plotting
+    from clgp_casadi.png import encode_png
     from clgp_casadi.reproduce import run_cases
 
     results = run_cases()
@@ -169,17 +170,26 @@ def panels(repeats: int = 3) -> dict[str, Any]:
         finally:
             figure3._save = save
     png: dict[str, dict[str, float]] = {}
-    for level in (plotting.PNG_COMPRESS_LEVEL, 6):
+    encoders = {"package": lambda a: encode_png(a, level=plotting.PNG_COMPRESS_LEVEL),
+                **{f"pillow_{level}": functools.partial(_pillow_png, level=level)
+                   for level in (plotting.PNG_COMPRESS_LEVEL, 6)}}
+    for name, encode in encoders.items():
         best, size = float("inf"), 0
         for _ in range(repeats):
-            t0, size = time.process_time(), 0
-            for a in images:
-                buf = io.BytesIO()
-                Image.fromarray(a).save(buf, format="png", compress_level=level)
-                size += buf.tell()
+            t0 = time.process_time()
+            size = sum(len(encode(a)) for a in images)
             best = min(best, time.process_time() - t0)
-        png[str(level)] = {"cpu_s": best, "bytes": size}
+        png[name] = {"cpu_s": best, "bytes": size}
     return {"panel_cpu_s": cpu, "panels_cpu_s": sum(cpu), "png": png, "png_level": plotting.PNG_COMPRESS_LEVEL}
+
+
+def _pillow_png(rgba: Any, level: int) -> bytes:
+    """Pillow's PNG of an RGBA raster (its adaptive filters), as matplotlib writes one."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(rgba).save(buf, format="png", compress_level=level)
+    return buf.getvalue()
 
 
 if __name__ == "__main__":

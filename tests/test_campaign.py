@@ -4,12 +4,15 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import multiprocessing
+import threading
 
 import pytest
 
 from clgp_casadi import ClgpError
+from clgp_casadi.campaign import run
 from clgp_casadi.campaign.config import TIMING_COLUMNS, load_config, parse_config
-from clgp_casadi.campaign.run import run_campaign, write_outputs
+from clgp_casadi.campaign.run import pool_start_method, run_campaign, write_outputs
 
 # Short runs with the paper's phases compressed into T = 2 s: learning and no disturbance
 # until 1 s, then the disturbance; GP data from 1 s, compensating from 1.5 s.
@@ -92,6 +95,29 @@ def test_dask_local_cluster_gives_the_same_table(config_file, process_result) ->
 def test_serial_matches_process(config_file, process_result) -> None:  # type: ignore[no-untyped-def]
     res = run_campaign(load_config(config_file), executor="serial", progress=False)
     assert _comparable(res.rows) == _comparable(process_result.rows)
+
+
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork on this platform")
+def test_forked_and_spawned_workers_give_the_same_table(config_file, process_result,  # type: ignore[no-untyped-def]
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The process executor with the other start method than this process's (under pytest-xdist,
+    whose threads make it spawn, forked workers): the same table."""
+    other = "spawn" if pool_start_method() == "fork" else "fork"
+    monkeypatch.setattr(run, "pool_start_method", lambda: other)
+    res = run_campaign(load_config(config_file), executor="process", workers=2, progress=False)
+    assert _comparable(res.rows) == _comparable(process_result.rows)
+
+
+def test_workers_are_spawned_while_another_thread_runs() -> None:
+    """fork would copy only this thread, and a lock the other one holds would stay locked."""
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert pool_start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
 
 
 def test_outputs_round_trip(tmp_path, process_result) -> None:  # type: ignore[no-untyped-def]

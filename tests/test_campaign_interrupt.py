@@ -130,10 +130,11 @@ def _sigint_if_campaign_handles_it() -> None:
 def test_sigint_during_a_run_keeps_the_table(executor: str, tmp_path: Path,
                                              capfd: pytest.CaptureFixture[str]) -> None:
     """A real SIGINT during the second run (serial: from inside it; process: while the parent waits for
-    the spawned workers): exit 130, results.csv and summary.md written, no traceback."""
+    the worker's next runs, when it has collected the first): exit 130, results.csv and summary.md
+    written, no traceback."""
     import clgp_casadi.campaign.run as run_module
     cfg = campaign_file(tmp_path, campaign="seeds = [0, 1, 2, 3]")
-    real_run, real_submit = run_module.execute_run, run_module.ProcessPoolExecutor.submit
+    real_run, real_collect = run_module.execute_run, run_module._collect
     calls: list[int] = []
 
     def run_then_interrupt(spec: Any) -> dict[str, Any]:
@@ -142,18 +143,17 @@ def test_sigint_during_a_run_keeps_the_table(executor: str, tmp_path: Path,
             _sigint_if_campaign_handles_it()
         return real_run(spec)
 
-    def submit_then_interrupt(self: Any, fn: Any, *args: Any) -> Any:
-        future = real_submit(self, fn, *args)
-        calls.append(0)
-        if len(calls) == 4:  # the last run is queued; the workers are still importing CasADi
-            threading.Timer(0.2, _sigint_if_campaign_handles_it).start()
-        return future
+    def collect_then_interrupt(row: dict[str, Any], *args: Any) -> None:
+        real_collect(row, *args)
+        calls.append(row["run_id"])
+        if len(calls) == 1:  # three runs are still queued or running in the worker
+            _sigint_if_campaign_handles_it()
 
     with pytest.MonkeyPatch.context() as mp:
         if executor == "serial":
             mp.setattr(run_module, "execute_run", run_then_interrupt)
         else:
-            mp.setattr(run_module.ProcessPoolExecutor, "submit", submit_then_interrupt)
+            mp.setattr(run_module, "_collect", collect_then_interrupt)
         status = run_cli(["campaign", cfg, "--out", str(tmp_path / "o"), "--executor", executor, "--workers", "1",
                           "--no-progress"])
     time.sleep(0.5)  # a worker that had printed a traceback would have done so by now (fd 2 is captured)

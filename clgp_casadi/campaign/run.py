@@ -38,7 +38,7 @@ from clgp_casadi.versions import versions
 
 __all__ = ["DEFAULT_SCHEDULER_TIMEOUT", "LARGE_CAMPAIGN_RUNS", "RESULT_FILES", "CampaignResult", "LargeCampaignWarning",
            "check_parquet", "check_scheduler", "estimate_seconds", "execute_run", "large_campaign_message",
-           "run_campaign", "write_outputs"]
+           "pool_start_method", "run_campaign", "write_outputs"]
 
 
 class LargeCampaignWarning(UserWarning):
@@ -243,14 +243,39 @@ def _collect(row: dict[str, Any], rows: list[dict[str, Any]], sink: RowSink | No
     bar.advance()
 
 
+def pool_start_method() -> str:
+    """How the process executor starts its workers: ``"fork"`` on Linux when this process runs
+    no other thread, else ``"spawn"``.
+
+    A forked worker starts with everything this process imported (CasADi, the simulation, the
+    checks) and its loaded compiled functions; a spawned one starts a new interpreter and
+    imports them again.  ``fork`` copies only the calling thread, so a lock another thread holds
+    (logging, a Jupyter kernel's I/O) would stay locked in the worker: with another thread, and
+    on macOS, whose system libraries are not fork-safe, the workers are spawned.
+
+    Returns
+    -------
+    str
+        ``"fork"`` or ``"spawn"``.
+    """
+    import multiprocessing
+    import sys
+    import threading
+
+    fork = (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+            and threading.active_count() == 1)
+    return "fork" if fork else "spawn"
+
+
 def _run_process(runs: Sequence[RunSpec], workers: int, bar: Progress, rows: list[dict[str, Any]],
                  sink: RowSink | None) -> None:
     import multiprocessing
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+    method = pool_start_method()
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method),
                                initializer=ignore_sigint)
     try:
-        with sigint_blocked():  # the workers are spawned here and inherit the blocked SIGINT
+        with sigint_blocked():  # the workers start here and inherit the blocked SIGINT
             futures = [pool.submit(execute_run, r) for r in runs]
         for fut in as_completed(futures):
             _collect(fut.result(), rows, sink, bar)
@@ -259,9 +284,9 @@ def _run_process(runs: Sequence[RunSpec], workers: int, bar: Progress, rows: lis
         _terminate_workers(pool)  # their current runs are dropped now, not waited for at exit
         raise
     except BrokenProcessPool:
-        raise ClgpError("executor", "a worker process died; spawned workers re-import the main module, so a "
-                        "script must guard its entry point with `if __name__ == '__main__':` "
-                        "(or use --executor serial)") from None
+        guard = ("; spawned workers re-import the main module, so a script must guard its entry point with "
+                 "`if __name__ == '__main__':`") if method == "spawn" else ""
+        raise ClgpError("executor", f"a worker process died{guard} (or use --executor serial)") from None
     finally:
         pool.shutdown(wait=False, cancel_futures=True)  # on Ctrl-C: drop the queued runs, keep the rows
 
