@@ -13,7 +13,7 @@ case e, each run simulated and verified).  Per interleaved round:
 * ``dask, LocalCluster``: ``--executor dask --workers W``, a cluster started and stopped by
   each campaign (reported; its start-up is most of a sweep this short).
 
-The compile cache is warm (a first serial campaign fills it).  Every executor's table must
+The compile cache is warm (a first serial campaign fills it) and the package byte-compiled.  Every executor's table must
 equal the serial one but for the timing columns, or the section fails.  Targets: the process
 executor and the persistent cluster at least 1.6x serial (medians of the wall time).
 """
@@ -29,7 +29,7 @@ from typing import Any
 
 from benchmarks.common import format_target, header, target
 from benchmarks.dask_cluster import local_cluster
-from benchmarks.processes import ROOT, Command, interleaved, ratios, run_command
+from benchmarks.processes import ROOT, Command, byte_compiled, interleaved, ratios, run_command
 
 TARGET = 1.6
 CONFIG = ROOT / "examples" / "campaign.toml"
@@ -56,6 +56,7 @@ def run(quick: bool = False) -> dict[str, Any]:
 
         cmds = {"serial": campaign("serial", "--executor", "serial"),
                 "process": campaign("process", "--executor", "process", "--workers", str(workers))}
+        byte_compiled(ROOT)
         run_command(*cmds["serial"])  # fills the compile cache
         with local_cluster(workers, env, tmp, preload="clgp_casadi.campaign.worker") as address:
             cmds["dask, persistent cluster"] = campaign("dask_persistent", "--scheduler", address)

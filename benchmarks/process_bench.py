@@ -8,10 +8,12 @@
 * the profile of ``clgp reproduce`` (:mod:`benchmarks.reproduce_profile`): its stages in fresh
   processes, the exit with and without ``gc.freeze()``, each panel's CPU and the PNG levels.
 
-Each command runs ``repeats`` times, interleaved; the medians (and the minima) of wall time
-and of the child's CPU time (user + sys, less sensitive to other load on a shared machine)
-are compared. ``--tree DIR`` (``python -m benchmarks.process_bench --tree DIR``) runs the
-clgp commands on another checkout (PYTHONPATH=DIR), e.g. an older commit, in the same run.
+Both trees are byte-compiled first (:func:`benchmarks.processes.byte_compiled`), as an
+installed package is. Each command runs ``repeats`` times (7 for the whole job), interleaved;
+the medians (and the minima) of wall time and of the child's CPU time (user + sys, less
+sensitive to other load on a shared machine) are compared. ``--tree DIR``
+(``python -m benchmarks.process_bench --tree DIR``) runs the clgp commands on another
+checkout (PYTHONPATH=DIR), e.g. an older commit, in the same run.
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ from typing import Any
 
 from benchmarks import reproduce_profile
 from benchmarks.common import format_target, header, target
-from benchmarks.processes import ROOT, interleaved, ratios
+from benchmarks.processes import ROOT, byte_compiled, interleaved, ratios
 
 TARGET_STARTUP = 2.0
 TARGET_WHOLE = 10.0
@@ -41,6 +43,7 @@ def run(quick: bool = False, tree: Path | None = None) -> dict[str, Any]:
                  "the baseline process"))
     py = sys.executable
     base_env, clgp_env = _envs(tree)
+    byte_compiled(ROOT, *((tree.resolve(),) if tree is not None else ()))
     clgp = [py, "-m", "clgp_casadi.cli"]
     startup = interleaved({"import casadi": ([py, "-c", "import casadi"], clgp_env),
                            "clgp --help": ([*clgp, "--help"], clgp_env),
@@ -59,7 +62,7 @@ def run(quick: bool = False, tree: Path | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         whole = interleaved({"baseline": ([py, "-m", "benchmarks.baseline"], base_env),
                              "clgp reproduce": ([*clgp, "reproduce", "--out", tmp], clgp_env)},
-                            repeats=1 if quick else 5)
+                            repeats=1 if quick else 7)
     whole_ratio = ratios(whole["baseline"], whole["clgp reproduce"])
     r_wall, r_cpu = whole_ratio["wall"], whole_ratio["cpu"]
     pkg = whole["clgp reproduce"]

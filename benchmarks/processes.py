@@ -5,6 +5,7 @@ sys time, less sensitive to other load on a shared machine than the wall time.
 """
 from __future__ import annotations
 
+import compileall
 import os
 import resource
 import statistics
@@ -16,6 +17,16 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 #: A command and its environment.
 Command = tuple[list[str], dict[str, str]]
+
+
+def byte_compiled(*trees: Path) -> None:
+    """Write the bytecode of each tree's ``clgp_casadi`` and ``benchmarks`` packages (``compileall``),
+    so the timed processes load it as from an installed package (pip compiles at install) instead
+    of compiling the sources in every process, as a checkout does under PYTHONDONTWRITEBYTECODE."""
+    for tree in trees:
+        for package in ("clgp_casadi", "benchmarks"):
+            if (tree / package).is_dir():
+                compileall.compile_dir(str(tree / package), quiet=1)
 
 
 def run_command(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
