@@ -13,8 +13,13 @@ case e, each run simulated and verified).  Per interleaved round:
 * ``dask, LocalCluster``: ``--executor dask --workers W``, a cluster started and stopped by
   each campaign (reported; its start-up is most of a sweep this short).
 
-The compile cache is warm (a first serial campaign fills it) and the package byte-compiled.  Every executor's table must
-equal the serial one but for the timing columns, or the section fails.  Targets: the process
+In the same rounds, a CPU-bound Python loop in one process and in W processes at once
+(:func:`benchmarks.processes.spin_commands`) measures what the host gives W processes: the
+ceiling of any executor's speed-up (a 2-vCPU virtual machine gives less than 2).
+
+The compile cache is warm (a first serial campaign fills it) and the package byte-compiled.
+Every executor's table must equal the serial one but for the timing columns, or the section
+fails.  Targets: the process
 executor and the persistent cluster at least 1.6x serial (medians of the wall time).
 """
 from __future__ import annotations
@@ -29,7 +34,16 @@ from typing import Any
 
 from benchmarks.common import format_target, header, target
 from benchmarks.dask_cluster import local_cluster
-from benchmarks.processes import ROOT, Command, byte_compiled, interleaved, ratios, run_command
+from benchmarks.processes import (
+    ROOT,
+    Command,
+    byte_compiled,
+    interleaved,
+    parallel_ceiling,
+    ratios,
+    run_command,
+    spin_commands,
+)
 
 TARGET = 1.6
 CONFIG = ROOT / "examples" / "campaign.toml"
@@ -62,21 +76,26 @@ def run(quick: bool = False) -> dict[str, Any]:
             cmds["dask, persistent cluster"] = campaign("dask_persistent", "--scheduler", address)
             run_command(*cmds["dask, persistent cluster"])  # the workers load their libraries once
             cmds["dask, LocalCluster"] = campaign("dask_local", "--executor", "dask", "--workers", str(workers))
-            times = interleaved(cmds, repeats=2 if quick else 5)
+            spin = spin_commands(workers, env)
+            times = interleaved({**cmds, **spin}, repeats=2 if quick else 5)
         expected = _rows(tmp / "serial")
         identical = {k: _rows(tmp / cmd[0][cmd[0].index("--out") + 1]) == expected for k, cmd in cmds.items()}
     if not all(identical.values()):
         raise RuntimeError(f"an executor's table differs from serial's: {identical}")
+    ceiling = parallel_ceiling(times, workers)
     out: dict[str, Any] = {"workers": workers, "runs": len(expected), "times": times, "identical": identical,
-                           "ratio": {}, "targets": []}
+                           "ratio": {}, "ceiling": ceiling, "targets": []}
     base = times["serial"]
     print(f"serial: wall {base['wall_s']:.2f} s median, {base['wall_s_min']:.2f} s min")
+    print(f"the host's parallel capacity ({workers} spinning processes against 1): {ceiling['wall']:.2f}x (medians)")
     for k in cmds:
         if k == "serial":
             continue
         r = out["ratio"][k] = ratios(base, times[k])
+        r["of_ceiling"] = r["wall"] / ceiling["wall"]
         print(f"{k}: wall {times[k]['wall_s']:.2f} s median, {times[k]['wall_s_min']:.2f} s min -> "
-              f"{r['wall']:.2f}x (medians), {r['wall_min']:.2f}x (minima) serial; table identical to serial's")
+              f"{r['wall']:.2f}x (medians), {r['wall_min']:.2f}x (minima) serial, {r['of_ceiling']:.0%} of the "
+              f"host's capacity; table identical to serial's")
         if k != "dask, LocalCluster":
             out["targets"].append(target(f"serial / {k} (wall, medians)", r["wall"], TARGET))
     for t in out["targets"]:

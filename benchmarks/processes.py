@@ -65,3 +65,31 @@ def ratios(base: dict[str, float], cand: dict[str, float]) -> dict[str, float]:
     """base / cand of the medians and of the minima, wall and CPU."""
     return {"wall": base["wall_s"] / cand["wall_s"], "cpu": base["cpu_s"] / cand["cpu_s"],
             "wall_min": base["wall_s_min"] / cand["wall_s_min"], "cpu_min": base["cpu_s_min"] / cand["cpu_s_min"]}
+
+
+#: A CPU-bound pure-Python loop in K child processes at once (K = argv[1], N iterations = argv[2]).
+_SPIN = ("import subprocess, sys\n"
+         "k, n = int(sys.argv[1]), sys.argv[2]\n"
+         "loop = 'import sys\\nx = 0\\nfor i in range(int(sys.argv[1])): x += i * i'\n"
+         "procs = [subprocess.Popen([sys.executable, '-c', loop, n]) for _ in range(k)]\n"
+         "sys.exit(max(p.wait() for p in procs))\n")
+
+
+def spin_commands(workers: int, env: dict[str, str], iterations: int = 3_000_000) -> dict[str, Command]:
+    """Two commands for :func:`interleaved` that measure the host's parallel capacity: the same
+    CPU-bound loop in one process (``"spin, 1 process"``) and in ``workers`` processes at once
+    (``"spin, W processes"``); see :func:`parallel_ceiling`."""
+    import sys
+
+    return {"spin, 1 process": ([sys.executable, "-c", _SPIN, "1", str(iterations)], env),
+            f"spin, {workers} processes": ([sys.executable, "-c", _SPIN, str(workers), str(iterations)], env)}
+
+
+def parallel_ceiling(times: dict[str, dict[str, Any]], workers: int) -> dict[str, float]:
+    """The throughput of ``workers`` CPU-bound processes against one, from :func:`spin_commands`'
+    times: ``workers * t(1 process) / t(workers processes)`` of the medians (on a host that gives
+    every process its own core, ``workers``; what a parallel executor's speed-up over serial is
+    bounded by).  Minima are not compared: a lucky single run would put the ratio above
+    ``workers``."""
+    one, many = times["spin, 1 process"], times[f"spin, {workers} processes"]
+    return {"wall": workers * one["wall_s"] / many["wall_s"]}
