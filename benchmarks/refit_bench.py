@@ -9,7 +9,8 @@ schedule does once a second) and **moved** (the moved window, cold).
 scikit-learn's ``GaussianProcessRegressor`` fits the same window from its default start (every
 hyperparameter 1, one start, ``n_restarts_optimizer=0``) with the same kernel family
 (``C * RBF(ARD) + White``), the learner's bounds and its jitter as ``alpha``, on one BLAS
-thread (its optimizer's path depends on the last digits of BLAS).
+thread (its optimizer's path depends on the last digits of BLAS); and once more from the C
+cold refit's optimum (**polished**: whether L-BFGS-B finds more LML next to it).
 
 The data are nearly noise-free, so the kernel matrix is nearly singular and the LML in double
 precision is uncertain by more than the fits differ: every LML compared here is evaluated by
@@ -82,13 +83,17 @@ def lml_extended(X: np.ndarray, y: np.ndarray, ell: np.ndarray, sf2: float, sn2:
     return float(-0.5 * (a @ a) - logdet - 0.5 * n * np.log(2 * np.pi, dtype=ld))
 
 
-def _sklearn_fit(X: np.ndarray, y: np.ndarray, bounds: dict[str, list[float]], jitter: float) -> tuple[Any, float]:
+def _sklearn_fit(X: np.ndarray, y: np.ndarray, bounds: dict[str, list[float]], jitter: float,
+                 start: tuple[np.ndarray, float, float] | None = None) -> tuple[Any, float]:
+    """scikit-learn's fit from ``start`` (ell, sf2, sn2; default: every hyperparameter 1)."""
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
     e = {k: tuple(float(np.exp(v)) for v in b) for k, b in bounds.items()}
-    kernel = (ConstantKernel(1.0, e["log_sf2"]) * RBF(np.ones(X.shape[1]), e["log_ell"])
-              + WhiteKernel(1.0, e["log_sn2"]))
+    ell, sf2, sn2 = start if start is not None else (np.ones(X.shape[1]), 1.0, 1.0)
+    kernel = (ConstantKernel(float(np.clip(sf2, *e["log_sf2"])), e["log_sf2"])
+              * RBF(np.clip(ell, *e["log_ell"]), e["log_ell"])
+              + WhiteKernel(float(np.clip(sn2, *e["log_sn2"])), e["log_sn2"]))
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # ConvergenceWarning at a bound
@@ -114,6 +119,8 @@ def _row(work: Path, N: int, reps: int) -> dict[str, Any]:
     with single_threaded_blas():
         gpr, sk_s = _sklearn_fit(X[:N], y[:N], c["bounds"], jitter)
         windows["sklearn"], hyper["sklearn"] = windows["cold"], _hyper(gpr)
+        polished, _ = _sklearn_fit(X[:N], y[:N], c["bounds"], jitter, start=hyper["cold"])  # from the C optimum
+        windows["polished"], hyper["polished"] = windows["cold"], _hyper(polished)
         at = {k: lml_extended(*windows[k], *hyper[k], jitter) for k in windows}
         double = {k: lml(*windows[k], *hyper[k], jitter) for k in ("cold", "sklearn")}
     return {"N": N, "cold_ms": c["cold"]["ms"], "cold_evals": c["cold"]["evaluations"],
@@ -123,6 +130,7 @@ def _row(work: Path, N: int, reps: int) -> dict[str, Any]:
             "lml_cold_double": double["cold"], "lml_sklearn_double": double["sklearn"],
             "lml_sklearn_own": float(gpr.log_marginal_likelihood_value_),
             "cold_minus_sklearn": at["cold"] - at["sklearn"], "warm_minus_moved": at["warm"] - at["moved"],
+            "polish_gain": at["polished"] - at["cold"],
             "sn2_cold": c["cold"]["sn2"], "sn2_sklearn": hyper["sklearn"][2]}
 
 

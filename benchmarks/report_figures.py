@@ -465,10 +465,11 @@ def refit_table(s: Node) -> str:
              f"{r.number('warm_evals'):.0f}", f"{r.number('sklearn_ms'):.1f}", f"{r.number('lml_cold'):.3f}",
              f"{r.number('lml_sklearn'):.3f}", num(r.number("cold_minus_sklearn"), ".2g"),
              num(r.number("warm_minus_moved"), ".2g"),
+             num(r.number("polish_gain"), ".2g"),
              num(r.number("lml_cold_double") - r.number("lml_cold"), ".2g"),
              num(r.number("lml_sklearn_double") - r.number("lml_sklearn"), ".2g")]
             for r in s["rows"]]
     return (f"LML in {s['lml_precision']} precision.\n\n"
             + table(["N", "cold ms", "evals", f"warm ms ({s['shift']} new points)", "evals", "sklearn ms",
                      "LML, C cold", "LML, sklearn", "C cold - sklearn", "warm - cold (moved window)",
-                     "double - extended, C cold", "double - extended, sklearn"], rows))
+                     "polished - C cold", "double - extended, C cold", "double - extended, sklearn"], rows))
