@@ -459,6 +459,11 @@ def panel_costs(s: Node) -> str:
 # --- refit -----------------------------------------------------------------------------------------
 
 
+@figure("refit_polish_max", "refit")
+def refit_polish_max(s: Node) -> str:
+    return num(max(r.number("polish_gain") for r in s["rows"]), ".2g")
+
+
 @figure("refit_table", "refit")
 def refit_table(s: Node) -> str:
     rows = [[str(r["N"]), f"{r.number('cold_ms'):.2f}", f"{r.number('cold_evals'):.0f}", f"{r.number('warm_ms'):.2f}",
