@@ -71,11 +71,13 @@ def save_figure(fig: Figure, path: str | Path, field: str) -> Path:
         ``path``.
     """
     def write(tmp: Path) -> None:
-        png = _png(fig) if tmp.suffix.lower() == ".png" else None
-        if png is None:
-            fig.savefig(tmp)
-        else:
+        is_png = tmp.suffix.lower() == ".png"
+        png = _png(fig) if is_png else None
+        if png is not None:
             tmp.write_bytes(png)
+        else:  # matplotlib's file; a PNG of it at the package's zlib level too
+            options: dict[str, Any] = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if is_png else {}
+            fig.savefig(tmp, **options)
     return atomic_write(path, write, field)
 
 
