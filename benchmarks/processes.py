@@ -67,22 +67,15 @@ def ratios(base: dict[str, float], cand: dict[str, float]) -> dict[str, float]:
             "wall_min": base["wall_s_min"] / cand["wall_s_min"], "cpu_min": base["cpu_s_min"] / cand["cpu_s_min"]}
 
 
-#: A CPU-bound pure-Python loop in K child processes at once (K = argv[1], N iterations = argv[2]).
-_SPIN = ("import subprocess, sys\n"
-         "k, n = int(sys.argv[1]), sys.argv[2]\n"
-         "loop = 'import sys\\nx = 0\\nfor i in range(int(sys.argv[1])): x += i * i'\n"
-         "procs = [subprocess.Popen([sys.executable, '-c', loop, n]) for _ in range(k)]\n"
-         "sys.exit(max(p.wait() for p in procs))\n")
-
-
-def spin_commands(workers: int, env: dict[str, str], iterations: int = 3_000_000) -> dict[str, Command]:
+def spin_commands(workers: int, env: dict[str, str], iterations: int = 8_000_000) -> dict[str, Command]:
     """Two commands for :func:`interleaved` that measure the host's parallel capacity: the same
-    CPU-bound loop in one process (``"spin, 1 process"``) and in ``workers`` processes at once
+    CPU-bound loop (:mod:`benchmarks.spin`) in one process (``"spin, 1 process"``) and in ``workers`` processes at once
     (``"spin, W processes"``); see :func:`parallel_ceiling`."""
     import sys
 
-    return {"spin, 1 process": ([sys.executable, "-c", _SPIN, "1", str(iterations)], env),
-            f"spin, {workers} processes": ([sys.executable, "-c", _SPIN, str(workers), str(iterations)], env)}
+    spin = [sys.executable, "-m", "benchmarks.spin"]
+    return {"spin, 1 process": ([*spin, "1", str(iterations)], env),
+            f"spin, {workers} processes": ([*spin, str(workers), str(iterations)], env)}
 
 
 def parallel_ceiling(times: dict[str, dict[str, Any]], workers: int) -> dict[str, float]:
