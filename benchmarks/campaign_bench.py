@@ -14,8 +14,10 @@ case e, each run simulated and verified).  Per interleaved round:
   each campaign (reported; its start-up is most of a sweep this short).
 
 In the same rounds, a CPU-bound Python loop in one process and in W processes at once
-(:func:`benchmarks.processes.spin_commands`) measures what the host gives W processes: the
-ceiling of any executor's speed-up (a 2-vCPU virtual machine gives less than 2).
+(:func:`benchmarks.processes.spin_commands`) measures what the host gives W processes of that
+kind of work: a reference for the executors' ratios (a 2-vCPU virtual machine gives less than
+2), not a bound (a campaign's runs spend much of their time in compiled code, which a shared
+core may serve differently).
 
 The compile cache is warm (a first serial campaign fills it) and the package byte-compiled.
 Every executor's table must equal the serial one but for the timing columns, or the section
@@ -39,7 +41,7 @@ from benchmarks.processes import (
     Command,
     byte_compiled,
     interleaved,
-    parallel_ceiling,
+    parallel_capacity,
     ratios,
     run_command,
     spin_commands,
@@ -82,19 +84,19 @@ def run(quick: bool = False) -> dict[str, Any]:
         identical = {k: _rows(tmp / cmd[0][cmd[0].index("--out") + 1]) == expected for k, cmd in cmds.items()}
     if not all(identical.values()):
         raise RuntimeError(f"an executor's table differs from serial's: {identical}")
-    ceiling = parallel_ceiling(times, workers)
+    capacity = parallel_capacity(times, workers)
     out: dict[str, Any] = {"workers": workers, "runs": len(expected), "times": times, "identical": identical,
-                           "ratio": {}, "ceiling": ceiling, "targets": []}
+                           "ratio": {}, "capacity": capacity, "targets": []}
     base = times["serial"]
     print(f"serial: wall {base['wall_s']:.2f} s median, {base['wall_s_min']:.2f} s min")
-    print(f"the host's parallel capacity ({workers} spinning processes against 1): {ceiling['wall']:.2f}x (medians)")
+    print(f"the host's parallel capacity ({workers} spinning processes against 1): {capacity['wall']:.2f}x (medians)")
     for k in cmds:
         if k == "serial":
             continue
         r = out["ratio"][k] = ratios(base, times[k])
-        r["of_ceiling"] = r["wall"] / ceiling["wall"]
+        r["of_capacity"] = r["wall"] / capacity["wall"]
         print(f"{k}: wall {times[k]['wall_s']:.2f} s median, {times[k]['wall_s_min']:.2f} s min -> "
-              f"{r['wall']:.2f}x (medians), {r['wall_min']:.2f}x (minima) serial, {r['of_ceiling']:.0%} of the "
+              f"{r['wall']:.2f}x (medians), {r['wall_min']:.2f}x (minima) serial, {r['of_capacity']:.0%} of the "
               f"host's capacity; table identical to serial's")
         if k != "dask, LocalCluster":
             out["targets"].append(target(f"serial / {k} (wall, medians)", r["wall"], TARGET))

@@ -70,7 +70,7 @@ def ratios(base: dict[str, float], cand: dict[str, float]) -> dict[str, float]:
 def spin_commands(workers: int, env: dict[str, str], iterations: int = 8_000_000) -> dict[str, Command]:
     """Two commands for :func:`interleaved` that measure the host's parallel capacity: the same
     CPU-bound loop (:mod:`benchmarks.spin`) in one process (``"spin, 1 process"``) and in ``workers`` processes at once
-    (``"spin, W processes"``); see :func:`parallel_ceiling`."""
+    (``"spin, W processes"``); see :func:`parallel_capacity`."""
     import sys
 
     spin = [sys.executable, "-m", "benchmarks.spin"]
@@ -78,11 +78,12 @@ def spin_commands(workers: int, env: dict[str, str], iterations: int = 8_000_000
             f"spin, {workers} processes": ([*spin, str(workers), str(iterations)], env)}
 
 
-def parallel_ceiling(times: dict[str, dict[str, Any]], workers: int) -> dict[str, float]:
-    """The throughput of ``workers`` CPU-bound processes against one, from :func:`spin_commands`'
-    times: ``workers * t(1 process) / t(workers processes)`` of the medians (on a host that gives
-    every process its own core, ``workers``; what a parallel executor's speed-up over serial is
-    bounded by).  Minima are not compared: a lucky single run would put the ratio above
+def parallel_capacity(times: dict[str, dict[str, Any]], workers: int) -> dict[str, float]:
+    """The throughput of ``workers`` CPU-bound Python processes against one, from
+    :func:`spin_commands`' times: ``workers * t(1 process) / t(workers processes)`` of the
+    medians (``workers`` on a host that gives every process its own core).  A reference for a
+    parallel executor's speed-up over serial on the same host, not a bound: other work shares a
+    core differently.  Minima are not compared: a lucky single run would put the ratio above
     ``workers``."""
     one, many = times["spin, 1 process"], times[f"spin, {workers} processes"]
     return {"wall": workers * one["wall_s"] / many["wall_s"]}

@@ -414,12 +414,12 @@ def campaign_table(s: Node) -> str:
         t = times[k]
         r = ratio[k] if k != "serial" else None
         med, low = (f"{r.number('wall'):.2f}x", f"{r.number('wall_min'):.2f}x") if r is not None else ("1", "1")
-        share = f"{r.number('of_ceiling'):.0%}" if r is not None else ""
+        share = f"{r.number('of_capacity'):.0%}" if r is not None else ""
         rows.append([k, f"{t.number('wall_s'):.2f} s", f"{t.number('wall_s_min'):.2f} s", med, low, share,
                      "yes" if s["identical"][k] else "NO"])
     w = s["workers"]
     return (f"The host's parallel capacity in the same rounds ({w} processes running a CPU-bound Python loop at "
-            f"once, against one): **{s['ceiling'].number('wall'):.2f}x** (medians).\n\n"
+            f"once, against one): **{s['capacity'].number('wall'):.2f}x** (medians).\n\n"
             + table(["executor", "wall, median", "wall, min", "serial / this (medians)", "serial / this (minima)",
                      "of the host's capacity", "table = serial's"], rows))
 
