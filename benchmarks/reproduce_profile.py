@@ -9,8 +9,7 @@ reaped), with the ``clgp`` program (:mod:`clgp_casadi.cli.program`: one BLAS thr
 before the shutdown) and with a plain ``sys.exit(main())`` (``--plain-exit``: BLAS threads as
 numpy starts them, no freeze), interleaved.
 
-:func:`panels` draws each Figure 3 panel in a warm process (fastest of three, CPU; matplotlib's
-mathtext parse cache emptied before each, as in a panel worker's first panel) and encodes
+:func:`panels` draws each Figure 3 panel in a warm process (fastest of three, CPU) and encodes
 the six panels' images with the package's encoder and with Pillow's (as matplotlib's PNG).
 """
 from __future__ import annotations
@@ -138,7 +137,6 @@ def panels(repeats: int = 3) -> dict[str, Any]:
     levels 3 and 6 on the six panels' images (CPU, bytes)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.mathtext import MathTextParser
 
     from clgp_casadi import figure3, plotting
     from clgp_casadi.png import encode_png
@@ -153,7 +151,6 @@ def panels(repeats: int = 3) -> dict[str, Any]:
             draw(results, Path(tmp))  # warm: the first one builds the caches the process keeps
             times = []
             for _ in range(repeats):
-                MathTextParser._parse_cached.cache_clear()  # type: ignore[attr-defined]  # as a fresh worker's
                 t0 = time.process_time()
                 draw(results, Path(tmp))
                 times.append(time.process_time() - t0)

@@ -113,9 +113,8 @@ def _png(fig: Figure) -> bytes | None:
 def new_figure(**kwargs: Any) -> Figure:
     """A ``matplotlib.figure.Figure`` without pyplot.
 
-    No backend is selected, no global figure registry; ``savefig`` renders PNG with Agg, on a
-    canvas whose renderers share one mathtext parser (:func:`_agg_canvas`).  Create it inside
-    :func:`styled`.
+    No backend is selected, no global figure registry; ``savefig`` renders PNG with Agg.
+    Create it inside :func:`styled`.
 
     Parameters
     ----------
@@ -129,31 +128,7 @@ def new_figure(**kwargs: Any) -> Figure:
     """
     from matplotlib.figure import Figure
 
-    fig = Figure(**kwargs)
-    _agg_canvas()(fig)
-    return fig
-
-
-@functools.cache
-def _agg_canvas() -> type:
-    """matplotlib's Agg canvas, but every renderer it makes parses mathtext with the first such
-    renderer's parser.  matplotlib caches a parse per parser, and each renderer (one per figure
-    and size) makes its own, so each figure parsed every label again: the log axes' tick labels
-    ``10^k`` and the repeated axis labels of Figure 3's panels.  The parses are the same; only
-    the cache is shared."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    first: list[Any] = []
-
-    class SharedMathtextCanvas(FigureCanvasAgg):
-        def get_renderer(self) -> Any:
-            renderer = super().get_renderer()
-            if not first:
-                first.append(renderer.mathtext_parser)
-            renderer.mathtext_parser = first[0]
-            return renderer
-
-    return SharedMathtextCanvas
+    return Figure(**kwargs)
 
 
 def fixed_layout(fig: Figure, *, top: float, bottom: float, left: float = 0.7, right: float = 0.15,

@@ -78,29 +78,3 @@ def test_fig3_panels_label_case_d_and_keep_legends_off_the_data(runs: dict[str, 
     leg = top.get_legend()
     for axis in (top, bottom):
         assert not _inside(leg.get_window_extent(c_renderer), axis.get_window_extent(c_renderer))
-
-
-def test_figures_share_one_mathtext_parser_and_draw_the_same_pixels(tmp_path: Path) -> None:
-    """Every renderer of the package's figures parses with one parser (one parse cache for all
-    figures); a figure drawn so has matplotlib's pixels."""
-    import numpy as np
-    from matplotlib.figure import Figure
-    from PIL import Image
-
-    def draw(fig: Any) -> Any:
-        ax = fig.subplots()
-        ax.semilogy([0, 1], [1e-3, 10], label="$x_{ref}$")
-        ax.set_xlabel("time $t$ (s)")
-        ax.legend()
-        return fig
-
-    with plotting.styled():
-        figs = [draw(plotting.new_figure(figsize=(3, 2))), draw(plotting.new_figure(figsize=(4, 2)))]
-        for i, fig in enumerate(figs):
-            plotting.save_figure(fig, tmp_path / f"{i}.png", "--out")
-        plain = draw(Figure(figsize=(3, 2)))
-        plain.savefig(tmp_path / "plain.png")
-    parsers = {id(fig.canvas.get_renderer().mathtext_parser) for fig in figs}
-    assert len(parsers) == 1
-    np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "0.png").convert("RGBA")),
-                                  np.asarray(Image.open(tmp_path / "plain.png")))
